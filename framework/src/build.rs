@@ -1,0 +1,464 @@
+//! From a [`GraphSpec`] to a checked, scheduled [`Program`]: instantiates blocks through the
+//! [`Registry`], resolves wires, checks types, drivers, rates and triggers, orders every rate
+//! group topologically (declaration order breaks ties) and rejects algebraic loops.
+
+use crate::block::{Block, Build, Rng, block_rng};
+use crate::diag::{Diagnostic, Diagnostics, Location, suggest};
+use crate::graph::{GraphSpec, PortRef};
+use crate::port::{AnySlot, Dir, PortDecl, Ports};
+use crate::registry::{BuildError, Registry};
+use petgraph::graph::{DiGraph, NodeIndex};
+use std::collections::{BTreeMap, BinaryHeap};
+use std::cmp::Reverse;
+use std::sync::Arc;
+
+/// A rate group of a built program.
+#[derive(Clone, Debug)]
+pub struct GroupInfo {
+    pub name: String,
+    pub hz: u32,
+    /// Period in base ticks.
+    pub period: u32,
+}
+
+/// A recorded output.
+#[derive(Clone, Debug)]
+pub struct ChannelInfo {
+    /// `/block/port`
+    pub topic: String,
+    pub block: String,
+    pub port: String,
+    pub type_name: String,
+    pub schema: serde_json::Value,
+    pub event: bool,
+}
+
+/// A block ready to run, with everything the runtime needs around it.
+pub(crate) struct BlockRt {
+    pub name: String,
+    pub block: Box<dyn Block>,
+    pub rng: Rng,
+    pub seed: u64,
+    /// Trigger slot and the pulse count last seen.
+    pub trigger: Option<(Arc<dyn AnySlot>, u64)>,
+    /// `(producer slot, latch)`: copied at the end of every group tick.
+    pub latches: Vec<(Arc<dyn AnySlot>, Arc<dyn AnySlot>)>,
+    /// Outgoing cross-group links (indices into the group's `out_links`).
+    pub sends: Vec<usize>,
+    /// `(channel id, slot)` of recorded outputs.
+    pub records: Vec<(usize, Arc<dyn AnySlot>)>,
+    /// Every slot this block owns (outputs), for reset.
+    pub outputs: Vec<Arc<dyn AnySlot>>,
+}
+
+/// A cross-group transfer source.
+pub(crate) struct OutLink {
+    pub slot: Arc<dyn AnySlot>,
+    pub to_group: usize,
+    pub mirror: usize,
+    pub latency: u32,
+    /// Producer period in base ticks; `None` for a triggered producer (always send).
+    pub producer_period: Option<u32>,
+    pub consumer_period: u32,
+}
+
+impl OutLink {
+    /// Whether the value produced at release `m` is the one some consumer release will read:
+    /// with logical execution time the consumer released at `r` reads the latest producer
+    /// release `k` with `k + latency <= r`, so only snapshots whose visibility window
+    /// `[m + L, m + P + L)` contains a consumer release need to travel.
+    #[inline]
+    pub fn needed(&self, m: u64) -> bool {
+        match self.producer_period {
+            None => true,
+            Some(p) => {
+                let c = u64::from(self.consumer_period);
+                let from = m + u64::from(self.latency);
+                let first = from.div_ceil(c) * c;
+                first < from + u64::from(p)
+            }
+        }
+    }
+}
+
+/// The blocks of one rate group in execution order, with their inbound mirrors.
+pub(crate) struct GroupExec {
+    pub info: GroupInfo,
+    pub blocks: Vec<BlockRt>,
+    pub mirrors: Vec<Arc<dyn AnySlot>>,
+    pub out_links: Vec<OutLink>,
+    /// Smallest latency of any link from group `g` into this group, per producer group.
+    pub inbound_min_latency: BTreeMap<usize, u32>,
+}
+
+/// A checked, scheduled graph, ready for a runner.
+pub struct Program {
+    pub spec: GraphSpec,
+    pub base_rate_hz: u32,
+    pub groups: Vec<GroupInfo>,
+    pub channels: Vec<ChannelInfo>,
+    /// `(group, block names in execution order)`
+    pub schedule: Vec<Vec<String>>,
+    pub(crate) execs: Vec<GroupExec>,
+    pub(crate) pending: Vec<Vec<crate::exec::Transfer>>,
+    pub(crate) next_tick: u64,
+}
+
+struct Inst {
+    ports: Ports,
+    block: Option<Box<dyn Block>>,
+    group: Option<usize>,
+    loc: Option<Location>,
+}
+
+fn port_index(ports: &Ports, name: &str) -> Option<usize> {
+    ports.decls.iter().position(|d| d.name == name)
+}
+
+fn describe(d: &PortDecl) -> String {
+    format!("{} {}{} ({})", if d.dir == Dir::In { "input" } else { "output" }, if d.event { "event " } else { "" }, d.name, d.info.name)
+}
+
+/// Builds and checks a program. All errors found are reported together.
+pub fn build(spec: GraphSpec, registry: &Registry) -> Result<Program, Diagnostics> {
+    let mut errs: Vec<Diagnostic> = Vec::new();
+
+    // ---- rate groups -----------------------------------------------------------------
+    if spec.rates.is_empty() {
+        return Err(Diagnostic::new(Some(Location { file: spec.file.as_str().into(), line: 0, col: 0 }), "the graph declares no rate groups; add e.g. `rates: { \"local\": 1000 }`").into());
+    }
+    for r in &spec.rates {
+        if r.hz == 0 {
+            errs.push(Diagnostic::new(r.loc.clone(), format!("rate group {:?} has 0 Hz; rates must be positive", r.name)));
+        }
+    }
+    if !errs.is_empty() {
+        return Err(Diagnostics(errs));
+    }
+    let base = spec.rates.iter().map(|r| r.hz).max().unwrap_or(1);
+    for r in &spec.rates {
+        if base % r.hz != 0 {
+            errs.push(Diagnostic::new(r.loc.clone(), format!("rate group {:?} runs at {} Hz, which does not divide the base rate {base} Hz (every group must be a whole number of base ticks)", r.name, r.hz)));
+        }
+    }
+    // Group order: fastest first, declaration order among equals.
+    let mut order: Vec<usize> = (0..spec.rates.len()).collect();
+    order.sort_by_key(|&i| (Reverse(spec.rates[i].hz), i));
+    let groups: Vec<GroupInfo> = order
+        .iter()
+        .map(|&i| GroupInfo { name: spec.rates[i].name.clone(), hz: spec.rates[i].hz, period: base / spec.rates[i].hz.max(1) })
+        .collect();
+    let group_of = |name: &str| groups.iter().position(|g| g.name == name);
+
+    // ---- instantiate blocks -----------------------------------------------------------
+    let mut insts: Vec<Inst> = Vec::with_capacity(spec.blocks.len());
+    let mut names: BTreeMap<&str, usize> = BTreeMap::new();
+    for (i, b) in spec.blocks.iter().enumerate() {
+        if let Some(j) = names.insert(&b.name, i) {
+            errs.push(Diagnostic::new(b.loc.clone(), format!("block {:?} declared twice (also at {})", b.name, spec.blocks[j].loc.as_ref().map(|l| l.to_string()).unwrap_or_default())));
+        }
+        let mut group = None;
+        match (&b.rate, &b.trigger) {
+            (Some(r), _) => match group_of(r) {
+                Some(g) => group = Some(g),
+                None => errs.push(Diagnostic::new(b.loc.clone(), format!("block {:?} uses rate group {r:?}, which is not declared in `rates`{}", b.name, suggest(r, groups.iter().map(|g| g.name.as_str()))))),
+            },
+            (None, Some(_)) => {}
+            (None, None) if groups.len() == 1 => group = Some(0),
+            (None, None) => errs.push(Diagnostic::new(b.loc.clone(), format!("block {:?} has neither `rate` nor `trigger` (the graph has {} rate groups: {})", b.name, groups.len(), groups.iter().map(|g| g.name.as_str()).collect::<Vec<_>>().join(", ")))),
+        }
+        let mut inst = Inst { ports: Ports::default(), block: None, group, loc: b.loc.clone() };
+        let Some(kind) = registry.kind(&b.kind) else {
+            errs.push(Diagnostic::new(b.kind_loc.clone().or(b.loc.clone()), format!("block {:?}: unknown block kind {:?}{}", b.name, b.kind, suggest(&b.kind, registry.kind_names()))));
+            insts.push(inst);
+            continue;
+        };
+        let period_s = if b.trigger.is_some() { None } else { group.map(|g| f64::from(groups[g].period) / f64::from(base)) };
+        let mut bx = Build { name: &b.name, period_s, base_rate_hz: base, dir: &b.dir, registry, ports: Ports::default() };
+        match (kind.build)(&b.params, &mut bx) {
+            Ok(blk) => inst.block = Some(blk),
+            Err(BuildError::Params { message, loc }) => {
+                errs.push(Diagnostic::new(loc.or(b.loc.clone()), format!("block {:?} ({}): invalid params: {message}", b.name, b.kind)))
+            }
+            Err(BuildError::Block(m)) => errs.push(Diagnostic::new(b.loc.clone(), format!("block {:?} ({}): {m}", b.name, b.kind))),
+        }
+        for e in &bx.ports.errors {
+            errs.push(Diagnostic::new(b.loc.clone(), format!("block {:?} ({}): {e}", b.name, b.kind)));
+        }
+        inst.ports = bx.ports;
+        insts.push(inst);
+    }
+
+    // ---- triggers: a triggered block runs in its event producer's group ------------------
+    let trig_port = |t: &PortRef, errs: &mut Vec<Diagnostic>, who: &str, loc: &Option<Location>| -> Option<(usize, usize)> {
+        let Some(&pi) = names.get(t.block.as_str()) else {
+            errs.push(Diagnostic::new(loc.clone(), format!("block {who:?}: trigger names unknown block {:?}{}", t.block, suggest(&t.block, names.keys().copied()))));
+            return None;
+        };
+        insts[pi].block.as_ref()?;
+        let ports = &insts[pi].ports;
+        match port_index(ports, &t.port) {
+            Some(k) if ports.decls[k].dir == Dir::Out && ports.decls[k].event => Some((pi, k)),
+            Some(k) => {
+                errs.push(Diagnostic::new(loc.clone(), format!("block {who:?}: trigger {t} is not an event output (it is the {})", describe(&ports.decls[k]))));
+                None
+            }
+            None => {
+                let evs = ports.decls.iter().filter(|d| d.event && d.dir == Dir::Out).map(|d| d.name.as_str());
+                errs.push(Diagnostic::new(loc.clone(), format!("block {who:?}: trigger {t}: block {:?} has no port {:?}{}", t.block, t.port, suggest(&t.port, evs))));
+                None
+            }
+        }
+    };
+    let mut triggers: Vec<Option<(usize, usize)>> = vec![None; insts.len()];
+    for (i, b) in spec.blocks.iter().enumerate() {
+        if let Some(t) = &b.trigger {
+            triggers[i] = trig_port(t, &mut errs, &b.name, &b.loc);
+        }
+    }
+    // Resolve groups along trigger chains.
+    for _ in 0..insts.len() {
+        let mut changed = false;
+        for i in 0..insts.len() {
+            if insts[i].group.is_none()
+                && let Some((p, _)) = triggers[i]
+                && let Some(g) = insts[p].group
+            {
+                insts[i].group = Some(g);
+                changed = true;
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+    for (i, b) in spec.blocks.iter().enumerate() {
+        if b.trigger.is_some() && triggers[i].is_some() && insts[i].group.is_none() {
+            errs.push(Diagnostic::new(b.loc.clone(), format!("block {:?}: its trigger chain never reaches a block with a rate (a cycle of triggers?)", b.name)));
+        }
+    }
+
+    // ---- wires ------------------------------------------------------------------------
+    struct Conn {
+        from: (usize, usize),
+        to: (usize, usize),
+    }
+    let mut conns: Vec<Conn> = Vec::new();
+    let mut driven: BTreeMap<(usize, usize), usize> = BTreeMap::new(); // input -> wire index
+    for (wi, w) in spec.wires.iter().enumerate() {
+        let end = |r: &PortRef, want: Dir, errs: &mut Vec<Diagnostic>| -> Option<(usize, usize)> {
+            let Some(&bi) = names.get(r.block.as_str()) else {
+                errs.push(Diagnostic::new(w.loc.clone(), format!("wire \"{}\": no block named {:?}{}", w.text(), r.block, suggest(&r.block, names.keys().copied()))));
+                return None;
+            };
+            insts[bi].block.as_ref()?;
+            let ports = &insts[bi].ports;
+            match port_index(ports, &r.port) {
+                Some(k) if ports.decls[k].dir == want => Some((bi, k)),
+                Some(k) => {
+                    errs.push(Diagnostic::new(w.loc.clone(), format!("wire \"{}\": {r} is the {} of block {:?} ({}), but a wire goes from an output to an input", w.text(), describe(&ports.decls[k]), r.block, spec.blocks[bi].kind)));
+                    None
+                }
+                None => {
+                    let cands = ports.decls.iter().filter(|d| d.dir == want).map(|d| d.name.as_str());
+                    errs.push(Diagnostic::new(w.loc.clone(), format!("wire \"{}\": block {:?} ({}) has no {} port {:?}{}", w.text(), r.block, spec.blocks[bi].kind, if want == Dir::In { "input" } else { "output" }, r.port, suggest(&r.port, cands))));
+                    None
+                }
+            }
+        };
+        let a = end(&w.from, Dir::Out, &mut errs);
+        let b = end(&w.to, Dir::In, &mut errs);
+        let (Some(a), Some(b)) = (a, b) else { continue };
+        let (da, db) = (&insts[a.0].ports.decls[a.1], &insts[b.0].ports.decls[b.1]);
+        if da.info.id != db.info.id || da.event != db.event {
+            errs.push(Diagnostic::new(w.loc.clone(), format!("wire \"{}\": type mismatch: {} is {}{}, but {} expects {}{}", w.text(), w.from, if da.event { "event " } else { "" }, da.info.name, w.to, if db.event { "event " } else { "" }, db.info.name)));
+            continue;
+        }
+        if let Some(prev) = driven.insert(b, wi) {
+            let p = &spec.wires[prev];
+            errs.push(Diagnostic::new(w.loc.clone(), format!("input {} is driven twice: by \"{}\" and by \"{}\" (at {})", w.to, w.text(), p.text(), p.loc.as_ref().map(|l| l.to_string()).unwrap_or_default())));
+            continue;
+        }
+        conns.push(Conn { from: a, to: b });
+    }
+    for (bi, inst) in insts.iter().enumerate() {
+        if inst.block.is_none() {
+            continue;
+        }
+        for (k, d) in inst.ports.decls.iter().enumerate() {
+            if d.dir == Dir::In && d.required && !driven.contains_key(&(bi, k)) {
+                errs.push(Diagnostic::new(inst.loc.clone(), format!("input {}.{} ({}) is required but not wired (block kind {})", spec.blocks[bi].name, d.name, d.info.name, spec.blocks[bi].kind)));
+            }
+        }
+    }
+    for b in &spec.blocks {
+        if b.latency == Some(0) {
+            errs.push(Diagnostic::new(b.loc.clone(), format!("block {:?}: latency must be at least 1 base tick (outputs cross rate groups with a logical delay)", b.name)));
+        }
+    }
+    if !errs.is_empty() {
+        return Err(Diagnostics(errs));
+    }
+
+    // ---- schedule each group ----------------------------------------------------------
+    let ng = groups.len();
+    let group = |i: usize| insts[i].group.unwrap_or(0);
+    let mut schedule_idx: Vec<Vec<usize>> = vec![Vec::new(); ng];
+    for g in 0..ng {
+        let members: Vec<usize> = (0..insts.len()).filter(|&i| group(i) == g).collect();
+        let mut dg: DiGraph<usize, ()> = DiGraph::new();
+        let node: BTreeMap<usize, NodeIndex> = members.iter().map(|&i| (i, dg.add_node(i))).collect();
+        for c in &conns {
+            let (p, q) = (c.from.0, c.to.0);
+            if group(p) == g && group(q) == g && insts[q].ports.feedthrough {
+                dg.update_edge(node[&p], node[&q], ());
+            }
+        }
+        for &i in &members {
+            if let Some((p, _)) = triggers[i]
+                && group(p) == g
+            {
+                dg.update_edge(node[&p], node[&i], ());
+            }
+        }
+        // Algebraic loops: strongly connected components with more than one block, or a
+        // feedthrough self-loop.
+        let mut looped = false;
+        for scc in petgraph::algo::tarjan_scc(&dg) {
+            let selfloop = scc.len() == 1 && dg.contains_edge(scc[0], scc[0]);
+            if scc.len() > 1 || selfloop {
+                looped = true;
+                let mut ids: Vec<usize> = scc.iter().map(|n| dg[*n]).collect();
+                ids.sort_unstable();
+                let list: Vec<String> = ids.iter().map(|&i| format!("{} ({})", spec.blocks[i].name, spec.blocks[i].kind)).collect();
+                errs.push(Diagnostic::new(spec.blocks[ids[0]].loc.clone(), format!("algebraic loop in rate group {:?}: {} feed each other within one tick with no delaying block; insert a UnitDelay (or a block without direct feedthrough) on the cycle", groups[g].name, list.join(" -> "))));
+            }
+        }
+        if looped {
+            continue;
+        }
+        // Kahn's algorithm, smallest declaration index first.
+        let mut indeg: BTreeMap<NodeIndex, usize> = node.values().map(|&n| (n, dg.neighbors_directed(n, petgraph::Direction::Incoming).count())).collect();
+        let mut ready: BinaryHeap<Reverse<usize>> = members.iter().filter(|&&i| indeg[&node[&i]] == 0).map(|&i| Reverse(i)).collect();
+        while let Some(Reverse(i)) = ready.pop() {
+            schedule_idx[g].push(i);
+            let mut next: Vec<NodeIndex> = dg.neighbors_directed(node[&i], petgraph::Direction::Outgoing).collect();
+            next.sort_by_key(|n| dg[*n]);
+            next.dedup();
+            for n in next {
+                let d = indeg.get_mut(&n).expect("node");
+                *d -= 1;
+                if *d == 0 {
+                    ready.push(Reverse(dg[n]));
+                }
+            }
+        }
+    }
+    if !errs.is_empty() {
+        return Err(Diagnostics(errs));
+    }
+
+    // ---- bind wires: direct, latched, or mirrored across groups -----------------------------
+    let latency_of = |i: usize| spec.blocks[i].latency.unwrap_or(groups[group(i)].period);
+    let mut latches: Vec<Vec<(Arc<dyn AnySlot>, Arc<dyn AnySlot>)>> = vec![Vec::new(); insts.len()];
+    let mut mirrors: Vec<Vec<Arc<dyn AnySlot>>> = vec![Vec::new(); ng];
+    let mut mirror_of: BTreeMap<((usize, usize), usize), usize> = BTreeMap::new();
+    let mut out_links: Vec<Vec<OutLink>> = (0..ng).map(|_| Vec::new()).collect();
+    let mut sends: Vec<Vec<usize>> = vec![Vec::new(); insts.len()];
+    let mut inbound_min: Vec<BTreeMap<usize, u32>> = vec![BTreeMap::new(); ng];
+    for c in &conns {
+        let src = insts[c.from.0].ports.decls[c.from.1].slot.clone().expect("output slot");
+        let link = insts[c.to.0].ports.decls[c.to.1].link.clone().expect("input link");
+        let (gp, gc) = (group(c.from.0), group(c.to.0));
+        let ok = if gp == gc {
+            if insts[c.to.0].ports.feedthrough {
+                link.bind(&src)
+            } else {
+                let latch = src.new_like();
+                latches[c.to.0].push((src.clone(), latch.clone()));
+                link.bind(&latch)
+            }
+        } else {
+            let m = *mirror_of.entry((c.from, gc)).or_insert_with(|| {
+                mirrors[gc].push(src.new_like());
+                let idx = mirrors[gc].len() - 1;
+                let lat = latency_of(c.from.0);
+                out_links[gp].push(OutLink {
+                    slot: src.clone(),
+                    to_group: gc,
+                    mirror: idx,
+                    latency: lat,
+                    producer_period: if spec.blocks[c.from.0].trigger.is_some() { None } else { Some(groups[gp].period) },
+                    consumer_period: groups[gc].period,
+                });
+                sends[c.from.0].push(out_links[gp].len() - 1);
+                let e = inbound_min[gc].entry(gp).or_insert(lat);
+                *e = (*e).min(lat);
+                idx
+            });
+            link.bind(&mirrors[gc][m])
+        };
+        debug_assert!(ok, "types were checked");
+    }
+
+    // ---- recorded channels -------------------------------------------------------------
+    let mut channels = Vec::new();
+    let mut records: Vec<Vec<(usize, Arc<dyn AnySlot>)>> = vec![Vec::new(); insts.len()];
+    for (i, inst) in insts.iter().enumerate() {
+        for d in inst.ports.decls.iter().filter(|d| d.dir == Dir::Out) {
+            if spec.record.matches(&spec.blocks[i].name, &d.name) {
+                records[i].push((channels.len(), d.slot.clone().expect("slot")));
+                channels.push(ChannelInfo {
+                    topic: format!("/{}/{}", spec.blocks[i].name, d.name),
+                    block: spec.blocks[i].name.clone(),
+                    port: d.name.clone(),
+                    type_name: d.info.name.clone(),
+                    schema: d.info.schema.clone(),
+                    event: d.event,
+                });
+            }
+        }
+    }
+
+    // ---- assemble ---------------------------------------------------------------------
+    let trig_slots: Vec<Option<Arc<dyn AnySlot>>> = triggers
+        .iter()
+        .map(|t| t.map(|(p, k)| insts[p].ports.decls[k].slot.clone().expect("event output slot")))
+        .collect();
+    let mut slots_of: Vec<Option<BlockRt>> = insts
+        .into_iter()
+        .enumerate()
+        .map(|(i, inst)| {
+            let b = &spec.blocks[i];
+            Some(BlockRt {
+                name: b.name.clone(),
+                block: inst.block.expect("built"),
+                rng: block_rng(spec.seed, &b.name),
+                seed: spec.seed,
+                trigger: trig_slots[i].clone().map(|s| (s, 0)),
+                latches: std::mem::take(&mut latches[i]),
+                sends: std::mem::take(&mut sends[i]),
+                records: std::mem::take(&mut records[i]),
+                outputs: inst.ports.decls.iter().filter_map(|d| d.slot.clone()).collect(),
+            })
+        })
+        .collect();
+    let mut execs = Vec::with_capacity(ng);
+    let mut schedule = Vec::with_capacity(ng);
+    let mut mirrors_it = mirrors.into_iter();
+    let mut links_it = out_links.into_iter();
+    let mut inbound_it = inbound_min.into_iter();
+    for (g, info) in groups.iter().enumerate() {
+        let blocks: Vec<BlockRt> = schedule_idx[g].iter().map(|&i| slots_of[i].take().expect("scheduled once")).collect();
+        schedule.push(blocks.iter().map(|b| b.name.clone()).collect());
+        execs.push(GroupExec {
+            info: info.clone(),
+            blocks,
+            mirrors: mirrors_it.next().unwrap_or_default(),
+            out_links: links_it.next().unwrap_or_default(),
+            inbound_min_latency: inbound_it.next().unwrap_or_default(),
+        });
+    }
+    Ok(Program { spec, base_rate_hz: base, groups, channels, schedule, execs, pending: (0..ng).map(|_| Vec::new()).collect(), next_tick: 0 })
+}
+

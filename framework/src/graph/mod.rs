@@ -1,0 +1,193 @@
+//! Graph files: the resolved graph model, RON loading with `include` and overrides, and
+//! `--set` paths.
+//!
+//! A graph file is one RON struct:
+//!
+//! ```ron
+//! (
+//!     include: "base.ron",                 // optional: start from another graph
+//!     rates: { "local": 1000, "global": 50 },   // rate groups in Hz; the fastest is the base tick
+//!     seed: 7,
+//!     duration_s: 5.0,
+//!     blocks: [
+//!         (name: "plant", kind: "MassSpringDamper", rate: "local", params: (mass_kg: 2.0)),
+//!         (name: "count", kind: "EventCounter", trigger: "planner.changed"),
+//!         (name: "plan", kind: "Sequence", rate: "global", latency: 20),
+//!     ],
+//!     wires: [ "pid.u -> plant.force" ],
+//!     record: All,                         // or Off, or Only(["plant.*", "pid.u"])
+//!     // ablation edits, applied to the included graph in this order:
+//!     remove: ["blockname"],
+//!     remove_wires: ["a.x -> b.y"],
+//!     set: { "blocks.pid.params.kp": 2.5, "blocks.est.kind": "LowPass" },
+//! )
+//! ```
+//!
+//! Blocks in an including file replace included blocks of the same name (keeping their
+//! wires) or are appended; wires are appended.
+
+mod edit;
+mod emit;
+mod load;
+
+pub use edit::set_param_field;
+pub use load::{MAX_FILE_BYTES, MAX_INCLUDE_DEPTH, load_file, load_str};
+
+use crate::diag::Location;
+use crate::registry::ParamsText;
+use std::path::PathBuf;
+
+/// What to record.
+#[derive(Clone, Debug, PartialEq, serde::Deserialize, serde::Serialize, Default)]
+pub enum RecordSpec {
+    /// Every output of every block.
+    All,
+    /// Nothing.
+    #[default]
+    Off,
+    /// Outputs matching any pattern `block.port`, where either side may be `*` or end in `*`.
+    Only(Vec<String>),
+}
+
+impl RecordSpec {
+    pub fn matches(&self, block: &str, port: &str) -> bool {
+        match self {
+            RecordSpec::All => true,
+            RecordSpec::Off => false,
+            RecordSpec::Only(pats) => pats.iter().any(|p| {
+                let (b, q) = p.split_once('.').unwrap_or((p.as_str(), "*"));
+                glob(b, block) && glob(q, port)
+            }),
+        }
+    }
+}
+
+fn glob(pat: &str, s: &str) -> bool {
+    match pat.strip_suffix('*') {
+        Some(prefix) => s.starts_with(prefix),
+        None => pat == s,
+    }
+}
+
+/// A rate group.
+#[derive(Clone, Debug)]
+pub struct RateSpec {
+    pub name: String,
+    pub hz: u32,
+    pub loc: Option<Location>,
+}
+
+/// One block of a resolved graph.
+#[derive(Clone, Debug)]
+pub struct BlockSpec {
+    pub name: String,
+    pub kind: String,
+    pub rate: Option<String>,
+    pub trigger: Option<PortRef>,
+    /// Logical delay, in base ticks, before outputs are visible to other rate groups.
+    pub latency: Option<u32>,
+    pub params: ParamsText,
+    /// Where the block is declared (or overridden).
+    pub loc: Option<Location>,
+    pub kind_loc: Option<Location>,
+    /// Folder of the file that declared the block.
+    pub dir: PathBuf,
+}
+
+/// `block.port`.
+#[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub struct PortRef {
+    pub block: String,
+    pub port: String,
+}
+
+impl std::fmt::Display for PortRef {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}.{}", self.block, self.port)
+    }
+}
+
+impl PortRef {
+    /// Parses `block.port`.
+    pub fn parse(s: &str) -> Result<PortRef, String> {
+        let s = s.trim();
+        match s.split_once('.') {
+            Some((b, p)) if valid_ident(b) && valid_ident(p) => Ok(PortRef { block: b.into(), port: p.into() }),
+            _ => Err(format!("expected `block.port` (identifiers), found {s:?}")),
+        }
+    }
+}
+
+/// A wire `from -> to`.
+#[derive(Clone, Debug)]
+pub struct WireSpec {
+    pub from: PortRef,
+    pub to: PortRef,
+    pub loc: Option<Location>,
+}
+
+impl WireSpec {
+    /// Parses `"a.out -> b.in"`.
+    pub fn parse(s: &str, loc: Option<Location>) -> Result<WireSpec, String> {
+        let (a, b) = s
+            .split_once("->")
+            .ok_or_else(|| format!("expected a wire \"producer.port -> consumer.port\", found {s:?}"))?;
+        Ok(WireSpec { from: PortRef::parse(a)?, to: PortRef::parse(b)?, loc })
+    }
+    pub fn text(&self) -> String {
+        format!("{} -> {}", self.from, self.to)
+    }
+}
+
+/// A graph with includes and overrides resolved: what the builder checks and instantiates.
+#[derive(Clone, Debug, Default)]
+pub struct GraphSpec {
+    /// The top-level file (or `<string>`).
+    pub file: String,
+    pub rates: Vec<RateSpec>,
+    pub seed: u64,
+    pub duration_s: Option<f64>,
+    pub blocks: Vec<BlockSpec>,
+    pub wires: Vec<WireSpec>,
+    pub record: RecordSpec,
+}
+
+impl GraphSpec {
+    pub fn block(&self, name: &str) -> Option<&BlockSpec> {
+        self.blocks.iter().find(|b| b.name == name)
+    }
+
+    /// The resolved graph as one self-contained RON file (MCAP metadata, `gaitflow check
+    /// --print`).
+    pub fn to_ron(&self) -> String {
+        emit::to_ron(self)
+    }
+
+    /// Applies one `path=value` override (the `--set` syntax); see [`GraphSpec::set`].
+    pub fn apply_set_arg(&mut self, arg: &str) -> Result<(), String> {
+        let (path, value) = arg
+            .split_once('=')
+            .ok_or_else(|| format!("expected `path=value` (e.g. blocks.pid.params.kp=2.0), found {arg:?}"))?;
+        let origin = Location { file: "--set".into(), line: 0, col: 0 };
+        self.set(path.trim(), value.trim(), Some(origin))
+    }
+
+    /// Sets `path` to the RON `value`. Paths: `seed`, `duration_s`, `record`, `rates.NAME`,
+    /// `blocks.NAME.kind|rate|trigger|latency|params`, `blocks.NAME.params.FIELD[.FIELD…]`.
+    pub fn set(&mut self, path: &str, value: &str, origin: Option<Location>) -> Result<(), String> {
+        load::apply_set(self, path, value, origin)
+    }
+}
+
+/// `[A-Za-z_][A-Za-z0-9_]*`
+pub fn valid_ident(s: &str) -> bool {
+    let mut c = s.chars();
+    matches!(c.next(), Some(ch) if ch.is_ascii_alphabetic() || ch == '_')
+        && c.all(|ch| ch.is_ascii_alphanumeric() || ch == '_')
+}
+
+/// RON options used for every graph and params text (recursion-limited, so deeply nested input
+/// fails cleanly instead of overflowing the stack).
+pub fn ron_options() -> ron::Options {
+    ron::Options::default().with_recursion_limit(64)
+}

@@ -1,0 +1,44 @@
+//! gaitflow-framework: a deterministic, fixed-rate dataflow runtime for robot control.
+//!
+//! Blocks with typed ports are wired by RON graph files, scheduled in rate groups that are
+//! integer multiples of one base tick, and run either in lockstep (one thread, as fast as
+//! possible) or in real time (one thread per rate group) with identical results: values cross
+//! rate groups with logical-execution-time semantics. Every wire can be recorded to MCAP.
+//! This crate knows nothing about robots.
+
+pub mod block;
+pub mod blocks;
+pub mod build;
+pub mod diag;
+pub mod dot;
+pub mod exec;
+pub mod golden;
+pub mod graph;
+pub mod port;
+pub mod record;
+pub mod registry;
+pub mod replay;
+pub mod report;
+pub mod runner;
+pub mod signal;
+pub mod testing;
+
+pub use block::{Block, BlockKind, Build, Cx, Fault, Rng};
+pub use build::{ChannelInfo, GroupInfo, Program, build};
+pub use diag::{Diagnostic, Diagnostics, Location};
+pub use exec::RunError;
+pub use graph::{GraphSpec, load_file, load_str};
+pub use port::{ErasedOut, EventIn, EventOut, In, Out, Ports};
+pub use record::McapRecorder;
+pub use registry::Registry;
+pub use report::RunReport;
+pub use runner::{RealTimeOptions, RunOptions};
+pub use signal::Signal;
+
+/// Re-exports for block authors.
+pub mod prelude {
+    pub use crate::block::{Block, BlockKind, Build, Cx, Fault};
+    pub use crate::port::{EventIn, EventOut, In, Out};
+    pub use crate::signal::Signal;
+    pub use serde::{Deserialize, Serialize};
+}

@@ -1,0 +1,70 @@
+//! The summary printed at the end of every run.
+
+use std::fmt;
+
+#[derive(Clone, Debug, Default)]
+pub struct BlockReport {
+    pub name: String,
+    pub group: String,
+    pub steps: u64,
+    pub mean_ns: f64,
+    pub p99_ns: u64,
+    pub max_ns: u64,
+}
+
+#[derive(Clone, Debug, Default)]
+pub struct GroupReport {
+    pub name: String,
+    pub hz: u32,
+    pub releases: u64,
+    /// Releases that finished after their period ended (real-time runner only).
+    pub deadline_misses: u64,
+    /// Worst lateness of a release past its deadline, in microseconds.
+    pub max_late_us: f64,
+}
+
+#[derive(Clone, Debug, Default)]
+pub struct RunReport {
+    pub runner: &'static str,
+    pub ticks: u64,
+    pub sim_time_s: f64,
+    pub wall_s: f64,
+    pub blocks: Vec<BlockReport>,
+    pub groups: Vec<GroupReport>,
+}
+
+impl RunReport {
+    /// Simulated seconds per wall-clock second.
+    pub fn real_time_factor(&self) -> f64 {
+        if self.wall_s > 0.0 { self.sim_time_s / self.wall_s } else { f64::INFINITY }
+    }
+    pub fn deadline_misses(&self) -> u64 {
+        self.groups.iter().map(|g| g.deadline_misses).sum()
+    }
+}
+
+impl fmt::Display for RunReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "{} run: {} ticks, simulated {:.3} s in {:.3} s wall (real-time factor {:.1}x), deadline misses: {}",
+            self.runner,
+            self.ticks,
+            self.sim_time_s,
+            self.wall_s,
+            self.real_time_factor(),
+            self.deadline_misses()
+        )?;
+        writeln!(f, "{:<10} {:>6} {:>10} {:>10} {:>12}", "group", "Hz", "releases", "misses", "max late us")?;
+        for g in &self.groups {
+            writeln!(f, "{:<10} {:>6} {:>10} {:>10} {:>12.1}", g.name, g.hz, g.releases, g.deadline_misses, g.max_late_us)?;
+        }
+        if !self.blocks.is_empty() {
+            writeln!(f, "{:<20} {:<10} {:>10} {:>10} {:>10} {:>10}", "block", "group", "steps", "mean ns", "p99 ns", "max ns")?;
+            for b in &self.blocks {
+                writeln!(f, "{:<20} {:<10} {:>10} {:>10.0} {:>10} {:>10}", b.name, b.group, b.steps, b.mean_ns, b.p99_ns, b.max_ns)?;
+            }
+        }
+        Ok(())
+    }
+}
