@@ -161,7 +161,9 @@ impl<'a> Cx<'a> {
     pub fn pulses<P: Signal>(&self, port: &EventIn<P>) -> u64 {
         // SAFETY: shared through `&self`.
         let seq = unsafe { port.inner.read() }.seq;
-        let n = seq.wrapping_sub(port.seen.get());
+        let seen = port.seen.get();
+        // After a reset the counter restarts below what this input saw last.
+        let n = if seq >= seen { seq - seen } else { seq };
         port.seen.set(seq);
         n
     }

@@ -170,8 +170,6 @@ unsafe impl<T: Send> Send for Link<T> {}
 pub(crate) trait AnyLink: Send + Sync {
     /// Points the input at `slot`; false on type mismatch.
     fn bind(&self, slot: &Arc<dyn AnySlot>) -> bool;
-    /// The slot the input currently reads.
-    fn current(&self) -> Arc<dyn AnySlot>;
 }
 
 impl<T: Signal> AnyLink for Link<T> {
@@ -184,10 +182,6 @@ impl<T: Signal> AnyLink for Link<T> {
             }
             None => false,
         }
-    }
-    fn current(&self) -> Arc<dyn AnySlot> {
-        // SAFETY: build time only.
-        unsafe { (*self.target.get()).clone() }
     }
 }
 

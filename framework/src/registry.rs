@@ -84,6 +84,7 @@ impl Registry {
     pub fn with_generic_blocks() -> Self {
         let mut r = Self::new();
         crate::blocks::register(&mut r);
+        r.add::<crate::replay::McapReplay>();
         r
     }
 

@@ -231,11 +231,13 @@ impl Program {
                         for (c, s) in tx_g.iter().enumerate() {
                             if let Some(s) = s {
                                 let items = std::mem::take(&mut sink.out[c]);
-                                s.send(Batch { release: m, items }).map_err(|_| RunError::Runner(format!("rate group {name:?}: consumer thread ended early")))?;
+                                // A consumer that already reached the end (or stopped on an
+                                // error it reports itself) no longer listens: that is fine.
+                                let _ = s.send(Batch { release: m, items });
                             }
                         }
                         if let Some(s) = &rtx {
-                            s.send(RecBatch { items: std::mem::take(&mut sink.rec) }).map_err(|_| RunError::Runner("recorder thread ended early".into()))?;
+                            let _ = s.send(RecBatch { items: std::mem::take(&mut sink.rec) });
                         }
                         releases += 1;
                         if let Some(deadline) = tick_wall(m + p) {
@@ -316,6 +318,27 @@ impl Program {
         self.next_tick = end;
         self.finish_blocks()?;
         Ok((self.report("real-time", ticks, wall, &timing, &misses), rec))
+    }
+}
+
+impl Program {
+    /// Runs `ticks` ticks (lockstep, or threaded with `rt`) recording into memory; returns the
+    /// report and the MCAP bytes.
+    pub fn run_to_mcap(&mut self, ticks: u64, rt: Option<&RealTimeOptions>, opts: &RunOptions) -> Result<(RunReport, Vec<u8>), RunError> {
+        let graph = self.spec.to_ron();
+        let rec = McapRecorder::new(std::io::Cursor::new(Vec::new()), &self.channels, self.base_rate_hz, &graph)?;
+        let (report, rec) = match rt {
+            None => {
+                let mut rec = rec;
+                let r = self.run_lockstep(ticks, Some(&mut rec), opts)?;
+                (r, rec)
+            }
+            Some(rt) => {
+                let (r, rec) = self.run_realtime(ticks, Some(rec), opts, rt)?;
+                (r, rec.ok_or_else(|| RunError::Runner("recorder missing".into()))?)
+            }
+        };
+        Ok((report, rec.finish()?.into_inner()))
     }
 }
 

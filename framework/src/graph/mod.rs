@@ -189,5 +189,5 @@ pub fn valid_ident(s: &str) -> bool {
 /// RON options used for every graph and params text (recursion-limited, so deeply nested input
 /// fails cleanly instead of overflowing the stack).
 pub fn ron_options() -> ron::Options {
-    ron::Options::default().with_recursion_limit(64)
+    ron::Options::default().with_recursion_limit(64).with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME)
 }

@@ -1,0 +1,164 @@
+//! Test-only blocks for the framework's integration tests.
+#![allow(dead_code)]
+
+use gaitflow_framework::golden::Recording;
+use gaitflow_framework::prelude::*;
+use gaitflow_framework::{Program, Registry, RunOptions, build, load_str};
+
+/// Outputs `offset + tick` at every step (so 0 means "never written").
+pub struct TickOut {
+    offset: f64,
+    y: Out<f64>,
+}
+#[derive(Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct TickOutParams {
+    pub offset: f64,
+}
+impl BlockKind for TickOut {
+    const KIND: &'static str = "TickOut";
+    const SOURCE: &'static str = "//! Outputs offset + tick.";
+    type Params = TickOutParams;
+    fn build(p: TickOutParams, b: &mut Build<'_>) -> Result<Self, String> {
+        Ok(TickOut { offset: p.offset, y: b.output("y", "offset + tick") })
+    }
+}
+impl Block for TickOut {
+    fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
+        let v = self.offset + cx.tick() as f64;
+        cx.set(&self.y, v);
+        Ok(())
+    }
+}
+
+/// Fires event `ev` (payload = tick) at the listed ticks.
+pub struct Emit {
+    at: Vec<u64>,
+    ev: EventOut<f64>,
+}
+#[derive(Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct EmitParams {
+    pub at: Vec<u64>,
+}
+impl BlockKind for Emit {
+    const KIND: &'static str = "Emit";
+    const SOURCE: &'static str = "//! Fires at given ticks.";
+    type Params = EmitParams;
+    fn build(p: EmitParams, b: &mut Build<'_>) -> Result<Self, String> {
+        Ok(Emit { at: p.at, ev: b.event_out("ev", "pulse") })
+    }
+}
+impl Block for Emit {
+    fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
+        if self.at.contains(&cx.tick()) {
+            let t = cx.tick() as f64;
+            cx.emit(&self.ev, t);
+        }
+        Ok(())
+    }
+}
+
+/// Counts pulses on `ev`; outputs the count and the tick it last ran at.
+pub struct Count {
+    n: f64,
+    ev: EventIn<f64>,
+    count: Out<f64>,
+    ran_at: Out<f64>,
+}
+impl BlockKind for Count {
+    const KIND: &'static str = "Count";
+    const SOURCE: &'static str = "//! Counts pulses.";
+    type Params = TickOutParams;
+    fn build(_: TickOutParams, b: &mut Build<'_>) -> Result<Self, String> {
+        Ok(Count { n: 0.0, ev: b.event_in("ev", "pulses"), count: b.output("count", "pulses so far"), ran_at: b.output("ran_at", "tick") })
+    }
+}
+impl Block for Count {
+    fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
+        self.n += cx.pulses(&self.ev) as f64;
+        let (n, t) = (self.n, cx.tick() as f64);
+        cx.set(&self.count, n);
+        cx.set(&self.ran_at, t);
+        Ok(())
+    }
+    fn reset(&mut self) {
+        self.n = 0.0;
+    }
+}
+
+/// Burns wall time in `step()` (only to test the real-time runner with slow blocks).
+pub struct Busy {
+    micros: u64,
+    u: In<f64>,
+    y: Out<f64>,
+}
+#[derive(Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct BusyParams {
+    pub micros: u64,
+}
+impl BlockKind for Busy {
+    const KIND: &'static str = "Busy";
+    const SOURCE: &'static str = "//! Spins.";
+    type Params = BusyParams;
+    fn build(p: BusyParams, b: &mut Build<'_>) -> Result<Self, String> {
+        Ok(Busy { micros: p.micros, u: b.input("u", "in"), y: b.output("y", "u + 1") })
+    }
+}
+impl Block for Busy {
+    fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
+        let t0 = std::time::Instant::now();
+        while t0.elapsed().as_micros() < u128::from(self.micros) {
+            std::hint::spin_loop();
+        }
+        let v = *cx.get(&self.u) + 1.0;
+        cx.set(&self.y, v);
+        Ok(())
+    }
+}
+
+pub fn registry() -> Registry {
+    let mut r = Registry::with_generic_blocks();
+    r.add::<TickOut>().add::<Emit>().add::<Count>().add::<Busy>();
+    r
+}
+
+pub fn program(text: &str) -> Program {
+    let spec = load_str(text, "test.ron", std::path::Path::new("."), &[]).unwrap_or_else(|e| panic!("{e}"));
+    build(spec, &registry()).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Builds a graph and returns the error text (panics if it builds).
+pub fn build_error(text: &str) -> String {
+    let spec = match load_str(text, "bad.ron", std::path::Path::new("."), &[]) {
+        Ok(s) => s,
+        Err(e) => return e.to_string(),
+    };
+    match build(spec, &registry()) {
+        Ok(_) => panic!("graph unexpectedly built"),
+        Err(e) => e.to_string(),
+    }
+}
+
+pub fn record(text: &str, ticks: u64) -> Recording {
+    let mut p = program(text);
+    let (_, bytes) = p.run_to_mcap(ticks, None, &RunOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+    Recording::from_mcap(&bytes).unwrap()
+}
+
+/// `(tick, value)` of a scalar channel at base rate `hz`.
+pub fn by_tick(rec: &Recording, topic: &str, hz: f64) -> Vec<(u64, f64)> {
+    rec.scalars(topic).unwrap_or_else(|| panic!("no channel {topic}")).into_iter().map(|(t, v)| ((t * hz).round() as u64, v)).collect()
+}
+
+/// Asserts two MCAP recordings are byte-identical; on failure reports the first difference.
+pub fn assert_same_mcap(a: &[u8], b: &[u8]) {
+    if a != b {
+        let (ra, rb) = (Recording::from_mcap(a).unwrap(), Recording::from_mcap(b).unwrap());
+        match gaitflow_framework::golden::compare(&ra, &rb, 0.0) {
+            Some(m) => panic!("recordings differ: {m}"),
+            None => panic!("recordings differ in bytes ({} vs {}) but not in content", a.len(), b.len()),
+        }
+    }
+}
