@@ -98,8 +98,9 @@ impl std::ops::DerefMut for Build<'_> {
 impl Build<'_> {
     /// The block's period, or an error naming the block if it is event-triggered.
     pub fn require_period(&self) -> Result<f64, String> {
-        self.period_s
-            .ok_or_else(|| format!("block {:?} needs a fixed rate (it integrates over time); give it `rate:` instead of `trigger:`", self.name))
+        self.period_s.ok_or_else(|| {
+            format!("block {:?} needs a fixed rate (it integrates over time); give it `rate:` instead of `trigger:`", self.name)
+        })
     }
 
     /// Resolves a file parameter relative to the graph file's folder.

@@ -8,8 +8,8 @@ use crate::graph::{GraphSpec, PortRef};
 use crate::port::{AnySlot, Dir, PortDecl, Ports};
 use crate::registry::{BuildError, Registry};
 use petgraph::graph::{DiGraph, NodeIndex};
-use std::collections::{BTreeMap, BinaryHeap};
 use std::cmp::Reverse;
+use std::collections::{BTreeMap, BinaryHeap};
 use std::sync::Arc;
 
 /// A rate group of a built program.
@@ -125,7 +125,11 @@ pub fn build(spec: GraphSpec, registry: &Registry) -> Result<Program, Diagnostic
 
     // ---- rate groups -----------------------------------------------------------------
     if spec.rates.is_empty() {
-        return Err(Diagnostic::new(Some(Location { file: spec.file.as_str().into(), line: 0, col: 0 }), "the graph declares no rate groups; add e.g. `rates: { \"local\": 1000 }`").into());
+        return Err(Diagnostic::new(
+            Some(Location { file: spec.file.as_str().into(), line: 0, col: 0 }),
+            "the graph declares no rate groups; add e.g. `rates: { \"local\": 1000 }`",
+        )
+        .into());
     }
     for r in &spec.rates {
         if r.hz == 0 {
@@ -155,21 +159,46 @@ pub fn build(spec: GraphSpec, registry: &Registry) -> Result<Program, Diagnostic
     let mut names: BTreeMap<&str, usize> = BTreeMap::new();
     for (i, b) in spec.blocks.iter().enumerate() {
         if let Some(j) = names.insert(&b.name, i) {
-            errs.push(Diagnostic::new(b.loc.clone(), format!("block {:?} declared twice (also at {})", b.name, spec.blocks[j].loc.as_ref().map(|l| l.to_string()).unwrap_or_default())));
+            errs.push(Diagnostic::new(
+                b.loc.clone(),
+                format!(
+                    "block {:?} declared twice (also at {})",
+                    b.name,
+                    spec.blocks[j].loc.as_ref().map(|l| l.to_string()).unwrap_or_default()
+                ),
+            ));
         }
         let mut group = None;
         match (&b.rate, &b.trigger) {
             (Some(r), _) => match group_of(r) {
                 Some(g) => group = Some(g),
-                None => errs.push(Diagnostic::new(b.loc.clone(), format!("block {:?} uses rate group {r:?}, which is not declared in `rates`{}", b.name, suggest(r, groups.iter().map(|g| g.name.as_str()))))),
+                None => errs.push(Diagnostic::new(
+                    b.loc.clone(),
+                    format!(
+                        "block {:?} uses rate group {r:?}, which is not declared in `rates`{}",
+                        b.name,
+                        suggest(r, groups.iter().map(|g| g.name.as_str()))
+                    ),
+                )),
             },
             (None, Some(_)) => {}
             (None, None) if groups.len() == 1 => group = Some(0),
-            (None, None) => errs.push(Diagnostic::new(b.loc.clone(), format!("block {:?} has neither `rate` nor `trigger` (the graph has {} rate groups: {})", b.name, groups.len(), groups.iter().map(|g| g.name.as_str()).collect::<Vec<_>>().join(", ")))),
+            (None, None) => errs.push(Diagnostic::new(
+                b.loc.clone(),
+                format!(
+                    "block {:?} has neither `rate` nor `trigger` (the graph has {} rate groups: {})",
+                    b.name,
+                    groups.len(),
+                    groups.iter().map(|g| g.name.as_str()).collect::<Vec<_>>().join(", ")
+                ),
+            )),
         }
         let mut inst = Inst { ports: Ports::default(), block: None, group, loc: b.loc.clone() };
         let Some(kind) = registry.kind(&b.kind) else {
-            errs.push(Diagnostic::new(b.kind_loc.clone().or(b.loc.clone()), format!("block {:?}: unknown block kind {:?}{}", b.name, b.kind, suggest(&b.kind, registry.kind_names()))));
+            errs.push(Diagnostic::new(
+                b.kind_loc.clone().or(b.loc.clone()),
+                format!("block {:?}: unknown block kind {:?}{}", b.name, b.kind, suggest(&b.kind, registry.kind_names())),
+            ));
             insts.push(inst);
             continue;
         };
@@ -192,7 +221,10 @@ pub fn build(spec: GraphSpec, registry: &Registry) -> Result<Program, Diagnostic
     // ---- triggers: a triggered block runs in its event producer's group ------------------
     let trig_port = |t: &PortRef, errs: &mut Vec<Diagnostic>, who: &str, loc: &Option<Location>| -> Option<(usize, usize)> {
         let Some(&pi) = names.get(t.block.as_str()) else {
-            errs.push(Diagnostic::new(loc.clone(), format!("block {who:?}: trigger names unknown block {:?}{}", t.block, suggest(&t.block, names.keys().copied()))));
+            errs.push(Diagnostic::new(
+                loc.clone(),
+                format!("block {who:?}: trigger names unknown block {:?}{}", t.block, suggest(&t.block, names.keys().copied())),
+            ));
             return None;
         };
         insts[pi].block.as_ref()?;
@@ -200,12 +232,18 @@ pub fn build(spec: GraphSpec, registry: &Registry) -> Result<Program, Diagnostic
         match port_index(ports, &t.port) {
             Some(k) if ports.decls[k].dir == Dir::Out && ports.decls[k].event => Some((pi, k)),
             Some(k) => {
-                errs.push(Diagnostic::new(loc.clone(), format!("block {who:?}: trigger {t} is not an event output (it is the {})", describe(&ports.decls[k]))));
+                errs.push(Diagnostic::new(
+                    loc.clone(),
+                    format!("block {who:?}: trigger {t} is not an event output (it is the {})", describe(&ports.decls[k])),
+                ));
                 None
             }
             None => {
                 let evs = ports.decls.iter().filter(|d| d.event && d.dir == Dir::Out).map(|d| d.name.as_str());
-                errs.push(Diagnostic::new(loc.clone(), format!("block {who:?}: trigger {t}: block {:?} has no port {:?}{}", t.block, t.port, suggest(&t.port, evs))));
+                errs.push(Diagnostic::new(
+                    loc.clone(),
+                    format!("block {who:?}: trigger {t}: block {:?} has no port {:?}{}", t.block, t.port, suggest(&t.port, evs)),
+                ));
                 None
             }
         }
@@ -234,7 +272,10 @@ pub fn build(spec: GraphSpec, registry: &Registry) -> Result<Program, Diagnostic
     }
     for (i, b) in spec.blocks.iter().enumerate() {
         if b.trigger.is_some() && triggers[i].is_some() && insts[i].group.is_none() {
-            errs.push(Diagnostic::new(b.loc.clone(), format!("block {:?}: its trigger chain never reaches a block with a rate (a cycle of triggers?)", b.name)));
+            errs.push(Diagnostic::new(
+                b.loc.clone(),
+                format!("block {:?}: its trigger chain never reaches a block with a rate (a cycle of triggers?)", b.name),
+            ));
         }
     }
 
@@ -248,7 +289,10 @@ pub fn build(spec: GraphSpec, registry: &Registry) -> Result<Program, Diagnostic
     for (wi, w) in spec.wires.iter().enumerate() {
         let end = |r: &PortRef, want: Dir, errs: &mut Vec<Diagnostic>| -> Option<(usize, usize)> {
             let Some(&bi) = names.get(r.block.as_str()) else {
-                errs.push(Diagnostic::new(w.loc.clone(), format!("wire \"{}\": no block named {:?}{}", w.text(), r.block, suggest(&r.block, names.keys().copied()))));
+                errs.push(Diagnostic::new(
+                    w.loc.clone(),
+                    format!("wire \"{}\": no block named {:?}{}", w.text(), r.block, suggest(&r.block, names.keys().copied())),
+                ));
                 return None;
             };
             insts[bi].block.as_ref()?;
@@ -256,12 +300,32 @@ pub fn build(spec: GraphSpec, registry: &Registry) -> Result<Program, Diagnostic
             match port_index(ports, &r.port) {
                 Some(k) if ports.decls[k].dir == want => Some((bi, k)),
                 Some(k) => {
-                    errs.push(Diagnostic::new(w.loc.clone(), format!("wire \"{}\": {r} is the {} of block {:?} ({}), but a wire goes from an output to an input", w.text(), describe(&ports.decls[k]), r.block, spec.blocks[bi].kind)));
+                    errs.push(Diagnostic::new(
+                        w.loc.clone(),
+                        format!(
+                            "wire \"{}\": {r} is the {} of block {:?} ({}), but a wire goes from an output to an input",
+                            w.text(),
+                            describe(&ports.decls[k]),
+                            r.block,
+                            spec.blocks[bi].kind
+                        ),
+                    ));
                     None
                 }
                 None => {
                     let cands = ports.decls.iter().filter(|d| d.dir == want).map(|d| d.name.as_str());
-                    errs.push(Diagnostic::new(w.loc.clone(), format!("wire \"{}\": block {:?} ({}) has no {} port {:?}{}", w.text(), r.block, spec.blocks[bi].kind, if want == Dir::In { "input" } else { "output" }, r.port, suggest(&r.port, cands))));
+                    errs.push(Diagnostic::new(
+                        w.loc.clone(),
+                        format!(
+                            "wire \"{}\": block {:?} ({}) has no {} port {:?}{}",
+                            w.text(),
+                            r.block,
+                            spec.blocks[bi].kind,
+                            if want == Dir::In { "input" } else { "output" },
+                            r.port,
+                            suggest(&r.port, cands)
+                        ),
+                    ));
                     None
                 }
             }
@@ -271,12 +335,33 @@ pub fn build(spec: GraphSpec, registry: &Registry) -> Result<Program, Diagnostic
         let (Some(a), Some(b)) = (a, b) else { continue };
         let (da, db) = (&insts[a.0].ports.decls[a.1], &insts[b.0].ports.decls[b.1]);
         if da.info.id != db.info.id || da.event != db.event {
-            errs.push(Diagnostic::new(w.loc.clone(), format!("wire \"{}\": type mismatch: {} is {}{}, but {} expects {}{}", w.text(), w.from, if da.event { "event " } else { "" }, da.info.name, w.to, if db.event { "event " } else { "" }, db.info.name)));
+            errs.push(Diagnostic::new(
+                w.loc.clone(),
+                format!(
+                    "wire \"{}\": type mismatch: {} is {}{}, but {} expects {}{}",
+                    w.text(),
+                    w.from,
+                    if da.event { "event " } else { "" },
+                    da.info.name,
+                    w.to,
+                    if db.event { "event " } else { "" },
+                    db.info.name
+                ),
+            ));
             continue;
         }
         if let Some(prev) = driven.insert(b, wi) {
             let p = &spec.wires[prev];
-            errs.push(Diagnostic::new(w.loc.clone(), format!("input {} is driven twice: by \"{}\" and by \"{}\" (at {})", w.to, w.text(), p.text(), p.loc.as_ref().map(|l| l.to_string()).unwrap_or_default())));
+            errs.push(Diagnostic::new(
+                w.loc.clone(),
+                format!(
+                    "input {} is driven twice: by \"{}\" and by \"{}\" (at {})",
+                    w.to,
+                    w.text(),
+                    p.text(),
+                    p.loc.as_ref().map(|l| l.to_string()).unwrap_or_default()
+                ),
+            ));
             continue;
         }
         conns.push(Conn { from: a, to: b });
@@ -287,13 +372,22 @@ pub fn build(spec: GraphSpec, registry: &Registry) -> Result<Program, Diagnostic
         }
         for (k, d) in inst.ports.decls.iter().enumerate() {
             if d.dir == Dir::In && d.required && !driven.contains_key(&(bi, k)) {
-                errs.push(Diagnostic::new(inst.loc.clone(), format!("input {}.{} ({}) is required but not wired (block kind {})", spec.blocks[bi].name, d.name, d.info.name, spec.blocks[bi].kind)));
+                errs.push(Diagnostic::new(
+                    inst.loc.clone(),
+                    format!(
+                        "input {}.{} ({}) is required but not wired (block kind {})",
+                        spec.blocks[bi].name, d.name, d.info.name, spec.blocks[bi].kind
+                    ),
+                ));
             }
         }
     }
     for b in &spec.blocks {
         if b.latency == Some(0) {
-            errs.push(Diagnostic::new(b.loc.clone(), format!("block {:?}: latency must be at least 1 base tick (outputs cross rate groups with a logical delay)", b.name)));
+            errs.push(Diagnostic::new(
+                b.loc.clone(),
+                format!("block {:?}: latency must be at least 1 base tick (outputs cross rate groups with a logical delay)", b.name),
+            ));
         }
     }
     if !errs.is_empty() {
@@ -338,7 +432,8 @@ pub fn build(spec: GraphSpec, registry: &Registry) -> Result<Program, Diagnostic
             continue;
         }
         // Kahn's algorithm, smallest declaration index first.
-        let mut indeg: BTreeMap<NodeIndex, usize> = node.values().map(|&n| (n, dg.neighbors_directed(n, petgraph::Direction::Incoming).count())).collect();
+        let mut indeg: BTreeMap<NodeIndex, usize> =
+            node.values().map(|&n| (n, dg.neighbors_directed(n, petgraph::Direction::Incoming).count())).collect();
         let mut ready: BinaryHeap<Reverse<usize>> = members.iter().filter(|&&i| indeg[&node[&i]] == 0).map(|&i| Reverse(i)).collect();
         while let Some(Reverse(i)) = ready.pop() {
             schedule_idx[g].push(i);
@@ -421,10 +516,8 @@ pub fn build(spec: GraphSpec, registry: &Registry) -> Result<Program, Diagnostic
     }
 
     // ---- assemble ---------------------------------------------------------------------
-    let trig_slots: Vec<Option<Arc<dyn AnySlot>>> = triggers
-        .iter()
-        .map(|t| t.map(|(p, k)| insts[p].ports.decls[k].slot.clone().expect("event output slot")))
-        .collect();
+    let trig_slots: Vec<Option<Arc<dyn AnySlot>>> =
+        triggers.iter().map(|t| t.map(|(p, k)| insts[p].ports.decls[k].slot.clone().expect("event output slot"))).collect();
     let mut slots_of: Vec<Option<BlockRt>> = insts
         .into_iter()
         .enumerate()
@@ -459,6 +552,46 @@ pub fn build(spec: GraphSpec, registry: &Registry) -> Result<Program, Diagnostic
             inbound_min_latency: inbound_it.next().unwrap_or_default(),
         });
     }
-    Ok(Program { spec, base_rate_hz: base, groups, channels, schedule, execs, pending: (0..ng).map(|_| Vec::new()).collect(), next_tick: 0 })
+    Ok(Program {
+        spec,
+        base_rate_hz: base,
+        groups,
+        channels,
+        schedule,
+        execs,
+        pending: (0..ng).map(|_| Vec::new()).collect(),
+        next_tick: 0,
+    })
 }
 
+/// The ports of a block kind built with its default params, one line each (for `gaitflow
+/// blocks KIND`).
+pub fn describe_ports(registry: &Registry, kind: &str) -> Result<Vec<String>, String> {
+    let k = registry.kind(kind).ok_or_else(|| format!("unknown kind {kind:?}"))?;
+    let params = crate::registry::ParamsText { text: String::new(), origin: None, edited: false };
+    let dir = std::path::PathBuf::from(".");
+    let mut b = Build { name: "probe", period_s: Some(0.001), base_rate_hz: 1000, dir: &dir, registry, ports: Ports::default() };
+    (k.build)(&params, &mut b).map_err(|e| match e {
+        BuildError::Params { message, .. } | BuildError::Block(message) => message,
+    })?;
+    let mut out: Vec<String> = b
+        .ports
+        .decls
+        .iter()
+        .map(|d| {
+            let req = if d.dir == Dir::In { if d.required { " (required)" } else { " (optional)" } } else { "" };
+            format!(
+                "{:<6} {:<16} {:<22} {}{}",
+                if d.dir == Dir::In { "in" } else { "out" },
+                d.name,
+                if d.event { format!("event {}", d.info.name) } else { d.info.name.clone() },
+                d.doc,
+                req
+            )
+        })
+        .collect();
+    if !b.ports.feedthrough {
+        out.push("(no direct feedthrough: same-rate inputs are read one tick late, so this block breaks algebraic loops)".into());
+    }
+    Ok(out)
+}

@@ -13,11 +13,7 @@ pub struct Location {
 
 impl fmt::Display for Location {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        if self.line == 0 {
-            write!(f, "{}", self.file)
-        } else {
-            write!(f, "{}:{}:{}", self.file, self.line, self.col)
-        }
+        if self.line == 0 { write!(f, "{}", self.file) } else { write!(f, "{}:{}:{}", self.file, self.line, self.col) }
     }
 }
 
@@ -116,10 +112,7 @@ fn distance(a: &str, b: &str) -> usize {
 /// `"; did you mean \"x\"?"` for the closest candidate, or a list of what exists.
 pub fn suggest<'a>(wanted: &str, candidates: impl IntoIterator<Item = &'a str>) -> String {
     let all: Vec<&str> = candidates.into_iter().collect();
-    let best = all
-        .iter()
-        .map(|c| (distance(wanted, c), *c))
-        .min_by_key(|(d, c)| (*d, c.len()));
+    let best = all.iter().map(|c| (distance(wanted, c), *c)).min_by_key(|(d, c)| (*d, c.len()));
     match best {
         Some((d, c)) if d <= (wanted.len().max(3) / 3).max(2) => format!("; did you mean {c:?}?"),
         _ if all.is_empty() => "; there are none".to_string(),

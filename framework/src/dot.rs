@@ -12,11 +12,19 @@ fn esc(s: &str) -> String {
 
 /// The program as a Graphviz `digraph`.
 pub fn to_dot(p: &Program) -> String {
-    let mut o = String::from("digraph gaitflow {\n  rankdir=LR;\n  node [shape=box, style=rounded, fontname=\"Helvetica\"];\n  edge [fontname=\"Helvetica\", fontsize=10];\n");
+    let mut o = String::from(
+        "digraph gaitflow {\n  rankdir=LR;\n  node [shape=box, style=rounded, fontname=\"Helvetica\"];\n  edge [fontname=\"Helvetica\", fontsize=10];\n",
+    );
     let mut group_of: BTreeMap<&str, usize> = BTreeMap::new();
     for (g, names) in p.schedule.iter().enumerate() {
         let gi = &p.groups[g];
-        let _ = writeln!(o, "  subgraph cluster_{g} {{\n    label=\"{} — {} Hz (every {} base ticks)\";\n    style=dashed;", esc(&gi.name), gi.hz, gi.period);
+        let _ = writeln!(
+            o,
+            "  subgraph cluster_{g} {{\n    label=\"{} — {} Hz (every {} base ticks)\";\n    style=dashed;",
+            esc(&gi.name),
+            gi.hz,
+            gi.period
+        );
         for (pos, n) in names.iter().enumerate() {
             group_of.insert(n, g);
             let b = p.spec.block(n);
@@ -39,11 +47,25 @@ pub fn to_dot(p: &Program) -> String {
                 .unwrap_or(0);
             format!(", style=dashed, color=\"#1f77b4\", xlabel=\"LET +{lat}\"")
         };
-        let _ = writeln!(o, "  \"{}\" -> \"{}\" [label=\"{} → {}\"{}];", esc(&w.from.block), esc(&w.to.block), esc(&w.from.port), esc(&w.to.port), style);
+        let _ = writeln!(
+            o,
+            "  \"{}\" -> \"{}\" [label=\"{} → {}\"{}];",
+            esc(&w.from.block),
+            esc(&w.to.block),
+            esc(&w.from.port),
+            esc(&w.to.port),
+            style
+        );
     }
     for b in &p.spec.blocks {
         if let Some(t) = &b.trigger {
-            let _ = writeln!(o, "  \"{}\" -> \"{}\" [style=dotted, arrowhead=empty, label=\"{} (trigger)\"];", esc(&t.block), esc(&b.name), esc(&t.port));
+            let _ = writeln!(
+                o,
+                "  \"{}\" -> \"{}\" [style=dotted, arrowhead=empty, label=\"{} (trigger)\"];",
+                esc(&t.block),
+                esc(&b.name),
+                esc(&t.port)
+            );
         }
     }
     o.push_str("}\n");

@@ -82,7 +82,12 @@ impl GroupExec {
                 None => b.block.step(&mut cx),
             };
             if let Err(f) = r {
-                return Err(RunError::Fault { block: b.name.clone(), tick: m, time_s: m as f64 / f64::from(base_rate_hz), message: f.0.into_owned() });
+                return Err(RunError::Fault {
+                    block: b.name.clone(),
+                    tick: m,
+                    time_s: m as f64 / f64::from(base_rate_hz),
+                    message: f.0.into_owned(),
+                });
             }
             for &li in &b.sends {
                 let l = &self.out_links[li];

@@ -24,7 +24,8 @@ impl Recording {
         for m in stream {
             let m = m.map_err(|e| format!("corrupt MCAP message: {e}"))?;
             let schema = m.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default();
-            let data: serde_json::Value = serde_json::from_slice(&m.data).map_err(|e| format!("channel {}: message is not JSON: {e}", m.channel.topic))?;
+            let data: serde_json::Value =
+                serde_json::from_slice(&m.data).map_err(|e| format!("channel {}: message is not JSON: {e}", m.channel.topic))?;
             rec.channels
                 .entry(m.channel.topic.clone())
                 .or_insert_with(|| (schema, Vec::new()))
@@ -123,39 +124,81 @@ fn cmp_json(path: &mut String, a: &serde_json::Value, b: &serde_json::Value, tol
 pub fn compare(golden: &Recording, found: &Recording, tol: f64) -> Option<Mismatch> {
     for t in golden.channels.keys() {
         if !found.channels.contains_key(t) {
-            return Some(Mismatch { topic: t.clone(), time_s: None, path: String::new(), expected: "the channel".into(), found: "no such channel in the new run".into() });
+            return Some(Mismatch {
+                topic: t.clone(),
+                time_s: None,
+                path: String::new(),
+                expected: "the channel".into(),
+                found: "no such channel in the new run".into(),
+            });
         }
     }
     for t in found.channels.keys() {
         if !golden.channels.contains_key(t) {
-            return Some(Mismatch { topic: t.clone(), time_s: None, path: String::new(), expected: "no such channel (not in the golden recording)".into(), found: "a new channel".into() });
+            return Some(Mismatch {
+                topic: t.clone(),
+                time_s: None,
+                path: String::new(),
+                expected: "no such channel (not in the golden recording)".into(),
+                found: "a new channel".into(),
+            });
         }
     }
     let mut first: Option<Mismatch> = None;
     for (topic, (gs, gm)) in &golden.channels {
         let (fs, fm) = &found.channels[topic];
         if gs != fs {
-            return Some(Mismatch { topic: topic.clone(), time_s: None, path: String::new(), expected: format!("type {gs}"), found: format!("type {fs}") });
+            return Some(Mismatch {
+                topic: topic.clone(),
+                time_s: None,
+                path: String::new(),
+                expected: format!("type {gs}"),
+                found: format!("type {fs}"),
+            });
         }
         let mut d = None;
         for (i, g) in gm.iter().enumerate() {
             let Some(f) = fm.get(i) else {
-                d = Some(Mismatch { topic: topic.clone(), time_s: Some(g.log_time_ns as f64 * 1e-9), path: String::new(), expected: format!("{} messages", gm.len()), found: format!("{} messages", fm.len()) });
+                d = Some(Mismatch {
+                    topic: topic.clone(),
+                    time_s: Some(g.log_time_ns as f64 * 1e-9),
+                    path: String::new(),
+                    expected: format!("{} messages", gm.len()),
+                    found: format!("{} messages", fm.len()),
+                });
                 break;
             };
             if f.log_time_ns != g.log_time_ns {
-                d = Some(Mismatch { topic: topic.clone(), time_s: Some(g.log_time_ns as f64 * 1e-9), path: format!("message {i} time"), expected: format!("{} ns", g.log_time_ns), found: format!("{} ns", f.log_time_ns) });
+                d = Some(Mismatch {
+                    topic: topic.clone(),
+                    time_s: Some(g.log_time_ns as f64 * 1e-9),
+                    path: format!("message {i} time"),
+                    expected: format!("{} ns", g.log_time_ns),
+                    found: format!("{} ns", f.log_time_ns),
+                });
                 break;
             }
             let mut path = String::new();
             if let Some((p, e, x)) = cmp_json(&mut path, &g.data, &f.data, tol) {
-                d = Some(Mismatch { topic: topic.clone(), time_s: Some(g.log_time_ns as f64 * 1e-9), path: p.trim_start_matches('.').to_string(), expected: e, found: x });
+                d = Some(Mismatch {
+                    topic: topic.clone(),
+                    time_s: Some(g.log_time_ns as f64 * 1e-9),
+                    path: p.trim_start_matches('.').to_string(),
+                    expected: e,
+                    found: x,
+                });
                 break;
             }
         }
         if d.is_none() && fm.len() > gm.len() {
             let t = fm[gm.len()].log_time_ns as f64 * 1e-9;
-            d = Some(Mismatch { topic: topic.clone(), time_s: Some(t), path: String::new(), expected: format!("{} messages", gm.len()), found: format!("{} messages", fm.len()) });
+            d = Some(Mismatch {
+                topic: topic.clone(),
+                time_s: Some(t),
+                path: String::new(),
+                expected: format!("{} messages", gm.len()),
+                found: format!("{} messages", fm.len()),
+            });
         }
         if let Some(d) = d {
             let earlier = match (&first, d.time_s) {

@@ -239,6 +239,14 @@ pub struct EventIn<P = ()> {
     pub(crate) seen: Cell<u64>,
 }
 
+impl<P> EventIn<P> {
+    /// Forgets the pulses this input has seen. Blocks with event inputs call it from
+    /// `Block::reset`: a reset sets every event cell back to pulse count 0.
+    pub fn rearm(&self) {
+        self.seen.set(0);
+    }
+}
+
 /// Direction of a port.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Dir {

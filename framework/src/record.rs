@@ -27,12 +27,8 @@ impl<W: Write + Seek> McapRecorder<W> {
     /// Registers the schemas and channels (in channel order) and the graph metadata.
     pub fn new(w: W, channels: &[ChannelInfo], base_rate_hz: u32, graph_ron: &str) -> Result<Self, RunError> {
         let e = |e: mcap::McapError| RunError::Record(e.to_string());
-        let mut writer = mcap::WriteOptions::new()
-            .compression(Some(mcap::Compression::Zstd))
-            .profile("")
-            .library("gaitflow")
-            .create(w)
-            .map_err(e)?;
+        let mut writer =
+            mcap::WriteOptions::new().compression(Some(mcap::Compression::Zstd)).profile("").library("gaitflow").create(w).map_err(e)?;
         let mut schemas: BTreeMap<&str, u16> = BTreeMap::new();
         let mut ids = Vec::with_capacity(channels.len());
         for c in channels {
@@ -63,12 +59,20 @@ impl<W: Write + Seek> McapRecorder<W> {
         let t = tick_ns(tick, self.base_rate_hz);
         self.seq[channel] = self.seq[channel].wrapping_add(1);
         self.writer
-            .write_to_known_channel(&mcap::records::MessageHeader { channel_id: self.ids[channel], sequence: self.seq[channel], log_time: t, publish_time: t }, data)
+            .write_to_known_channel(
+                &mcap::records::MessageHeader { channel_id: self.ids[channel], sequence: self.seq[channel], log_time: t, publish_time: t },
+                data,
+            )
             .map_err(|e| RunError::Record(e.to_string()))
     }
 
     /// Encodes with `f` into the reusable buffer and writes.
-    pub fn write_with(&mut self, channel: usize, tick: u64, f: impl FnOnce(&mut Vec<u8>) -> Result<(), serde_json::Error>) -> Result<(), RunError> {
+    pub fn write_with(
+        &mut self,
+        channel: usize,
+        tick: u64,
+        f: impl FnOnce(&mut Vec<u8>) -> Result<(), serde_json::Error>,
+    ) -> Result<(), RunError> {
         let mut buf = std::mem::take(&mut self.buf);
         buf.clear();
         f(&mut buf).map_err(|e| RunError::Record(e.to_string()))?;

@@ -61,9 +61,7 @@ pub fn parse_params<P: serde::de::DeserializeOwned + Default>(p: &ParamsText) ->
     match crate::graph::ron_options().from_str::<P>(&p.text) {
         Ok(v) => Ok(v),
         Err(e) => {
-            let loc = p.origin.as_ref().map(|o| {
-                if p.edited { o.clone() } else { o.relative(e.span.start.line, e.span.start.col) }
-            });
+            let loc = p.origin.as_ref().map(|o| if p.edited { o.clone() } else { o.relative(e.span.start.line, e.span.start.col) });
             Err(BuildError::Params { message: e.code.to_string(), loc })
         }
     }
@@ -92,10 +90,7 @@ impl Registry {
     pub fn add<B: BlockKind>(&mut self) -> &mut Self {
         let default_params = ron::ser::to_string_pretty(&B::Params::default(), ron::ser::PrettyConfig::default())
             .unwrap_or_else(|e| format!("<params do not serialise: {e}>"));
-        self.kinds.insert(
-            B::KIND,
-            KindEntry { name: B::KIND, doc: module_doc(B::SOURCE), default_params, build: build_erased::<B> },
-        );
+        self.kinds.insert(B::KIND, KindEntry { name: B::KIND, doc: module_doc(B::SOURCE), default_params, build: build_erased::<B> });
         self
     }
 

@@ -70,7 +70,10 @@ impl BlockKind for McapReplay {
                 return Err(format!("recording {} has no channel {topic:?}{}", path.display(), crate::diag::suggest(&topic, names)));
             };
             let Some(proto) = b.registry.signal(type_name) else {
-                return Err(format!("channel {topic} carries {type_name}, a signal type this build does not register; known: {}", b.registry.signal_names().collect::<Vec<_>>().join(", ")));
+                return Err(format!(
+                    "channel {topic} carries {type_name}, a signal type this build does not register; known: {}",
+                    b.registry.signal_names().collect::<Vec<_>>().join(", ")
+                ));
             };
             let proto = proto.clone();
             let event = type_name.starts_with("Event<");
@@ -78,7 +81,9 @@ impl BlockKind for McapReplay {
             let mut decoded = Vec::with_capacity(msgs.len());
             for m in msgs {
                 let bytes = serde_json::to_vec(&m.data).map_err(|e| e.to_string())?;
-                let v = proto.decode(&bytes).map_err(|e| format!("channel {topic} at {} ns: cannot decode as {type_name}: {e}", m.log_time_ns))?;
+                let v = proto
+                    .decode(&bytes)
+                    .map_err(|e| format!("channel {topic} at {} ns: cannot decode as {type_name}: {e}", m.log_time_ns))?;
                 // Tick of the message: the first tick whose time is not before it.
                 let tick = (u128::from(m.log_time_ns) * u128::from(base)).div_ceil(1_000_000_000) as u64;
                 debug_assert!(tick_ns(tick, base) >= m.log_time_ns);

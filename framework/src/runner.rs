@@ -87,7 +87,12 @@ impl Program {
     fn finish_blocks(&mut self) -> Result<(), RunError> {
         for e in &mut self.execs {
             for b in &mut e.blocks {
-                b.block.finish().map_err(|f| RunError::Fault { block: b.name.clone(), tick: self.next_tick, time_s: self.next_tick as f64 / f64::from(self.base_rate_hz), message: f.0.into_owned() })?;
+                b.block.finish().map_err(|f| RunError::Fault {
+                    block: b.name.clone(),
+                    tick: self.next_tick,
+                    time_s: self.next_tick as f64 / f64::from(self.base_rate_hz),
+                    message: f.0.into_owned(),
+                })?;
             }
         }
         Ok(())
@@ -98,7 +103,14 @@ impl Program {
         for (g, e) in self.execs.iter().enumerate() {
             if let Some(t) = &timing[g] {
                 for (b, h) in e.blocks.iter().zip(&t.hist) {
-                    blocks.push(BlockReport { name: b.name.clone(), group: e.info.name.clone(), steps: h.len(), mean_ns: h.mean(), p99_ns: h.value_at_quantile(0.99), max_ns: h.max() });
+                    blocks.push(BlockReport {
+                        name: b.name.clone(),
+                        group: e.info.name.clone(),
+                        steps: h.len(),
+                        mean_ns: h.mean(),
+                        p99_ns: h.value_at_quantile(0.99),
+                        max_ns: h.max(),
+                    });
                 }
             }
         }
@@ -106,13 +118,24 @@ impl Program {
             .execs
             .iter()
             .zip(misses)
-            .map(|(e, &(releases, m, late))| GroupReport { name: e.info.name.clone(), hz: e.info.hz, releases, deadline_misses: m, max_late_us: late })
+            .map(|(e, &(releases, m, late))| GroupReport {
+                name: e.info.name.clone(),
+                hz: e.info.hz,
+                releases,
+                deadline_misses: m,
+                max_late_us: late,
+            })
             .collect();
         RunReport { runner, ticks, sim_time_s: ticks as f64 / f64::from(self.base_rate_hz), wall_s: wall.as_secs_f64(), blocks, groups }
     }
 
     /// Runs `ticks` base ticks on this thread as fast as possible, recording into `rec`.
-    pub fn run_lockstep<W: Write + Seek>(&mut self, ticks: u64, mut rec: Option<&mut McapRecorder<W>>, opts: &RunOptions) -> Result<RunReport, RunError> {
+    pub fn run_lockstep<W: Write + Seek>(
+        &mut self,
+        ticks: u64,
+        mut rec: Option<&mut McapRecorder<W>>,
+        opts: &RunOptions,
+    ) -> Result<RunReport, RunError> {
         let start = self.next_tick;
         let end = start + ticks;
         let mut timing: Vec<Option<Timing>> = self.execs.iter().map(|e| opts.profile.then(|| Timing::new(e.blocks.len()))).collect();
@@ -150,7 +173,13 @@ impl Program {
 
     /// Runs `ticks` base ticks with one thread per rate group. Returns the report and the
     /// recorder (so the caller can finish it).
-    pub fn run_realtime<W: Write + Seek + Send>(&mut self, ticks: u64, rec: Option<McapRecorder<W>>, opts: &RunOptions, rt: &RealTimeOptions) -> Result<(RunReport, Option<McapRecorder<W>>), RunError> {
+    pub fn run_realtime<W: Write + Seek + Send>(
+        &mut self,
+        ticks: u64,
+        rec: Option<McapRecorder<W>>,
+        opts: &RunOptions,
+        rt: &RealTimeOptions,
+    ) -> Result<(RunReport, Option<McapRecorder<W>>), RunError> {
         let ng = self.execs.len();
         let start = self.next_tick;
         let end = start + ticks;
@@ -187,17 +216,15 @@ impl Program {
         let pendings: Vec<Vec<Transfer>> = self.pending.iter_mut().map(std::mem::take).collect();
         let epoch = Instant::now() + Duration::from_millis(2);
         let scale = rt.time_scale;
-        let tick_wall = |m: u64| -> Option<Instant> { scale.map(|s| epoch + Duration::from_secs_f64((m - start) as f64 / f64::from(base) * s)) };
+        let tick_wall =
+            |m: u64| -> Option<Instant> { scale.map(|s| epoch + Duration::from_secs_f64((m - start) as f64 / f64::from(base) * s)) };
         let profile = opts.profile;
 
         let execs = &mut self.execs;
         let results = std::thread::scope(|scope| {
             let mut handles = Vec::new();
-            for (g, ((exec, pending), (rx_g, (tx_g, rtx)))) in execs
-                .iter_mut()
-                .zip(pendings)
-                .zip(rx.into_iter().zip(tx.into_iter().zip(rec_tx.into_iter())))
-                .enumerate()
+            for (g, ((exec, pending), (rx_g, (tx_g, rtx)))) in
+                execs.iter_mut().zip(pendings).zip(rx.into_iter().zip(tx.into_iter().zip(rec_tx.into_iter()))).enumerate()
             {
                 let periods = periods.clone();
                 let cpus = rt.cpus.clone();
@@ -211,7 +238,8 @@ impl Program {
                     let p = periods[g];
                     let mut next_expected: Vec<u64> = rx_g.iter().map(|(pg, _, _)| first_release(start, periods[*pg])).collect();
                     let (mut releases, mut misses, mut late_max) = (0u64, 0u64, 0f64);
-                    let mut sink = ThreadSink { out: (0..tx_g.len()).map(|_| Vec::new()).collect(), rec: Vec::new(), snapshot: rtx.is_some() };
+                    let mut sink =
+                        ThreadSink { out: (0..tx_g.len()).map(|_| Vec::new()).collect(), rec: Vec::new(), snapshot: rtx.is_some() };
                     let mut m = first_release(start, p);
                     while m < end {
                         if let Some(at) = tick_wall(m) {
@@ -220,7 +248,9 @@ impl Program {
                         // Everything visible at m from other groups: all their releases k <= m - L.
                         for (i, (pg, lat, r)) in rx_g.iter().enumerate() {
                             while next_expected[i] + u64::from(*lat) <= m && next_expected[i] < end {
-                                let b = r.recv().map_err(|_| RunError::Runner(format!("rate group {:?} lost its input from group {pg}", name)))?;
+                                let b = r
+                                    .recv()
+                                    .map_err(|_| RunError::Runner(format!("rate group {:?} lost its input from group {pg}", name)))?;
                                 debug_assert_eq!(b.release, next_expected[i]);
                                 pending.extend(b.items);
                                 next_expected[i] += periods[*pg];
@@ -395,6 +425,13 @@ fn setup_thread(group: &str, index: usize, prio: Option<i32>, cpus: &[usize]) ->
     {
         if !cpus.is_empty() {
             let cpu = cpus[index % cpus.len()];
+            let max = 8 * std::mem::size_of::<libc::cpu_set_t>();
+            if cpu >= max {
+                return Err(RunError::Runner(format!(
+                    "cannot pin rate group {group:?} to CPU {cpu}: CPU numbers go up to {} on this system",
+                    max - 1
+                )));
+            }
             // SAFETY: plain libc calls on a zeroed cpu_set_t owned by this frame.
             let r = unsafe {
                 let mut set: libc::cpu_set_t = std::mem::zeroed();
@@ -403,7 +440,9 @@ fn setup_thread(group: &str, index: usize, prio: Option<i32>, cpus: &[usize]) ->
             };
             if r != 0 {
                 let e = std::io::Error::last_os_error();
-                return Err(RunError::Runner(format!("cannot pin rate group {group:?} to CPU {cpu}: {e} (does the machine have that CPU?)")));
+                return Err(RunError::Runner(format!(
+                    "cannot pin rate group {group:?} to CPU {cpu}: {e} (does the machine have that CPU?)"
+                )));
             }
         }
         if let Some(p) = prio {

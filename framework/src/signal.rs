@@ -53,8 +53,7 @@ pub fn infer_schema(example: &Json) -> Json {
             }
         }
         Json::Object(map) => {
-            let props: serde_json::Map<String, Json> =
-                map.iter().map(|(k, v)| (k.clone(), infer_schema(v))).collect();
+            let props: serde_json::Map<String, Json> = map.iter().map(|(k, v)| (k.clone(), infer_schema(v))).collect();
             let required: Vec<&String> = map.keys().collect();
             json!({"type": "object", "properties": props, "required": required})
         }

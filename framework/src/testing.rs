@@ -63,20 +63,26 @@ impl Harness {
             BuildError::Params { message, .. } | BuildError::Block(message) => message,
         })?;
         let period_s = o.period_ticks.map(|t| f64::from(t) / f64::from(o.base_rate_hz));
-        let mut b = Build { name: "dut", period_s, base_rate_hz: o.base_rate_hz, dir: &o.dir, registry: &registry, ports: Ports::default() };
+        let mut b =
+            Build { name: "dut", period_s, base_rate_hz: o.base_rate_hz, dir: &o.dir, registry: &registry, ports: Ports::default() };
         let block = B::build(p, &mut b)?;
         if let Some(e) = b.ports.errors.first() {
             return Err(e.clone());
         }
-        Ok(Harness { block: Box::new(block), ports: b.ports, tick: 0, base_rate_hz: o.base_rate_hz, period_ticks: o.period_ticks.unwrap_or(1), rng: block_rng(o.seed, "dut") })
+        Ok(Harness {
+            block: Box::new(block),
+            ports: b.ports,
+            tick: 0,
+            base_rate_hz: o.base_rate_hz,
+            period_ticks: o.period_ticks.unwrap_or(1),
+            rng: block_rng(o.seed, "dut"),
+        })
     }
 
     fn decl(&self, name: &str, dir: Dir) -> &crate::port::PortDecl {
-        self.ports
-            .decls
-            .iter()
-            .find(|d| d.name == name && d.dir == dir)
-            .unwrap_or_else(|| panic!("block has no {dir:?} port {name:?}; ports: {:?}", self.ports.decls.iter().map(|d| &d.name).collect::<Vec<_>>()))
+        self.ports.decls.iter().find(|d| d.name == name && d.dir == dir).unwrap_or_else(|| {
+            panic!("block has no {dir:?} port {name:?}; ports: {:?}", self.ports.decls.iter().map(|d| &d.name).collect::<Vec<_>>())
+        })
     }
 
     /// Drives input `name` from the harness (its value starts at `T::default()`).
@@ -91,7 +97,8 @@ impl Harness {
     /// Observes output `name`.
     pub fn output<T: Signal>(&self, name: &str) -> TestOut<T> {
         let d = self.decl(name, Dir::Out);
-        let slot = downcast_slot::<T>(d.slot.as_ref().expect("slot")).unwrap_or_else(|| panic!("output {name:?} is {}, not {}", d.info.name, T::type_name()));
+        let slot = downcast_slot::<T>(d.slot.as_ref().expect("slot"))
+            .unwrap_or_else(|| panic!("output {name:?} is {}, not {}", d.info.name, T::type_name()));
         TestOut { slot }
     }
 

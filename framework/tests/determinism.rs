@@ -72,3 +72,23 @@ fn runs_continue_across_calls() {
     let bytes = rec.unwrap().finish().unwrap().into_inner();
     assert_same_mcap(&whole, &bytes);
 }
+
+#[test]
+fn cpu_affinity_to_a_missing_cpu_fails_clearly() {
+    let rt = RealTimeOptions { time_scale: None, cpus: vec![100_000], ..Default::default() };
+    let mut p = program(GRAPH);
+    let e = p.run_to_mcap(10, Some(&rt), &RunOptions::default()).unwrap_err().to_string();
+    assert!(e.contains("cannot pin rate group") && e.contains("CPU 100000"), "{e}");
+}
+
+#[test]
+fn block_generators_are_seeded_by_graph_seed_and_name() {
+    use rand::RngExt;
+    let a: u64 = gaitflow_framework::block::block_rng(7, "noise").random();
+    let b: u64 = gaitflow_framework::block::block_rng(7, "noise").random();
+    let c: u64 = gaitflow_framework::block::block_rng(7, "noise2").random();
+    let d: u64 = gaitflow_framework::block::block_rng(8, "noise").random();
+    assert_eq!(a, b);
+    assert_ne!(a, c);
+    assert_ne!(a, d);
+}

@@ -50,12 +50,18 @@ fn required_input_unconnected() {
 
 #[test]
 fn input_driven_twice() {
-    assert_has(&error_of("driven_twice.ron"), &["driven_twice.ron:10:9:", "input g.u is driven twice", "\"a.y -> g.u\"", "driven_twice.ron:9:9"]);
+    assert_has(
+        &error_of("driven_twice.ron"),
+        &["driven_twice.ron:10:9:", "input g.u is driven twice", "\"a.y -> g.u\"", "driven_twice.ron:9:9"],
+    );
 }
 
 #[test]
 fn undeclared_rate() {
-    assert_has(&error_of("undeclared_rate.ron"), &["undeclared_rate.ron:4:9:", "rate group \"globl\", which is not declared", "did you mean \"global\""]);
+    assert_has(
+        &error_of("undeclared_rate.ron"),
+        &["undeclared_rate.ron:4:9:", "rate group \"globl\", which is not declared", "did you mean \"global\""],
+    );
 }
 
 #[test]
@@ -75,7 +81,10 @@ fn include_cycle() {
 
 #[test]
 fn algebraic_loop_lists_the_blocks() {
-    assert_has(&error_of("algebraic_loop.ron"), &["algebraic_loop.ron:4:9:", "algebraic loop", "a (Gain) -> b (Gain) -> c (Gain)", "UnitDelay"]);
+    assert_has(
+        &error_of("algebraic_loop.ron"),
+        &["algebraic_loop.ron:4:9:", "algebraic loop", "a (Gain) -> b (Gain) -> c (Gain)", "UnitDelay"],
+    );
 }
 
 #[test]
@@ -112,7 +121,11 @@ fn binary_file() {
 
 #[test]
 fn deeply_nested_input_fails_cleanly() {
-    let deep = format!("(rates: {{ \"f\": 1000 }}, blocks: [(name: \"g\", kind: \"Gain\", params: {}{})])", "[".repeat(100_000), "]".repeat(100_000));
+    let deep = format!(
+        "(rates: {{ \"f\": 1000 }}, blocks: [(name: \"g\", kind: \"Gain\", params: {}{})])",
+        "[".repeat(100_000),
+        "]".repeat(100_000)
+    );
     let e = load_str(&deep, "deep.ron", Path::new("."), &[]).err().map(|e| e.to_string()).unwrap_or_default();
     let e = if e.is_empty() { common::build_error(&deep) } else { e };
     assert!(e.contains("recursion") || e.contains("invalid params"), "{e}");

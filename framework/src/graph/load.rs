@@ -129,7 +129,11 @@ pub fn load_str(text: &str, name: &str, dir: &Path, sets: &[String]) -> Result<G
 fn apply_cli_sets(spec: &mut GraphSpec, sets: &[String]) -> Result<(), Diagnostics> {
     let errs: Vec<Diagnostic> = sets
         .iter()
-        .filter_map(|s| spec.apply_set_arg(s).err().map(|e| Diagnostic::new(Some(Location { file: "--set".into(), line: 0, col: 0 }), format!("{s}: {e}"))))
+        .filter_map(|s| {
+            spec.apply_set_arg(s)
+                .err()
+                .map(|e| Diagnostic::new(Some(Location { file: "--set".into(), line: 0, col: 0 }), format!("{s}: {e}")))
+        })
         .collect();
     if errs.is_empty() { Ok(()) } else { Err(Diagnostics(errs)) }
 }
@@ -171,9 +175,9 @@ fn load_rec(path: &Path, stack: &mut Vec<PathBuf>, from: Option<Location>) -> Re
 
 fn parse_text(text: &str, name: &str, dir: &Path, stack: &mut Vec<PathBuf>) -> Result<GraphSpec, Diagnostics> {
     let src = Source { file: Arc::from(name), text };
-    let raw: FileRaw = ron_options().from_str(text).map_err(|e| {
-        Diagnostic::new(Some(Location::new(&src.file, e.span.start.line, e.span.start.col)), e.code.to_string())
-    })?;
+    let raw: FileRaw = ron_options()
+        .from_str(text)
+        .map_err(|e| Diagnostic::new(Some(Location::new(&src.file, e.span.start.line, e.span.start.col)), e.code.to_string()))?;
     let mut errs = Vec::new();
 
     // Start from the included graph, or from nothing.
@@ -192,13 +196,19 @@ fn parse_text(text: &str, name: &str, dir: &Path, stack: &mut Vec<PathBuf>) -> R
         match src.string(r, "a block name") {
             Ok(n) => {
                 if spec.block(&n).is_none() {
-                    errs.push(Diagnostic::new(Some(src.raw_loc(r)), format!("cannot remove block {n:?}: no such block{}", suggest(&n, spec.blocks.iter().map(|b| b.name.as_str())))));
+                    errs.push(Diagnostic::new(
+                        Some(src.raw_loc(r)),
+                        format!("cannot remove block {n:?}: no such block{}", suggest(&n, spec.blocks.iter().map(|b| b.name.as_str()))),
+                    ));
                 }
                 spec.blocks.retain(|b| b.name != n);
                 spec.wires.retain(|w| w.from.block != n && w.to.block != n);
                 for b in &mut spec.blocks {
                     if b.trigger.as_ref().is_some_and(|t| t.block == n) {
-                        errs.push(Diagnostic::new(Some(src.raw_loc(r)), format!("cannot remove block {n:?}: block {:?} is triggered by it", b.name)));
+                        errs.push(Diagnostic::new(
+                            Some(src.raw_loc(r)),
+                            format!("cannot remove block {n:?}: block {:?} is triggered by it", b.name),
+                        ));
                     }
                 }
             }
@@ -212,7 +222,10 @@ fn parse_text(text: &str, name: &str, dir: &Path, stack: &mut Vec<PathBuf>) -> R
                 let before = spec.wires.len();
                 spec.wires.retain(|x| !(x.from == w.from && x.to == w.to));
                 if spec.wires.len() == before {
-                    errs.push(Diagnostic::new(Some(src.raw_loc(r)), format!("cannot remove wire \"{}\": the included graph has no such wire", w.text())));
+                    errs.push(Diagnostic::new(
+                        Some(src.raw_loc(r)),
+                        format!("cannot remove wire \"{}\": the included graph has no such wire", w.text()),
+                    ));
                 }
             }
             Err(e) => errs.push(e),
@@ -229,7 +242,10 @@ fn parse_text(text: &str, name: &str, dir: &Path, stack: &mut Vec<PathBuf>) -> R
                     }
                     match ron_options().from_str::<u32>(v.get_ron()) {
                         Ok(hz) => upsert_rate(&mut spec, RateSpec { name: n, hz, loc: Some(loc) }),
-                        Err(_) => errs.push(Diagnostic::new(Some(loc), format!("rate of group {n:?}: expected a whole number of Hz (e.g. 1000), found `{}`", v.get_ron().trim()))),
+                        Err(_) => errs.push(Diagnostic::new(
+                            Some(loc),
+                            format!("rate of group {n:?}: expected a whole number of Hz (e.g. 1000), found `{}`", v.get_ron().trim()),
+                        )),
                     }
                 }
             }
@@ -251,7 +267,14 @@ fn parse_text(text: &str, name: &str, dir: &Path, stack: &mut Vec<PathBuf>) -> R
             Ok(bs) => {
                 if let Some(old) = spec.blocks.iter_mut().find(|x| x.name == bs.name) {
                     if raw.include.is_none() {
-                        errs.push(Diagnostic::new(bs.loc.clone(), format!("block {:?} declared twice (first at {})", bs.name, old.loc.as_ref().map(|l| l.to_string()).unwrap_or_default())));
+                        errs.push(Diagnostic::new(
+                            bs.loc.clone(),
+                            format!(
+                                "block {:?} declared twice (first at {})",
+                                bs.name,
+                                old.loc.as_ref().map(|l| l.to_string()).unwrap_or_default()
+                            ),
+                        ));
                     }
                     *old = bs;
                 } else {
@@ -263,7 +286,10 @@ fn parse_text(text: &str, name: &str, dir: &Path, stack: &mut Vec<PathBuf>) -> R
     }
     for w in &raw.wires {
         let loc = src.raw_loc(w);
-        match src.string(w, "a wire \"producer.port -> consumer.port\"").and_then(|s| WireSpec::parse(&s, Some(loc.clone())).map_err(|e| Diagnostic::new(Some(loc), e))) {
+        match src
+            .string(w, "a wire \"producer.port -> consumer.port\"")
+            .and_then(|s| WireSpec::parse(&s, Some(loc.clone())).map_err(|e| Diagnostic::new(Some(loc), e)))
+        {
             Ok(w) => spec.wires.push(w),
             Err(e) => errs.push(e),
         }
@@ -378,10 +404,19 @@ pub(crate) fn apply_set(spec: &mut GraphSpec, path: &str, value: &str, origin: O
                         b.params.origin = origin;
                     }
                 }
-                _ => return Err(format!("unknown block setting `{}`; expected kind, rate, trigger, latency, params or params.FIELD", rest.join("."))),
+                _ => {
+                    return Err(format!(
+                        "unknown block setting `{}`; expected kind, rate, trigger, latency, params or params.FIELD",
+                        rest.join(".")
+                    ));
+                }
             }
         }
-        _ => return Err(format!("unknown path {path:?}; expected seed, duration_s, record, rates.NAME or blocks.NAME.(kind|rate|trigger|latency|params[.FIELD…])")),
+        _ => {
+            return Err(format!(
+                "unknown path {path:?}; expected seed, duration_s, record, rates.NAME or blocks.NAME.(kind|rate|trigger|latency|params[.FIELD…])"
+            ));
+        }
     }
     Ok(())
 }

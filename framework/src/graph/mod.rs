@@ -129,9 +129,7 @@ pub struct WireSpec {
 impl WireSpec {
     /// Parses `"a.out -> b.in"`.
     pub fn parse(s: &str, loc: Option<Location>) -> Result<WireSpec, String> {
-        let (a, b) = s
-            .split_once("->")
-            .ok_or_else(|| format!("expected a wire \"producer.port -> consumer.port\", found {s:?}"))?;
+        let (a, b) = s.split_once("->").ok_or_else(|| format!("expected a wire \"producer.port -> consumer.port\", found {s:?}"))?;
         Ok(WireSpec { from: PortRef::parse(a)?, to: PortRef::parse(b)?, loc })
     }
     pub fn text(&self) -> String {
@@ -165,9 +163,8 @@ impl GraphSpec {
 
     /// Applies one `path=value` override (the `--set` syntax); see [`GraphSpec::set`].
     pub fn apply_set_arg(&mut self, arg: &str) -> Result<(), String> {
-        let (path, value) = arg
-            .split_once('=')
-            .ok_or_else(|| format!("expected `path=value` (e.g. blocks.pid.params.kp=2.0), found {arg:?}"))?;
+        let (path, value) =
+            arg.split_once('=').ok_or_else(|| format!("expected `path=value` (e.g. blocks.pid.params.kp=2.0), found {arg:?}"))?;
         let origin = Location { file: "--set".into(), line: 0, col: 0 };
         self.set(path.trim(), value.trim(), Some(origin))
     }
@@ -182,8 +179,7 @@ impl GraphSpec {
 /// `[A-Za-z_][A-Za-z0-9_]*`
 pub fn valid_ident(s: &str) -> bool {
     let mut c = s.chars();
-    matches!(c.next(), Some(ch) if ch.is_ascii_alphabetic() || ch == '_')
-        && c.all(|ch| ch.is_ascii_alphanumeric() || ch == '_')
+    matches!(c.next(), Some(ch) if ch.is_ascii_alphabetic() || ch == '_') && c.all(|ch| ch.is_ascii_alphanumeric() || ch == '_')
 }
 
 /// RON options used for every graph and params text (recursion-limited, so deeply nested input

@@ -1,0 +1,90 @@
+//! The CLI end to end: check, blocks, dot, run with recording, golden test pass/fail, replay,
+//! and the real-time runner giving the same bytes as lockstep.
+
+use std::path::Path;
+use std::process::Command;
+
+fn gaitflow(args: &[&str]) -> (bool, String, String) {
+    let out =
+        Command::new(env!("CARGO_BIN_EXE_gaitflow")).args(args).current_dir(env!("CARGO_MANIFEST_DIR")).output().expect("run gaitflow");
+    (out.status.success(), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
+#[test]
+fn check_reports_ok_and_errors_with_locations() {
+    let (ok, out, _) = gaitflow(&["check", "graphs/demo_pid.ron", "graphs/ablation/demo_p_only.ron"]);
+    assert!(ok && out.contains("graphs/demo_pid.ron: ok"), "{out}");
+    let (ok, _, err) = gaitflow(&["check", "graphs/demo_pid.ron", "--set", "blocks.pid.kind=Pdi"]);
+    assert!(!ok && err.contains("--set") || err.contains("unknown block kind \"Pdi\""), "{err}");
+}
+
+#[test]
+fn blocks_lists_and_describes() {
+    let (ok, out, _) = gaitflow(&["blocks"]);
+    assert!(ok && out.contains("Pid") && out.contains("McapReplay"), "{out}");
+    let (ok, out, _) = gaitflow(&["blocks", "Gain"]);
+    assert!(ok && out.contains("y = k · u") && out.contains("in     u") && out.contains("Default params"), "{out}");
+    let (ok, _, err) = gaitflow(&["blocks", "Gian"]);
+    assert!(!ok && err.contains("did you mean \"Gain\""), "{err}");
+}
+
+#[test]
+fn dot_has_one_cluster_per_rate_group() {
+    let (ok, out, _) = gaitflow(&["dot", "graphs/demo_pid.ron"]);
+    assert!(ok && out.starts_with("digraph") && out.matches("subgraph cluster_").count() == 2, "{out}");
+    assert!(out.contains("LET +20"), "{out}");
+}
+
+#[test]
+fn run_records_and_summarises_and_realtime_matches_lockstep() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a.mcap");
+    let b = dir.path().join("b.mcap");
+    let (ok, out, err) = gaitflow(&["run", "graphs/demo_pid.ron", "--duration", "2", "--record", a.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    assert!(out.contains("real-time factor") && out.contains("p99 ns") && out.contains("deadline misses"), "{out}");
+    let (ok, _, err) =
+        gaitflow(&["run", "graphs/demo_pid.ron", "--duration", "2", "--realtime", "--free-run", "--record", b.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap(), "lockstep and real-time recordings differ");
+}
+
+#[test]
+fn golden_test_passes_and_detects_a_change() {
+    let golden = "tests/golden/demo_pid_short.mcap";
+    assert!(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join(golden).exists(),
+        "regenerate with: cargo run -- test tests/golden/demo_pid_short.ron --golden {golden} --update"
+    );
+    let (ok, out, err) = gaitflow(&["test", "tests/golden/demo_pid_short.ron", "--golden", golden, "--tolerance", "1e-9"]);
+    assert!(ok && out.contains("PASS"), "{out}{err}");
+    let (ok, out, _) = gaitflow(&["test", "tests/golden/demo_pid_short.ron", "--golden", golden, "--set", "blocks.pid.params.kp=401.0"]);
+    assert!(!ok && out.contains("FAIL") && out.contains("first difference: channel /"), "{out}");
+}
+
+#[test]
+fn replay_drives_a_graph_from_a_recording() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("rec.mcap");
+    let out2 = dir.path().join("replayed.mcap");
+    let (ok, _, err) = gaitflow(&["run", "graphs/demo_pid.ron", "--duration", "1", "--record", rec.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    // Feed the recorded plant outputs into the graph: the sensor filter then sees the same input.
+    let (ok, out, err) = gaitflow(&[
+        "replay",
+        rec.to_str().unwrap(),
+        "--graph",
+        "graphs/demo_pid.ron",
+        "--replace",
+        "plant",
+        "--duration",
+        "1",
+        "--record",
+        out2.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("real-time factor"), "{out}");
+    let a = gaitflow_framework::golden::Recording::from_mcap(&std::fs::read(&rec).unwrap()).unwrap();
+    let b = gaitflow_framework::golden::Recording::from_mcap(&std::fs::read(&out2).unwrap()).unwrap();
+    assert_eq!(a.channels["/sensor/y"], b.channels["/sensor/y"]);
+}
