@@ -86,5 +86,9 @@ fn replay_drives_a_graph_from_a_recording() {
     assert!(out.contains("real-time factor"), "{out}");
     let a = gaitflow_framework::golden::Recording::from_mcap(&std::fs::read(&rec).unwrap()).unwrap();
     let b = gaitflow_framework::golden::Recording::from_mcap(&std::fs::read(&out2).unwrap()).unwrap();
-    assert_eq!(a.channels["/sensor/y"], b.channels["/sensor/y"]);
+    let only = |r: &gaitflow_framework::golden::Recording| gaitflow_framework::golden::Recording {
+        channels: [("/sensor/y".to_string(), r.channels["/sensor/y"].clone())].into(),
+        ..Default::default()
+    };
+    assert_eq!(gaitflow_framework::golden::compare(&only(&a), &only(&b), 0.0).map(|m| m.to_string()), None);
 }

@@ -1,6 +1,6 @@
 //! The block trait, its build context and its step context.
 
-use crate::port::{AnySlot, AnyValue, ErasedOut, EventIn, EventOut, In, Out, Ports};
+use crate::port::{AnySlot, AnyValue, ErasedOut, EventIn, EventOut, In, Out, Ports, PulseSource};
 use crate::registry::Registry;
 use crate::signal::Signal;
 use serde::{Serialize, de::DeserializeOwned};
@@ -159,13 +159,12 @@ impl<'a> Cx<'a> {
 
     /// Number of pulses on an event input since this block last looked (0 if none).
     #[inline(always)]
-    pub fn pulses<P: Signal>(&self, port: &EventIn<P>) -> u64 {
-        // SAFETY: shared through `&self`.
-        let seq = unsafe { port.inner.read() }.seq;
-        let seen = port.seen.get();
+    pub fn pulses<E: PulseSource>(&self, port: &E) -> u64 {
+        let seq = port.current_seq();
+        let seen = port.seen_cell().get();
         // After a reset the counter restarts below what this input saw last.
         let n = if seq >= seen { seq - seen } else { seq };
-        port.seen.set(seq);
+        port.seen_cell().set(seq);
         n
     }
 

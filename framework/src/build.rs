@@ -334,7 +334,8 @@ pub fn build(spec: GraphSpec, registry: &Registry) -> Result<Program, Diagnostic
         let b = end(&w.to, Dir::In, &mut errs);
         let (Some(a), Some(b)) = (a, b) else { continue };
         let (da, db) = (&insts[a.0].ports.decls[a.1], &insts[b.0].ports.decls[b.1]);
-        if da.info.id != db.info.id || da.event != db.event {
+        let compatible = if db.any_event { da.event } else { da.info.id == db.info.id && da.event == db.event };
+        if !compatible {
             errs.push(Diagnostic::new(
                 w.loc.clone(),
                 format!(

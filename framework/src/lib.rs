@@ -28,7 +28,7 @@ pub use build::{ChannelInfo, GroupInfo, Program, build};
 pub use diag::{Diagnostic, Diagnostics, Location};
 pub use exec::RunError;
 pub use graph::{GraphSpec, load_file, load_str};
-pub use port::{ErasedOut, EventIn, EventOut, In, Out, Ports};
+pub use port::{ErasedOut, EventIn, EventOut, In, Out, Ports, PulseIn};
 pub use record::McapRecorder;
 pub use registry::Registry;
 pub use report::RunReport;
@@ -38,7 +38,7 @@ pub use signal::Signal;
 /// Re-exports for block authors.
 pub mod prelude {
     pub use crate::block::{Block, BlockKind, Build, Cx, Fault};
-    pub use crate::port::{EventIn, EventOut, In, Out};
+    pub use crate::port::{EventIn, EventOut, In, Out, PulseIn};
     pub use crate::signal::Signal;
     pub use serde::{Deserialize, Serialize};
 }

@@ -239,6 +239,69 @@ pub struct EventIn<P = ()> {
     pub(crate) seen: Cell<u64>,
 }
 
+/// Handle on an event input that accepts events of any payload type and only counts pulses.
+/// Poll it with [`Cx::pulses`](crate::Cx::pulses).
+pub struct PulseIn {
+    pub(crate) link: Arc<PulseLink>,
+    pub(crate) seen: Cell<u64>,
+}
+
+impl PulseIn {
+    /// See [`EventIn::rearm`].
+    pub fn rearm(&self) {
+        self.seen.set(0);
+    }
+}
+
+/// Where a pulse input reads its event cell from (any payload type).
+pub(crate) struct PulseLink {
+    target: UnsafeCell<Arc<dyn AnySlot>>,
+}
+// SAFETY: as for `Link`: rebinding happens during build only.
+unsafe impl Sync for PulseLink {}
+unsafe impl Send for PulseLink {}
+
+impl AnyLink for PulseLink {
+    fn bind(&self, slot: &Arc<dyn AnySlot>) -> bool {
+        if slot.event_seq().is_none() {
+            return false;
+        }
+        // SAFETY: build time only.
+        unsafe { *self.target.get() = slot.clone() };
+        true
+    }
+}
+
+/// Anything `Cx::pulses` can count: typed event inputs and pulse inputs.
+pub trait PulseSource {
+    #[doc(hidden)]
+    fn current_seq(&self) -> u64;
+    #[doc(hidden)]
+    fn seen_cell(&self) -> &Cell<u64>;
+}
+
+impl<P: Signal> PulseSource for EventIn<P> {
+    #[inline(always)]
+    fn current_seq(&self) -> u64 {
+        // SAFETY: called through `Cx` (shared borrow), owning thread.
+        unsafe { self.inner.read() }.seq
+    }
+    fn seen_cell(&self) -> &Cell<u64> {
+        &self.seen
+    }
+}
+
+impl PulseSource for PulseIn {
+    #[inline(always)]
+    fn current_seq(&self) -> u64 {
+        // SAFETY: as above; the target is an event slot (checked at bind).
+        unsafe { (*self.link.target.get()).event_seq().unwrap_or(0) }
+    }
+    fn seen_cell(&self) -> &Cell<u64> {
+        &self.seen
+    }
+}
+
 impl<P> EventIn<P> {
     /// Forgets the pulses this input has seen. Blocks with event inputs call it from
     /// `Block::reset`: a reset sets every event cell back to pulse count 0.
@@ -261,6 +324,8 @@ pub struct PortDecl {
     pub event: bool,
     /// Required inputs must be wired; optional ones read their default when not.
     pub required: bool,
+    /// A pulse input: accepts an event output of any payload type.
+    pub any_event: bool,
     pub doc: String,
     pub info: SignalInfo,
     pub(crate) slot: Option<Arc<dyn AnySlot>>,
@@ -297,6 +362,7 @@ impl Ports {
             dir: Dir::In,
             event,
             required,
+            any_event: false,
             doc: doc.to_string(),
             info: SignalInfo::of::<T>(),
             slot: None,
@@ -313,6 +379,7 @@ impl Ports {
             dir: Dir::Out,
             event,
             required: false,
+            any_event: false,
             doc: doc.to_string(),
             info: SignalInfo::of::<T>(),
             slot: Some(slot.clone() as Arc<dyn AnySlot>),
@@ -340,6 +407,26 @@ impl Ports {
         EventIn { inner: self.push_input(name, EventCell::default(), false, true, doc), seen: Cell::new(0) }
     }
 
+    /// An event input that accepts events of any payload type and only counts pulses
+    /// (optional: an unwired pulse input never fires).
+    pub fn pulse_in(&mut self, name: &str, doc: &str) -> PulseIn {
+        self.check_name(name);
+        let default: Arc<dyn AnySlot> = Slot::new(EventCell::<()>::default());
+        let link = Arc::new(PulseLink { target: UnsafeCell::new(default) });
+        self.decls.push(PortDecl {
+            name: name.to_string(),
+            dir: Dir::In,
+            event: true,
+            required: false,
+            any_event: true,
+            doc: doc.to_string(),
+            info: SignalInfo { id: std::any::TypeId::of::<PulseIn>(), name: "Event<any>".into(), schema: serde_json::json!({}) },
+            slot: None,
+            link: Some(link.clone() as Arc<dyn AnyLink>),
+        });
+        PulseIn { link, seen: Cell::new(0) }
+    }
+
     pub fn event_out<P: Signal>(&mut self, name: &str, doc: &str) -> EventOut<P> {
         let Out { slot } = self.push_output::<EventCell<P>>(name, true, doc);
         EventOut { slot }
@@ -361,6 +448,7 @@ impl Ports {
             dir: Dir::Out,
             event,
             required: false,
+            any_event: false,
             doc: doc.to_string(),
             info: slot.info(),
             slot: Some(slot.clone()),

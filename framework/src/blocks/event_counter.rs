@@ -7,40 +7,20 @@
 //!
 //! To count the firings of a block's trigger, wire the trigger event to `event` too.
 //!
-//! Ports: event inputs `event` (Event<()> or Event<f64>, see `payload`) and `reset`
-//! (Event<()>), both optional (an unwired event never fires); output `count` (u64).
-//! Params: `payload` — payload type of `event`: `Unit` for Event<()> (default) or `F64` for
-//! Event<f64> (e.g. `Sequence.changed`); the payload itself is ignored.
+//! Ports: pulse inputs `event` and `reset` (events of any payload type; the payload is
+//! ignored), both optional (an unwired event never fires); output `count` (u64).
+//! Params: none.
 
-use super::rearm;
 use crate::prelude::*;
-
-/// Payload type of the counted event input.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-pub enum Payload {
-    /// `Event<()>`.
-    #[default]
-    Unit,
-    /// `Event<f64>`.
-    F64,
-}
 
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct EventCounterParams {
-    /// Payload type of the `event` input.
-    pub payload: Payload,
-}
-
-enum Counted {
-    Unit(EventIn<()>),
-    F64(EventIn<f64>),
-}
+pub struct EventCounterParams {}
 
 pub struct EventCounter {
     count: u64,
-    event: Counted,
-    reset: EventIn<()>,
+    event: PulseIn,
+    reset: PulseIn,
     out: Out<u64>,
 }
 
@@ -50,14 +30,11 @@ impl BlockKind for EventCounter {
     type Params = EventCounterParams;
 
     fn build(p: EventCounterParams, b: &mut Build<'_>) -> Result<Self, String> {
-        let event = match p.payload {
-            Payload::Unit => Counted::Unit(b.event_in("event", "pulses to count")),
-            Payload::F64 => Counted::F64(b.event_in("event", "pulses to count (payload ignored)")),
-        };
+        let _ = p;
         Ok(EventCounter {
             count: 0,
-            event,
-            reset: b.event_in("reset", "zeroes the count"),
+            event: b.pulse_in("event", "pulses to count (any payload)"),
+            reset: b.pulse_in("reset", "zeroes the count"),
             out: b.output("count", "pulses of `event` since the start or the last `reset`"),
         })
     }
@@ -68,10 +45,7 @@ impl Block for EventCounter {
         if cx.pulses(&self.reset) > 0 {
             self.count = 0;
         }
-        let n = match &self.event {
-            Counted::Unit(e) => cx.pulses(e),
-            Counted::F64(e) => cx.pulses(e),
-        };
+        let n = cx.pulses(&self.event);
         self.count = self.count.wrapping_add(n);
         cx.set(&self.out, self.count);
         Ok(())
@@ -79,11 +53,8 @@ impl Block for EventCounter {
 
     fn reset(&mut self) {
         self.count = 0;
-        match &self.event {
-            Counted::Unit(e) => rearm(e),
-            Counted::F64(e) => rearm(e),
-        }
-        rearm(&self.reset);
+        self.event.rearm();
+        self.reset.rearm();
     }
 }
 
@@ -135,7 +106,7 @@ mod tests {
 
     #[test]
     fn counts_f64_events() {
-        let mut h = Harness::new::<EventCounter>("(payload: F64)", 50);
+        let mut h = Harness::new::<EventCounter>("()", 50);
         let (ev, n) = (h.input::<EventCell<f64>>("event"), h.output::<u64>("count"));
         h.fire(&ev, 2.5);
         h.fire(&ev, 3.5);

@@ -8,9 +8,7 @@
 //! | discrete / dynamic | [`UnitDelay`], [`ZeroOrderHold`], [`LowPass`], [`Pid`], [`MassSpringDamper`] |
 //! | events and sinks | [`EventCounter`], [`CsvSink`] |
 
-use crate::port::EventIn;
 use crate::registry::Registry;
-use crate::signal::Signal;
 
 pub mod chirp;
 pub mod constant;
@@ -86,12 +84,6 @@ pub(crate) fn positive(name: &str, v: f64) -> Result<f64, String> {
     if v.is_finite() && v > 0.0 { Ok(v) } else { Err(format!("{name} must be a finite number > 0, found {v}")) }
 }
 
-/// Forgets the pulses an event input has seen. A block with event inputs calls this from
-/// `reset()`: the runtime resets every event cell to pulse count 0, and an input that still
-/// remembered the old count would otherwise see a huge (wrapped) number of pulses.
-pub(crate) fn rearm<P: Signal>(e: &EventIn<P>) {
-    e.rearm();
-}
 
 #[cfg(test)]
 mod tests {
