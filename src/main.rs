@@ -182,10 +182,13 @@ fn run_program(p: &mut Program, a: &RunArgs) -> Result<RunReport> {
 }
 
 fn print_summary(p: &Program, report: &RunReport, record: Option<&Path>) {
-    println!("{report}");
+    use std::io::Write;
+    // A closed pipe (`gaitflow run ... | head`) is not an error worth a panic.
+    let mut out = std::io::stdout().lock();
+    let _ = write!(out, "{report}");
     if let Some(path) = record {
         let size = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
-        println!("recorded {} channels to {} ({:.1} kB)", p.channels.len(), path.display(), size as f64 / 1e3);
+        let _ = writeln!(out, "recorded {} channels to {} ({:.1} kB)", p.channels.len(), path.display(), size as f64 / 1e3);
     }
 }
 

@@ -45,10 +45,18 @@ pub(crate) struct BlockRt {
     pub latches: Vec<(Arc<dyn AnySlot>, Arc<dyn AnySlot>)>,
     /// Outgoing cross-group links (indices into the group's `out_links`).
     pub sends: Vec<usize>,
-    /// `(channel id, slot)` of recorded outputs.
-    pub records: Vec<(usize, Arc<dyn AnySlot>)>,
+    /// Recorded outputs.
+    pub records: Vec<Recorded>,
     /// Every slot this block owns (outputs), for reset.
     pub outputs: Vec<Arc<dyn AnySlot>>,
+}
+
+/// One recorded output of a block.
+pub(crate) struct Recorded {
+    pub channel: usize,
+    pub slot: Arc<dyn AnySlot>,
+    /// For event outputs: the pulse count last recorded (events are recorded when they fire).
+    pub last_seq: Option<u64>,
 }
 
 /// A cross-group transfer source.
@@ -499,11 +507,11 @@ pub fn build(spec: GraphSpec, registry: &Registry) -> Result<Program, Diagnostic
 
     // ---- recorded channels -------------------------------------------------------------
     let mut channels = Vec::new();
-    let mut records: Vec<Vec<(usize, Arc<dyn AnySlot>)>> = vec![Vec::new(); insts.len()];
+    let mut records: Vec<Vec<Recorded>> = (0..insts.len()).map(|_| Vec::new()).collect();
     for (i, inst) in insts.iter().enumerate() {
         for d in inst.ports.decls.iter().filter(|d| d.dir == Dir::Out) {
             if spec.record.matches(&spec.blocks[i].name, &d.name) {
-                records[i].push((channels.len(), d.slot.clone().expect("slot")));
+                records[i].push(Recorded { channel: channels.len(), slot: d.slot.clone().expect("slot"), last_seq: d.event.then_some(0) });
                 channels.push(ChannelInfo {
                     topic: format!("/{}/{}", spec.blocks[i].name, d.name),
                     block: spec.blocks[i].name.clone(),

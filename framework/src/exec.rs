@@ -95,8 +95,16 @@ impl GroupExec {
                     sink.send(l.to_group, Transfer { visible: m + u64::from(l.latency), mirror: l.mirror, value: l.slot.snapshot() });
                 }
             }
-            for (ch, slot) in &b.records {
-                sink.record(*ch, m, &**slot)?;
+            for r in &mut b.records {
+                // Data outputs are recorded at every step; event outputs when they fired.
+                if let Some(last) = &mut r.last_seq {
+                    let seq = r.slot.event_seq().unwrap_or(0);
+                    if seq == *last {
+                        continue;
+                    }
+                    *last = seq;
+                }
+                sink.record(r.channel, m, &*r.slot)?;
             }
         }
         for b in &self.blocks {
@@ -120,6 +128,11 @@ impl GroupExec {
             }
             if let Some((_, last)) = &mut b.trigger {
                 *last = 0;
+            }
+            for r in &mut b.records {
+                if let Some(last) = &mut r.last_seq {
+                    *last = 0;
+                }
             }
         }
         for m in &self.mirrors {

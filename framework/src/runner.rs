@@ -11,7 +11,7 @@ use crate::port::{AnySlot, AnyValue};
 use crate::record::McapRecorder;
 use crate::report::{BlockReport, GroupReport, RunReport};
 use crossbeam::channel::{Receiver, Sender, bounded};
-use std::io::{Seek, Write};
+use std::io::Write;
 use std::time::{Duration, Instant};
 
 /// Options common to both runners.
@@ -45,12 +45,12 @@ impl Default for RealTimeOptions {
     }
 }
 
-struct LockstepSink<'a, W: Write + Seek> {
+struct LockstepSink<'a, W: Write> {
     out: &'a mut Vec<(usize, Transfer)>,
     rec: Option<&'a mut McapRecorder<W>>,
 }
 
-impl<W: Write + Seek> Sink for LockstepSink<'_, W> {
+impl<W: Write> Sink for LockstepSink<'_, W> {
     fn send(&mut self, to_group: usize, t: Transfer) {
         self.out.push((to_group, t));
     }
@@ -130,7 +130,7 @@ impl Program {
     }
 
     /// Runs `ticks` base ticks on this thread as fast as possible, recording into `rec`.
-    pub fn run_lockstep<W: Write + Seek>(
+    pub fn run_lockstep<W: Write>(
         &mut self,
         ticks: u64,
         mut rec: Option<&mut McapRecorder<W>>,
@@ -173,7 +173,7 @@ impl Program {
 
     /// Runs `ticks` base ticks with one thread per rate group. Returns the report and the
     /// recorder (so the caller can finish it).
-    pub fn run_realtime<W: Write + Seek + Send>(
+    pub fn run_realtime<W: Write + Send>(
         &mut self,
         ticks: u64,
         rec: Option<McapRecorder<W>>,

@@ -84,7 +84,6 @@ pub(crate) fn positive(name: &str, v: f64) -> Result<f64, String> {
     if v.is_finite() && v > 0.0 { Ok(v) } else { Err(format!("{name} must be a finite number > 0, found {v}")) }
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;

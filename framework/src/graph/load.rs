@@ -82,15 +82,25 @@ impl<'de: 'a, 'a> Deserialize<'de> for Ordered<'a> {
 struct Source<'s> {
     file: Arc<str>,
     text: &'s str,
+    /// Byte offset of the start of every line (so locating is O(log n), not O(n)).
+    line_starts: Vec<usize>,
 }
 
 impl<'s> Source<'s> {
+    fn new(file: &str, text: &'s str) -> Self {
+        let line_starts = std::iter::once(0).chain(text.match_indices('\n').map(|(i, _)| i + 1)).collect();
+        Source { file: Arc::from(file), text, line_starts }
+    }
+
     /// Location of a sub-slice of `text`.
     fn loc_of(&self, sub: &str) -> Location {
         let start = self.text.as_ptr() as usize;
         let p = sub.as_ptr() as usize;
         let off = if p >= start && p <= start + self.text.len() { p - start } else { 0 };
-        Location::new(&self.file, 1, 1).advance(self.text, off)
+        let line = self.line_starts.partition_point(|&s| s <= off).max(1);
+        let ls = self.line_starts[line - 1];
+        let col = self.text.get(ls..off).map_or(1, |seg| seg.chars().count() + 1);
+        Location::new(&self.file, line, col)
     }
     fn raw_loc(&self, raw: &RawValue) -> Location {
         let t = raw.get_ron();
@@ -174,7 +184,7 @@ fn load_rec(path: &Path, stack: &mut Vec<PathBuf>, from: Option<Location>) -> Re
 }
 
 fn parse_text(text: &str, name: &str, dir: &Path, stack: &mut Vec<PathBuf>) -> Result<GraphSpec, Diagnostics> {
-    let src = Source { file: Arc::from(name), text };
+    let src = Source::new(name, text);
     let raw: FileRaw = ron_options()
         .from_str(text)
         .map_err(|e| Diagnostic::new(Some(Location::new(&src.file, e.span.start.line, e.span.start.col)), e.code.to_string()))?;
