@@ -2,7 +2,6 @@
 //! gains) against the same 100 operations in a hand-written loop. Target: ≤ 10 ns overhead
 //! per block-step.
 
-#[path = "util.rs"]
 mod util;
 
 use criterion::{Criterion, criterion_group, criterion_main};

@@ -1,7 +1,6 @@
 //! A multirate graph (1 kHz plant + PID, 50 Hz planner with an event, an event-triggered
 //! counter): ticks per second, against the same blocks all at 1 kHz with no events.
 
-#[path = "util.rs"]
 mod util;
 
 use criterion::{Criterion, criterion_group, criterion_main};

@@ -2,7 +2,6 @@
 //! same graph without recording. Prints the achievable real-time factor of both. Target:
 //! ≥ 50× real time while recording.
 
-#[path = "util.rs"]
 mod util;
 
 use criterion::{Criterion, criterion_group, criterion_main};

@@ -1,1 +1,13 @@
-//! placeholder
+//! gaitflow-blocks: the walking-control stack of a LOLA-class biped and its simulated robot, one block per file (see DESIGN.md for the catalogue).
+
+use gaitflow_framework::Registry;
+
+pub mod global;
+pub mod model;
+pub mod signals;
+
+/// Registers this crate's block kinds and signal types.
+pub fn register(r: &mut Registry) {
+    signals::register(r);
+    global::register(r);
+}

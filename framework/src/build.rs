@@ -42,7 +42,7 @@ pub(crate) struct BlockRt {
     /// Trigger slot and the pulse count last seen.
     pub trigger: Option<(Arc<dyn AnySlot>, u64)>,
     /// `(producer slot, latch)`: copied at the end of every group tick.
-    pub latches: Vec<(Arc<dyn AnySlot>, Arc<dyn AnySlot>)>,
+    pub latches: Vec<Latch>,
     /// Outgoing cross-group links (indices into the group's `out_links`).
     pub sends: Vec<usize>,
     /// Recorded outputs.
@@ -50,6 +50,9 @@ pub(crate) struct BlockRt {
     /// Every slot this block owns (outputs), for reset.
     pub outputs: Vec<Arc<dyn AnySlot>>,
 }
+
+/// `(producer slot, latch slot)` of an input of a block without direct feedthrough.
+pub(crate) type Latch = (Arc<dyn AnySlot>, Arc<dyn AnySlot>);
 
 /// One recorded output of a block.
 pub(crate) struct Recorded {
@@ -464,7 +467,7 @@ pub fn build(spec: GraphSpec, registry: &Registry) -> Result<Program, Diagnostic
 
     // ---- bind wires: direct, latched, or mirrored across groups -----------------------------
     let latency_of = |i: usize| spec.blocks[i].latency.unwrap_or(groups[group(i)].period);
-    let mut latches: Vec<Vec<(Arc<dyn AnySlot>, Arc<dyn AnySlot>)>> = vec![Vec::new(); insts.len()];
+    let mut latches: Vec<Vec<Latch>> = vec![Vec::new(); insts.len()];
     let mut mirrors: Vec<Vec<Arc<dyn AnySlot>>> = vec![Vec::new(); ng];
     let mut mirror_of: BTreeMap<((usize, usize), usize), usize> = BTreeMap::new();
     let mut out_links: Vec<Vec<OutLink>> = (0..ng).map(|_| Vec::new()).collect();

@@ -224,13 +224,13 @@ impl Program {
         let results = std::thread::scope(|scope| {
             let mut handles = Vec::new();
             for (g, ((exec, pending), (rx_g, (tx_g, rtx)))) in
-                execs.iter_mut().zip(pendings).zip(rx.into_iter().zip(tx.into_iter().zip(rec_tx.into_iter()))).enumerate()
+                execs.iter_mut().zip(pendings).zip(rx.into_iter().zip(tx.into_iter().zip(rec_tx))).enumerate()
             {
                 let periods = periods.clone();
                 let cpus = rt.cpus.clone();
                 let prio = rt.fifo_priority.map(|p| p - g as i32);
                 let tick_wall = &tick_wall;
-                handles.push(scope.spawn(move || -> Result<(Option<Timing>, (u64, u64, f64)), RunError> {
+                handles.push(scope.spawn(move || -> Result<GroupOutcome, RunError> {
                     let name = exec.info.name.clone();
                     setup_thread(&name, g, prio, &cpus)?;
                     let mut pending = pending;
@@ -371,6 +371,9 @@ impl Program {
         Ok((report, rec.finish()?.into_inner()))
     }
 }
+
+/// What a rate-group thread returns: its timing and `(releases, deadline misses, max late µs)`.
+type GroupOutcome = (Option<Timing>, (u64, u64, f64));
 
 fn first_release(start: u64, period: u64) -> u64 {
     start.div_ceil(period) * period

@@ -1,0 +1,486 @@
+//! WalkingStateMachine: coordinates the global control (thesis section 3.2.3: "a finite state
+//! machine that can change its state between standing, start walking, walking and stop
+//! walking. The walking-state is further partitioned in a Single Support (SS) phase, a Double
+//! Support (DS) phase and a contact event when the current swing leg touches the ground").
+//!
+//! Ports: input `plan` (`gaitflow::StepPlan`, required), optional inputs `foot_force_z_n`
+//! (`[f64; 2]`, measured vertical foot forces `[right, left]`, N) and `contact_switch`
+//! (`[bool; 2]`, contact switches of the soles); output `state` (`gaitflow::WalkingState`);
+//! event outputs `step_start` and `touch_down` (payload `gaitflow::StepEvent`) and
+//! `phase_change` (payload `gaitflow::WalkingPhase`, the new phase). Runs at the local rate
+//! (1 kHz) so that a contact is seen in the millisecond it happens.
+//!
+//! Transitions (a step is DS then SS, see `gaitflow::Step`):
+//!
+//! ```text
+//! Standing ──plan holds a start step k──▶ StartWalking (DS of k)            step_start(k)
+//! StartWalking / DoubleSupport ──DS time over──▶ SingleSupport (lift-off)
+//! SingleSupport ──SS time over, or early contact──▶ touch_down(k), then step k+1:
+//!     walk step ──▶ DoubleSupport                                            step_start(k+1)
+//!     stop step ──▶ StopWalking                                              step_start(k+1)
+//!     missing   ──▶ StopWalking with `fallback_stop_ds_s`, state.fault = true
+//! StopWalking ──DS time over──▶ Standing
+//! ```
+//!
+//! Early contact (event-based control, Buschmann et al. 2012, cited in 3.2.3): in SS, once
+//! `early_contact_min_ss_fraction` of the swing has passed, a vertical force on the swing foot
+//! above `contact_force_threshold_n` or a closed contact switch ends the SS phase before the
+//! planned transition: the touch-down event carries `early_contact = true` and the next DS
+//! starts at once (section 6.4.4: "If the detected contact state of the current swing leg
+//! switches to closed before the planned step time is passed, the next double support phase is
+//! initiated"). That DS is longer by the time the contact came early (`state.early_by_s`), so
+//! it ends — and the rest of the plan runs — at the planned times; the pattern generator holds
+//! the ZMP on the old stance foot for that time, which keeps the CoG plan nearly unchanged.
+//! A late contact does not hold the machine: the SS phase ends at its planned time, and
+//! `state.late_contact` reports that the swing foot had no sensed contact then (only once any
+//! contact was ever sensed, i.e. when sensors are wired).
+//!
+//! At its first step the machine fires `step_start` for the standing pose (kind `Stand`, index
+//! 0) so that the pattern generator produces the initial standing pattern.
+//!
+//! Params: `contact_force_threshold_n` (100 N ≈ 1/6 of LOLA's weight, estimate),
+//! `use_contact_switches` (true), `early_contact` (true: enable the event-based transition),
+//! `early_contact_min_ss_fraction` (0.5, estimate), `fallback_stop_ds_s` (0.8 s).
+
+use crate::signals::{Foot, Step, StepEvent, StepKind, StepPlan, WalkingPhase, WalkingState};
+use gaitflow_framework::prelude::*;
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StateMachineParams {
+    /// Vertical swing-foot force that counts as contact, N (estimate).
+    pub contact_force_threshold_n: f64,
+    /// A closed contact switch of the swing foot counts as contact.
+    pub use_contact_switches: bool,
+    /// Enables the early-contact transition (and the late-contact flag).
+    pub early_contact: bool,
+    /// Share of the SS phase during which contacts are ignored (the foot is lifting off).
+    pub early_contact_min_ss_fraction: f64,
+    /// DS of the stop the machine makes when the plan lacks the next step, s.
+    pub fallback_stop_ds_s: f64,
+}
+
+impl Default for StateMachineParams {
+    fn default() -> Self {
+        StateMachineParams {
+            contact_force_threshold_n: 100.0,
+            use_contact_switches: true,
+            early_contact: true,
+            early_contact_min_ss_fraction: 0.5,
+            fallback_stop_ds_s: 0.8,
+        }
+    }
+}
+
+impl StateMachineParams {
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.contact_force_threshold_n.is_finite() && self.contact_force_threshold_n > 0.0) {
+            return Err(format!("contact_force_threshold_n must be finite and > 0, found {}", self.contact_force_threshold_n));
+        }
+        if !(0.0..=1.0).contains(&self.early_contact_min_ss_fraction) {
+            return Err(format!("early_contact_min_ss_fraction must be in [0, 1], found {}", self.early_contact_min_ss_fraction));
+        }
+        if !(self.fallback_stop_ds_s.is_finite() && self.fallback_stop_ds_s > 0.0) {
+            return Err(format!("fallback_stop_ds_s must be finite and > 0, found {}", self.fallback_stop_ds_s));
+        }
+        Ok(())
+    }
+}
+
+/// Events of one state-machine step.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FsmEvents {
+    pub step_start: Option<StepEvent>,
+    pub touch_down: Option<StepEvent>,
+    pub phase_change: Option<WalkingPhase>,
+}
+
+/// Sensor input of one step.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ContactSense {
+    /// Vertical foot forces `[right, left]`, N.
+    pub force_z_n: [f64; 2],
+    /// Contact switches `[right, left]`.
+    pub switch_closed: [bool; 2],
+}
+
+/// The walking state machine (algorithm, no framework types).
+#[derive(Clone, Debug)]
+pub struct WalkingStateMachine {
+    p: StateMachineParams,
+    state: WalkingState,
+    current: Step,
+    started: bool,
+    /// Some contact was ever sensed (the sensors are wired).
+    sensed_any: bool,
+}
+
+impl WalkingStateMachine {
+    pub fn new(p: StateMachineParams) -> Result<Self, String> {
+        p.validate()?;
+        Ok(WalkingStateMachine { p, state: Self::initial_state(), current: Step::default(), started: false, sensed_any: false })
+    }
+
+    fn initial_state() -> WalkingState {
+        WalkingState { phase: WalkingPhase::Standing, planned_contact: [true, true], ..Default::default() }
+    }
+
+    pub fn state(&self) -> &WalkingState {
+        &self.state
+    }
+
+    /// The step the machine is executing (its parameters latched at its start).
+    pub fn current_step(&self) -> &Step {
+        &self.current
+    }
+
+    pub fn reset(&mut self) {
+        self.state = Self::initial_state();
+        self.current = Step::default();
+        self.started = false;
+        self.sensed_any = false;
+    }
+
+    fn contact(&self, foot: Foot, s: &ContactSense) -> bool {
+        let i = foot.index();
+        let f = s.force_z_n[i];
+        (f.is_finite() && f > self.p.contact_force_threshold_n) || (self.p.use_contact_switches && s.switch_closed[i])
+    }
+
+    fn set_phase(&mut self, phase: WalkingPhase, t: f64, duration: f64, ev: &mut FsmEvents) {
+        self.state.phase = phase;
+        self.state.phase_start_s = t;
+        self.state.phase_end_s = t + duration.max(0.0);
+        self.state.time_in_phase_s = 0.0;
+        self.state.planned_contact = match phase {
+            WalkingPhase::SingleSupport => {
+                let mut c = [true, true];
+                c[self.current.swing_foot.index()] = false;
+                c
+            }
+            _ => [true, true],
+        };
+        ev.phase_change = Some(phase);
+    }
+
+    fn start_step(&mut self, s: Step, t: f64, early: bool, ev: &mut FsmEvents) {
+        self.current = s;
+        self.state.step_index = s.index;
+        self.state.step = s;
+        self.state.step_start_s = t;
+        let phase = match s.kind {
+            StepKind::Start => WalkingPhase::StartWalking,
+            StepKind::Stop | StepKind::Stand => WalkingPhase::StopWalking,
+            StepKind::Walk => WalkingPhase::DoubleSupport,
+        };
+        self.set_phase(phase, t, s.ds_duration_s, ev);
+        ev.step_start = Some(StepEvent { index: s.index, kind: s.kind, swing_foot: s.swing_foot, time_s: t, early_contact: early });
+    }
+
+    fn touch_down(&mut self, plan: &StepPlan, t: f64, early: bool, late: bool, ev: &mut FsmEvents) {
+        let done = self.current;
+        let early_by = if early { (self.state.phase_end_s - t).max(0.0) } else { 0.0 };
+        self.state.early_contact = early;
+        self.state.early_by_s = early_by;
+        self.state.late_contact = late;
+        self.state.touch_downs += 1;
+        ev.touch_down =
+            Some(StepEvent { index: done.index, kind: done.kind, swing_foot: done.swing_foot, time_s: t, early_contact: early });
+        match plan.get(done.index + 1).copied() {
+            Some(mut next) if next.is_valid() && next.kind != StepKind::Stand => {
+                if next.kind == StepKind::Start {
+                    next.kind = StepKind::Walk;
+                }
+                // The DS starts now and ends where it was planned to end.
+                next.ds_duration_s += early_by;
+                self.start_step(next, t, early, ev);
+            }
+            _ => {
+                self.state.fault = true;
+                let stop = Step {
+                    index: done.index + 1,
+                    kind: StepKind::Stop,
+                    swing_foot: done.swing_foot.other(),
+                    ss_duration_s: 0.0,
+                    ds_duration_s: self.p.fallback_stop_ds_s + early_by,
+                    ..done
+                };
+                self.start_step(stop, t, early, ev);
+            }
+        }
+    }
+
+    /// Advances the machine to time `t` (one call per control period `dt`).
+    pub fn step(&mut self, t: f64, dt: f64, plan: &StepPlan, sense: &ContactSense) -> FsmEvents {
+        let mut ev = FsmEvents::default();
+        self.sensed_any |= self.contact(Foot::Right, sense) || self.contact(Foot::Left, sense);
+        if !self.started {
+            self.started = true;
+            self.state.phase_start_s = t;
+            self.state.phase_end_s = t;
+            ev.step_start = Some(StepEvent {
+                index: self.state.step_index,
+                kind: StepKind::Stand,
+                swing_foot: Foot::Right,
+                time_s: t,
+                early_contact: false,
+            });
+            // The first call only announces the standing pose (one step_start per call).
+            return ev;
+        }
+        let eps = 0.5 * dt.abs();
+        let due = t >= self.state.phase_end_s - eps;
+        match self.state.phase {
+            WalkingPhase::Standing => {
+                if let Some(s) = plan.get(self.state.step_index + 1).copied()
+                    && s.kind == StepKind::Start
+                    && s.is_valid()
+                {
+                    self.start_step(s, t, false, &mut ev);
+                }
+            }
+            WalkingPhase::StartWalking | WalkingPhase::DoubleSupport => {
+                if due {
+                    let ss = self.current.ss_duration_s;
+                    self.set_phase(WalkingPhase::SingleSupport, t, ss, &mut ev);
+                }
+            }
+            WalkingPhase::SingleSupport => {
+                let swing = self.current.swing_foot;
+                let contact = self.contact(swing, sense);
+                let armed = t >= self.state.phase_start_s + self.p.early_contact_min_ss_fraction * self.current.ss_duration_s - eps;
+                if due {
+                    let late = self.p.early_contact && self.sensed_any && !contact;
+                    self.touch_down(plan, t, false, late, &mut ev);
+                } else if self.p.early_contact && armed && contact {
+                    self.touch_down(plan, t, true, false, &mut ev);
+                }
+            }
+            WalkingPhase::StopWalking => {
+                if due {
+                    self.set_phase(WalkingPhase::Standing, t, 0.0, &mut ev);
+                }
+            }
+        }
+        self.state.time_in_phase_s = (t - self.state.phase_start_s).max(0.0);
+        ev
+    }
+}
+
+/// Block adapter: see the module doc.
+pub struct WalkingStateMachineBlock {
+    fsm: WalkingStateMachine,
+    plan: In<StepPlan>,
+    force: In<[f64; 2]>,
+    switch: In<[bool; 2]>,
+    state: Out<WalkingState>,
+    step_start: EventOut<StepEvent>,
+    touch_down: EventOut<StepEvent>,
+    phase_change: EventOut<WalkingPhase>,
+}
+
+impl BlockKind for WalkingStateMachineBlock {
+    const KIND: &'static str = "WalkingStateMachine";
+    const SOURCE: &'static str = include_str!("state_machine.rs");
+    type Params = StateMachineParams;
+
+    fn build(p: StateMachineParams, b: &mut Build<'_>) -> Result<Self, String> {
+        let fsm = WalkingStateMachine::new(p)?;
+        Ok(WalkingStateMachineBlock {
+            fsm,
+            plan: b.input("plan", "step plan (current and future steps)"),
+            force: b.input_or("foot_force_z_n", [0.0, 0.0], "measured vertical foot forces [right, left], N"),
+            switch: b.input_or("contact_switch", [false, false], "sole contact switches [right, left]"),
+            state: b.output("state", "walking state: phase, step, timing, contact flags"),
+            step_start: b.event_out("step_start", "a step (DS) starts; also once at start-up for the standing pose"),
+            touch_down: b.event_out("touch_down", "the swing foot touched down (planned or early contact)"),
+            phase_change: b.event_out("phase_change", "the walking phase changed (payload: new phase)"),
+        })
+    }
+}
+
+impl Block for WalkingStateMachineBlock {
+    fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
+        let sense = ContactSense { force_z_n: *cx.get(&self.force), switch_closed: *cx.get(&self.switch) };
+        let (t, dt) = (cx.time_s(), cx.dt_s());
+        let ev = self.fsm.step(t, dt, cx.get(&self.plan), &sense);
+        // Order of the pulses within the tick: touch-down, then the new step.
+        if let Some(e) = ev.touch_down {
+            cx.emit(&self.touch_down, e);
+        }
+        if let Some(e) = ev.step_start {
+            cx.emit(&self.step_start, e);
+        }
+        if let Some(ph) = ev.phase_change {
+            cx.emit(&self.phase_change, ph);
+        }
+        let s = *self.fsm.state();
+        cx.set(&self.state, s);
+        Ok(())
+    }
+
+    fn reset(&mut self) {
+        self.fsm.reset();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gaitflow_framework::port::EventCell;
+    use gaitflow_framework::testing::Harness;
+
+    fn plan_from(first: u64) -> StepPlan {
+        let mut p = StepPlan::default();
+        p.clear(first);
+        p.push(Step { kind: StepKind::Start, swing_foot: Foot::Right, ds_duration_s: 0.8, ss_duration_s: 0.64, ..Default::default() });
+        p.push(Step { kind: StepKind::Walk, swing_foot: Foot::Left, ds_duration_s: 0.16, ss_duration_s: 0.64, ..Default::default() });
+        p.push(Step { kind: StepKind::Walk, swing_foot: Foot::Right, ds_duration_s: 0.16, ss_duration_s: 0.64, ..Default::default() });
+        p.push(Step { kind: StepKind::Stop, swing_foot: Foot::Left, ds_duration_s: 0.8, ss_duration_s: 0.0, ..Default::default() });
+        p
+    }
+
+    /// Runs the machine at 1 kHz from `t = 0` for `n` ticks with contacts from `sense(t)`;
+    /// returns (tick, events) for every tick with an event, and the final state.
+    fn run(plan: &StepPlan, n: u64, sense: impl Fn(f64) -> ContactSense) -> (Vec<(u64, FsmEvents)>, WalkingState) {
+        let mut m = WalkingStateMachine::new(StateMachineParams::default()).unwrap_or_else(|e| panic!("{e}"));
+        let mut out = Vec::new();
+        for k in 0..n {
+            let t = k as f64 * 1e-3;
+            let ev = m.step(t, 1e-3, plan, &sense(t));
+            if ev != FsmEvents::default() {
+                out.push((k, ev));
+            }
+        }
+        (out, *m.state())
+    }
+
+    fn phases(ev: &[(u64, FsmEvents)]) -> Vec<(u64, WalkingPhase)> {
+        ev.iter().filter_map(|(k, e)| e.phase_change.map(|p| (*k, p))).collect()
+    }
+
+    #[test]
+    fn scripted_walk_without_sensors_follows_the_plan_timing() {
+        let (ev, end) = run(&plan_from(1), 5000, |_| ContactSense::default());
+        assert_eq!(ev[0].1.step_start.map(|e| e.kind), Some(StepKind::Stand), "initial standing pattern");
+        use WalkingPhase::*;
+        assert_eq!(
+            phases(&ev),
+            vec![
+                (1, StartWalking),
+                (801, SingleSupport),
+                (1441, DoubleSupport),
+                (1601, SingleSupport),
+                (2241, DoubleSupport),
+                (2401, SingleSupport),
+                (3041, StopWalking),
+                (3841, Standing)
+            ]
+        );
+        let tds: Vec<(u64, u64, bool)> = ev.iter().filter_map(|(k, e)| e.touch_down.map(|t| (*k, t.index, t.early_contact))).collect();
+        assert_eq!(tds, vec![(1441, 1, false), (2241, 2, false), (3041, 3, false)]);
+        let starts: Vec<(u64, u64, StepKind)> = ev.iter().filter_map(|(k, e)| e.step_start.map(|s| (*k, s.index, s.kind))).collect();
+        assert_eq!(
+            starts,
+            [
+                (0, 0, StepKind::Stand),
+                (1, 1, StepKind::Start),
+                (1441, 2, StepKind::Walk),
+                (2241, 3, StepKind::Walk),
+                (3041, 4, StepKind::Stop)
+            ]
+        );
+        assert_eq!(end.phase, Standing);
+        assert_eq!(end.step_index, 4);
+        assert!(!end.fault);
+        // No sensors: no late-contact flag.
+        assert!(!end.late_contact);
+    }
+
+    #[test]
+    fn early_contact_ends_single_support_and_starts_the_next_step() {
+        // Step 1 (started at t = 1 ms) swings the right foot in SS [0.801, 1.441); the right foot
+        // reports 300 N from t = 1.30 s (early) and the left from t = 2.0 s (step 2: DS
+        // [1.30, 1.601) — longer by the 0.141 s the contact came early — SS [1.601, 2.241)).
+        let sense = |t: f64| {
+            let mut s = ContactSense::default();
+            if !(0.8..1.30).contains(&t) {
+                s.force_z_n[0] = 300.0;
+            }
+            if !(1.60..2.0).contains(&t) {
+                s.force_z_n[1] = 300.0;
+            }
+            s
+        };
+        let (ev, _) = run(&plan_from(1), 2500, sense);
+        let tds: Vec<(u64, u64, bool)> = ev.iter().filter_map(|(k, e)| e.touch_down.map(|t| (*k, t.index, t.early_contact))).collect();
+        assert_eq!(tds[..2], [(1300, 1, true), (2000, 2, true)]);
+        let ph = phases(&ev);
+        assert!(ph.contains(&(1300, WalkingPhase::DoubleSupport)), "{ph:?}");
+        assert!(ph.contains(&(1601, WalkingPhase::SingleSupport)), "the DS after an early contact ends at its planned time: {ph:?}");
+        let start2 = ev.iter().find_map(|(k, e)| e.step_start.filter(|s| s.index == 2).map(|s| (*k, s.early_contact)));
+        assert_eq!(start2, Some((1300, true)));
+    }
+
+    #[test]
+    fn contacts_early_in_the_swing_are_ignored() {
+        // The swing foot still reports load right after lift-off (first half of SS).
+        let sense = |t: f64| ContactSense { force_z_n: if t < 1.0 { [300.0, 300.0] } else { [0.0, 300.0] }, switch_closed: [false; 2] };
+        let (ev, end) = run(&plan_from(1), 1500, sense);
+        let td = ev.iter().find_map(|(k, e)| e.touch_down.map(|t| (*k, t.early_contact)));
+        assert_eq!(td, Some((1441, false)));
+        assert!(end.late_contact, "sensors wired, no contact at the planned touch-down");
+    }
+
+    #[test]
+    fn contact_switch_counts_as_contact() {
+        let sense = |t: f64| ContactSense { force_z_n: [0.0; 2], switch_closed: [t >= 1.2, true] };
+        let (ev, _) = run(&plan_from(1), 1500, sense);
+        let td = ev.iter().find_map(|(k, e)| e.touch_down.map(|t| (*k, t.early_contact)));
+        assert_eq!(td, Some((1200, true)));
+    }
+
+    #[test]
+    fn missing_next_step_stops_with_a_fault() {
+        let mut p = StepPlan::default();
+        p.clear(1);
+        p.push(Step { kind: StepKind::Start, ds_duration_s: 0.2, ss_duration_s: 0.3, ..Default::default() });
+        let (ev, end) = run(&p, 2000, |_| ContactSense::default());
+        assert!(end.fault);
+        assert_eq!(end.phase, WalkingPhase::Standing);
+        assert!(phases(&ev).contains(&(501, WalkingPhase::StopWalking)));
+        assert!(phases(&ev).contains(&(1301, WalkingPhase::Standing)));
+    }
+
+    #[test]
+    fn waits_for_a_start_step_of_the_right_index() {
+        let (ev, end) = run(&plan_from(7), 500, |_| ContactSense::default());
+        assert_eq!(end.phase, WalkingPhase::Standing);
+        assert_eq!(ev.len(), 1, "only the initial standing event");
+    }
+
+    #[test]
+    fn block_emits_events() {
+        let mut h = Harness::new::<WalkingStateMachineBlock>("(early_contact_min_ss_fraction: 0.25)", 1000);
+        let plan = h.input::<StepPlan>("plan");
+        let force = h.input::<[f64; 2]>("foot_force_z_n");
+        let starts = h.output::<EventCell<StepEvent>>("step_start");
+        let tds = h.output::<EventCell<StepEvent>>("touch_down");
+        let state = h.output::<WalkingState>("state");
+        h.set(&plan, plan_from(1));
+        h.step();
+        assert_eq!(h.get(&starts).seq, 1, "the standing pattern first");
+        assert_eq!(h.get(&starts).payload.kind, StepKind::Stand);
+        h.step();
+        assert_eq!(h.get(&starts).seq, 2, "then the start step");
+        assert_eq!(h.get(&state).phase, WalkingPhase::StartWalking);
+        h.step_n(1000); // next t = 1.002 s: SS of step 1 since 0.801 s, contacts armed from 0.961 s
+        h.set(&force, [300.0, 300.0]);
+        h.step();
+        let td = h.get(&tds);
+        assert_eq!(td.seq, 1);
+        assert!(td.payload.early_contact && td.payload.index == 1);
+        assert_eq!(h.get(&state).phase, WalkingPhase::DoubleSupport);
+        assert_eq!(h.get(&starts).payload.index, 2);
+    }
+}

@@ -1,0 +1,516 @@
+//! Floating-base configuration, forward kinematics, frame Jacobians and the centre of gravity.
+//!
+//! # Coordinates
+//!
+//! A configuration ([`Configuration`]) is the base (root link) pose in the world — position
+//! `p` and orientation `R` as a unit quaternion — plus the `n` joint positions. It has `6 + n`
+//! degrees of freedom (for LOLA `q ∈ R^30`, thesis section 3.2.3).
+//!
+//! A generalized velocity `ν ∈ R^(6+n)` (a `DVector`) is laid out as
+//! `[ω_b; v_b; q̇]`, where `ω_b` is the base angular velocity and `v_b` the velocity of the
+//! base origin, **both in base (body) coordinates** — Featherstone's choice for a floating base
+//! (*Rigid Body Dynamics Algorithms*, 2008, section 9.4), so `ṗ = R v_b` and `Ṙ = R ω_b×`.
+//! Generalized accelerations and forces use the same layout; the base part of a force is the
+//! wrench `[moment about the base origin; force]` in base coordinates.
+//!
+//! # Jacobians
+//!
+//! [`Kinematics::frame_jacobian`] returns the 6 × (6+n) matrix `J` with
+//! `[ω_f; ṗ_f] = J ν`, where `ω_f` is the angular velocity of the frame and `ṗ_f` the velocity
+//! of the frame origin, **both in world coordinates** ("world-aligned": what a task-space
+//! inverse kinematics on positions and orientations needs, thesis eq. (3.5)). Angular rows
+//! first, as everywhere in [`crate::model`].
+//!
+//! The CoG Jacobian `J_G` (3 × (6+n)) gives the world velocity of the total centre of mass,
+//! `ṙ_G = J_G ν`.
+
+use super::error::ModelError;
+use super::tree::{BodyId, FrameId, JointKind, Model};
+use nalgebra::{DVector, Isometry3, Matrix3, Matrix3xX, Matrix6xX, Translation3, UnitQuaternion, Vector3};
+
+/// A floating-base configuration: base pose in the world and joint positions.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Configuration {
+    /// Position of the base (root link) frame origin in the world \[m\].
+    pub base_position: Vector3<f64>,
+    /// Orientation of the base frame in the world (`p_world = R p_base + p`).
+    pub base_orientation: UnitQuaternion<f64>,
+    /// Joint positions in joint index order \[rad or m\].
+    pub joints: DVector<f64>,
+}
+
+impl Configuration {
+    /// Base at the world origin, upright, all joints at zero (for LOLA: standing straight).
+    pub fn zero(model: &Model) -> Self {
+        Self { base_position: Vector3::zeros(), base_orientation: UnitQuaternion::identity(), joints: DVector::zeros(model.n_joints()) }
+    }
+
+    /// The base pose as an isometry (world ← base).
+    pub fn base_pose(&self) -> Isometry3<f64> {
+        Isometry3::from_parts(Translation3::from(self.base_position), self.base_orientation)
+    }
+
+    /// Checks that the configuration fits `model`.
+    pub fn check(&self, model: &Model) -> Result<(), ModelError> {
+        if self.joints.len() != model.n_joints() {
+            return Err(ModelError::Dimension {
+                what: "Configuration::joints",
+                expected: model.n_joints().to_string(),
+                found: self.joints.len().to_string(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Moves the configuration along the generalized velocity `v` (layout in the module doc)
+    /// for `dt` seconds, first order: `p += R v_b dt`, `R ← R exp(ω_b dt)`, `q += q̇ dt`.
+    pub fn integrate(&mut self, v: &DVector<f64>, dt: f64) -> Result<(), ModelError> {
+        let n = self.joints.len();
+        check_len("generalized velocity", v, 6 + n)?;
+        let w = Vector3::new(v[0], v[1], v[2]);
+        let vb = Vector3::new(v[3], v[4], v[5]);
+        self.base_position += self.base_orientation * vb * dt;
+        self.base_orientation *= UnitQuaternion::from_scaled_axis(w * dt);
+        self.base_orientation.renormalize_fast();
+        for k in 0..n {
+            self.joints[k] += v[6 + k] * dt;
+        }
+        Ok(())
+    }
+}
+
+pub(crate) fn check_len(what: &'static str, v: &DVector<f64>, n: usize) -> Result<(), ModelError> {
+    if v.len() != n {
+        return Err(ModelError::Dimension { what, expected: n.to_string(), found: v.len().to_string() });
+    }
+    Ok(())
+}
+
+/// The pose of body `i >= 1` relative to its parent body frame for joint position `q`
+/// (`X_J X_tree` of RBDA section 4.2, as a rotation and translation).
+#[inline]
+pub(crate) fn joint_relative(model: &Model, i: usize, q: f64) -> (Matrix3<f64>, Vector3<f64>) {
+    let b = &model.bodies[i];
+    let j = &model.joints[i - 1];
+    match j.kind {
+        JointKind::Revolute | JointKind::Continuous => {
+            let rj = nalgebra::Rotation3::from_axis_angle(&j.axis, q);
+            (b.tree_rot * rj.matrix(), b.tree_pos)
+        }
+        JointKind::Prismatic => (b.tree_rot, b.tree_pos + b.tree_rot * (j.axis.into_inner() * q)),
+    }
+}
+
+/// Forward-kinematics results for one configuration, with reusable buffers.
+///
+/// [`Kinematics::update`] computes the world pose of every body and frame, the world joint
+/// axes, and the subtree masses/CoMs; the query methods then read these without allocating.
+/// A new `Kinematics` holds the zero configuration.
+#[derive(Clone, Debug)]
+pub struct Kinematics {
+    base_rot: Matrix3<f64>,
+    base_pos: Vector3<f64>,
+    body_rot: Vec<Matrix3<f64>>,
+    body_pos: Vec<Vector3<f64>>,
+    body_pose: Vec<Isometry3<f64>>,
+    frame_pose: Vec<Isometry3<f64>>,
+    /// World axis of joint `k` (body `k + 1`).
+    axis_world: Vec<Vector3<f64>>,
+    subtree_mass: Vec<f64>,
+    /// First mass moment of each subtree about the world origin (Σ m c).
+    subtree_moment: Vec<Vector3<f64>>,
+    n_joints: usize,
+}
+
+impl Kinematics {
+    /// Buffers for `model`, filled for the zero configuration.
+    pub fn new(model: &Model) -> Self {
+        let nb = model.bodies.len();
+        let mut k = Self {
+            base_rot: Matrix3::identity(),
+            base_pos: Vector3::zeros(),
+            body_rot: vec![Matrix3::identity(); nb],
+            body_pos: vec![Vector3::zeros(); nb],
+            body_pose: vec![Isometry3::identity(); nb],
+            frame_pose: vec![Isometry3::identity(); model.frames.len()],
+            axis_world: vec![Vector3::zeros(); model.joints.len()],
+            subtree_mass: vec![0.0; nb],
+            subtree_moment: vec![Vector3::zeros(); nb],
+            n_joints: model.joints.len(),
+        };
+        k.compute(model, &Configuration::zero(model));
+        k
+    }
+
+    /// Forward kinematics of every body and frame for `q` (no allocation).
+    pub fn update(&mut self, model: &Model, q: &Configuration) -> Result<(), ModelError> {
+        q.check(model)?;
+        if self.n_joints != model.n_joints() || self.frame_pose.len() != model.frames.len() {
+            return Err(ModelError::Dimension {
+                what: "Kinematics buffers (made for another model)",
+                expected: format!("{} joints", model.n_joints()),
+                found: format!("{} joints", self.n_joints),
+            });
+        }
+        self.compute(model, q);
+        Ok(())
+    }
+
+    fn compute(&mut self, model: &Model, q: &Configuration) {
+        self.base_rot = q.base_orientation.to_rotation_matrix().into_inner();
+        self.base_pos = q.base_position;
+        self.body_rot[0] = self.base_rot;
+        self.body_pos[0] = self.base_pos;
+        for i in 1..model.bodies.len() {
+            let p = model.parent_index(i);
+            let (r, t) = joint_relative(model, i, q.joints[i - 1]);
+            self.body_pos[i] = self.body_pos[p] + self.body_rot[p] * t;
+            self.body_rot[i] = self.body_rot[p] * r;
+            self.axis_world[i - 1] = self.body_rot[i] * model.joints[i - 1].axis.into_inner();
+        }
+        for i in 0..model.bodies.len() {
+            let rot = nalgebra::Rotation3::from_matrix_unchecked(self.body_rot[i]);
+            self.body_pose[i] = Isometry3::from_parts(Translation3::from(self.body_pos[i]), UnitQuaternion::from_rotation_matrix(&rot));
+        }
+        for (fp, fr) in self.frame_pose.iter_mut().zip(model.frames.iter()) {
+            *fp = self.body_pose[fr.body.0] * fr.placement;
+        }
+        for i in 0..model.bodies.len() {
+            let inertia = &model.bodies[i].inertia;
+            self.subtree_mass[i] = inertia.mass;
+            self.subtree_moment[i] = self.body_pos[i] * inertia.mass + self.body_rot[i] * inertia.h;
+        }
+        for i in (1..model.bodies.len()).rev() {
+            let p = model.parent_index(i);
+            self.subtree_mass[p] += self.subtree_mass[i];
+            let m = self.subtree_moment[i];
+            self.subtree_moment[p] += m;
+        }
+    }
+
+    /// World pose of a body frame.
+    pub fn body_pose(&self, b: BodyId) -> &Isometry3<f64> {
+        &self.body_pose[b.0]
+    }
+
+    /// World rotation matrix of a body frame.
+    pub fn body_rotation(&self, b: BodyId) -> &Matrix3<f64> {
+        &self.body_rot[b.0]
+    }
+
+    /// World position of a body frame origin.
+    pub fn body_position(&self, b: BodyId) -> &Vector3<f64> {
+        &self.body_pos[b.0]
+    }
+
+    /// World pose of a frame.
+    pub fn frame_pose(&self, f: FrameId) -> &Isometry3<f64> {
+        &self.frame_pose[f.0]
+    }
+
+    /// World position of a frame origin.
+    pub fn frame_position(&self, f: FrameId) -> Vector3<f64> {
+        self.frame_pose[f.0].translation.vector
+    }
+
+    /// World poses of all frames, in [`Model::frames`] order.
+    pub fn frame_poses(&self) -> &[Isometry3<f64>] {
+        &self.frame_pose
+    }
+
+    /// World unit axis of joint `k` (index into [`Model::joints`]).
+    pub fn joint_axis(&self, k: usize) -> &Vector3<f64> {
+        &self.axis_world[k]
+    }
+
+    /// Total centre of gravity in the world \[m\].
+    pub fn com(&self) -> Vector3<f64> {
+        self.subtree_moment[0] / self.subtree_mass[0]
+    }
+
+    /// World centre of mass of one body (with its merged fixed links).
+    pub fn body_com(&self, model: &Model, b: BodyId) -> Vector3<f64> {
+        self.body_pos[b.0] + self.body_rot[b.0] * model.bodies[b.0].inertia.com()
+    }
+
+    fn check_cols(&self, model: &Model, what: &'static str, rows: usize, cols: usize) -> Result<(), ModelError> {
+        if model.bodies.len() != self.body_pos.len() || model.frames.len() != self.frame_pose.len() {
+            return Err(ModelError::Dimension {
+                what: "Kinematics buffers (made for another model)",
+                expected: format!("{} bodies", model.bodies.len()),
+                found: format!("{} bodies", self.body_pos.len()),
+            });
+        }
+        let nv = 6 + self.n_joints;
+        if cols != nv {
+            return Err(ModelError::Dimension { what, expected: format!("{rows}x{nv}"), found: format!("{rows}x{cols}") });
+        }
+        Ok(())
+    }
+
+    /// World-aligned Jacobian (see the module doc) of the point with world position `point`
+    /// rigidly attached to body `b`. Columns of joints that do not move `b` are zero.
+    pub fn point_jacobian(&self, model: &Model, b: BodyId, point: &Vector3<f64>, jac: &mut Matrix6xX<f64>) -> Result<(), ModelError> {
+        self.check_cols(model, "point Jacobian", 6, jac.ncols())?;
+        if b.0 >= self.body_pos.len() {
+            return Err(ModelError::Dimension {
+                what: "body id (from another model?)",
+                expected: format!("< {}", self.body_pos.len()),
+                found: b.0.to_string(),
+            });
+        }
+        jac.fill(0.0);
+        // Base: ω = R ω_b, ṗ = R v_b + (R ω_b) × (p − p_b) = R v_b − (p − p_b)× R ω_b.
+        let r = &self.base_rot;
+        let lever = point - self.base_pos;
+        let cross = -super::spatial::skew(&lever) * r;
+        jac.fixed_view_mut::<3, 3>(0, 0).copy_from(r);
+        jac.fixed_view_mut::<3, 3>(3, 0).copy_from(&cross);
+        jac.fixed_view_mut::<3, 3>(3, 3).copy_from(r);
+        let mut i = b.0;
+        while i != 0 {
+            let k = i - 1;
+            let a = self.axis_world[k];
+            match model.joints[k].kind {
+                JointKind::Revolute | JointKind::Continuous => {
+                    let lin = a.cross(&(point - self.body_pos[i]));
+                    jac.fixed_view_mut::<3, 1>(0, 6 + k).copy_from(&a);
+                    jac.fixed_view_mut::<3, 1>(3, 6 + k).copy_from(&lin);
+                }
+                JointKind::Prismatic => {
+                    jac.fixed_view_mut::<3, 1>(3, 6 + k).copy_from(&a);
+                }
+            }
+            i = model.parent_index(i);
+        }
+        Ok(())
+    }
+
+    /// World-aligned 6 × (6+n) Jacobian of frame `f` (module doc): `[ω_f; ṗ_f] = J ν`.
+    pub fn frame_jacobian(&self, model: &Model, f: FrameId, jac: &mut Matrix6xX<f64>) -> Result<(), ModelError> {
+        let (Some(pose), Some(frame)) = (self.frame_pose.get(f.0), model.frames.get(f.0)) else {
+            return Err(ModelError::Dimension {
+                what: "frame id (from another model?)",
+                expected: format!("< {}", self.frame_pose.len()),
+                found: f.0.to_string(),
+            });
+        };
+        let p = pose.translation.vector;
+        self.point_jacobian(model, frame.body, &p, jac)
+    }
+
+    /// CoG Jacobian, 3 × (6+n): `ṙ_G = J_G ν` (world coordinates). Column of joint `k` is
+    /// `(m_sub/m) a × (c_sub − o)` with the mass `m_sub` and CoM `c_sub` of the subtree it moves.
+    pub fn com_jacobian(&self, model: &Model, jac: &mut Matrix3xX<f64>) -> Result<(), ModelError> {
+        self.check_cols(model, "CoG Jacobian", 3, jac.ncols())?;
+        jac.fill(0.0);
+        let m = self.subtree_mass[0];
+        let c = self.subtree_moment[0] / m;
+        let r = &self.base_rot;
+        let cross = -super::spatial::skew(&(c - self.base_pos)) * r;
+        jac.fixed_view_mut::<3, 3>(0, 0).copy_from(&cross);
+        jac.fixed_view_mut::<3, 3>(0, 3).copy_from(r);
+        for i in 1..model.bodies.len() {
+            let k = i - 1;
+            let a = self.axis_world[k];
+            let ms = self.subtree_mass[i];
+            let col = match model.joints[k].kind {
+                JointKind::Revolute | JointKind::Continuous => {
+                    // (m_sub/m) a × (c_sub − o) = a × (Σmc − m_sub o) / m
+                    a.cross(&(self.subtree_moment[i] - self.body_pos[i] * ms)) / m
+                }
+                JointKind::Prismatic => a * (ms / m),
+            };
+            jac.fixed_view_mut::<3, 1>(0, 6 + k).copy_from(&col);
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::test_util::{Rng, lola, random_configuration, testbot};
+    use crate::model::tree::JointId;
+    use nalgebra::{Matrix3xX, Matrix6xX};
+
+    const EPS: f64 = 1e-6;
+
+    /// Central finite differences of a frame's world pose along each generalized velocity
+    /// direction: column `c` is `[ω; ṗ]` for `ν = e_c`.
+    fn fd_frame_jacobian(model: &Model, q: &Configuration, f: FrameId) -> Matrix6xX<f64> {
+        let mut kin = Kinematics::new(model);
+        let nv = model.nv();
+        let mut jac = Matrix6xX::zeros(nv);
+        for c in 0..nv {
+            let mut e = DVector::zeros(nv);
+            e[c] = 1.0;
+            let (mut qp, mut qm) = (q.clone(), q.clone());
+            qp.integrate(&e, EPS).unwrap();
+            qm.integrate(&e, -EPS).unwrap();
+            kin.update(model, &qp).unwrap();
+            let tp = *kin.frame_pose(f);
+            kin.update(model, &qm).unwrap();
+            let tm = *kin.frame_pose(f);
+            let w = (tp.rotation * tm.rotation.inverse()).scaled_axis() / (2.0 * EPS);
+            let v = (tp.translation.vector - tm.translation.vector) / (2.0 * EPS);
+            jac.fixed_view_mut::<3, 1>(0, c).copy_from(&w);
+            jac.fixed_view_mut::<3, 1>(3, c).copy_from(&v);
+        }
+        jac
+    }
+
+    fn check_frame_jacobians(model: &Model, frames: &[&str], seed: u64, n_states: usize) {
+        let mut rng = Rng::new(seed);
+        let mut kin = Kinematics::new(model);
+        let mut jac = Matrix6xX::zeros(model.nv());
+        for _ in 0..n_states {
+            let q = random_configuration(model, &mut rng);
+            kin.update(model, &q).unwrap();
+            for name in frames {
+                let f = model.frame_id(name).unwrap();
+                kin.frame_jacobian(model, f, &mut jac).unwrap();
+                let fd = fd_frame_jacobian(model, &q, f);
+                let err = (&jac - &fd).abs().max();
+                assert!(err < 1e-6, "frame {name}: |J - J_fd|max = {err:e}");
+                // Columns of joints that do not move the frame are zero.
+                for (k, _) in model.joints().iter().enumerate() {
+                    if !model.joint_moves_body(JointId(k), model.frame(f).body) {
+                        assert_eq!(jac.column(6 + k).norm(), 0.0, "{name}, joint {k}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn lola_frame_jacobians_match_finite_differences() {
+        check_frame_jacobians(
+            &lola(),
+            &["l_sole_toe_out", "r_sole_heel_in", "l_sole", "r_fts", "head_camera", "l_hand", "imu", "upper_body"],
+            1,
+            6,
+        );
+    }
+
+    #[test]
+    fn testbot_frame_jacobians_match_finite_differences() {
+        // Covers prismatic and continuous joints, rotated origins and merged fixed links.
+        check_frame_jacobians(&testbot(), &["tip", "l1b", "l2", "l3", "l4", "torso"], 2, 10);
+    }
+
+    fn check_com_jacobian(model: &Model, seed: u64) {
+        let mut rng = Rng::new(seed);
+        let mut kin = Kinematics::new(model);
+        let nv = model.nv();
+        let mut jac = Matrix3xX::zeros(nv);
+        for _ in 0..6 {
+            let q = random_configuration(model, &mut rng);
+            kin.update(model, &q).unwrap();
+            kin.com_jacobian(model, &mut jac).unwrap();
+            let mut fd = Matrix3xX::zeros(nv);
+            for c in 0..nv {
+                let mut e = DVector::zeros(nv);
+                e[c] = 1.0;
+                let (mut qp, mut qm) = (q.clone(), q.clone());
+                qp.integrate(&e, EPS).unwrap();
+                qm.integrate(&e, -EPS).unwrap();
+                let mut k2 = Kinematics::new(model);
+                k2.update(model, &qp).unwrap();
+                let cp = k2.com();
+                k2.update(model, &qm).unwrap();
+                fd.set_column(c, &((cp - k2.com()) / (2.0 * EPS)));
+            }
+            let err = (&jac - &fd).abs().max();
+            assert!(err < 1e-7, "|J_G - J_G,fd|max = {err:e}");
+        }
+    }
+
+    #[test]
+    fn com_jacobian_matches_finite_differences() {
+        check_com_jacobian(&lola(), 3);
+        check_com_jacobian(&testbot(), 4);
+    }
+
+    #[test]
+    fn com_is_the_mass_weighted_mean_of_body_coms() {
+        let model = lola();
+        let mut rng = Rng::new(5);
+        let mut kin = Kinematics::new(&model);
+        let q = random_configuration(&model, &mut rng);
+        kin.update(&model, &q).unwrap();
+        let mut sum = Vector3::zeros();
+        for (i, b) in model.bodies().iter().enumerate() {
+            sum += kin.body_com(&model, BodyId(i)) * b.inertia.mass;
+        }
+        assert!((sum / model.total_mass() - kin.com()).norm() < 1e-12);
+    }
+
+    #[test]
+    fn base_pose_moves_all_frames_rigidly() {
+        let model = lola();
+        let mut rng = Rng::new(6);
+        let mut q = random_configuration(&model, &mut rng);
+        let mut kin = Kinematics::new(&model);
+        kin.update(&model, &q).unwrap();
+        let moved: Vec<_> = kin.frame_poses().to_vec();
+        let base = q.base_pose();
+        q.base_position = Vector3::zeros();
+        q.base_orientation = UnitQuaternion::identity();
+        kin.update(&model, &q).unwrap();
+        for (a, b) in moved.iter().zip(kin.frame_poses()) {
+            let expect = base * b;
+            assert!((a.translation.vector - expect.translation.vector).norm() < 1e-12);
+            assert!(a.rotation.angle_to(&expect.rotation) < 1e-9);
+        }
+    }
+
+    #[test]
+    fn zero_configuration_matches_the_documented_geometry() {
+        // graphs/robots/lola.urdf header: pelvis joints at z = 1.10 (base origin), sole at 0,
+        // ankle 0.10, knee 0.52, hip 0.96 at y = ±0.09, head top 1.80.
+        let model = lola();
+        let kin = Kinematics::new(&model);
+        let base_z = 1.10;
+        let pos = |n: &str| kin.frame_position(model.frame_id(n).unwrap()) + Vector3::z() * base_z;
+        let close = |a: Vector3<f64>, b: [f64; 3]| (a - Vector3::from(b)).norm() < 1e-12;
+        assert!(close(pos("l_sole"), [0.0, 0.09, 0.0]));
+        assert!(close(pos("r_sole"), [0.0, -0.09, 0.0]));
+        assert!(close(pos("l_foot"), [0.0, 0.09, 0.10]));
+        assert!(close(pos("l_shank"), [0.0, 0.09, 0.52]));
+        assert!(close(pos("r_thigh"), [0.0, -0.09, 0.96]));
+        assert!(close(pos("head_top"), [0.0, 0.0, 1.80]));
+        assert!(close(pos("l_sole_heel_out"), [-0.08, 0.145, 0.0]));
+        assert!(close(pos("r_sole_toe_out"), [0.16, -0.145, 0.0]));
+        // All link frames are parallel to the world in the zero configuration.
+        for p in kin.frame_poses() {
+            assert!(p.rotation.angle() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn wrong_sizes_are_errors_not_panics() {
+        let model = testbot();
+        let mut kin = Kinematics::new(&model);
+        let mut q = Configuration::zero(&model);
+        q.joints = DVector::zeros(3);
+        assert!(matches!(kin.update(&model, &q), Err(ModelError::Dimension { .. })));
+        let mut jac = Matrix6xX::zeros(5);
+        let f = model.frame_id("tip").unwrap();
+        let e = kin.frame_jacobian(&model, f, &mut jac).unwrap_err();
+        assert_eq!(e.to_string(), "point Jacobian: expected 6x10, found 6x5");
+        let mut jg = Matrix3xX::zeros(11);
+        assert!(kin.com_jacobian(&model, &mut jg).is_err());
+        let mut q = Configuration::zero(&model);
+        assert!(q.integrate(&DVector::zeros(4), 0.1).is_err());
+        // Buffers or ids of another model are errors, not out-of-bounds panics.
+        let big = lola();
+        let far = big.frame_id("r_sole_toe_in").unwrap();
+        let mut jac = Matrix6xX::zeros(model.nv());
+        assert!(kin.frame_jacobian(&model, far, &mut jac).is_err());
+        let mut jac30 = Matrix6xX::zeros(big.nv());
+        assert!(kin.frame_jacobian(&big, far, &mut jac30).is_err());
+        assert!(kin.point_jacobian(&model, BodyId(20), &Vector3::zeros(), &mut jac).is_err());
+        assert!(kin.update(&big, &Configuration::zero(&big)).is_err());
+    }
+}
