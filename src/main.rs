@@ -196,8 +196,9 @@ fn cmd_blocks(kind: Option<String>) -> Result<()> {
     let reg = gaitflow::registry();
     match kind {
         None => {
+            let w = reg.kind_names().map(str::len).max().unwrap_or(0);
             for k in reg.kinds() {
-                println!("{:<20} {}", k.name, k.summary());
+                println!("{:<w$}  {}", k.name, k.summary());
             }
         }
         Some(name) => {

@@ -40,9 +40,14 @@ pub struct KindEntry {
 }
 
 impl KindEntry {
-    /// First paragraph of the doc (for listings).
-    pub fn summary(&self) -> &str {
-        self.doc.split("\n\n").next().unwrap_or("").lines().next().unwrap_or("")
+    /// The first sentence of the doc's first paragraph, on one line (for listings).
+    pub fn summary(&self) -> String {
+        let para: Vec<&str> = self.doc.split("\n\n").next().unwrap_or("").lines().map(str::trim).collect();
+        let para = para.join(" ");
+        match para.find(". ") {
+            Some(i) => para[..=i].to_string(),
+            None => para,
+        }
     }
 }
 
