@@ -3,6 +3,7 @@
 use gaitflow_framework::Registry;
 
 pub mod global;
+pub mod local;
 pub mod model;
 pub mod signals;
 
@@ -10,4 +11,5 @@ pub mod signals;
 pub fn register(r: &mut Registry) {
     signals::register(r);
     global::register(r);
+    local::register(r);
 }

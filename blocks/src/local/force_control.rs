@@ -1,0 +1,287 @@
+//! HybridForceControl: hybrid position/force control of the feet with an explicit compliant
+//! contact model, thesis eqs. (3.2)–(3.4) (section 3.2.3, Figure 3.8).
+//!
+//! Per foot `i` the force-controlled components (selection `S_λ`) are the vertical force and
+//! the two horizontal (tilting) moments, `Λ_c,i = [F_z, T_x, T_y]`; the matching task-space
+//! components (selection `S_x`) are the vertical foot position and the foot roll/pitch,
+//! `x_i = [z, roll, pitch]` (entries of `TaskSpace::foot_rel_cog_m[i].z` and
+//! `foot_orient_rad[i].x/.y`). Everything else stays under position control.
+//!
+//! Contact model (decoupled point contacts with linear stiffness, eq. (2.2), lumped per foot):
+//! moving the foot down by `dz` raises `F_z` by `c_z dz`; rolling it by `dα` about +x lifts
+//! the +y edge and loads the −y edge, so `T_x` changes by `−c_x dα`; pitching by `dβ` about +y
+//! loads the toe, `T_y` changes by `−c_y dβ`. In short `dΛ_c = −C dx` with
+//! `C = diag(c_z, c_x, c_y)` (and `dz` entering with a minus sign as well, since `z` up).
+//!
+//! Control law: imposing the error dynamics (3.2), `ΔΛ̇ + K_λ ΔΛ = 0` with
+//! `ΔΛ = Λ_mod − Λ`, on the model `Λ̇ = −C ẋ_stab` gives
+//!
+//! ```text
+//! ẋ_stab = −C⁻¹ (K_λ (Λ_mod − Λ) + Λ̇_mod)        (Λ̇_mod feedforward optional)
+//! ẇ_mod = ẇ_d + S_x ẇ_stab                        (3.3)
+//! w_mod = w_d + S_x w_stab,  w_stab = ∫ ẇ_stab dt    (3.4)
+//! ```
+//!
+//! so a force below its target moves the foot down (more load), a missing moment tilts the
+//! foot into the ground on that side.
+//!
+//! Force → position blending: each foot has a weight `s_i ∈ [0, 1]`,
+//! `s_i = clamp(ρ_i / rho_full, 0, 1)` while the foot is planned on the ground and `0` in
+//! swing. The offset integrates `ẋ_stab = s_i ẋ_force − (1 − s_i) x_stab / blend_time_s`, so
+//! when the foot unloads (ρ → 0) and lifts off the force control fades out and the offset
+//! returns to the planned trajectory (pure position control) with time constant
+//! `blend_time_s`. Offsets are limited to `max_offset_m` / `max_offset_rad`. A non-finite
+//! measurement switches that foot to position control and raises the fault flag.
+//!
+//! Defaults (estimates; the thesis gives no numbers): `c_z = 5·10⁵ N/m`,
+//! `c_x = c_y = 2·10⁴ N·m/rad`, `K_λ = 20 1/s` for all components, `rho_full = 0.1`,
+//! `blend_time_s = 0.05`, `max_offset_m = 0.04`, `max_offset_rad = 0.15`.
+//!
+//! Ports: inputs `w_d` (`gaitflow::TaskSpaceSample`), `lambda_feet` (`gaitflow::FootWrenches`,
+//! Λ_mod), `measured` (`gaitflow::FootWrenches`, Λ from the FTS at the sole reference points),
+//! `rho` (`gaitflow::ForceDistribution`). Outputs `w_mod` (`gaitflow::TaskSpaceSample`),
+//! `weight` (`[f64; 2]`, the force-control weights `s_i`), `fault` (bool).
+//! Params: `stiffness_z_n_per_m`, `stiffness_roll_nm_per_rad`, `stiffness_pitch_nm_per_rad`,
+//! `k_lambda_per_s` (`[z, roll, pitch]`), `rho_full`, `blend_time_s`, `max_offset_m`,
+//! `max_offset_rad`, `force_rate_feedforward` (false).
+
+use super::FootWrenches;
+use crate::signals::{ForceDistribution, TaskSpaceSample};
+use gaitflow_framework::prelude::*;
+use nalgebra::Vector3;
+
+/// Parameters of the hybrid position/force control (module doc).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ForceControlParams {
+    /// Contact stiffness of the vertical force, N/m.
+    pub stiffness_z_n_per_m: f64,
+    /// Tilting stiffness about x, N·m/rad.
+    pub stiffness_roll_nm_per_rad: f64,
+    /// Tilting stiffness about y, N·m/rad.
+    pub stiffness_pitch_nm_per_rad: f64,
+    /// `K_λ` of (3.2) for `[F_z, T_x, T_y]`, 1/s.
+    pub k_lambda_per_s: [f64; 3],
+    /// Load factor above which a foot is fully force controlled.
+    pub rho_full: f64,
+    /// Time constant of the return to position control, s.
+    pub blend_time_s: f64,
+    /// Limit of the vertical offset, m.
+    pub max_offset_m: f64,
+    /// Limit of the roll/pitch offsets, rad.
+    pub max_offset_rad: f64,
+    /// Add the `Λ̇_mod` feedforward term (finite difference of the target).
+    pub force_rate_feedforward: bool,
+}
+
+impl Default for ForceControlParams {
+    fn default() -> Self {
+        ForceControlParams {
+            stiffness_z_n_per_m: 5.0e5,
+            stiffness_roll_nm_per_rad: 2.0e4,
+            stiffness_pitch_nm_per_rad: 2.0e4,
+            k_lambda_per_s: [20.0; 3],
+            rho_full: 0.1,
+            blend_time_s: 0.05,
+            max_offset_m: 0.04,
+            max_offset_rad: 0.15,
+            force_rate_feedforward: false,
+        }
+    }
+}
+
+impl ForceControlParams {
+    pub fn validate(&self) -> Result<(), String> {
+        let pos = [
+            ("stiffness_z_n_per_m", self.stiffness_z_n_per_m),
+            ("stiffness_roll_nm_per_rad", self.stiffness_roll_nm_per_rad),
+            ("stiffness_pitch_nm_per_rad", self.stiffness_pitch_nm_per_rad),
+            ("rho_full", self.rho_full),
+            ("blend_time_s", self.blend_time_s),
+            ("max_offset_m", self.max_offset_m),
+            ("max_offset_rad", self.max_offset_rad),
+        ];
+        for (n, v) in pos {
+            if !v.is_finite() || v <= 0.0 {
+                return Err(format!("{n} must be finite and > 0, found {v}"));
+            }
+        }
+        for k in self.k_lambda_per_s {
+            if !k.is_finite() || k < 0.0 {
+                return Err(format!("k_lambda_per_s must be finite and >= 0, found {k}"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The controlled components `[F_z, T_x, T_y]` of a foot wrench.
+fn controlled(w: &FootWrenches, i: usize) -> Vector3<f64> {
+    Vector3::new(w.force_n[i].z, w.torque_nm[i].x, w.torque_nm[i].y)
+}
+
+/// State of the hybrid position/force control (the integrated offsets `w_stab`).
+#[derive(Debug, Clone)]
+pub struct HybridForceController {
+    pub params: ForceControlParams,
+    /// `x_stab,i = [z, roll, pitch]` per foot `[right, left]`.
+    offset: [Vector3<f64>; 2],
+    rate: [Vector3<f64>; 2],
+    weight: [f64; 2],
+    last_target: Option<[Vector3<f64>; 2]>,
+    fault: bool,
+}
+
+impl HybridForceController {
+    pub fn new(params: ForceControlParams) -> Self {
+        HybridForceController {
+            params,
+            offset: [Vector3::zeros(); 2],
+            rate: [Vector3::zeros(); 2],
+            weight: [0.0; 2],
+            last_target: None,
+            fault: false,
+        }
+    }
+
+    /// Back to zero offsets.
+    pub fn reset(&mut self) {
+        *self = HybridForceController::new(self.params.clone());
+    }
+
+    /// Offsets `x_stab = [z, roll, pitch]` per foot.
+    pub fn offsets(&self) -> &[Vector3<f64>; 2] {
+        &self.offset
+    }
+
+    /// Force-control weights `s_i`.
+    pub fn weights(&self) -> [f64; 2] {
+        self.weight
+    }
+
+    /// A measurement of the last step was not finite.
+    pub fn fault(&self) -> bool {
+        self.fault
+    }
+
+    /// `ẋ_stab` of the module doc for foot `i` with weight 1 (pure force control).
+    pub fn force_law(&self, target: &Vector3<f64>, measured: &Vector3<f64>, target_rate: &Vector3<f64>) -> Vector3<f64> {
+        let p = &self.params;
+        let c = [p.stiffness_z_n_per_m, p.stiffness_roll_nm_per_rad, p.stiffness_pitch_nm_per_rad];
+        let mut v = Vector3::zeros();
+        for k in 0..3 {
+            v[k] = -(p.k_lambda_per_s[k] * (target[k] - measured[k]) + target_rate[k]) / c[k];
+        }
+        v
+    }
+
+    /// One control step of length `dt_s`: updates `w_stab` and writes `w_mod` (3.3)–(3.4).
+    pub fn step(
+        &mut self,
+        dt_s: f64,
+        w_d: &TaskSpaceSample,
+        target: &FootWrenches,
+        measured: &FootWrenches,
+        rho: &ForceDistribution,
+        w_mod: &mut TaskSpaceSample,
+    ) {
+        let p = &self.params;
+        self.fault = false;
+        let tgt = [controlled(target, 0), controlled(target, 1)];
+        let tgt_ok = tgt.iter().all(|v| v.iter().all(|x| x.is_finite()));
+        let rate = match (&self.last_target, p.force_rate_feedforward && tgt_ok && dt_s > 0.0) {
+            (Some(last), true) => [(tgt[0] - last[0]) / dt_s, (tgt[1] - last[1]) / dt_s],
+            _ => [Vector3::zeros(); 2],
+        };
+        if tgt_ok {
+            self.last_target = Some(tgt);
+        }
+        let dt = if dt_s.is_finite() && dt_s > 0.0 { dt_s } else { 0.0 };
+        for i in 0..2 {
+            let meas = controlled(measured, i);
+            let meas_ok = meas.iter().all(|x| x.is_finite());
+            let r = rho.rho[i];
+            let mut s = if rho.planned_contact[i] && r.is_finite() { (r / p.rho_full).clamp(0.0, 1.0) } else { 0.0 };
+            if !(meas_ok && tgt_ok) {
+                s = 0.0;
+                self.fault = true;
+            }
+            let force = if s > 0.0 { self.force_law(&tgt[i], &meas, &rate[i]) } else { Vector3::zeros() };
+            let mut xd = force * s - self.offset[i] * ((1.0 - s) / p.blend_time_s);
+            let mut x = self.offset[i] + xd * dt;
+            let lim = [p.max_offset_m, p.max_offset_rad, p.max_offset_rad];
+            for k in 0..3 {
+                if x[k] > lim[k] || x[k] < -lim[k] {
+                    x[k] = x[k].clamp(-lim[k], lim[k]);
+                    xd[k] = if dt > 0.0 { (x[k] - self.offset[i][k]) / dt } else { 0.0 };
+                }
+            }
+            self.offset[i] = x;
+            self.rate[i] = xd;
+            self.weight[i] = s;
+        }
+        *w_mod = *w_d;
+        for i in 0..2 {
+            w_mod.pos.foot_rel_cog_m[i].z += self.offset[i][0];
+            w_mod.pos.foot_orient_rad[i].x += self.offset[i][1];
+            w_mod.pos.foot_orient_rad[i].y += self.offset[i][2];
+            w_mod.vel.foot_rel_cog_m[i].z += self.rate[i][0];
+            w_mod.vel.foot_orient_rad[i].x += self.rate[i][1];
+            w_mod.vel.foot_orient_rad[i].y += self.rate[i][2];
+        }
+    }
+}
+
+/// Block adapter of [`HybridForceController`] (ports in the module doc).
+pub struct HybridForceControl {
+    alg: HybridForceController,
+    dt_s: f64,
+    w_d: In<TaskSpaceSample>,
+    target: In<FootWrenches>,
+    measured: In<FootWrenches>,
+    rho: In<ForceDistribution>,
+    w_mod: Out<TaskSpaceSample>,
+    weight: Out<[f64; 2]>,
+    fault: Out<bool>,
+}
+
+impl BlockKind for HybridForceControl {
+    const KIND: &'static str = "HybridForceControl";
+    const SOURCE: &'static str = include_str!("force_control.rs");
+    type Params = ForceControlParams;
+
+    fn build(p: ForceControlParams, b: &mut Build<'_>) -> Result<Self, String> {
+        p.validate()?;
+        let dt_s = b.require_period()?;
+        Ok(HybridForceControl {
+            alg: HybridForceController::new(p),
+            dt_s,
+            w_d: b.input("w_d", "ideal task-space target w_d"),
+            target: b.input("lambda_feet", "desired foot wrenches Λ_mod"),
+            measured: b.input("measured", "measured foot wrenches Λ (sole reference points)"),
+            rho: b.input("rho", "force distribution ρ and planned contacts"),
+            w_mod: b.output("w_mod", "modified task-space target w_mod (3.3)-(3.4)"),
+            weight: b.output("weight", "force-control weights s_i [right, left]"),
+            fault: b.output("fault", "a measured wrench was not finite"),
+        })
+    }
+}
+
+impl Block for HybridForceControl {
+    fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
+        let w_d = *cx.get(&self.w_d);
+        let target = *cx.get(&self.target);
+        let measured = *cx.get(&self.measured);
+        let rho = *cx.get(&self.rho);
+        let mut w_mod = TaskSpaceSample::default();
+        self.alg.step(self.dt_s, &w_d, &target, &measured, &rho, &mut w_mod);
+        cx.set(&self.w_mod, w_mod);
+        cx.set(&self.weight, self.alg.weights());
+        cx.set(&self.fault, self.alg.fault());
+        Ok(())
+    }
+
+    fn reset(&mut self) {
+        self.alg.reset();
+    }
+}

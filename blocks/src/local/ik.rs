@@ -1,0 +1,751 @@
+//! InverseKinematicsBlock: velocity-level inverse kinematics of the 22 task-space coordinates
+//! onto the 30 coordinates of the floating-base robot, thesis eq. (3.5) (section 3.2.3), and
+//! the joint → motor conversion with the gear ratios of Table 3.1.
+//!
+//! ```text
+//! q̇_d = J#_w,W ẇ_mod + (E − J#_w,W J_w) W⁻¹ (−α ∂H/∂q)ᵀ                  (3.5)
+//! J#_w,W = W⁻¹ J_wᵀ (J_w W⁻¹ J_wᵀ + λ² E)⁻¹
+//! ```
+//!
+//! Task space (`TaskSpace`, planning frame = model world frame): rows 0–5 the sole reference
+//! frames (`r_sole`, `l_sole`) relative to the CoG, `J = J_sole,lin − J_G`; rows 6–11 the foot
+//! orientations relative to the upper body, given as roll–pitch–yaw of `R_Tᵀ R_foot`
+//! (`R = Rz(yaw) Ry(pitch) Rx(roll)`), rows `R_Tᵀ (J_foot,ang − J_T,ang)`; rows 12–14 the CoG,
+//! `J_G`; rows 15–17 the upper-body orientation `(φx, φy, yaw)` in the inclination convention
+//! of (3.6)–(3.10): `R_T = Rz(yaw) Ry(−φx) Rx(asin(sin φy / cos φx))`, so that
+//! `φx = asin(R_20)`, `φy = asin(R_21)` and the heading of the projected x axis is the yaw
+//! (3.8); rows 18–21 the toe and pan/tilt joints. Orientation errors are rotation vectors
+//! `log(R_d Rᵀ)`; Euler-angle rates are turned into angular velocities by a central
+//! difference of the rotation. The robot is eight times redundant (arms, pelvis).
+//!
+//! Discretisation: the integration `q_d ← q_d + q̇_d t_c` is closed on the task error, i.e.
+//! each tick takes the Newton step `Δν = J#(w_mod − w(q_d)) + null` (the CLIK form of (3.5)
+//! with feedback gain `1/t_c`), and repeats the task part (without null space) up to
+//! `max_iterations` times while `‖w_mod − w(q_d)‖ > tolerance`. The reported `q̇_d` is
+//! (3.5) evaluated with `ẇ_mod`. The first valid target (and the first after a reset) is
+//! solved with up to `init_iterations` iterations from the comfort pose.
+//!
+//! Cost `H(q) = Σ_i ½ k_c ((q_i − q_c,i)/h_i)² + k_l ((q_i − m_i)/h_i)⁸` (comfort pose `q_c`,
+//! joint-limit avoidance; `m_i`, `h_i` the middle and half range of joint `i`); the null-space
+//! step is `−α t_c W⁻¹ ∂H/∂qᵀ` projected by `E − J# J`, which lowers `H` without changing the
+//! task to first order.
+//!
+//! Singularity robustness: `σ_min` of `J W^(−1/2)` is estimated every iteration by inverse
+//! iteration on the Cholesky factor of `J W⁻¹ Jᵀ` (warm-started); below `sigma_min` the
+//! damping `λ² = λ_max² (1 − (σ_min/ε)²)` is added (damped least squares). Joint targets are
+//! clamped to the URDF limits. A non-finite input or result holds the last good `q_d`
+//! (velocities zero) and raises `fault`. All buffers are allocated at construction.
+//!
+//! Joint → motor: `θ = i q`, `θ̇ = i q̇` with Table 3.1 gear ratios (URDF comments): hip
+//! flexion 50, knee 72 and ankle 70 (the maxima of their nonlinear kinematics, used as
+//! constants here), all other joints 100.
+//!
+//! Ports: input `w_mod` (`gaitflow::TaskSpaceSample`). Outputs `q_d`, `q_dot_d` (joint
+//! angles/rates, 24-vector in URDF joint order), `theta_d`, `theta_dot_d` (motor side),
+//! `cog_m`, `cog_velocity_m_per_s` (Vector3, CoG of `q_d`, for the CoG height feedback of
+//! (3.1)), `task_error` (f64, `‖w_mod − w(q_d)‖`), `damped` (bool), `fault` (bool).
+//! Params: `urdf` (relative to the graph folder, default `robots/lola.urdf`), `foot_frames`,
+//! `comfort_pose_rad` (overrides by joint name), `joint_weights` (diagonal of `W` by joint
+//! name, default 1), `base_weight` (1), `null_gain_per_s` α (2), `comfort_weight` k_c (1),
+//! `limit_weight` k_l (1), `sigma_min` ε (0.01), `max_damping` λ_max (0.05),
+//! `max_iterations` (2), `init_iterations` (200), `tolerance` (1e-10), `max_step_rad` (0.2).
+
+use super::JointVector;
+use crate::model::{BodyId, Configuration, FrameId, Kinematics, Model};
+use crate::signals::{TaskSpace, TaskSpaceSample};
+use gaitflow_framework::prelude::*;
+use nalgebra::{Cholesky, DVector, Matrix3, Matrix3xX, Matrix6xX, Rotation3, SMatrix, SVector, Vector3};
+use std::collections::BTreeMap;
+
+/// Task-space dimension (thesis 3.2.3).
+pub const NT: usize = 22;
+/// Generalized coordinates (6 base + 24 joints).
+pub const NV: usize = 30;
+/// Joints.
+pub const NJ: usize = 24;
+
+type Jac = SMatrix<f64, NT, NV>;
+type VT = SVector<f64, NT>;
+type VV = SVector<f64, NV>;
+
+/// Parameters of the inverse kinematics (module doc).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IkParams {
+    pub urdf: String,
+    /// Foot reference frames `[right, left]`.
+    pub foot_frames: [String; 2],
+    /// Comfort-pose overrides by joint name, rad.
+    pub comfort_pose_rad: BTreeMap<String, f64>,
+    /// Diagonal of `W` by joint name (default 1).
+    pub joint_weights: BTreeMap<String, f64>,
+    /// Diagonal of `W` for the six base coordinates.
+    pub base_weight: f64,
+    /// α, 1/s (0 switches the null-space term off).
+    pub null_gain_per_s: f64,
+    /// k_c.
+    pub comfort_weight: f64,
+    /// k_l.
+    pub limit_weight: f64,
+    /// ε: σ_min below which damping starts.
+    pub sigma_min: f64,
+    /// λ_max.
+    pub max_damping: f64,
+    pub max_iterations: u32,
+    pub init_iterations: u32,
+    pub tolerance: f64,
+    /// Largest change of one coordinate per iteration, rad (or m).
+    pub max_step_rad: f64,
+}
+
+impl Default for IkParams {
+    fn default() -> Self {
+        IkParams {
+            urdf: "robots/lola.urdf".into(),
+            foot_frames: ["r_sole".into(), "l_sole".into()],
+            comfort_pose_rad: BTreeMap::new(),
+            joint_weights: BTreeMap::new(),
+            base_weight: 1.0,
+            null_gain_per_s: 2.0,
+            comfort_weight: 1.0,
+            limit_weight: 1.0,
+            sigma_min: 0.01,
+            max_damping: 0.05,
+            max_iterations: 2,
+            init_iterations: 200,
+            tolerance: 1e-10,
+            max_step_rad: 0.2,
+        }
+    }
+}
+
+/// Default comfort pose of LOLA (knees bent, feet flat, arms slightly out), rad.
+pub fn default_comfort(name: &str) -> f64 {
+    let side = if name.starts_with("r_") { -1.0 } else { 1.0 };
+    match name.get(2..).unwrap_or("") {
+        "hip_flex" => -0.35,
+        "knee" => 0.7,
+        "ankle_flex" => -0.35,
+        "shoulder_add" => 0.1 * side,
+        "elbow" => -0.3,
+        _ => 0.0,
+    }
+}
+
+/// Gear ratio of a joint (Table 3.1 via the URDF comments).
+pub fn gear_ratio(name: &str) -> f64 {
+    if name.contains("hip_flex") {
+        50.0
+    } else if name.contains("knee") {
+        72.0
+    } else if name.contains("ankle") {
+        70.0
+    } else {
+        100.0
+    }
+}
+
+/// Upper-body rotation from the inclinations `(φx, φy)` of (3.9)–(3.10) and the yaw (module
+/// doc).
+pub fn body_rotation(phi_x: f64, phi_y: f64, yaw: f64) -> Rotation3<f64> {
+    let c = phi_x.cos();
+    let roll = (phi_y.sin() / if c.abs() > 1e-9 { c } else { 1e-9 }).clamp(-1.0, 1.0).asin();
+    Rotation3::from_euler_angles(0.0, 0.0, yaw)
+        * Rotation3::from_euler_angles(0.0, -phi_x, 0.0)
+        * Rotation3::from_euler_angles(roll, 0.0, 0.0)
+}
+
+/// `(φx, φy, yaw)` of an upper-body rotation (inverse of [`body_rotation`]).
+pub fn body_angles(r: &Matrix3<f64>) -> Vector3<f64> {
+    Vector3::new(r[(2, 0)].clamp(-1.0, 1.0).asin(), r[(2, 1)].clamp(-1.0, 1.0).asin(), r[(1, 0)].atan2(r[(0, 0)]))
+}
+
+fn foot_rotation(a: &Vector3<f64>) -> Rotation3<f64> {
+    Rotation3::from_euler_angles(a.x, a.y, a.z)
+}
+
+/// Angular velocity (left/spatial) of `f(x + ẋ t)` at `t = 0`, by a central difference.
+fn spatial_rate(f: impl Fn(&Vector3<f64>) -> Rotation3<f64>, x: &Vector3<f64>, xd: &Vector3<f64>) -> Vector3<f64> {
+    const H: f64 = 1e-5;
+    let a = f(&(x + xd * H));
+    let b = f(&(x - xd * H));
+    (a * b.inverse()).scaled_axis() / (2.0 * H)
+}
+
+/// Rotation vector of `R_d Rᵀ` (robust to slightly non-orthonormal `R`).
+fn log_err(rd: &Rotation3<f64>, r: &Matrix3<f64>) -> Vector3<f64> {
+    let m = rd.matrix() * r.transpose();
+    let v = Vector3::new(m[(2, 1)] - m[(1, 2)], m[(0, 2)] - m[(2, 0)], m[(1, 0)] - m[(0, 1)]) * 0.5;
+    let s = v.norm();
+    let c = 0.5 * (m.trace() - 1.0);
+    if c < 0.0 && s < 1e-6 {
+        // Close to a half turn: go through the quaternion.
+        let q = nalgebra::UnitQuaternion::from_matrix(&m);
+        return q.scaled_axis();
+    }
+    let th = s.atan2(c);
+    if s > 1e-300 { v * (th / s) } else { v }
+}
+
+/// Status of the last solve.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct IkStatus {
+    /// Non-finite input or result: the last good `q_d` was held.
+    pub fault: bool,
+    /// Damped least squares was active.
+    pub damped: bool,
+    /// Estimated smallest singular value of `J W^(−1/2)`.
+    pub sigma_min: f64,
+    /// `‖w_mod − w(q_d)‖` after the solve.
+    pub task_error: f64,
+    /// Iterations taken.
+    pub iterations: u32,
+    /// A joint was clamped to its limit.
+    pub limited: bool,
+    /// Why the last solve failed (with `fault`).
+    pub reason: Option<&'static str>,
+}
+
+/// The inverse kinematics of eq. (3.5) on a floating-base model with 24 joints.
+#[derive(Debug, Clone)]
+pub struct InverseKinematics {
+    model: Model,
+    kin: Kinematics,
+    feet: [FrameId; 2],
+    toe: [usize; 2],
+    pan_tilt: [usize; 2],
+    jac6: Matrix6xX<f64>,
+    jac_g: Matrix3xX<f64>,
+    jac: Jac,
+    jw: Jac,
+    q: Configuration,
+    good: Configuration,
+    dnu: DVector<f64>,
+    qdot: VV,
+    winv: VV,
+    comfort: JointVector,
+    lower: JointVector,
+    upper: JointVector,
+    gear: JointVector,
+    eig: VT,
+    alpha: f64,
+    k_c: f64,
+    k_l: f64,
+    eps: f64,
+    lambda_max: f64,
+    max_iter: u32,
+    init_iter: u32,
+    tol: f64,
+    max_step: f64,
+    initialized: bool,
+    status: IkStatus,
+    cog: Vector3<f64>,
+    cog_vel: Vector3<f64>,
+}
+
+/// Copies a configuration of the same model without allocating.
+fn copy_config(dst: &mut Configuration, src: &Configuration) {
+    dst.base_position = src.base_position;
+    dst.base_orientation = src.base_orientation;
+    dst.joints.copy_from(&src.joints);
+}
+
+fn finite_task(t: &TaskSpace) -> bool {
+    t.to_vector().iter().all(|x| x.is_finite())
+}
+
+impl InverseKinematics {
+    /// Builds the IK for `model` (must have 24 joints and the named frames).
+    pub fn new(model: Model, p: &IkParams) -> Result<Self, String> {
+        if model.n_joints() != NJ {
+            return Err(format!("inverse kinematics needs a model with {NJ} joints, found {}", model.n_joints()));
+        }
+        let nums = [
+            ("base_weight", p.base_weight, true),
+            ("null_gain_per_s", p.null_gain_per_s, false),
+            ("comfort_weight", p.comfort_weight, false),
+            ("limit_weight", p.limit_weight, false),
+            ("sigma_min", p.sigma_min, true),
+            ("max_damping", p.max_damping, false),
+            ("tolerance", p.tolerance, false),
+            ("max_step_rad", p.max_step_rad, true),
+        ];
+        for (n, v, strict) in nums {
+            if !v.is_finite() || v < 0.0 || (strict && v == 0.0) {
+                return Err(format!("{n} must be finite and {}, found {v}", if strict { "> 0" } else { ">= 0" }));
+            }
+        }
+        fn e<T>(r: Result<T, crate::model::ModelError>) -> Result<T, String> {
+            r.map_err(|e| e.to_string())
+        }
+        let feet = [e(model.frame_id(&p.foot_frames[0]))?, e(model.frame_id(&p.foot_frames[1]))?];
+        let toe = [e(model.joint_id("r_toe"))?.index(), e(model.joint_id("l_toe"))?.index()];
+        let pan_tilt = [e(model.joint_id("head_pan"))?.index(), e(model.joint_id("head_tilt"))?.index()];
+        for n in p.comfort_pose_rad.keys().chain(p.joint_weights.keys()) {
+            e(model.joint_id(n))?;
+        }
+        let mut winv = VV::from_element(1.0 / p.base_weight);
+        let (mut comfort, mut lower, mut upper, mut gear) =
+            (JointVector::zeros(), JointVector::zeros(), JointVector::zeros(), JointVector::zeros());
+        for (k, j) in model.joints().iter().enumerate() {
+            let (lo, hi) = (j.limits.lower, j.limits.upper);
+            if !(lo.is_finite() && hi.is_finite() && hi > lo) {
+                return Err(format!("joint {} needs finite position limits, found [{lo}, {hi}]", j.name));
+            }
+            lower[k] = lo;
+            upper[k] = hi;
+            let margin = 0.1 * (hi - lo);
+            let c = p.comfort_pose_rad.get(&j.name).copied().unwrap_or_else(|| default_comfort(&j.name));
+            if !c.is_finite() {
+                return Err(format!("comfort pose of {} must be finite, found {c}", j.name));
+            }
+            comfort[k] = c.clamp(lo + margin, hi - margin);
+            gear[k] = gear_ratio(&j.name);
+            let w = p.joint_weights.get(&j.name).copied().unwrap_or(1.0);
+            if !(w.is_finite() && w > 0.0) {
+                return Err(format!("joint weight of {} must be finite and > 0, found {w}", j.name));
+            }
+            winv[6 + k] = 1.0 / w;
+        }
+        let mut q = Configuration::zero(&model);
+        q.joints.copy_from_slice(comfort.as_slice());
+        let nv = model.nv();
+        Ok(InverseKinematics {
+            kin: Kinematics::new(&model),
+            feet,
+            toe,
+            pan_tilt,
+            jac6: Matrix6xX::zeros(nv),
+            jac_g: Matrix3xX::zeros(nv),
+            jac: Jac::zeros(),
+            jw: Jac::zeros(),
+            good: q.clone(),
+            q,
+            dnu: DVector::zeros(nv),
+            qdot: VV::zeros(),
+            winv,
+            comfort,
+            lower,
+            upper,
+            gear,
+            eig: VT::from_element(1.0 / (NT as f64).sqrt()),
+            alpha: p.null_gain_per_s,
+            k_c: p.comfort_weight,
+            k_l: p.limit_weight,
+            eps: p.sigma_min,
+            lambda_max: p.max_damping,
+            max_iter: p.max_iterations.max(1),
+            init_iter: p.init_iterations.max(1),
+            tol: p.tolerance,
+            max_step: p.max_step_rad,
+            initialized: false,
+            status: IkStatus::default(),
+            cog: Vector3::zeros(),
+            cog_vel: Vector3::zeros(),
+            model,
+        })
+    }
+
+    /// Loads the URDF at `path` and builds the IK.
+    pub fn from_urdf(path: &std::path::Path, p: &IkParams) -> Result<Self, String> {
+        let model = Model::from_urdf_file(path).map_err(|e| e.to_string())?;
+        Self::new(model, p)
+    }
+
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// The current joint-space target (base pose + joints).
+    pub fn configuration(&self) -> &Configuration {
+        &self.q
+    }
+
+    /// Starts from `q` at the next solve (no initial convergence phase).
+    pub fn set_configuration(&mut self, q: &Configuration) -> Result<(), String> {
+        q.check(&self.model).map_err(|e| e.to_string())?;
+        copy_config(&mut self.q, q);
+        copy_config(&mut self.good, q);
+        self.initialized = true;
+        Ok(())
+    }
+
+    /// Back to the comfort pose; the next valid target is solved to convergence.
+    pub fn reset(&mut self) {
+        self.q.base_position = Vector3::zeros();
+        self.q.base_orientation = nalgebra::UnitQuaternion::identity();
+        self.q.joints.copy_from_slice(self.comfort.as_slice());
+        copy_config(&mut self.good, &self.q);
+        self.qdot.fill(0.0);
+        self.initialized = false;
+        self.status = IkStatus::default();
+    }
+
+    pub fn set_null_gain(&mut self, alpha: f64) {
+        self.alpha = alpha;
+    }
+
+    /// A target has been solved since construction or the last reset.
+    pub fn is_initialized(&self) -> bool {
+        self.initialized
+    }
+
+    pub fn status(&self) -> &IkStatus {
+        &self.status
+    }
+
+    /// Joint lower and upper limits.
+    pub fn limits(&self) -> (&JointVector, &JointVector) {
+        (&self.lower, &self.upper)
+    }
+
+    /// Gear ratios (Table 3.1).
+    pub fn gear_ratios(&self) -> &JointVector {
+        &self.gear
+    }
+
+    /// `q_d` (joints).
+    pub fn joints(&self, out: &mut JointVector) {
+        out.copy_from_slice(self.q.joints.as_slice());
+    }
+
+    /// `q̇_d` (joints).
+    pub fn joint_rates(&self, out: &mut JointVector) {
+        out.copy_from(&self.qdot.fixed_rows::<NJ>(6));
+    }
+
+    /// Motor angles and rates `θ_d = i q_d`, `θ̇_d = i q̇_d`.
+    pub fn motor(&self, theta: &mut JointVector, theta_dot: &mut JointVector) {
+        for k in 0..NJ {
+            theta[k] = self.gear[k] * self.q.joints[k];
+            theta_dot[k] = self.gear[k] * self.qdot[6 + k];
+        }
+    }
+
+    /// CoG of `q_d` and its velocity.
+    pub fn cog(&self) -> (Vector3<f64>, Vector3<f64>) {
+        (self.cog, self.cog_vel)
+    }
+
+    /// `H(q)` of the module doc for joint angles `q`.
+    pub fn cost_h(&self, q: &DVector<f64>) -> f64 {
+        let mut h = 0.0;
+        for k in 0..NJ {
+            let half = 0.5 * (self.upper[k] - self.lower[k]);
+            let mid = 0.5 * (self.upper[k] + self.lower[k]);
+            let c = (q[k] - self.comfort[k]) / half;
+            let s = (q[k] - mid) / half;
+            h += 0.5 * self.k_c * c * c + self.k_l * s.powi(8);
+        }
+        h
+    }
+
+    fn grad_h(&self, k: usize, qk: f64) -> f64 {
+        let half = 0.5 * (self.upper[k] - self.lower[k]);
+        let mid = 0.5 * (self.upper[k] + self.lower[k]);
+        let s = (qk - mid) / half;
+        self.k_c * (qk - self.comfort[k]) / (half * half) + 8.0 * self.k_l * s.powi(7) / half
+    }
+
+    /// Task error `w − w(q)` (orientation parts as rotation vectors) for the forward
+    /// kinematics in `self.kin`.
+    fn task_error(&self, t: &TaskSpace, rd: &[Rotation3<f64>; 3], e: &mut VT) {
+        let c = self.kin.com();
+        let rb = *self.kin.body_rotation(BodyId::BASE);
+        for (i, (foot, rdi)) in self.feet.iter().zip(rd).enumerate() {
+            let pose = self.kin.frame_pose(*foot);
+            let p = pose.translation.vector - c;
+            e.fixed_rows_mut::<3>(3 * i).copy_from(&(t.foot_rel_cog_m[i] - p));
+            let rrel = rb.transpose() * pose.rotation.to_rotation_matrix().into_inner();
+            e.fixed_rows_mut::<3>(6 + 3 * i).copy_from(&log_err(rdi, &rrel));
+        }
+        e.fixed_rows_mut::<3>(12).copy_from(&(t.cog_m - c));
+        e.fixed_rows_mut::<3>(15).copy_from(&log_err(&rd[2], &rb));
+        e[18] = t.toe_rad[0] - self.q.joints[self.toe[0]];
+        e[19] = t.toe_rad[1] - self.q.joints[self.toe[1]];
+        e[20] = t.pan_tilt_rad[0] - self.q.joints[self.pan_tilt[0]];
+        e[21] = t.pan_tilt_rad[1] - self.q.joints[self.pan_tilt[1]];
+    }
+
+    /// Task velocity vector matching the rows of `J` (orientation rates as angular velocities).
+    fn task_rate(w: &TaskSpaceSample) -> VT {
+        let mut v = VT::zeros();
+        let (p, d) = (&w.pos, &w.vel);
+        for i in 0..2 {
+            v.fixed_rows_mut::<3>(3 * i).copy_from(&d.foot_rel_cog_m[i]);
+            v.fixed_rows_mut::<3>(6 + 3 * i).copy_from(&spatial_rate(foot_rotation, &p.foot_orient_rad[i], &d.foot_orient_rad[i]));
+        }
+        v.fixed_rows_mut::<3>(12).copy_from(&d.cog_m);
+        v.fixed_rows_mut::<3>(15).copy_from(&spatial_rate(|a| body_rotation(a.x, a.y, a.z), &p.body_orient_rad, &d.body_orient_rad));
+        v[18] = d.toe_rad[0];
+        v[19] = d.toe_rad[1];
+        v[20] = d.pan_tilt_rad[0];
+        v[21] = d.pan_tilt_rad[1];
+        v
+    }
+
+    /// Fills `self.jac` (rows in the order of the task vector) at `self.kin`.
+    fn jacobian(&mut self) -> Result<(), String> {
+        let m = &self.model;
+        self.kin.com_jacobian(m, &mut self.jac_g).map_err(|e| e.to_string())?;
+        self.jac.fill(0.0);
+        let rb = *self.kin.body_rotation(BodyId::BASE);
+        let rbt = rb.transpose();
+        for i in 0..2 {
+            self.kin.frame_jacobian(m, self.feet[i], &mut self.jac6).map_err(|e| e.to_string())?;
+            for c in 0..NV {
+                let lin = Vector3::new(self.jac6[(3, c)], self.jac6[(4, c)], self.jac6[(5, c)])
+                    - Vector3::new(self.jac_g[(0, c)], self.jac_g[(1, c)], self.jac_g[(2, c)]);
+                let mut ang = Vector3::new(self.jac6[(0, c)], self.jac6[(1, c)], self.jac6[(2, c)]);
+                if c < 3 {
+                    ang -= rb.column(c);
+                }
+                let ang = rbt * ang;
+                for r in 0..3 {
+                    self.jac[(3 * i + r, c)] = lin[r];
+                    self.jac[(6 + 3 * i + r, c)] = ang[r];
+                }
+            }
+        }
+        for c in 0..NV {
+            for r in 0..3 {
+                self.jac[(12 + r, c)] = self.jac_g[(r, c)];
+            }
+        }
+        for c in 0..3 {
+            for r in 0..3 {
+                self.jac[(15 + r, c)] = rb[(r, c)];
+            }
+        }
+        self.jac[(18, 6 + self.toe[0])] = 1.0;
+        self.jac[(19, 6 + self.toe[1])] = 1.0;
+        self.jac[(20, 6 + self.pan_tilt[0])] = 1.0;
+        self.jac[(21, 6 + self.pan_tilt[1])] = 1.0;
+        Ok(())
+    }
+
+    /// The W-weighted (damped) pseudo-inverse factor: fills `self.jw = J W⁻¹` and returns the
+    /// Cholesky factor of `J W⁻¹ Jᵀ + λ² E`, the σ_min estimate and whether damping is on.
+    fn factor(&mut self) -> Option<(Cholesky<f64, nalgebra::Const<NT>>, f64, bool)> {
+        self.jw.copy_from(&self.jac);
+        for c in 0..NV {
+            let w = self.winv[c];
+            self.jw.column_mut(c).scale_mut(w);
+        }
+        let a: SMatrix<f64, NT, NT> = self.jw * self.jac.transpose();
+        let sigma = match Cholesky::new(a) {
+            Some(ch) => {
+                let mut v = self.eig;
+                let mut lam = 0.0;
+                for _ in 0..3 {
+                    let x = ch.solve(&v);
+                    let n = x.norm();
+                    if !(n.is_finite() && n > 0.0) {
+                        lam = 0.0;
+                        break;
+                    }
+                    v = x / n;
+                    lam = 1.0 / n;
+                }
+                if v.iter().all(|x| x.is_finite()) {
+                    self.eig = v;
+                }
+                if lam.is_finite() { lam.max(0.0).sqrt() } else { 0.0 }
+            }
+            None => 0.0,
+        };
+        let damped = sigma < self.eps;
+        let l2 = if damped { (self.lambda_max * self.lambda_max * (1.0 - (sigma / self.eps).powi(2))).max(1e-12) } else { 0.0 };
+        let mut ad = a;
+        for i in 0..NT {
+            ad[(i, i)] += l2;
+        }
+        Cholesky::new(ad).map(|ch| (ch, sigma, damped))
+    }
+
+    fn apply(&mut self, dnu: &VV) -> bool {
+        let m = dnu.amax();
+        let s = if m > self.max_step { self.max_step / m } else { 1.0 };
+        self.dnu.copy_from_slice(dnu.as_slice());
+        self.dnu *= s;
+        if self.q.integrate(&self.dnu, 1.0).is_err() {
+            return false;
+        }
+        let mut limited = false;
+        for k in 0..NJ {
+            let v = self.q.joints[k];
+            let c = v.clamp(self.lower[k], self.upper[k]);
+            if c != v {
+                limited = true;
+                self.q.joints[k] = c;
+            }
+        }
+        self.status.limited |= limited;
+        true
+    }
+
+    fn hold(&mut self) {
+        copy_config(&mut self.q, &self.good);
+        self.qdot.fill(0.0);
+        self.cog_vel = Vector3::zeros();
+        self.status.fault = true;
+    }
+
+    /// One tick of length `dt_s` towards the target `w` (module doc). Never leaves a
+    /// non-finite `q_d`: on failure the last good one is held and `status().fault` is set.
+    pub fn solve(&mut self, w: &TaskSpaceSample, dt_s: f64) -> &IkStatus {
+        self.status = IkStatus { sigma_min: self.status.sigma_min, ..IkStatus::default() };
+        if !(finite_task(&w.pos) && finite_task(&w.vel) && dt_s.is_finite() && dt_s > 0.0) {
+            self.hold();
+            return &self.status;
+        }
+        let r = self.solve_inner(w, dt_s);
+        if let Err(e) = r {
+            self.hold();
+            self.status.reason = Some(e);
+            return &self.status;
+        }
+        if !self.q.joints.iter().chain(self.qdot.iter()).all(|x| x.is_finite()) || !self.q.base_position.iter().all(|x| x.is_finite()) {
+            self.hold();
+            return &self.status;
+        }
+        copy_config(&mut self.good, &self.q);
+        &self.status
+    }
+
+    fn solve_inner(&mut self, w: &TaskSpaceSample, dt_s: f64) -> Result<(), &'static str> {
+        let t = &w.pos;
+        let rd = [
+            foot_rotation(&t.foot_orient_rad[0]),
+            foot_rotation(&t.foot_orient_rad[1]),
+            body_rotation(t.body_orient_rad.x, t.body_orient_rad.y, t.body_orient_rad.z),
+        ];
+        let first = !self.initialized;
+        if first {
+            // Place the base so that the CoG of the comfort pose is at the target.
+            self.kin.update(&self.model, &self.q).map_err(|_| "forward kinematics failed")?;
+            self.q.base_position += t.cog_m - self.kin.com();
+            self.q.base_orientation = nalgebra::UnitQuaternion::from_rotation_matrix(&rd[2]);
+        }
+        let iters = if first { self.init_iter } else { self.max_iter };
+        let mut e = VT::zeros();
+        let mut it = 0;
+        loop {
+            self.kin.update(&self.model, &self.q).map_err(|_| "forward kinematics failed")?;
+            self.task_error(t, &rd, &mut e);
+            let en = e.norm();
+            if !en.is_finite() {
+                return Err("task error not finite");
+            }
+            self.status.task_error = en;
+            if it >= iters || (it >= 1 && en <= self.tol) {
+                break;
+            }
+            self.jacobian().map_err(|_| "Jacobian failed")?;
+            let (ch, sigma, damped) = self.factor().ok_or("singular task Jacobian")?;
+            self.status.sigma_min = sigma;
+            self.status.damped |= damped;
+            let mut dnu: VV = self.jw.transpose() * ch.solve(&e);
+            if it == 0 {
+                // Null-space term of (3.5): −α t_c W⁻¹ ∂H/∂qᵀ, projected by (E − J# J).
+                let mut z = VV::zeros();
+                if self.alpha > 0.0 && !first {
+                    for k in 0..NJ {
+                        z[6 + k] = -self.alpha * dt_s * self.winv[6 + k] * self.grad_h(k, self.q.joints[k]);
+                    }
+                    let jz: VT = self.jac * z;
+                    z -= self.jw.transpose() * ch.solve(&jz);
+                }
+                dnu += z;
+                let wd = Self::task_rate(w);
+                self.qdot = self.jw.transpose() * ch.solve(&wd) + z / dt_s;
+                self.cog_vel = self.jac.fixed_rows::<3>(12) * self.qdot;
+            }
+            if !self.apply(&dnu) {
+                return Err("integration failed");
+            }
+            it += 1;
+        }
+        self.status.iterations = it;
+        self.cog = self.kin.com();
+        self.initialized = true;
+        Ok(())
+    }
+}
+
+/// Block adapter of [`InverseKinematics`] (ports in the module doc).
+pub struct InverseKinematicsBlock {
+    alg: InverseKinematics,
+    dt_s: f64,
+    w_mod: In<TaskSpaceSample>,
+    q_d: Out<JointVector>,
+    q_dot_d: Out<JointVector>,
+    theta_d: Out<JointVector>,
+    theta_dot_d: Out<JointVector>,
+    cog: Out<Vector3<f64>>,
+    cog_vel: Out<Vector3<f64>>,
+    task_error: Out<f64>,
+    damped: Out<bool>,
+    fault: Out<bool>,
+    buf: [JointVector; 4],
+}
+
+impl BlockKind for InverseKinematicsBlock {
+    const KIND: &'static str = "InverseKinematics";
+    const SOURCE: &'static str = include_str!("ik.rs");
+    type Params = IkParams;
+
+    fn build(p: IkParams, b: &mut Build<'_>) -> Result<Self, String> {
+        let dt_s = b.require_period()?;
+        let path = b.path(&p.urdf);
+        let alg = InverseKinematics::from_urdf(&path, &p)?;
+        Ok(InverseKinematicsBlock {
+            alg,
+            dt_s,
+            w_mod: b.input("w_mod", "modified task-space target w_mod, ẇ_mod"),
+            q_d: b.output("q_d", "joint angle targets (URDF joint order), rad"),
+            q_dot_d: b.output("q_dot_d", "joint rate targets (3.5), rad/s"),
+            theta_d: b.output("theta_d", "motor angle targets (gear ratios of Table 3.1), rad"),
+            theta_dot_d: b.output("theta_dot_d", "motor rate targets, rad/s"),
+            cog: b.output("cog_m", "CoG of q_d, m"),
+            cog_vel: b.output("cog_velocity_m_per_s", "CoG velocity of q_d, m/s"),
+            task_error: b.output("task_error", "‖w_mod − w(q_d)‖ after the solve"),
+            damped: b.output("damped", "damped least squares active (near a singularity)"),
+            fault: b.output("fault", "non-finite input or result: last good q_d held"),
+            buf: [JointVector::zeros(); 4],
+        })
+    }
+}
+
+impl Block for InverseKinematicsBlock {
+    fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
+        let w = *cx.get(&self.w_mod);
+        let status = if w.valid { *self.alg.solve(&w, self.dt_s) } else { IkStatus { task_error: f64::NAN, ..IkStatus::default() } };
+        let [q, qd, th, thd] = &mut self.buf;
+        self.alg.joints(q);
+        if w.valid {
+            self.alg.joint_rates(qd);
+        } else {
+            qd.fill(0.0);
+        }
+        self.alg.motor(th, thd);
+        if !w.valid {
+            thd.fill(0.0);
+        }
+        let (c, cv) = if self.alg.is_initialized() { self.alg.cog() } else { (w.pos.cog_m, Vector3::zeros()) };
+        cx.set(&self.q_d, *q);
+        cx.set(&self.q_dot_d, *qd);
+        cx.set(&self.theta_d, *th);
+        cx.set(&self.theta_dot_d, *thd);
+        cx.set(&self.cog, c);
+        cx.set(&self.cog_vel, if w.valid { cv } else { Vector3::zeros() });
+        cx.set(&self.task_error, if status.task_error.is_finite() { status.task_error } else { 0.0 });
+        cx.set(&self.damped, status.damped);
+        cx.set(&self.fault, status.fault);
+        Ok(())
+    }
+
+    fn reset(&mut self) {
+        self.alg.reset();
+    }
+}
