@@ -6,33 +6,11 @@ use gaitflow_blocks::global::state_machine::{ContactSense, StateMachineParams};
 use gaitflow_blocks::global::step_planner::StepPlannerParams;
 use gaitflow_blocks::global::{PatternGenerator, PatternParams, StepSequencePlanner, WalkingStateMachine};
 use gaitflow_blocks::signals::{CommandMode, PlannedMotion, StepPlan, WalkingCommand};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-
-struct Counting;
-static COUNT: AtomicUsize = AtomicUsize::new(0);
-static ARMED: AtomicBool = AtomicBool::new(false);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        if ARMED.load(Ordering::Relaxed) {
-            COUNT.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        if ARMED.load(Ordering::Relaxed) {
-            COUNT.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.realloc(p, l, n) }
-    }
-}
+mod common;
+use common::allocations;
 
 #[global_allocator]
-static A: Counting = Counting;
+static A: common::Counting = common::Counting;
 
 #[test]
 fn walking_allocates_nothing_per_step() {
@@ -49,9 +27,10 @@ fn walking_allocates_nothing_per_step() {
     let mut plan = StepPlan::default();
     let mut replans = 0;
     let mut acc = 0.0;
+    let mut before = usize::MAX;
     for k in 0..6000u64 {
         if k == 10 {
-            ARMED.store(true, Ordering::SeqCst);
+            before = allocations();
         }
         let t = k as f64 * 1e-3;
         if k.is_multiple_of(20) && planner.update(&cmd, fsm.state(), false) {
@@ -66,7 +45,8 @@ fn walking_allocates_nothing_per_step() {
         }
         acc += m1.sample_at(t).0.cog.p[0] + m2.sample_at(t).0.cog.p[0];
     }
-    ARMED.store(false, Ordering::SeqCst);
+    let n = allocations().saturating_sub(before);
+    assert_ne!(before, usize::MAX, "the counted part ran");
     assert!(replans >= 7 && acc.is_finite());
-    assert_eq!(COUNT.load(Ordering::SeqCst), 0, "allocations while walking");
+    assert_eq!(n, 0, "allocations while walking");
 }

@@ -11,33 +11,11 @@ use gaitflow_blocks::local::{
 use gaitflow_blocks::model::{BodyId, Kinematics, Model};
 use gaitflow_blocks::signals::{ContactWrench, ForceDistribution, TaskSpaceSample};
 use nalgebra::{Rotation3, Vector2, Vector3};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-
-struct Counting;
-static COUNT: AtomicUsize = AtomicUsize::new(0);
-static ARMED: AtomicBool = AtomicBool::new(false);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        if ARMED.load(Ordering::Relaxed) {
-            COUNT.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        if ARMED.load(Ordering::Relaxed) {
-            COUNT.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.realloc(p, l, n) }
-    }
-}
+mod common;
+use common::allocations;
 
 #[global_allocator]
-static A: Counting = Counting;
+static A: common::Counting = common::Counting;
 
 #[test]
 fn local_control_allocates_nothing_per_tick() {
@@ -81,9 +59,10 @@ fn local_control_allocates_nothing_per_tick() {
     let (mut th, mut thd) = (JointVector::zeros(), JointVector::zeros());
     let mut w_mod = TaskSpaceSample::default();
     let mut acc = 0.0;
+    let mut before = usize::MAX;
     for (k, w) in samples.iter().enumerate() {
         if k == 5 {
-            ARMED.store(true, Ordering::SeqCst);
+            before = allocations();
         }
         let (cog, cog_v) = ik.cog();
         let inp = StabilizationInput {
@@ -112,7 +91,8 @@ fn local_control_allocates_nothing_per_tick() {
         }
         acc += th[0] + o[3];
     }
-    ARMED.store(false, Ordering::SeqCst);
+    let n = allocations().saturating_sub(before);
+    assert_ne!(before, usize::MAX, "the counted part ran");
     assert!(acc.is_finite());
-    assert_eq!(COUNT.load(Ordering::SeqCst), 0, "allocations in the local-control ticks");
+    assert_eq!(n, 0, "allocations in the local-control ticks");
 }
