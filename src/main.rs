@@ -207,7 +207,9 @@ fn cmd_blocks(kind: Option<String>) -> Result<()> {
             };
             println!("{}\n", k.name);
             println!("{}\n", k.doc);
-            match gaitflow_framework::build::describe_ports(&reg, &name) {
+            // Default file params are written relative to a graph in graphs/.
+            let dir = if Path::new("graphs").is_dir() { Path::new("graphs") } else { Path::new(".") };
+            match gaitflow_framework::build::describe_ports(&reg, &name, dir) {
                 Ok(ports) => {
                     println!("Ports (with default params):");
                     for p in ports {

@@ -1,5 +1,5 @@
 //! Graph-level check: the local control (stabilisation, force control, IK, feedforward) wired
-//! behind the global control of `graphs/global_control_demo.ron` loads, runs a walk
+//! behind the global control (`graphs/walking_controller_open_loop.ron`) loads, runs a walk
 //! (start, steps, stop) and turns `w_d` into finite joint and motor targets that track the
 //! task; the CoG-height loop IK → stabilisation is not algebraic.
 //!
@@ -7,37 +7,13 @@
 //! (perfect force tracking) and the IMU input is left at its default (upright).
 
 use gaitflow_framework::golden::Recording;
-use gaitflow_framework::{Registry, RunOptions, build, load_str};
+use gaitflow_framework::{Registry, RunOptions, build, load_file};
 use std::path::PathBuf;
-
-const GRAPH: &str = r#"(
-    include: "global_control_demo.ron",
-    blocks: [
-        (name: "stab", kind: "InertialStabilization", rate: "local"),
-        (name: "force", kind: "HybridForceControl", rate: "local"),
-        (name: "ik", kind: "InverseKinematics", rate: "local"),
-        (name: "ff", kind: "JointVelocityFeedforward", rate: "local", params: (k_rl_initial: 1.3)),
-    ],
-    wires: [
-        "sampler.w_d -> stab.w_d",
-        "sampler.lambda_d -> stab.lambda_d",
-        "sampler.rho -> stab.rho",
-        "ik.cog_m -> stab.cog_ik_m",
-        "ik.cog_velocity_m_per_s -> stab.cog_ik_velocity_m_per_s",
-        "sampler.w_d -> force.w_d",
-        "stab.feet -> force.lambda_feet",
-        "stab.feet -> force.measured",
-        "sampler.rho -> force.rho",
-        "force.w_mod -> ik.w_mod",
-        "ik.theta_d -> ff.theta_d",
-        "ik.theta_dot_d -> ff.theta_dot_d",
-    ],
-)"#;
 
 #[test]
 fn local_control_runs_behind_the_global_control() {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../graphs");
-    let spec = load_str(GRAPH, "local_graph.ron", &dir, &[]).unwrap_or_else(|e| panic!("{e}"));
+    let spec = load_file(&dir.join("walking_controller_open_loop.ron"), &[]).unwrap_or_else(|e| panic!("{e}"));
     let mut r = Registry::with_generic_blocks();
     gaitflow_blocks::register(&mut r);
     let mut p = build(spec, &r).unwrap_or_else(|e| panic!("{e}"));

@@ -577,12 +577,11 @@ pub fn build(spec: GraphSpec, registry: &Registry) -> Result<Program, Diagnostic
 }
 
 /// The ports of a block kind built with its default params, one line each (for `gaitflow
-/// blocks KIND`).
-pub fn describe_ports(registry: &Registry, kind: &str) -> Result<Vec<String>, String> {
+/// blocks KIND`); relative file params resolve against `dir`.
+pub fn describe_ports(registry: &Registry, kind: &str, dir: &std::path::Path) -> Result<Vec<String>, String> {
     let k = registry.kind(kind).ok_or_else(|| format!("unknown kind {kind:?}"))?;
     let params = crate::registry::ParamsText { text: String::new(), origin: None, edited: false };
-    let dir = std::path::PathBuf::from(".");
-    let mut b = Build { name: "probe", period_s: Some(0.001), base_rate_hz: 1000, dir: &dir, registry, ports: Ports::default() };
+    let mut b = Build { name: "probe", period_s: Some(0.001), base_rate_hz: 1000, dir, registry, ports: Ports::default() };
     (k.build)(&params, &mut b).map_err(|e| match e {
         BuildError::Params { message, .. } | BuildError::Block(message) => message,
     })?;
