@@ -1,6 +1,6 @@
 //! The block trait, its build context and its step context.
 
-use crate::port::{AnySlot, AnyValue, ErasedOut, EventIn, EventOut, In, Out, Ports, PulseSource};
+use crate::port::{AnyValue, ErasedOut, EventIn, EventOut, In, Out, Ports, PulseSource};
 use crate::registry::Registry;
 use crate::signal::Signal;
 use serde::{Serialize, de::DeserializeOwned};
@@ -205,9 +205,6 @@ impl<'a> Cx<'a> {
         self.rng
     }
 }
-
-/// Erased slot prototype (for `Ports::output_erased`).
-pub type SlotProto = std::sync::Arc<dyn AnySlot>;
 
 /// Extracts the module doc (`//!` lines) from a source file.
 pub fn module_doc(source: &str) -> String {
