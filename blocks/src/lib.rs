@@ -6,6 +6,7 @@ pub mod global;
 pub mod local;
 pub mod model;
 pub mod signals;
+pub mod sim;
 
 /// Registers this crate's block kinds and signal types.
 pub fn register(r: &mut Registry) {
