@@ -9,6 +9,8 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
 
+mod robot;
+
 #[derive(Parser)]
 #[command(name = "gaitflow", version, about = "Deterministic multirate dataflow runtime for robot control")]
 struct Cli {
@@ -97,6 +99,9 @@ enum Cmd {
         #[arg(long)]
         duration: Option<f64>,
     },
+    /// Inspect a robot model: `info`, `fk`, `dynamics` (see `gaitflow robot --help`).
+    #[command(subcommand)]
+    Robot(robot::RobotCmd),
     /// Replay a recorded block's outputs into a graph in place of that block.
     Replay {
         /// The recording (MCAP).
@@ -225,6 +230,12 @@ fn cmd_blocks(kind: Option<String>) -> Result<()> {
 }
 
 fn main() -> ExitCode {
+    // Like other Unix tools, end quietly when stdout is closed (`gaitflow ... | head`).
+    #[cfg(unix)]
+    // SAFETY: restoring the default disposition of SIGPIPE before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     match real_main() {
         Ok(code) => code,
         Err(e) => {
@@ -283,6 +294,7 @@ fn real_main() -> Result<ExitCode> {
             }
         }
         Cmd::Blocks { kind } => cmd_blocks(kind)?,
+        Cmd::Robot(r) => robot::run(r)?,
         Cmd::Test { g, golden, tolerance, update, duration } => {
             if !(tolerance.is_finite() && tolerance >= 0.0) {
                 bail!("--tolerance must be a non-negative number, found {tolerance}");

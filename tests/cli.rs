@@ -92,3 +92,26 @@ fn replay_drives_a_graph_from_a_recording() {
     };
     assert_eq!(gaitflow_framework::golden::compare(&only(&a), &only(&b), 0.0).map(|m| m.to_string()), None);
 }
+
+#[test]
+fn robot_info_fk_and_dynamics() {
+    let (ok, out, err) = gaitflow(&["robot", "info", "--json"]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["n_joints"], 24);
+    assert!((v["total_mass_kg"].as_f64().unwrap() - 60.0).abs() < 5.0);
+    let q: Vec<String> = (0..24).map(|i| if i == 5 { "0.3".into() } else { "0".into() }).collect();
+    let (ok, out, err) = gaitflow(&["robot", "fk", "--json", "--q", &q.join(",")]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert!(v["frames"]["l_sole"]["position_m"].as_array().is_some_and(|p| p.len() == 3), "{out}");
+    let (ok, out, err) = gaitflow(&["robot", "dynamics", "--json"]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let m = v["mass_matrix"].as_array().unwrap();
+    assert_eq!(m.len(), 30);
+    // The base block of M holds the total mass on its linear diagonal.
+    assert!((m[3][3].as_f64().unwrap() - 60.0).abs() < 5.0, "{}", m[3][3]);
+    let (ok, _, err) = gaitflow(&["robot", "fk", "--q", "0,1"]);
+    assert!(!ok && err.contains("--q has 2 values") && err.contains("24 joints"), "{err}");
+}
