@@ -52,6 +52,12 @@ pub trait Block: Send + 'static {
     fn finish(&mut self) -> Result<(), Fault> {
         Ok(())
     }
+
+    /// A human-readable result of the run (a monitor's verdict, counters), printed under the
+    /// run summary with the block's name. Called after [`Block::finish`].
+    fn summary(&self) -> Option<String> {
+        None
+    }
 }
 
 /// A block kind that the [`Registry`] can build from RON params.

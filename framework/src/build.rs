@@ -30,6 +30,8 @@ pub struct ChannelInfo {
     pub port: String,
     pub type_name: String,
     pub schema: serde_json::Value,
+    /// Recorded without the `{"value": ...}` wrapper ([`crate::Signal::bare_message`]).
+    pub bare: bool,
     pub event: bool,
 }
 
@@ -521,6 +523,7 @@ pub fn build(spec: GraphSpec, registry: &Registry) -> Result<Program, Diagnostic
                     port: d.name.clone(),
                     type_name: d.info.name.clone(),
                     schema: d.info.schema.clone(),
+                    bare: d.info.bare,
                     event: d.event,
                 });
             }

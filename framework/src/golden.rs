@@ -26,6 +26,9 @@ impl Recording {
             let schema = m.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default();
             let data: serde_json::Value =
                 serde_json::from_slice(&m.data).map_err(|e| format!("channel {}: message is not JSON: {e}", m.channel.topic))?;
+            // Bare messages (`Signal::bare_message`) are wrapped here like all others.
+            let data =
+                if m.channel.metadata.get("message").is_some_and(|v| v == "bare") { serde_json::json!({ "value": data }) } else { data };
             rec.channels
                 .entry(m.channel.topic.clone())
                 .or_insert_with(|| (schema, Vec::new()))

@@ -61,16 +61,24 @@ impl<T: Signal> AnyValue for T {
 }
 
 /// Every recorded message is a JSON object `{"value": ...}` (Foxglove and the mcap tools want
-/// objects at the top level).
-pub fn write_message<T: serde::Serialize>(v: &T, out: &mut Vec<u8>) -> Result<(), serde_json::Error> {
+/// objects at the top level), except for [`Signal::bare_message`] signals, which are objects
+/// already and are written as they are.
+pub fn write_message<T: Signal>(v: &T, out: &mut Vec<u8>) -> Result<(), serde_json::Error> {
+    if T::bare_message() {
+        return serde_json::to_writer(&mut *out, v);
+    }
     out.extend_from_slice(b"{\"value\":");
     serde_json::to_writer(&mut *out, v)?;
     out.push(b'}');
     Ok(())
 }
 
-/// The JSON Schema of a recorded message wrapping a signal of schema `inner`.
-pub fn message_schema(inner: &Json) -> Json {
+/// The JSON Schema of a recorded message wrapping a signal of schema `inner` (`bare`: the
+/// signal's own schema, see [`Signal::bare_message`]).
+pub fn message_schema(inner: &Json, bare: bool) -> Json {
+    if bare {
+        return inner.clone();
+    }
     serde_json::json!({
         "$schema": "https://json-schema.org/draft/2020-12/schema",
         "type": "object",
@@ -93,16 +101,12 @@ pub trait AnySlot: Any + Send + Sync {
     /// `self ← v`; false if `v` has another type.
     fn restore(&self, v: &dyn AnyValue) -> bool;
     fn write_json(&self, out: &mut Vec<u8>) -> Result<(), serde_json::Error>;
-    /// Decodes one recorded message `{"value": ...}` into a value of this slot's type.
-    fn decode(&self, message: &[u8]) -> Result<Box<dyn AnyValue>, serde_json::Error>;
+    /// Decodes the JSON of one value (a recorded message's `value`, see
+    /// [`crate::golden::Recording::series`]) into a value of this slot's type.
+    fn decode(&self, value: &[u8]) -> Result<Box<dyn AnyValue>, serde_json::Error>;
     fn reset(&self);
     /// Pulse counter if this is an event slot.
     fn event_seq(&self) -> Option<u64>;
-}
-
-#[derive(serde::Deserialize)]
-struct MessageIn<T> {
-    value: T,
 }
 
 impl<T: Signal> AnySlot for Slot<T> {
@@ -139,9 +143,8 @@ impl<T: Signal> AnySlot for Slot<T> {
         // SAFETY: as above.
         write_message(unsafe { self.get() }, out)
     }
-    fn decode(&self, message: &[u8]) -> Result<Box<dyn AnyValue>, serde_json::Error> {
-        let m: MessageIn<T> = serde_json::from_slice(message)?;
-        Ok(Box::new(m.value))
+    fn decode(&self, value: &[u8]) -> Result<Box<dyn AnyValue>, serde_json::Error> {
+        Ok(Box::new(serde_json::from_slice::<T>(value)?))
     }
     fn reset(&self) {
         // SAFETY: as above.
@@ -420,7 +423,12 @@ impl Ports {
             required: false,
             any_event: true,
             doc: doc.to_string(),
-            info: SignalInfo { id: std::any::TypeId::of::<PulseIn>(), name: "Event<any>".into(), schema: serde_json::json!({}) },
+            info: SignalInfo {
+                id: std::any::TypeId::of::<PulseIn>(),
+                name: "Event<any>".into(),
+                schema: serde_json::json!({}),
+                bare: false,
+            },
             slot: None,
             link: Some(link.clone() as Arc<dyn AnyLink>),
         });

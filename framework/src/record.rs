@@ -163,7 +163,7 @@ impl<W: Write> McapRecorder<W> {
                 Some(&id) => id,
                 None => {
                     let id = schema_ids.len() as u16 + 1;
-                    let data = serde_json::to_vec(&message_schema(&ch.schema)).map_err(|e| RunError::Record(e.to_string()))?;
+                    let data = serde_json::to_vec(&message_schema(&ch.schema, ch.bare)).map_err(|e| RunError::Record(e.to_string()))?;
                     let mut c = Vec::new();
                     put_u16(&mut c, id);
                     put_str(&mut c, &ch.type_name);
@@ -183,6 +183,9 @@ impl<W: Write> McapRecorder<W> {
             meta.insert("block".to_string(), ch.block.clone());
             meta.insert("port".to_string(), ch.port.clone());
             meta.insert("type".to_string(), ch.type_name.clone());
+            if ch.bare {
+                meta.insert("message".to_string(), "bare".to_string());
+            }
             let mut c = Vec::new();
             put_u16(&mut c, id);
             put_u16(&mut c, sid);
@@ -436,6 +439,7 @@ mod tests {
                 port: p.to_string(),
                 type_name: "f64".into(),
                 schema: serde_json::json!({"type": "number"}),
+                bare: false,
                 event: false,
             })
             .collect()

@@ -80,7 +80,7 @@ impl BlockKind for McapReplay {
             let out = b.output_erased(&port, &proto, event, &format!("replay of {topic}"));
             let mut decoded = Vec::with_capacity(msgs.len());
             for m in msgs {
-                let bytes = serde_json::to_vec(&m.data).map_err(|e| e.to_string())?;
+                let bytes = serde_json::to_vec(&m.data["value"]).map_err(|e| e.to_string())?;
                 let v = proto
                     .decode(&bytes)
                     .map_err(|e| format!("channel {topic} at {} ns: cannot decode as {type_name}: {e}", m.log_time_ns))?;

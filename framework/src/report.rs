@@ -31,6 +31,8 @@ pub struct RunReport {
     pub wall_s: f64,
     pub blocks: Vec<BlockReport>,
     pub groups: Vec<GroupReport>,
+    /// `(block, text)` of every block with a [`crate::Block::summary`], in schedule order.
+    pub summaries: Vec<(String, String)>,
 }
 
 impl RunReport {
@@ -63,6 +65,12 @@ impl fmt::Display for RunReport {
             writeln!(f, "{:<20} {:<10} {:>10} {:>10} {:>10} {:>10}", "block", "group", "steps", "mean ns", "p99 ns", "max ns")?;
             for b in &self.blocks {
                 writeln!(f, "{:<20} {:<10} {:>10} {:>10.0} {:>10} {:>10}", b.name, b.group, b.steps, b.mean_ns, b.p99_ns, b.max_ns)?;
+            }
+        }
+        for (name, text) in &self.summaries {
+            writeln!(f, "{name}:")?;
+            for line in text.lines() {
+                writeln!(f, "  {line}")?;
             }
         }
         Ok(())

@@ -126,7 +126,17 @@ impl Program {
                 max_late_us: late,
             })
             .collect();
-        RunReport { runner, ticks, sim_time_s: ticks as f64 / f64::from(self.base_rate_hz), wall_s: wall.as_secs_f64(), blocks, groups }
+        let summaries =
+            self.execs.iter().flat_map(|e| e.blocks.iter().filter_map(|b| b.block.summary().map(|s| (b.name.clone(), s)))).collect();
+        RunReport {
+            runner,
+            ticks,
+            sim_time_s: ticks as f64 / f64::from(self.base_rate_hz),
+            wall_s: wall.as_secs_f64(),
+            blocks,
+            groups,
+            summaries,
+        }
     }
 
     /// Runs `ticks` base ticks on this thread as fast as possible, recording into `rec`.

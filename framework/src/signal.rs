@@ -27,6 +27,15 @@ pub trait Signal: Clone + Default + Send + Serialize + DeserializeOwned + 'stati
         infer_schema(&serde_json::to_value(Self::default()).unwrap_or(Json::Null))
     }
 
+    /// True if the serialised value is itself a JSON object of a schema that tools know by
+    /// name (e.g. `foxglove.FrameTransforms`): it is then recorded as the message as it is,
+    /// with [`Signal::schema`] as the channel schema, instead of being wrapped in
+    /// `{"value": ...}`. Reading a recording back ([`crate::golden::Recording`]) undoes the
+    /// difference, so replay and golden comparison treat both alike.
+    fn bare_message() -> bool {
+        false
+    }
+
     /// Pulse counter of event cells; `None` for data signals. Not for implementors.
     #[doc(hidden)]
     fn __event_seq(&self) -> Option<u64> {
@@ -160,11 +169,13 @@ pub struct SignalInfo {
     pub id: TypeId,
     pub name: String,
     pub schema: Json,
+    /// [`Signal::bare_message`].
+    pub bare: bool,
 }
 
 impl SignalInfo {
     pub fn of<T: Signal>() -> Self {
-        SignalInfo { id: TypeId::of::<T>(), name: T::type_name().into_owned(), schema: T::schema() }
+        SignalInfo { id: TypeId::of::<T>(), name: T::type_name().into_owned(), schema: T::schema(), bare: T::bare_message() }
     }
 }
 
