@@ -102,6 +102,22 @@ enum Cmd {
     /// Inspect a robot model: `info`, `fk`, `dynamics` (see `gaitflow robot --help`).
     #[command(subcommand)]
     Robot(robot::RobotCmd),
+    /// Print recorded channels as CSV (time, then every number of the message, flattened).
+    Echo {
+        /// The recording (MCAP).
+        recording: PathBuf,
+        /// Topics (`/block/port`); none lists the channels.
+        topics: Vec<String>,
+        /// Print every N-th message only.
+        #[arg(long, default_value_t = 1)]
+        every: usize,
+        /// Start time [s].
+        #[arg(long)]
+        from: Option<f64>,
+        /// End time [s].
+        #[arg(long)]
+        to: Option<f64>,
+    },
     /// Replay a recorded block's outputs into a graph in place of that block.
     Replay {
         /// The recording (MCAP).
@@ -195,6 +211,90 @@ fn print_summary(p: &Program, report: &RunReport, record: Option<&Path>) {
         let size = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
         let _ = writeln!(out, "recorded {} channels to {} ({:.1} kB)", p.channels.len(), path.display(), size as f64 / 1e3);
     }
+}
+
+/// Appends the leaves of `v` (numbers, booleans as 0/1, strings) and their paths (`a.b.0`).
+fn flatten(v: &serde_json::Value, path: &str, out: &mut Vec<String>, names: &mut Vec<String>) {
+    let sub = |k: &str| if path.is_empty() { k.to_string() } else { format!("{path}.{k}") };
+    match v {
+        serde_json::Value::Array(a) => a.iter().enumerate().for_each(|(i, x)| flatten(x, &sub(&i.to_string()), out, names)),
+        serde_json::Value::Object(o) => o.iter().for_each(|(k, x)| flatten(x, &sub(k), out, names)),
+        leaf => {
+            names.push(path.to_string());
+            out.push(match leaf {
+                serde_json::Value::Bool(b) => (if *b { "1" } else { "0" }).to_string(),
+                serde_json::Value::Number(n) => n.to_string(),
+                serde_json::Value::String(s) => s.clone(),
+                _ => "null".to_string(),
+            });
+        }
+    }
+}
+
+/// The part of `v` at `path` (`a.b.0`; empty = all).
+fn select<'v>(v: &'v serde_json::Value, path: &str) -> Option<&'v serde_json::Value> {
+    path.split('.').filter(|s| !s.is_empty()).try_fold(v, |v, k| match v {
+        serde_json::Value::Array(a) => k.parse::<usize>().ok().and_then(|i| a.get(i)),
+        serde_json::Value::Object(o) => o.get(k),
+        _ => None,
+    })
+}
+
+fn cmd_echo(path: &Path, topics: &[String], every: usize, from: Option<f64>, to: Option<f64>) -> Result<()> {
+    use std::io::Write;
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read recording {}", path.display()))?;
+    let rec = gaitflow_framework::golden::Recording::from_mcap(&bytes).map_err(|e| anyhow!("{}: {e}", path.display()))?;
+    let mut out = std::io::stdout().lock();
+    if topics.is_empty() {
+        for (topic, (ty, msgs)) in &rec.channels {
+            let _ = writeln!(out, "{topic}  {ty}  ({} messages)", msgs.len());
+        }
+        return Ok(());
+    }
+    let mut series = Vec::new();
+    for t in topics {
+        let (topic, field) = t.split_once(':').unwrap_or((t, ""));
+        let Some(s) = rec.series(topic) else {
+            let names: Vec<&str> = rec.channels.keys().map(|s| s.as_str()).collect();
+            bail!("{}: no channel `{topic}`{}", path.display(), gaitflow_framework::diag::suggest(topic, names.iter().copied()));
+        };
+        if let Some((_, v)) = s.first()
+            && select(v, field).is_none()
+        {
+            bail!("{}: channel `{topic}` has no field `{field}` (fields are dot-separated, e.g. `pos.cog_m.1`)", path.display());
+        }
+        series.push((t.as_str(), field, s));
+    }
+    // Rows on the time stamps of the first topic; the others contribute their latest value.
+    let mut idx = vec![0usize; series.len()];
+    let mut header = false;
+    for (n, (t, _)) in series[0].2.iter().enumerate() {
+        if n % every.max(1) != 0 || from.is_some_and(|f| *t < f - 1e-12) || to.is_some_and(|e| *t > e + 1e-12) {
+            continue;
+        }
+        let mut row = vec![format!("{t:.6}")];
+        let mut names = vec!["t_s".to_string()];
+        for (k, (name, field, s)) in series.iter().enumerate() {
+            while idx[k] + 1 < s.len() && s[idx[k] + 1].0 <= *t + 1e-12 {
+                idx[k] += 1;
+            }
+            match s.get(idx[k]).filter(|(tk, _)| *tk <= *t + 1e-12).and_then(|(_, v)| select(v, field)) {
+                Some(v) => flatten(v, name, &mut row, &mut names),
+                None => {
+                    row.push(String::new());
+                    names.push(name.to_string());
+                }
+            }
+        }
+        if !header {
+            header = true;
+            let _ = writeln!(out, "{}", names.join(","));
+        }
+        if writeln!(out, "{}", row.join(",")).is_err() {
+            return Ok(());
+        }
+    }
+    Ok(())
 }
 
 fn cmd_blocks(kind: Option<String>) -> Result<()> {
@@ -330,6 +430,7 @@ fn real_main() -> Result<ExitCode> {
                 }
             }
         }
+        Cmd::Echo { recording, topics, every, from, to } => cmd_echo(&recording, &topics, every, from, to)?,
         Cmd::Replay { recording, graph, replace, set, duration, record, quiet } => {
             let mut spec = load(&graph, &set)?;
             let rec_path = std::fs::canonicalize(&recording).with_context(|| format!("cannot read recording {}", recording.display()))?;
