@@ -3,8 +3,8 @@
 //! floor with the servos holding the zero pose, and falling with the servos off. The ABA vs
 //! CRBA/RNEA identity is a unit test in `blocks/src/sim/aba.rs`.
 
-use gaitflow_blocks::model::{Configuration, Model};
-use gaitflow_blocks::sim::{ServoParams, SimParams, Simulator};
+use gaitflow_blocks::model::{Configuration, Kinematics, Model};
+use gaitflow_blocks::sim::{ContactKind, ServoParams, SimParams, Simulator};
 use nalgebra::{DVector, UnitQuaternion, Vector3};
 
 fn lola() -> Model {
@@ -26,7 +26,8 @@ fn flying_state(model: &Model) -> (Configuration, DVector<f64>) {
 
 fn passive(model: Model, gravity: Vector3<f64>, h: f64) -> Simulator {
     let servo = ServoParams::lola(&model);
-    let params = SimParams { step_s: h, gravity, ..SimParams::default() };
+    // End stops off: the flying joints reach their limits within 1 s, and the stops dissipate.
+    let params = SimParams { step_s: h, gravity, end_stops: false, ..SimParams::default() };
     let mut sim = Simulator::new(model, params, servo, &[]).unwrap();
     sim.set_servo_enabled(false);
     sim
@@ -126,7 +127,8 @@ fn standing_with_servos_holding_the_zero_pose() {
         f.y,
         (p_end - p_settled).norm(),
     );
-    assert!(sim.contacts().iter().all(|c| c.active));
+    assert!(sim.contacts().iter().filter(|c| c.kind == ContactKind::Sole).all(|c| c.active));
+    assert!(sim.contacts().iter().filter(|c| c.kind == ContactKind::Body).all(|c| !c.active));
     assert!(worst_force_err < 0.01, "vertical force error {worst_force_err:e}");
     assert!(worst_drift < 1e-3, "base drift {worst_drift:e} m");
     assert!(deflection < 5e-3, "static deflection {deflection:e} m");
@@ -232,7 +234,7 @@ fn servo_torque_saturates_at_the_urdf_effort_limit() {
     let mut sim = Simulator::lola(model).unwrap();
     let n = sim.model().n_joints();
     let mut qd = DVector::zeros(n);
-    qd[knee] = 1.0; // 1 rad error × 3e4 N m/rad ≫ 378 N m
+    qd[knee] = 1.0; // 1 rad error × 1e5 N m/rad ≫ 378 N m
     sim.set_servo_targets(&qd, &DVector::zeros(n), &DVector::zeros(n)).unwrap();
     let mut worst: f64 = 0.0;
     for _ in 0..300 {
@@ -245,4 +247,247 @@ fn servo_torque_saturates_at_the_urdf_effort_limit() {
     println!("knee torque peak {worst:.3} N m (limit {limit} N m), knee angle after 0.3 s {:.3} rad", sim.configuration().joints[knee]);
     assert!((worst - limit).abs() < 1e-9 * limit);
     assert!(sim.configuration().joints[knee] > 0.1);
+}
+
+/// A standing pose with the CoG above the centroid of the sole points: both legs lean forward
+/// at the ankles by `s` with the hips compensating (`hip_flex = −ankle_flex`, knees straight,
+/// trunk upright, soles flat). `s` is found by the secant method on the CoG offset.
+fn cog_centred_pose(model: &Model) -> DVector<f64> {
+    let mut kin = Kinematics::new(model);
+    let soles: Vec<_> = gaitflow_blocks::sim::LOLA_CONTACT_FRAMES.iter().map(|f| model.frame_id(f).unwrap()).collect();
+    let idx: Vec<usize> =
+        ["l_hip_flex", "r_hip_flex", "l_ankle_flex", "r_ankle_flex"].iter().map(|j| model.joint_id(j).unwrap().index()).collect();
+    let pose = |s: f64| {
+        let mut q = Configuration::zero(model);
+        q.joints[idx[0]] = -s;
+        q.joints[idx[1]] = -s;
+        q.joints[idx[2]] = s;
+        q.joints[idx[3]] = s;
+        q
+    };
+    let mut offset = |s: f64| {
+        let q = pose(s);
+        kin.update(model, &q).unwrap();
+        let centroid = soles.iter().map(|f| kin.frame_position(*f).x).sum::<f64>() / soles.len() as f64;
+        kin.com().x - centroid
+    };
+    let (mut s0, mut s1) = (0.0, 0.01);
+    let (mut f0, mut f1) = (offset(s0), offset(s1));
+    for _ in 0..8 {
+        if f1.abs() < 1e-9 {
+            break;
+        }
+        let s2 = s1 - f1 * (s1 - s0) / (f1 - f0);
+        (s0, f0) = (s1, f1);
+        s1 = s2;
+        f1 = offset(s1);
+    }
+    pose(s1).joints
+}
+
+/// Max base displacement from step `from` to step `to` of LOLA standing with the servos
+/// holding `pose` (zero pose when `None`), and the displacement at a few times.
+fn standing_drift(pose: Option<DVector<f64>>, from: usize, to: usize) -> (f64, String) {
+    let model = lola();
+    let n = model.n_joints();
+    let mut sim = Simulator::lola(model).unwrap();
+    if let Some(qj) = pose {
+        let mut q = sim.configuration().clone();
+        q.joints.copy_from(&qj);
+        sim.set_state(&q, &DVector::zeros(n + 6)).unwrap();
+        sim.place_on_floor().unwrap();
+        sim.set_servo_targets(&qj, &DVector::zeros(n), &DVector::zeros(n)).unwrap();
+    }
+    let mut p_ref = sim.configuration().base_position;
+    let mut worst: f64 = 0.0;
+    let mut at = Vec::new();
+    for i in 1..=to {
+        sim.step().unwrap();
+        if i == from {
+            p_ref = sim.configuration().base_position;
+        }
+        if i > from {
+            let d = (sim.configuration().base_position - p_ref).norm();
+            worst = worst.max(d);
+            if i % 10_000 == 500 || i == from + 500 {
+                at.push(format!("{:.1} s: {d:.2e} m", i as f64 * 1e-3));
+            }
+        }
+    }
+    assert!(sim.contacts().iter().filter(|c| c.kind == ContactKind::Sole).all(|c| c.active && !c.sliding));
+    (worst, at.join(", "))
+}
+
+#[test]
+fn standing_60_s_without_creep() {
+    // Anchored stiction (contact.rs): the base must not move more than 1 mm from t = 0.5 s
+    // (after the touch-down transient) to t = 60.5 s; the viscous regularisation it replaces
+    // crept 0.53 mm in 10 s, without bound. In the zero pose the CoG lies behind the centroid
+    // of the sole points: the robot touches down level and then rocks back to its tilted
+    // equilibrium in a lightly damped (ζ ≈ 0.06, ≈ 2 Hz) mode of the whole body on the sole
+    // springs that needs ≈ 5 s to decay (peak 3 mm), so the 0.5 s criterion uses the
+    // CoG-centred pose (ankle lean + hip, the way the controller stands), and the zero pose is
+    // checked from t = 10.5 s.
+    let model = lola();
+    let pose = cog_centred_pose(&model);
+    let lean = pose[model.joint_id("l_ankle_flex").unwrap().index()];
+    let (worst, at) = standing_drift(Some(pose), 500, 60_500);
+    println!("standing 60 s, CoG-centred pose (ankle lean {lean:.4} rad): max base displacement from t = 0.5 s {worst:.3e} m ({at})");
+    let (worst_zero, at_zero) = standing_drift(None, 10_500, 60_500);
+    println!("standing 60 s, zero pose: max base displacement from t = 10.5 s {worst_zero:.3e} m ({at_zero})");
+    assert!(worst < 1e-3, "base moved {worst:e} m");
+    assert!(worst_zero < 1e-4, "base moved {worst_zero:e} m");
+}
+
+#[test]
+fn falling_with_servos_off_ends_lying_on_the_floor() {
+    // Body contact points (knees, elbows, hands, trunk, pelvis, head): the fall ends on the
+    // floor, not through it.
+    let mut sim = Simulator::lola(lola()).unwrap();
+    sim.set_servo_enabled(false);
+    let mut deepest: f64 = 0.0;
+    let mut deepest_name = String::new();
+    let mut finite = true;
+    for _ in 0..3000 {
+        sim.step().unwrap();
+        for c in sim.contacts() {
+            finite &= c.force.iter().all(|x| x.is_finite());
+            if c.kind == ContactKind::Body && c.depth > deepest {
+                deepest = c.depth;
+                deepest_name = c.name.clone();
+            }
+        }
+    }
+    let z = sim.configuration().base_position.z;
+    let touching: Vec<&str> = sim.contacts().iter().filter(|c| c.active && c.kind == ContactKind::Body).map(|c| c.name.as_str()).collect();
+    let fz = sim.total_contact_force().z;
+    let mg = sim.model().total_mass() * 9.81;
+    println!(
+        "fall, servos off, 3 s: base height {z:.3} m, |ν| {:.3e}, F_z / m g {:.3}, deepest body point {deepest:.4} m ({deepest_name}), body points touching: {touching:?}",
+        sim.velocity().norm(),
+        fz / mg
+    );
+    assert!(finite);
+    assert!(z < 0.4, "base height {z} m");
+    assert!(deepest < 0.02, "{deepest_name} {deepest} m below the floor");
+}
+
+#[test]
+fn a_joint_commanded_past_its_limit_stops_at_the_limit() {
+    let model = lola();
+    let knee = model.joint_id("l_knee").unwrap().index();
+    let (lower, vmax) = (model.joints()[knee].limits.lower, model.joints()[knee].limits.velocity);
+    let hip = model.joint_id("r_hip_flex").unwrap().index();
+    let hip_vmax = model.joints()[hip].limits.velocity;
+    let params = SimParams { gravity: Vector3::zeros(), ..SimParams::default() };
+    let servo = ServoParams::lola(&model);
+    let mut sim = Simulator::new(model, params, servo, &[]).unwrap();
+    let n = sim.model().n_joints();
+    let mut qd = DVector::zeros(n);
+    qd[knee] = lower - 0.5; // 0.5 rad past the stop: the servo saturates at 378 N m
+    qd[hip] = -1.5; // a big step inside the range: the velocity command is clamped
+    sim.set_servo_targets(&qd, &DVector::zeros(n), &DVector::zeros(n)).unwrap();
+    let mut v_hip: f64 = 0.0;
+    for _ in 0..1000 {
+        sim.step().unwrap();
+        v_hip = v_hip.max(sim.velocity()[6 + hip].abs());
+    }
+    let q = sim.configuration().joints[knee];
+    println!(
+        "knee commanded to {:.3} rad (limit {lower} rad): stops at {q:.5} rad ({:.3} mrad past), stop torque {:.1} N m, servo {:.1} N m; \
+         hip step -1.5 rad: max |q̇| {v_hip:.3} rad/s (URDF limit {hip_vmax} rad/s), knee limit {vmax}",
+        qd[knee],
+        (lower - q) * 1e3,
+        sim.limit_torques()[knee],
+        sim.joint_torques()[knee]
+    );
+    assert!((q - lower).abs() < 3e-3, "knee at {q}, limit {lower}");
+    assert!(v_hip <= hip_vmax, "hip speed {v_hip} above {hip_vmax}");
+    assert!((sim.configuration().joints[hip] + 1.5).abs() < 1e-2);
+}
+
+/// Hip flexion of the floating robot without gravity tracking `q_d(t)` with `q̇_ff = gain q̇_d`:
+/// returns (RMS error, mean of e / q̇_d over the samples with |q̇_d| > 0.5 rad/s) after 0.5 s.
+fn hip_tracking(gain: f64, ramp: bool) -> (f64, f64) {
+    let model = lola();
+    let hip = model.joint_id("r_hip_flex").unwrap().index();
+    let params = SimParams { gravity: Vector3::zeros(), ..SimParams::default() };
+    let servo = ServoParams::lola(&model);
+    let mut sim = Simulator::new(model, params, servo, &[]).unwrap();
+    let n = sim.model().n_joints();
+    let (mut qd, mut qdd, zero) = (DVector::zeros(n), DVector::zeros(n), DVector::zeros(n));
+    let w = 2.0 * std::f64::consts::PI;
+    let (mut sum2, mut count, mut ratio, mut rcount) = (0.0, 0, 0.0, 0);
+    for i in 0..1500 {
+        let t = (i + 1) as f64 * 1e-3; // target at the end of the step
+        let (q, v) = if ramp { (-t, -1.0) } else { (-0.4 * (1.0 - (w * t).cos()), -0.4 * w * (w * t).sin()) };
+        qd[hip] = q;
+        qdd[hip] = gain * v;
+        sim.set_servo_targets(&qd, &qdd, &zero).unwrap();
+        sim.step().unwrap();
+        if t > 0.5 {
+            let e = q - sim.configuration().joints[hip];
+            sum2 += e * e;
+            count += 1;
+            if v.abs() > 0.5 {
+                ratio += e / v;
+                rcount += 1;
+            }
+        }
+    }
+    ((sum2 / count as f64).sqrt(), ratio / rcount as f64)
+}
+
+#[test]
+fn servo_tracking_error_grows_with_velocity_and_feedforward_cancels_it() {
+    // Thesis section 3.3.3: Δθ ≈ k_e θ̇_d, k_e = 0.005 s, with plain velocity feedforward;
+    // Ĝ_e = 1 + k_e G_p = 2.25 (3.13) removes it.
+    let (_, k_ramp) = hip_tracking(1.0, true);
+    let (rms_plain, k_sine) = hip_tracking(1.0, false);
+    let (rms_ff, _) = hip_tracking(2.25, false);
+    let reduction = 1.0 - rms_ff / rms_plain;
+    println!(
+        "hip flexion tracking: e / q̇_d = {k_ramp:.5} s on a 1 rad/s ramp, {k_sine:.5} s on a 1 Hz sine (thesis k_e = 0.005 s); \
+         RMS error q̇_ff = q̇_d: {rms_plain:.3e} rad, q̇_ff = 2.25 q̇_d: {rms_ff:.3e} rad (reduction {:.1} %, thesis ≈ 90 %)",
+        100.0 * reduction
+    );
+    assert!((k_ramp - 0.005).abs() < 0.15 * 0.005, "ramp k_e {k_ramp}");
+    assert!((k_sine - 0.005).abs() < 0.15 * 0.005, "sine k_e {k_sine}");
+    assert!(reduction >= 0.8, "reduction {reduction}");
+}
+
+#[test]
+fn a_constant_external_force_gives_the_expected_momentum_rate() {
+    let model = lola();
+    let params = SimParams { gravity: Vector3::zeros(), ..SimParams::default() };
+    let servo = ServoParams::lola(&model);
+    let mut sim = Simulator::new(model, params, servo, &[]).unwrap();
+    let f = Vector3::new(30.0, -10.0, 0.0);
+    let r = Vector3::new(0.1, 0.0, 0.3);
+    sim.set_external_force("upper_body", &r, &f).unwrap();
+    assert_eq!(sim.external_force(0), Some((r, f)));
+    let (_, p0) = sim.world_momentum().unwrap();
+    for _ in 0..1000 {
+        sim.step().unwrap();
+    }
+    let (_, p1) = sim.world_momentum().unwrap();
+    let rate = (p1 - p0) / 1.0;
+    println!("push {f:?} N for 1 s: dP/dt = ({:.4}, {:.4}, {:.4}) N", rate.x, rate.y, rate.z);
+    // Semi-implicit Euler conserves momentum only to O(h) (see the free-flight test).
+    assert!((rate - f).norm() < 5e-3 * f.norm(), "momentum rate {rate:?}");
+    sim.clear_external_forces();
+    assert_eq!(sim.external_force(0), None);
+}
+
+#[test]
+fn mass_scale_scales_the_standing_load() {
+    let model = lola();
+    let mg = model.total_mass() * 9.81;
+    let mut sim = Simulator::lola_with(model, SimParams { mass_scale: 1.05, ..SimParams::default() }).unwrap();
+    for _ in 0..2000 {
+        sim.step().unwrap();
+    }
+    let fz = sim.total_contact_force().z;
+    println!("mass_scale 1.05: sum F_z = {fz:.3} N = {:.5} m g", fz / mg);
+    assert!((fz / mg - 1.05).abs() < 1e-3, "F_z / m g = {}", fz / mg);
 }

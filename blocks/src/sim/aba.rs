@@ -23,6 +23,9 @@ use nalgebra::{DVector, Matrix3, Matrix3x6, Matrix6, Vector3, Vector6};
 pub struct Aba {
     /// Gravity in world coordinates \[m/s²\].
     pub gravity: Vector3<f64>,
+    /// Factor on every body's mass and inertia (model error of the simulated robot, e.g.
+    /// 1.05 for `Δm = 5 %`); 1 by default.
+    pub mass_scale: f64,
     s: Vec<Vector6<f64>>,
     x_up: Vec<Matrix6<f64>>,
     rot: Vec<Matrix3<f64>>,
@@ -66,6 +69,7 @@ impl Aba {
             .collect();
         Self {
             gravity: Vector3::new(0.0, 0.0, -crate::model::GRAVITY),
+            mass_scale: 1.0,
             s,
             x_up: vec![Matrix6::identity(); nb],
             rot: vec![Matrix3::identity(); nb],
@@ -104,7 +108,8 @@ impl Aba {
 
     /// Pass 1 (RBDA Table 7.1, first loop): body transforms and world poses, body velocities
     /// `v_i` and velocity-product accelerations `c_i = v_i × S_i q̇_i`, rigid inertias `I_i` and
-    /// bias forces `p_i = v_i ×* I_i v_i − I_i [0; R_iᵀ g]`. Also resets the local terms.
+    /// bias forces `p_i = v_i ×* I_i v_i − I_i [0; R_iᵀ g]` (`I_i` scaled by
+    /// [`Aba::mass_scale`]). Also resets the local terms.
     pub fn prepare(&mut self, model: &Model, q: &Configuration, nu: &DVector<f64>) -> Result<(), SimError> {
         self.check(model, q, nu)?;
         let bodies = model.bodies();
@@ -125,9 +130,9 @@ impl Aba {
                 self.vel[i] = v;
             }
             let inertia = &bodies[i].inertia;
-            let im = inertia.to_matrix();
+            let im = inertia.to_matrix() * self.mass_scale;
             let v = mv(&self.vel[i]);
-            let gyro = v.cross_force(&inertia.mul_motion(&v)).to_vector6();
+            let gyro = v.cross_force(&inertia.mul_motion(&v)).to_vector6() * self.mass_scale;
             let gb = self.rot[i].tr_mul(&self.gravity);
             let fg = im * Vector6::new(0.0, 0.0, 0.0, gb.x, gb.y, gb.z);
             self.i_rigid[i] = im;
@@ -334,7 +339,7 @@ impl Aba {
         let mut e = 0.0;
         for (i, b) in model.bodies().iter().enumerate() {
             let c = self.pos[i] + self.rot[i] * b.inertia.com();
-            e -= b.inertia.mass * self.gravity.dot(&c);
+            e -= self.mass_scale * b.inertia.mass * self.gravity.dot(&c);
         }
         e
     }
