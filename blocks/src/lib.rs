@@ -7,10 +7,13 @@ pub mod local;
 pub mod model;
 pub mod signals;
 pub mod sim;
+pub mod viz;
 
 /// Registers this crate's block kinds and signal types.
 pub fn register(r: &mut Registry) {
     signals::register(r);
     global::register(r);
     local::register(r);
+    viz::register(r);
+    r.add::<sim::robot::SimulatedRobot>().add::<sim::monitor::WalkingMonitor>();
 }

@@ -10,10 +10,13 @@
 //!   with hooks for *implicit* terms: a joint-space diagonal added to the articulated inertia
 //!   `D_i` (motor inertia, servo damping/stiffness) and "added point masses" on bodies (contact
 //!   damping/stiffness and friction, see [`contact`]).
-//! - [`servo`]: the joint servo, PD + velocity feedforward on `(q_d, q̇_d)` with reflected motor
-//!   inertia, folded implicitly into the ABA, saturated at the URDF effort limit.
-//! - [`contact`]: compliant unilateral spring–damper point contacts against the floor `z = 0`
-//!   with regularised Coulomb friction, integrated implicitly.
+//! - [`servo`]: the joint servo, position/velocity cascade with velocity feedforward and the
+//!   velocity-proportional tracking error of section 3.3.3, reflected motor inertia, folded
+//!   implicitly into the ABA, saturated at the URDF effort and velocity limits; joint end
+//!   stops at the URDF position limits.
+//! - [`contact`]: compliant unilateral spring–damper point contacts (sole and body points)
+//!   against the terrain, anchored stick–slip Coulomb friction, integrated implicitly.
+//! - [`terrain`]: the floor `z = 0` with boards, height fields and inclines.
 //! - [`simulator`]: [`Simulator`], the state `(q, ν)` and a semi-implicit Euler step
 //!   `ν ← ν + h ν̇`, `q ← q ⊕ h ν` (quaternion re-normalised).
 //!
@@ -22,13 +25,18 @@
 
 pub mod aba;
 pub mod contact;
+pub mod monitor;
+pub mod robot;
+pub mod sensors;
 pub mod servo;
 pub mod simulator;
+pub mod terrain;
 
 pub use aba::Aba;
-pub use contact::{ContactParams, ContactPoint};
+pub use contact::{ContactKind, ContactParams, ContactPoint, ContactSpec};
 pub use servo::ServoParams;
-pub use simulator::{SimParams, Simulator};
+pub use simulator::{LOLA_BODY_CONTACTS, LOLA_CONTACT_FRAMES, SimParams, Simulator, lola_contacts};
+pub use terrain::{Board, HeightField, Incline, Terrain, TerrainFeature};
 
 use crate::model::ModelError;
 use thiserror::Error;
