@@ -66,7 +66,7 @@
 //! `step_width_m` (0.2 m) and `cog_height_m` (0.9 m) of the initial standing pose (estimates),
 //! `sole_length_m`/`sole_width_m` (0.24 m × 0.11 m, estimate), `zmp_offset_x_m` (forward) and
 //! `zmp_offset_y_m` (inward) ZMP offsets in SS (0, 0), `swing_lead_s` (0.04 s, estimate),
-//! `early_contact_stop_s` (0.03 s, estimate), `settle_s` (0.6 s: standing interval after a stop,
+//! `early_contact_stop_s` (0.005 s = five 1 kHz ticks, "a few timesteps" of 6.4.4; 0.03 s let the foot press 6–9 mm into an unexpected 0.04 m board, which tipped the robot back — `graphs/board.ron`), `settle_s` (0.6 s: standing interval after a stop,
 //! estimate), `fallback_stop_ds_s` (0.8 s, as the state machine), `zmp_modification` (true; false
 //! drops (2.13) and the end conditions — an ablation whose CoG diverges), and for the preview
 //! generator `preview_time_s` (1.6 s, Kajita et al. 2003), `preview_weight_zmp` (Q_e = 1.0, as
@@ -151,7 +151,7 @@ impl Default for PatternParams {
             zmp_offset_x_m: 0.0,
             zmp_offset_y_m: 0.0,
             swing_lead_s: 0.04,
-            early_contact_stop_s: 0.03,
+            early_contact_stop_s: 0.005,
             settle_s: 0.6,
             fallback_stop_ds_s: 0.8,
             zmp_modification: true,
@@ -770,8 +770,12 @@ impl PatternGenerator {
                 a: (body.a * mb + (nd.feet[0].a + nd.feet[1].a) * mf) / m,
             };
             let zmp = three_mass_zmp(&body, &nd.feet, mb, mf, g).unwrap_or(nd.p_id);
+            // The load factors follow the ZMP of the final motion (with the modification of
+            // (2.13)), not the ideal one: in DS the moment about the ρ-weighted foot point is
+            // then (nearly) zero, so no foot is asked for a moment beyond its sole.
+            let rho = rho_of(&zmp, &nd.feet, nd.contact);
             let force = (cog.a + Vector3::new(0.0, 0.0, g)) * m;
-            let cbar = nd.feet[0].p * nd.rho[0] + nd.feet[1].p * nd.rho[1];
+            let cbar = nd.feet[0].p * rho[0] + nd.feet[1].p * rho[1];
             let torque = (Vector3::new(zmp[0], zmp[1], cbar[2]) - cbar).cross(&force);
             let feet_pose = [(nd.feet[0].p[0], nd.feet[0].p[1], nd.feet_yaw[0].p), (nd.feet[1].p[0], nd.feet[1].p[1], nd.feet_yaw[1].p)];
             min_margin = min_margin.min(zmp_margin(&zmp, &feet_pose, nd.contact, &sole));
@@ -782,7 +786,7 @@ impl PatternGenerator {
                 feet_yaw: nd.feet_yaw,
                 body_yaw: nd.body_yaw,
                 zmp_m: zmp,
-                rho: nd.rho,
+                rho,
                 force_n: force,
                 t_id_nm: Vector2::new(torque[0], torque[1]),
                 inclination_d_rad: Vector2::zeros(),

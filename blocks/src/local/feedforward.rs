@@ -30,7 +30,13 @@
 //! policy is still running).
 //! Params: `k_rl_initial` (none = Table A.1; a number sets all joints), `learn` (false; starts
 //! at `k_rl_initial` or 0), `trial_s` (1.6 = two steps of 0.8 s), `settle_s` (0.2),
-//! `increment` (0.1), `max_k_rl` (5.0).
+//! `increment` (0.1), `max_k_rl` (5.0), `start_s` (0: time the first trial begins — start it
+//! once stepping in place is steady, or the first trial, which includes standing, is the
+//! cheapest and learning stops at once), `error_delay_s` (0: the tracking error is taken as
+//! the drive sees it, `Δθ(t) = θ_d(t − τ) − θ(t)`: with LOLA's EtherCAT the target reaches the
+//! drive one 1 ms cycle after it leaves the local control and the encoder reading comes back
+//! one cycle later, `τ = 0.002 s`; at most 16 ticks).
+//! Output `cost` (24-vector): the cost (3.14) of every joint in the last completed trial.
 
 use super::JointVector;
 use gaitflow_framework::prelude::*;
@@ -235,13 +241,27 @@ pub struct FeedforwardParams {
     pub settle_s: f64,
     pub increment: f64,
     pub max_k_rl: f64,
+    pub start_s: f64,
+    pub error_delay_s: f64,
 }
 
 impl Default for FeedforwardParams {
     fn default() -> Self {
-        FeedforwardParams { k_rl_initial: None, learn: false, trial_s: 1.6, settle_s: 0.2, increment: 0.1, max_k_rl: 5.0 }
+        FeedforwardParams {
+            k_rl_initial: None,
+            learn: false,
+            trial_s: 1.6,
+            settle_s: 0.2,
+            increment: 0.1,
+            max_k_rl: 5.0,
+            start_s: 0.0,
+            error_delay_s: 0.0,
+        }
     }
 }
+
+/// Largest `error_delay_s` in ticks.
+pub const MAX_ERROR_DELAY: usize = 16;
 
 /// Block adapter of [`VelocityFeedforward`] and [`FeedforwardLearner`] (module doc).
 pub struct JointVelocityFeedforward {
@@ -249,6 +269,12 @@ pub struct JointVelocityFeedforward {
     learner: Option<FeedforwardLearner<24>>,
     k0: [f64; 24],
     learn_k0: f64,
+    start_s: f64,
+    /// Past targets for the delayed error (ring buffer of `delay + 1`).
+    history: [JointVector; MAX_ERROR_DELAY + 1],
+    delay: usize,
+    head: usize,
+    cost_out: Out<JointVector>,
     theta_d: In<JointVector>,
     theta_dot_d: In<JointVector>,
     theta: In<JointVector>,
@@ -273,6 +299,17 @@ impl BlockKind for JointVelocityFeedforward {
             return Err(format!("k_rl_initial must be finite, found {k}"));
         }
         let learn_k0 = p.k_rl_initial.unwrap_or(0.0);
+        if !(p.start_s.is_finite() && p.error_delay_s.is_finite() && p.error_delay_s >= 0.0) {
+            return Err(format!("start_s and error_delay_s >= 0 must be finite, found {} and {}", p.start_s, p.error_delay_s));
+        }
+        let delay = (p.error_delay_s / dt).round() as usize;
+        if delay > MAX_ERROR_DELAY {
+            return Err(format!(
+                "error_delay_s: at most {MAX_ERROR_DELAY} ticks ({} s), found {} s",
+                MAX_ERROR_DELAY as f64 * dt,
+                p.error_delay_s
+            ));
+        }
         let learner = if p.learn {
             let (trial, settle) = ((p.trial_s / dt).round() as usize, (p.settle_s / dt).round() as usize);
             Some(FeedforwardLearner::new(learn_k0, trial, settle, p.increment, p.max_k_rl)?)
@@ -289,6 +326,11 @@ impl BlockKind for JointVelocityFeedforward {
             learner,
             k0,
             learn_k0,
+            start_s: p.start_s,
+            history: [JointVector::zeros(); MAX_ERROR_DELAY + 1],
+            delay,
+            head: 0,
+            cost_out: b.output("cost", "cost (3.14) per joint of the last completed trial, rad (0 before)"),
             theta_d: b.input("theta_d", "motor angle targets, rad"),
             theta_dot_d: b.input("theta_dot_d", "motor rate targets, rad/s"),
             theta: b.input_or("theta", JointVector::zeros(), "measured motor angles (for learning), rad"),
@@ -302,13 +344,21 @@ impl BlockKind for JointVelocityFeedforward {
 impl Block for JointVelocityFeedforward {
     fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
         if let Some(l) = &mut self.learner {
-            let (td, t) = (cx.get(&self.theta_d), cx.get(&self.theta));
-            let mut e = [0.0; 24];
-            for i in 0..24 {
-                e[i] = td[i] - t[i];
+            // θ_d of `delay` ticks ago (the oldest entry of the ring once it is full).
+            self.head = (self.head + 1) % (self.delay + 1);
+            self.history[self.head] = *cx.get(&self.theta_d);
+            let td = self.history[(self.head + 1) % (self.delay + 1)];
+            let t = cx.get(&self.theta);
+            if cx.time_s() + 1e-9 >= self.start_s + self.delay as f64 * cx.dt_s() {
+                let mut e = [0.0; 24];
+                for i in 0..24 {
+                    e[i] = td[i] - t[i];
+                }
+                l.observe(&e);
             }
-            l.observe(&e);
             self.ff.k_rl = *l.gains();
+            let c = l.last_cost().map(|c| if c.is_finite() { c } else { 0.0 });
+            cx.set(&self.cost_out, JointVector::from(c));
         }
         let v: [f64; 24] = (*cx.get(&self.theta_dot_d)).into();
         let mut o = [0.0; 24];
@@ -321,6 +371,8 @@ impl Block for JointVelocityFeedforward {
 
     fn reset(&mut self) {
         self.ff.k_rl = self.k0;
+        self.history = [JointVector::zeros(); MAX_ERROR_DELAY + 1];
+        self.head = 0;
         if let Some(l) = &mut self.learner
             && let Ok(n) = FeedforwardLearner::new(self.learn_k0, l.trial_samples, l.settle_samples, l.increment, l.max_k)
         {

@@ -33,8 +33,13 @@
 //! `blend_time_s`. Offsets are limited to `max_offset_m` / `max_offset_rad`. A non-finite
 //! measurement switches that foot to position control and raises the fault flag.
 //!
-//! Defaults (estimates; the thesis gives no numbers): `c_z = 5·10⁵ N/m`,
-//! `c_x = c_y = 2·10⁴ N·m/rad`, `K_λ = 20 1/s` for all components, `rho_full = 0.1`,
+//! Defaults: the lumped stiffness of the sole contact model, six points per foot with the
+//! thesis's `k_c = 1.5·10⁵ N/m` each (section 4.3.6) at heel (x = −0.08 m), ball (0.09 m)
+//! and toe (0.16 m), y = ±0.055 m about the sole reference point (graphs/robots/lola.urdf):
+//! `c_z = 6 k_c = 9·10⁵ N/m`, `c_x = Σ k_c y² = 2.7·10³ N·m/rad`, `c_y ≈ Σ k_c (x − x̄)² ≈
+//! 1·10⁴ N·m/rad` (about the points' centroid). A stiffer model lowers the loop gain
+//! `K_λ c_real / c_model` (the first estimate, `c_x = 2·10⁴`, made it ≈ 2.7 1/s instead of 20).
+//! `K_λ = 20 1/s` for all components, `rho_full = 0.1`,
 //! `blend_time_s = 0.05`, `max_offset_m = 0.04`, `max_offset_rad = 0.15`.
 //!
 //! Ports: inputs `w_d` (`gaitflow::TaskSpaceSample`), `lambda_feet` (`gaitflow::FootWrenches`,
@@ -77,9 +82,9 @@ pub struct ForceControlParams {
 impl Default for ForceControlParams {
     fn default() -> Self {
         ForceControlParams {
-            stiffness_z_n_per_m: 5.0e5,
-            stiffness_roll_nm_per_rad: 2.0e4,
-            stiffness_pitch_nm_per_rad: 2.0e4,
+            stiffness_z_n_per_m: 9.0e5,
+            stiffness_roll_nm_per_rad: 2.7e3,
+            stiffness_pitch_nm_per_rad: 1.0e4,
             k_lambda_per_s: [20.0; 3],
             rho_full: 0.1,
             blend_time_s: 0.05,

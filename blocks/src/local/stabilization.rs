@@ -20,8 +20,13 @@
 //! reference point.
 //!
 //! Gains: the thesis gives no numbers for (3.1). The defaults are estimates for a 60 kg robot
-//! with a 0.9 m CoG height (gravity stiffness `m g h ≈ 530 N·m/rad`): `K_p = 1000 N·m/rad`,
-//! `K_d = 100 N·m·s/rad` in both planes, `K_p,z = 2000 N/m`, `K_d,z = 200 N·s/m`. Outputs are
+//! with a 0.9 m CoG height (gravity stiffness `m g h ≈ 530 N·m/rad`), chosen in closed loop
+//! on the simulated robot (`graphs/walk_in_place.ron`, `walk_forward.ron`, `board.ron`,
+//! `push_in_place.ron`): `K_p,x = 1500 N·m/rad`, `K_d,x = 300 N·m·s/rad` (lateral, moment
+//! about x), `K_p,y = 2000 N·m/rad`, `K_d,y = 300 N·m·s/rad` (sagittal), `K_p,z = 2000 N/m`,
+//! `K_d,z = 200 N·s/m`. The first estimate, `K_p = 1000`, `K_d = 100`, fell walking in place
+//! after 6.7 s (the lateral sway diverged); with `K_p,x = 2000` a lateral 10 N s push fell
+//! where 1500 stands. Outputs are
 //! saturated at `max_torque_nm` (150) and `max_force_n` (200).
 //!
 //! Ports: inputs `lambda_d` (`gaitflow::ContactWrench`), `rho` (`gaitflow::ForceDistribution`),
@@ -73,10 +78,10 @@ pub struct StabilizationGains {
 impl Default for StabilizationGains {
     fn default() -> Self {
         StabilizationGains {
-            kp_x_nm_per_rad: 1000.0,
-            kd_x_nms_per_rad: 100.0,
-            kp_y_nm_per_rad: 1000.0,
-            kd_y_nms_per_rad: 100.0,
+            kp_x_nm_per_rad: 1500.0,
+            kd_x_nms_per_rad: 300.0,
+            kp_y_nm_per_rad: 2000.0,
+            kd_y_nms_per_rad: 300.0,
             kp_z_n_per_m: 2000.0,
             kd_z_ns_per_m: 200.0,
             max_torque_nm: 150.0,
