@@ -39,9 +39,9 @@
 //!
 //! `true_inclination_rad`, `true_inclination_rate_rad_per_s`, `true_cog_m`,
 //! `true_cog_velocity_m_per_s`, `true_feet`, `base_position_m`, `base_orientation_xyzw`
-//! (world ← upper body), `q` (joint angles), and `fallen`: latched once the CoG is lower
-//! than `fall.min_cog_height_m` above the floor or an inclination exceeds
-//! `fall.max_inclination_rad`.
+//! (world ← upper body), `q` (joint angles), `push_force_n`, and `fallen`: latched once a
+//! body contact point (knee, hand, elbow, trunk, head, pelvis) touches the ground, the CoG is
+//! lower than `fall.min_cog_height_m` or an inclination exceeds `fall.max_inclination_rad`.
 //!
 //! Ports: inputs `theta_d` (required), `theta_dot_ff` (optional, default 0), both
 //! `Vector24<f64>` in URDF joint order. Outputs as listed above.
@@ -639,8 +639,10 @@ impl Block for SimulatedRobot {
         for k in 0..joints.len() {
             joints[k] = q.joints[k];
         }
+        let body_on_ground = self.sim.contacts().iter().any(|c| c.active && c.kind == super::ContactKind::Body);
         if self.released
-            && (cog.z < self.params.fall.min_cog_height_m
+            && (body_on_ground
+                || cog.z < self.params.fall.min_cog_height_m
                 || body.inclination_rad.x.abs() > self.params.fall.max_inclination_rad
                 || body.inclination_rad.y.abs() > self.params.fall.max_inclination_rad)
         {
