@@ -115,3 +115,29 @@ fn robot_info_fk_and_dynamics() {
     let (ok, _, err) = gaitflow(&["robot", "fk", "--q", "0,1"]);
     assert!(!ok && err.contains("--q has 2 values") && err.contains("24 joints"), "{err}");
 }
+
+#[test]
+fn main_job_summarises_the_walking_run_and_echo_prints_channels() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("push.mcap");
+    let (ok, out, err) = gaitflow(&["run", "graphs/push_in_place.ron", "--duration", "1.5", "--record", rec.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    assert!(out.contains("monitor:\n  fell: no\n  max |phi_x| = "), "{out}");
+    assert!(out.contains("footstep modifications: 0"), "{out}");
+    // Listing and a selected field.
+    let (ok, list, err) = gaitflow(&["echo", rec.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    assert!(list.contains("/tf/transforms  foxglove.FrameTransforms"), "{list}");
+    let (ok, csv, err) = gaitflow(&["echo", rec.to_str().unwrap(), "/robot/true_cog_m:2", "/fsm/state:phase", "--every", "500"]);
+    assert!(ok, "{err}");
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines[0], "t_s,/robot/true_cog_m:2,/fsm/state:phase");
+    assert_eq!(lines.len(), 1 + 3, "{csv}");
+    let z: f64 = lines[3].split(',').nth(1).unwrap().parse().unwrap();
+    assert!((0.8..1.0).contains(&z), "CoG height {z}");
+    // Errors name what is missing.
+    let (ok, _, err) = gaitflow(&["echo", rec.to_str().unwrap(), "/robot/true_cog"]);
+    assert!(!ok && err.contains("no channel `/robot/true_cog`") && err.contains("did you mean"), "{err}");
+    let (ok, _, err) = gaitflow(&["echo", rec.to_str().unwrap(), "/robot/true_cog_m:7"]);
+    assert!(!ok && err.contains("has no field `7`"), "{err}");
+}
