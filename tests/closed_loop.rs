@@ -62,6 +62,13 @@ fn walks_forward_4_5_m() {
 }
 
 #[test]
+fn walks_forward_with_a_5_percent_mass_error() {
+    let v = run("mass_error.ron", &[]);
+    upright(&v, 0.03);
+    assert!(v.distance_m[0] >= 4.5, "{}", v.summary);
+}
+
+#[test]
 fn steps_onto_an_unknown_board() {
     // Measured: no fall, max |φx| 0.009 rad, 4.3 m walked (onto the 0.04 m board at 1.25 m).
     let v = run("board.ron", &[]);
