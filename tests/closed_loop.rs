@@ -46,7 +46,7 @@ fn upright(v: &Verdict, max_incl: f64) {
 
 #[test]
 fn walks_in_place_for_60_s() {
-    // Measured: max |φx| 0.0045, |φy| 0.0098 rad; CoG drift 0.1 m.
+    // Measured: max |φx| 0.0020, |φy| 0.0069 rad; CoG drift 0.03 m.
     let v = run("walk_in_place.ron", &["duration_s=62.0"]);
     upright(&v, 0.03);
     assert!(v.distance_m[0].hypot(v.distance_m[1]) < 0.3, "{}", v.summary);
@@ -54,7 +54,7 @@ fn walks_in_place_for_60_s() {
 
 #[test]
 fn walks_forward_4_5_m() {
-    // Measured: 4.82 m, max |φx| 0.0047, |φy| 0.0063 rad.
+    // Measured: 4.80 m, max |φx| 0.0033, |φy| 0.0046 rad.
     let v = run("walk_forward.ron", &[]);
     upright(&v, 0.03);
     assert!(v.distance_m[0] >= 4.5, "{}", v.summary);
@@ -70,7 +70,7 @@ fn walks_forward_with_a_5_percent_mass_error() {
 
 #[test]
 fn steps_onto_an_unknown_board() {
-    // Measured: no fall, max |φx| 0.009 rad, 4.3 m walked (onto the 0.04 m board at 1.25 m).
+    // Measured: no fall, max |φx| 0.008 rad, 4.7 m walked (onto the 0.04 m board at 1.25 m).
     let v = run("board.ron", &[]);
     upright(&v, 0.05);
     assert!(v.distance_m[0] >= 4.0, "{}", v.summary);
@@ -85,7 +85,7 @@ fn walks_over_mild_rough_ground() {
 
 #[test]
 fn stands_through_a_10_ns_push_and_falls_from_a_30_ns_one() {
-    // Measured: 10 N s from behind (70 N half-sine): max |φx| 0.017 rad.
+    // Measured: 10 N s from behind (70 N half-sine): max |φx| 0.015 rad.
     let v = run("push_in_place.ron", &[]);
     upright(&v, 0.05);
     let big = run(
@@ -123,7 +123,7 @@ fn closed_loop_recordings_are_byte_identical_lockstep_and_threaded() {
 #[test]
 fn feedforward_learning_reproduces_the_hip_flexion_gain() {
     // Thesis 3.3.3 / Figure 3.12: best k_rl = 1.3 for the hip flexion, tracking error −90 %.
-    // Measured: k_rl 1.2 (both hips), RMS error −91 % (left), −90 % (right).
+    // Measured: k_rl 1.2 (both hips), RMS error −92 % (left), −91 % (right).
     let spec =
         load_file(&graph("ablation/feedforward_learning.ron"), &["record=Only([\"ff.*\"])".to_string()]).unwrap_or_else(|e| panic!("{e}"));
     let mut p = build(spec, &gaitflow::registry()).unwrap();
