@@ -9,8 +9,11 @@
 //! channels, statistics, chunk and metadata indexes, summary offsets) and the footer close the
 //! file. The `mcap` crate's writer feeds every message through a streaming compressor, which
 //! costs about ten times more per small message than the control loop we record; one-shot
-//! chunk compression brings that down to a few tens of nanoseconds. Output is deterministic:
-//! the same calls give the same bytes.
+//! chunk compression brings that down to a few tens of nanoseconds. Compression runs on a
+//! worker thread ([`Compressor`]) while the caller keeps encoding messages into the next
+//! chunk (it was ~40 % of a recorded closed-loop run's wall time on the calling thread);
+//! chunks are written in order, so the output is still deterministic: the same calls give the
+//! same bytes.
 
 use crate::build::ChannelInfo;
 use crate::exec::RunError;
@@ -105,6 +108,56 @@ struct ChunkIndex {
     uncompressed: u64,
 }
 
+/// A chunk handed to the compression worker, and what is needed to write it when it returns.
+struct PendingChunk {
+    start: u64,
+    end: u64,
+    uncompressed: u64,
+    crc: u32,
+    /// `(channel id, message index record)` in channel order.
+    indexes: Vec<(u16, Vec<u8>)>,
+}
+
+/// A zstd worker thread: chunks go in, `(chunk buffer back, compressed bytes)` come out, in
+/// order. At most [`MAX_IN_FLIGHT`] chunks are outstanding (bounded memory).
+struct Compressor {
+    tx: Option<std::sync::mpsc::SyncSender<Vec<u8>>>,
+    rx: std::sync::mpsc::Receiver<Result<(Vec<u8>, Vec<u8>), String>>,
+    handle: Option<std::thread::JoinHandle<()>>,
+}
+
+/// Chunks compressed ahead of being written.
+const MAX_IN_FLIGHT: usize = 2;
+
+impl Compressor {
+    fn new() -> Result<Self, RunError> {
+        let mut z = zstd::bulk::Compressor::new(ZSTD_LEVEL).map_err(|e| RunError::Record(e.to_string()))?;
+        let (tx, jobs) = std::sync::mpsc::sync_channel::<Vec<u8>>(MAX_IN_FLIGHT);
+        let (done, rx) = std::sync::mpsc::sync_channel(MAX_IN_FLIGHT + 1);
+        let handle = std::thread::Builder::new()
+            .name("mcap-zstd".into())
+            .spawn(move || {
+                for chunk in jobs {
+                    let r = z.compress(&chunk).map(|c| (chunk, c)).map_err(|e| format!("zstd: {e}"));
+                    if done.send(r).is_err() {
+                        break;
+                    }
+                }
+            })
+            .map_err(|e| RunError::Record(format!("cannot start the compression thread: {e}")))?;
+        Ok(Compressor { tx: Some(tx), rx, handle: Some(handle) })
+    }
+}
+
+impl Drop for Compressor {
+    fn drop(&mut self) {
+        self.tx.take();
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
 /// Writes recorded channels to an MCAP file.
 pub struct McapRecorder<W: Write> {
     out: Out<W>,
@@ -125,13 +178,17 @@ pub struct McapRecorder<W: Write> {
     first_time: Option<u64>,
     last_time: u64,
     buf: Vec<u8>,
-    compressor: zstd::bulk::Compressor<'static>,
+    compressor: Compressor,
+    /// Chunks at the worker, oldest first.
+    pending: std::collections::VecDeque<PendingChunk>,
+    /// Returned chunk buffers for reuse.
+    spare: Vec<Vec<u8>>,
 }
 
 impl<W: Write> McapRecorder<W> {
     /// Writes the header, the schemas and channels (in channel order) and the graph metadata.
     pub fn new(w: W, channels: &[ChannelInfo], base_rate_hz: u32, graph_ron: &str) -> Result<Self, RunError> {
-        let compressor = zstd::bulk::Compressor::new(ZSTD_LEVEL).map_err(|e| RunError::Record(e.to_string()))?;
+        let compressor = Compressor::new()?;
         let mut r = McapRecorder {
             out: Out { w, offset: 0, crc: crc32fast::Hasher::new() },
             base_rate_hz,
@@ -150,6 +207,8 @@ impl<W: Write> McapRecorder<W> {
             last_time: 0,
             buf: Vec::with_capacity(256),
             compressor,
+            pending: std::collections::VecDeque::new(),
+            spare: Vec::new(),
         };
         let mut head = MAGIC.to_vec();
         let mut c = Vec::new();
@@ -253,28 +312,16 @@ impl<W: Write> McapRecorder<W> {
         r
     }
 
-    /// Compresses and writes the open chunk and its message indexes.
+    /// Hands the open chunk to the compression worker (writing the oldest finished chunk first
+    /// if [`MAX_IN_FLIGHT`] are outstanding) and starts a new one.
     fn flush_chunk(&mut self) -> Result<(), RunError> {
         if self.chunk.is_empty() {
             return Ok(());
         }
-        let compressed = self.compressor.compress(&self.chunk).map_err(|e| RunError::Record(format!("zstd: {e}")))?;
-        let mut c = Vec::with_capacity(compressed.len() + 64);
-        put_u64(&mut c, self.chunk_start);
-        put_u64(&mut c, self.chunk_end);
-        put_u64(&mut c, self.chunk.len() as u64);
-        put_u32(&mut c, crc32fast::hash(&self.chunk));
-        put_str(&mut c, "zstd");
-        put_u64(&mut c, compressed.len() as u64);
-        c.extend_from_slice(&compressed);
-        let mut rec = Vec::with_capacity(c.len() + 9);
-        put_record(&mut rec, OP_CHUNK, &c);
-        let chunk_offset = self.out.offset;
-        self.out.write(&rec)?;
-
-        let mut index_offsets = BTreeMap::new();
-        let index_start = self.out.offset;
-        let mut idx = Vec::new();
+        if self.pending.len() >= MAX_IN_FLIGHT {
+            self.write_oldest()?;
+        }
+        let mut indexes = Vec::new();
         for (ch, entries) in self.chunk_index.iter_mut().enumerate() {
             if entries.is_empty() {
                 continue;
@@ -286,30 +333,71 @@ impl<W: Write> McapRecorder<W> {
                 put_u64(&mut c, t);
                 put_u64(&mut c, off);
             }
-            index_offsets.insert(self.ids[ch], index_start + idx.len() as u64);
-            put_record(&mut idx, OP_MESSAGE_INDEX, &c);
+            let mut rec = Vec::with_capacity(c.len() + 9);
+            put_record(&mut rec, OP_MESSAGE_INDEX, &c);
+            indexes.push((self.ids[ch], rec));
             entries.clear();
         }
-        self.out.write(&idx)?;
-        self.chunks.push(ChunkIndex {
+        self.pending.push_back(PendingChunk {
             start: self.chunk_start,
             end: self.chunk_end,
+            uncompressed: self.chunk.len() as u64,
+            crc: crc32fast::hash(&self.chunk),
+            indexes,
+        });
+        let next = self.spare.pop().unwrap_or_else(|| Vec::with_capacity(CHUNK_BYTES + 4096));
+        let chunk = std::mem::replace(&mut self.chunk, next);
+        let tx = self.compressor.tx.as_ref().ok_or_else(|| RunError::Record("compression thread stopped".into()))?;
+        tx.send(chunk).map_err(|_| RunError::Record("compression thread stopped".into()))?;
+        self.chunk_start = u64::MAX;
+        self.chunk_end = 0;
+        Ok(())
+    }
+
+    /// Waits for the oldest chunk at the worker and writes it with its message indexes.
+    fn write_oldest(&mut self) -> Result<(), RunError> {
+        let Some(p) = self.pending.pop_front() else { return Ok(()) };
+        let (mut chunk, compressed) =
+            self.compressor.rx.recv().map_err(|_| RunError::Record("compression thread stopped".into()))?.map_err(RunError::Record)?;
+        let mut c = Vec::with_capacity(compressed.len() + 64);
+        put_u64(&mut c, p.start);
+        put_u64(&mut c, p.end);
+        put_u64(&mut c, p.uncompressed);
+        put_u32(&mut c, p.crc);
+        put_str(&mut c, "zstd");
+        put_u64(&mut c, compressed.len() as u64);
+        c.extend_from_slice(&compressed);
+        let mut rec = Vec::with_capacity(c.len() + 9);
+        put_record(&mut rec, OP_CHUNK, &c);
+        let chunk_offset = self.out.offset;
+        self.out.write(&rec)?;
+        let mut index_offsets = BTreeMap::new();
+        let index_start = self.out.offset;
+        for (id, r) in &p.indexes {
+            index_offsets.insert(*id, self.out.offset);
+            self.out.write(r)?;
+        }
+        self.chunks.push(ChunkIndex {
+            start: p.start,
+            end: p.end,
             offset: chunk_offset,
             length: rec.len() as u64,
             index_offsets,
-            index_length: idx.len() as u64,
+            index_length: self.out.offset - index_start,
             compressed: compressed.len() as u64,
-            uncompressed: self.chunk.len() as u64,
+            uncompressed: p.uncompressed,
         });
-        self.chunk.clear();
-        self.chunk_start = u64::MAX;
-        self.chunk_end = 0;
+        chunk.clear();
+        self.spare.push(chunk);
         Ok(())
     }
 
     /// Writes the last chunk, the summary section and the footer; returns the writer.
     pub fn finish(mut self) -> Result<W, RunError> {
         self.flush_chunk()?;
+        while !self.pending.is_empty() {
+            self.write_oldest()?;
+        }
         // Data End with the CRC of everything before it.
         let data_crc = std::mem::replace(&mut self.out.crc, crc32fast::Hasher::new()).finalize();
         let mut c = Vec::new();
