@@ -122,12 +122,15 @@ struct PendingChunk {
 /// order. At most [`MAX_IN_FLIGHT`] chunks are outstanding (bounded memory).
 struct Compressor {
     tx: Option<std::sync::mpsc::SyncSender<Vec<u8>>>,
-    rx: std::sync::mpsc::Receiver<Result<(Vec<u8>, Vec<u8>), String>>,
+    rx: std::sync::mpsc::Receiver<Compressed>,
     handle: Option<std::thread::JoinHandle<()>>,
 }
 
 /// Chunks compressed ahead of being written.
 const MAX_IN_FLIGHT: usize = 2;
+
+/// What the worker returns: the chunk buffer (for reuse) and its compressed bytes.
+type Compressed = Result<(Vec<u8>, Vec<u8>), String>;
 
 impl Compressor {
     fn new() -> Result<Self, RunError> {
