@@ -5,6 +5,7 @@ use gaitflow_framework::Registry;
 pub mod global;
 pub mod local;
 pub mod model;
+pub mod prediction;
 pub mod signals;
 pub mod sim;
 pub mod viz;
@@ -14,6 +15,7 @@ pub fn register(r: &mut Registry) {
     signals::register(r);
     global::register(r);
     local::register(r);
+    prediction::register(r);
     viz::register(r);
     r.add::<sim::robot::SimulatedRobot>().add::<sim::monitor::WalkingMonitor>();
 }

@@ -1,0 +1,112 @@
+//! Prediction models of thesis chapter 4 over a 0.8 s horizon (4.3.5: "the computation time
+//! for solving the reduced model with a time horizon of 0.8 s is approx. 80 µs"): the reduced
+//! planar model (4.24) with explicit Euler at 3 ms and 1 ms, the full model (4.19) at 3 ms and
+//! the reduced model with ode23-c for comparison, against the LIPM (4.5) at 3 ms as the
+//! baseline, all on the same walking-in-place planned motion, fall detection on. Also times
+//! sampling the planned motion onto the 3 ms grid (6.4.1). Prints µs per prediction, ns per
+//! integrator step and the ratio to the LIPM.
+
+#[path = "../blocks/tests/prediction_support/mod.rs"]
+mod prediction_support;
+mod util;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use gaitflow_blocks::prediction::{
+    FallCriteria, FullModel, Integrator, IntegratorSetup, Lipm, LipmVariant, ModelParams, Plane, PredictionInput, ReducedModel, Trajectory,
+    init_full, init_reduced, predict,
+};
+use std::hint::black_box;
+
+const HORIZON: f64 = 0.8;
+
+fn bench(c: &mut Criterion) {
+    let motion = prediction_support::walking_in_place();
+    let p = ModelParams::for_plane(Plane::Sagittal);
+    let mut in3 = PredictionInput::default();
+    in3.fill_from(&motion, Plane::Sagittal, motion.t0_s, HORIZON, 3e-3, p.foot_length_m);
+    let mut in1 = PredictionInput::default();
+    in1.fill_from(&motion, Plane::Sagittal, motion.t0_s, HORIZON, 1e-3, p.foot_length_m);
+    let reduced = ReducedModel::new(p.clone()).expect("params");
+    let full = FullModel::new(p.clone()).expect("params");
+    let lipm = Lipm::new(p.clone(), LipmVariant::Plain).expect("params");
+    let fall = FallCriteria::default();
+    let (phi0, phid0) = (0.03, 0.1);
+    let (xr, _) = init_reduced(&reduced, &in3.samples[0], phi0, phid0);
+    let (xf, _) = init_full(&full, &in3.samples[0], phi0, phid0);
+    let xl = lipm.initial_state(&in3.samples[0], phi0, phid0);
+    let t0 = motion.t0_s;
+    let e3 = Integrator::Euler { dt_s: 3e-3 };
+    let e1 = Integrator::Euler { dt_s: 1e-3 };
+    let (mut t4, mut t6, mut t2) = (Trajectory::<4>::new(3e-3, 400), Trajectory::<6>::new(3e-3, 400), Trajectory::<2>::new(3e-3, 400));
+    let mut steps = std::collections::BTreeMap::new();
+
+    let mut g = c.benchmark_group("prediction");
+    g.bench_function("lipm_euler_3ms", |b| {
+        b.iter_custom(|n| {
+            util::timed("lipm3", n, || {
+                black_box(predict(&lipm.system(&in3), xl, t0, HORIZON, &e3, &fall, &mut t2));
+            })
+        })
+    });
+    steps.insert("lipm3", t2.report.steps);
+    g.bench_function("reduced_euler_3ms", |b| {
+        b.iter_custom(|n| {
+            util::timed("red3", n, || {
+                black_box(predict(&reduced.system(&in3), xr, t0, HORIZON, &e3, &fall, &mut t4));
+            })
+        })
+    });
+    steps.insert("red3", t4.report.steps);
+    g.bench_function("reduced_euler_1ms", |b| {
+        b.iter_custom(|n| {
+            util::timed("red1", n, || {
+                black_box(predict(&reduced.system(&in1), xr, t0, HORIZON, &e1, &fall, &mut t4));
+            })
+        })
+    });
+    steps.insert("red1", t4.report.steps);
+    g.bench_function("full_euler_3ms", |b| {
+        b.iter_custom(|n| {
+            util::timed("full3", n, || {
+                black_box(predict(&full.system(&in3), xf, t0, HORIZON, &e3, &fall, &mut t6));
+            })
+        })
+    });
+    steps.insert("full3", t6.report.steps);
+    let c23 = IntegratorSetup::Ode23Coarse.integrator();
+    g.bench_function("reduced_ode23c", |b| {
+        b.iter_custom(|n| {
+            util::timed("red23", n, || {
+                black_box(predict(&reduced.system(&in1), xr, t0, HORIZON, &c23, &fall, &mut t4));
+            })
+        })
+    });
+    steps.insert("red23", t4.report.steps);
+    let mut scratch = PredictionInput::with_capacity(400);
+    g.bench_function("input_fill_3ms", |b| {
+        b.iter_custom(|n| {
+            util::timed("fill3", n, || {
+                scratch.fill_from(&motion, Plane::Sagittal, t0, HORIZON, 3e-3, p.foot_length_m);
+                black_box(scratch.samples.len());
+            })
+        })
+    });
+    g.finish();
+    let base = util::mean_ns("lipm3");
+    println!("prediction (0.8 s horizon, sagittal, walking in place, disturbed):");
+    for (key, label) in [
+        ("lipm3", "LIPM (4.5), Euler 3 ms (baseline)"),
+        ("red3", "reduced (4.24), Euler 3 ms"),
+        ("red1", "reduced (4.24), Euler 1 ms"),
+        ("full3", "full (4.19), Euler 3 ms"),
+        ("red23", "reduced (4.24), ode23-c"),
+    ] {
+        let ns = util::mean_ns(key);
+        let n = steps.get(key).copied().unwrap_or(1).max(1);
+        println!("  {label}: {:.2} us per prediction, {:.1} ns per step ({n} steps), {:.2}x the LIPM", ns / 1e3, ns / n as f64, ns / base);
+    }
+    println!("  sampling the planned motion onto the 3 ms grid: {:.2} us", util::mean_ns("fill3") / 1e3);
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,0 +1,342 @@
+//! Integrators for the prediction models (thesis 4.3.5) and fall detection on a prediction.
+//!
+//! - Explicit Euler with a fixed step (`euler-f`: 1 ms, `euler-c`: 3 ms).
+//! - Explicit Runge–Kutta 2(3) of Bogacki and Shampine (1989) with an adaptive step
+//!   (`ode23-f`: abs 1e-7 / rel 1e-3, `ode23-c`: abs 2e-4 / rel 2e-2), error control as
+//!   MATLAB's `ode23` (the thesis's reference): the local error estimate `e` is accepted when
+//!   `max_i |e_i| / max(|y_i|, |y_new,i|, abs/rel) ≤ rel`; FSAL; dense output by the cubic
+//!   Hermite polynomial through both step ends (third order, as the method).
+//!
+//! [`predict`] writes the state on an output grid `t0 + k·dt_out` into a reused
+//! [`Trajectory`] (no allocation once its capacity covers the horizon) and checks every
+//! accepted step for a fall ([`FallCriteria`]): `|φ|` beyond a limit, or no closed contact for
+//! longer than a flight time. Contact states are resolved inside every evaluation of the
+//! model (4.3.1), so an adaptive step straddling a contact change is rejected and refined by
+//! the error control.
+
+use nalgebra::SVector;
+use serde::{Deserialize, Serialize};
+
+/// A first-order ODE `ẋ = f(t, x)` with unilateral contacts.
+pub trait OdeSystem<const N: usize> {
+    /// `f(t, x)` and the bit mask of the contacts closed at `(t, x)`.
+    fn eval(&self, t_s: f64, x: &SVector<f64, N>) -> (SVector<f64, N>, u32);
+    /// The inclination `φ` of state `x` at `t` (fall detection), rad.
+    fn inclination(&self, t_s: f64, x: &SVector<f64, N>) -> f64;
+}
+
+/// The four integrator setups compared in thesis 4.3.5 (Table 4.2), by their names there.
+/// Serialised as those names, as strings (`integrator: "euler-c"` in RON: a RON identifier
+/// cannot contain `-`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "&'static str")]
+pub enum IntegratorSetup {
+    /// RK23, abs 1e-7, rel 1e-3 (the reference).
+    Ode23Fine,
+    /// RK23, abs 2e-4, rel 2e-2.
+    Ode23Coarse,
+    /// Euler, 1 ms.
+    EulerFine,
+    /// Euler, 3 ms.
+    EulerCoarse,
+}
+
+impl From<IntegratorSetup> for &'static str {
+    fn from(s: IntegratorSetup) -> Self {
+        s.name()
+    }
+}
+
+impl TryFrom<String> for IntegratorSetup {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        IntegratorSetup::ALL
+            .into_iter()
+            .find(|v| v.name() == s)
+            .ok_or_else(|| format!("unknown integrator setup \"{s}\", expected one of \"ode23-f\", \"ode23-c\", \"euler-f\", \"euler-c\""))
+    }
+}
+
+impl IntegratorSetup {
+    pub const ALL: [IntegratorSetup; 4] =
+        [IntegratorSetup::Ode23Fine, IntegratorSetup::Ode23Coarse, IntegratorSetup::EulerFine, IntegratorSetup::EulerCoarse];
+
+    /// The thesis's abbreviation.
+    pub fn name(self) -> &'static str {
+        match self {
+            IntegratorSetup::Ode23Fine => "ode23-f",
+            IntegratorSetup::Ode23Coarse => "ode23-c",
+            IntegratorSetup::EulerFine => "euler-f",
+            IntegratorSetup::EulerCoarse => "euler-c",
+        }
+    }
+
+    /// The integrator with the thesis's settings.
+    pub fn integrator(self) -> Integrator {
+        match self {
+            IntegratorSetup::Ode23Fine => Integrator::Rk23 { abs_tol: 1e-7, rel_tol: 1e-3, max_step_s: 0.0 },
+            IntegratorSetup::Ode23Coarse => Integrator::Rk23 { abs_tol: 2e-4, rel_tol: 2e-2, max_step_s: 0.0 },
+            IntegratorSetup::EulerFine => Integrator::Euler { dt_s: 1e-3 },
+            IntegratorSetup::EulerCoarse => Integrator::Euler { dt_s: 3e-3 },
+        }
+    }
+}
+
+/// An integration scheme.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Integrator {
+    /// Explicit Euler with a fixed step, s.
+    Euler { dt_s: f64 },
+    /// Bogacki–Shampine RK 2(3), adaptive; `max_step_s ≤ 0` selects a tenth of the horizon
+    /// (MATLAB's default).
+    Rk23 { abs_tol: f64, rel_tol: f64, max_step_s: f64 },
+}
+
+/// When a prediction counts as a fall (estimates; the thesis states no numbers).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FallCriteria {
+    /// `|φ|` beyond this is a fall, rad.
+    pub max_abs_inclination_rad: f64,
+    /// No closed contact for longer than this is a fall, s.
+    pub max_flight_s: f64,
+    /// End the prediction at the fall.
+    pub stop_on_fall: bool,
+}
+
+impl Default for FallCriteria {
+    fn default() -> Self {
+        FallCriteria { max_abs_inclination_rad: 0.3, max_flight_s: 0.1, stop_on_fall: true }
+    }
+}
+
+/// Why a prediction counts as a fall.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum FallCause {
+    #[default]
+    None,
+    /// `|φ|` exceeded the limit.
+    Inclination,
+    /// No closed contact for longer than the flight time.
+    Flight,
+    /// The state became non-finite or the adaptive step collapsed.
+    Numerical,
+}
+
+/// Summary of one prediction.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PredictionReport {
+    pub fell: bool,
+    pub cause: FallCause,
+    /// Time of the fall (or the end of the horizon), s.
+    pub fall_time_s: f64,
+    /// Largest `|φ|` over the accepted steps, rad.
+    pub max_abs_inclination_rad: f64,
+    /// Time the integration reached, s.
+    pub end_time_s: f64,
+    pub steps: u32,
+    pub rejected: u32,
+    pub evaluations: u32,
+    /// Smallest accepted step, s.
+    pub min_step_s: f64,
+}
+
+/// A prediction on the output grid: `states[k]` at `t0_s + k·dt_s`.
+#[derive(Clone, Debug)]
+pub struct Trajectory<const N: usize> {
+    pub t0_s: f64,
+    pub dt_s: f64,
+    pub states: Vec<SVector<f64, N>>,
+    pub report: PredictionReport,
+}
+
+impl<const N: usize> Trajectory<N> {
+    /// An empty trajectory with output step `dt_s` and room for `capacity` states.
+    pub fn new(dt_s: f64, capacity: usize) -> Self {
+        Trajectory { t0_s: 0.0, dt_s, states: Vec::with_capacity(capacity), report: PredictionReport::default() }
+    }
+
+    /// Time of `states[k]`, s.
+    pub fn time(&self, k: usize) -> f64 {
+        self.t0_s + k as f64 * self.dt_s
+    }
+
+    /// The last state.
+    pub fn last(&self) -> Option<&SVector<f64, N>> {
+        self.states.last()
+    }
+}
+
+struct Monitor {
+    crit: FallCriteria,
+    flight_since: Option<f64>,
+}
+
+impl Monitor {
+    /// Checks one accepted point; true if the prediction should stop.
+    fn check(&mut self, t: f64, phi: f64, mask: u32, finite: bool, r: &mut PredictionReport) -> bool {
+        r.max_abs_inclination_rad = r.max_abs_inclination_rad.max(phi.abs());
+        if r.fell {
+            return self.crit.stop_on_fall;
+        }
+        let cause = if !finite || !phi.is_finite() {
+            FallCause::Numerical
+        } else if phi.abs() > self.crit.max_abs_inclination_rad {
+            FallCause::Inclination
+        } else {
+            if mask != 0 {
+                self.flight_since = None;
+            } else if let Some(t1) = self.flight_since {
+                if t - t1 > self.crit.max_flight_s {
+                    return self.fall(FallCause::Flight, t, r);
+                }
+            } else {
+                self.flight_since = Some(t);
+            }
+            FallCause::None
+        };
+        if cause == FallCause::None { false } else { self.fall(cause, t, r) }
+    }
+
+    fn fall(&mut self, cause: FallCause, t: f64, r: &mut PredictionReport) -> bool {
+        r.fell = true;
+        r.cause = cause;
+        r.fall_time_s = t;
+        self.crit.stop_on_fall || cause == FallCause::Numerical
+    }
+}
+
+/// Integrates `sys` from `x0` at `t0_s` over `horizon_s` with `integ`, writing the states on
+/// `out`'s grid (`out.dt_s`, set by the caller; `out.states` is cleared first) and returning
+/// the report (also stored in `out.report`).
+pub fn predict<const N: usize, S: OdeSystem<N>>(
+    sys: &S,
+    x0: SVector<f64, N>,
+    t0_s: f64,
+    horizon_s: f64,
+    integ: &Integrator,
+    fall: &FallCriteria,
+    out: &mut Trajectory<N>,
+) -> PredictionReport {
+    out.states.clear();
+    out.t0_s = t0_s;
+    let dt_out = if out.dt_s > 0.0 { out.dt_s } else { horizon_s.max(1e-6) };
+    out.dt_s = dt_out;
+    let n_out = (horizon_s / dt_out + 1e-9).floor() as usize;
+    let mut r = PredictionReport { min_step_s: f64::INFINITY, ..Default::default() };
+    let mut mon = Monitor { crit: *fall, flight_since: None };
+    let t_end = t0_s + horizon_s;
+    out.states.push(x0);
+    let mut next = 1usize;
+    let (mut f0, mut mask) = sys.eval(t0_s, &x0);
+    r.evaluations = 1;
+    let mut stop = mon.check(t0_s, sys.inclination(t0_s, &x0), mask, x0.iter().all(|v| v.is_finite()), &mut r);
+    let mut t = t0_s;
+    let mut y = x0;
+    match *integ {
+        Integrator::Euler { dt_s } => {
+            let h = if dt_s > 0.0 { dt_s } else { 1e-3 };
+            let n = (horizon_s / h - 1e-9).ceil().max(0.0) as usize;
+            for k in 0..n {
+                if stop {
+                    break;
+                }
+                if k > 0 {
+                    (f0, mask) = sys.eval(t, &y);
+                    r.evaluations += 1;
+                    stop = mon.check(t, sys.inclination(t, &y), mask, y.iter().all(|v| v.is_finite()), &mut r);
+                    if stop {
+                        break;
+                    }
+                }
+                let t1 = (t0_s + (k + 1) as f64 * h).min(t_end);
+                let hk = t1 - t;
+                let y1 = y + f0 * hk;
+                while next <= n_out && out.time(next) <= t1 + 1e-12 {
+                    let tn = out.time(next);
+                    // Output grid = integration grid: no interpolation.
+                    let yn = if (tn - t1).abs() < 1e-12 { y1 } else { y + (y1 - y) * ((tn - t) / hk).clamp(0.0, 1.0) };
+                    out.states.push(yn);
+                    next += 1;
+                }
+                r.steps += 1;
+                r.min_step_s = r.min_step_s.min(hk);
+                t = t1;
+                y = y1;
+            }
+            if !stop {
+                stop = mon.check(t, sys.inclination(t, &y), 1, y.iter().all(|v| v.is_finite()), &mut r);
+                let _ = stop;
+            }
+        }
+        Integrator::Rk23 { abs_tol, rel_tol, max_step_s } => {
+            let rtol = rel_tol.max(1e-14);
+            let thr = abs_tol.max(1e-300) / rtol;
+            let h_max = if max_step_s > 0.0 { max_step_s } else { 0.1 * horizon_s.max(1e-6) };
+            // Initial step as MATLAB's ode23.
+            let mut rh = 0.0f64;
+            for i in 0..N {
+                rh = rh.max((f0[i] / y[i].abs().max(thr)).abs());
+            }
+            rh /= 0.8 * rtol.cbrt();
+            let mut h = if h_max * rh > 1.0 { 1.0 / rh } else { h_max };
+            while !stop && t < t_end - 1e-12 * t_end.abs().max(1.0) {
+                let h_min = 16.0 * f64::EPSILON * t.abs().max(1e-3);
+                h = h.min(h_max).max(h_min);
+                if 1.1 * h >= t_end - t {
+                    h = t_end - t;
+                }
+                let (k2, _) = sys.eval(t + 0.5 * h, &(y + f0 * (0.5 * h)));
+                let (k3, _) = sys.eval(t + 0.75 * h, &(y + k2 * (0.75 * h)));
+                let y1 = y + (f0 * (2.0 / 9.0) + k2 * (1.0 / 3.0) + k3 * (4.0 / 9.0)) * h;
+                let t1 = if h == t_end - t { t_end } else { t + h };
+                let (f1, m1) = sys.eval(t1, &y1);
+                r.evaluations += 3;
+                let e = (f0 * (-5.0 / 72.0) + k2 * (1.0 / 12.0) + k3 * (1.0 / 9.0) + f1 * (-1.0 / 8.0)) * h;
+                let mut err = 0.0f64;
+                for i in 0..N {
+                    err = err.max(e[i].abs() / y[i].abs().max(y1[i].abs()).max(thr));
+                }
+                if !err.is_finite() {
+                    err = f64::INFINITY;
+                }
+                if err <= rtol {
+                    while next <= n_out && out.time(next) <= t1 + 1e-12 {
+                        let th = ((out.time(next) - t) / h).clamp(0.0, 1.0);
+                        let (th2, th3) = (th * th, th * th * th);
+                        let y_th = y * (2.0 * th3 - 3.0 * th2 + 1.0)
+                            + f0 * ((th3 - 2.0 * th2 + th) * h)
+                            + y1 * (-2.0 * th3 + 3.0 * th2)
+                            + f1 * ((th3 - th2) * h);
+                        out.states.push(y_th);
+                        next += 1;
+                    }
+                    r.steps += 1;
+                    r.min_step_s = r.min_step_s.min(h);
+                    t = t1;
+                    y = y1;
+                    f0 = f1;
+                    mask = m1;
+                    stop = mon.check(t, sys.inclination(t, &y), mask, y.iter().all(|v| v.is_finite()), &mut r);
+                    h *= if err > 0.0 { (0.8 * (rtol / err).cbrt()).min(5.0) } else { 5.0 };
+                } else {
+                    r.rejected += 1;
+                    if h <= h_min {
+                        mon.fall(FallCause::Numerical, t, &mut r);
+                        break;
+                    }
+                    h *= (0.8 * (rtol / err).cbrt()).clamp(0.1, 0.5);
+                }
+            }
+        }
+    }
+    r.end_time_s = t;
+    if !r.fell {
+        r.fall_time_s = t;
+    }
+    if !r.min_step_s.is_finite() {
+        r.min_step_s = 0.0;
+    }
+    out.report = r;
+    r
+}

@@ -1,0 +1,58 @@
+//! Prediction models for real-time control (thesis chapter 4, section 4.3) as plain Rust.
+//!
+//! The models predict the slow, unactuated error dynamics of the position-controlled robot
+//! under its planned motion: the inclination `φ` and the vertical translation `z` between the
+//! robot's frame `T` and the ground (4.3.1), with the planned body and foot trajectories
+//! assumed perfectly tracked in `T`, unilateral compliant foot contacts and the effect of the
+//! inertial stabilisation and force control included.
+//!
+//! | file | what | equations |
+//! |---|---|---|
+//! | [`input`] | planned motion of one [`Plane`] on the integration grid, reused buffer | 6.4.1, (4.6), (4.9) |
+//! | [`params`] | masses, contact stiffness/damping, gains (thesis values, estimates marked) | 4.3.1, 4.3.6, Fig. 4.16 |
+//! | [`eom`] | mass matrix and bias forces of the three-mass two-DoF model | (4.7)–(4.9), (4.14), (4.15) |
+//! | [`full`] | full controlled model: toe/heel contacts, foot angles `α` by PD + force control | (4.10)–(4.19) |
+//! | [`reduced`] | reduced controlled model: point feet, saturated `T_stab`, `2 k_c`, `2 d_c` | (4.20)–(4.24) |
+//! | [`lipm`] | LIPM and PD-controlled saturated LIPM baselines | (4.5), (4.35) |
+//! | [`integrate`] | explicit Euler, RK 2(3) Bogacki–Shampine, the setups of Table 4.2, fall detection | 4.3.5, (4.32) |
+//! | [`init`] | initial `z(t0)` from the static contact equilibrium | Algorithm 1, (4.33), (4.34) |
+//! | [`predictor`] | block `Predictor`: estimated state + planned motion → predicted φ summary, fall flag | 4.3.6 |
+//!
+//! Data flow of one prediction: a [`PlannedMotion`](crate::signals::PlannedMotion) →
+//! [`PredictionInput::fill_from`] (grid of the integrator, plane projection, moment limits)
+//! → [`init::init_reduced`] / [`init::init_full`] with the measured `φ(t0)`, `φ̇(t0)` →
+//! [`integrate::predict`] with a model's `system(&input)` → a [`Trajectory`] on the output grid
+//! and a [`PredictionReport`] (fall flag, cause and time, largest `|φ|`, step counts). Nothing
+//! allocates once the input and trajectory buffers have the capacity of the longest horizon.
+//!
+//! The planar models are written for the x–z plane; the y–z plane is the same model with `x`
+//! replaced by `y` ([`Plane::Lateral`]), which the input stage does (sign conventions in
+//! [`input`]). Deviations from the printed equations and resolved ambiguities are listed in
+//! each file's doc (notably the sign of `m̄x z̈` in (4.14), see [`eom`]).
+
+pub mod eom;
+pub mod full;
+pub mod init;
+pub mod input;
+pub mod integrate;
+pub mod lipm;
+pub mod modification;
+pub mod params;
+pub mod predictor;
+pub mod reduced;
+pub mod spatial;
+
+pub use full::FullModel;
+pub use init::{InitReport, algorithm1, init_full, init_reduced};
+pub use input::{PlanarKin, PlanarSample, Plane, PredictionInput};
+pub use integrate::{FallCause, FallCriteria, Integrator, IntegratorSetup, OdeSystem, PredictionReport, Trajectory, predict};
+pub use lipm::{Lipm, LipmVariant};
+pub use params::ModelParams;
+pub use predictor::{PredictionSummary, Predictor, PredictorModel, PredictorParams};
+pub use reduced::ReducedModel;
+
+/// Registers the prediction block kinds and their signal types.
+pub fn register(r: &mut gaitflow_framework::Registry) {
+    r.add_signal::<PredictionSummary>();
+    r.add::<Predictor>();
+}

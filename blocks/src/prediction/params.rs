@@ -1,0 +1,113 @@
+//! Parameters shared by the prediction models of section 4.3 and the LIPM baselines.
+
+use super::input::Plane;
+use serde::{Deserialize, Serialize};
+
+/// Physical and control parameters of the planar models (4.14)–(4.24) and (4.5)/(4.35).
+///
+/// Thesis values: masses (60 kg total, feet `m_f = 0.05 m` = 3 kg, Figure 4.16), contact
+/// stiffness `k_c = 1.5·10⁵ N/m` per contact (4.3.6). Estimates (the thesis gives no number):
+/// contact damping, mean inertia `Θ`, gains `K_p`, `K_d` (the local stabilisation's estimates,
+/// `local::stabilization`), force/position control gains `K_λ`, `K_x`, foot length/width.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ModelParams {
+    /// Total mass `m`, kg (thesis 3.2.1: ≈ 60 kg).
+    pub total_mass_kg: f64,
+    /// Point mass of each foot `m_f`, kg (Figure 4.16: `0.05 m`); the body mass is
+    /// `m − 2 m_f`.
+    pub foot_mass_kg: f64,
+    /// Constant mean rotational inertia `Θ_yy` (resp. `Θ_xx`) of the multibody system, kg·m²
+    /// (estimate).
+    pub inertia_kg_m2: f64,
+    pub gravity_m_per_s2: f64,
+    /// `k_c` of one toe/heel contact of the full model, N/m (4.3.6: 1.5·10⁵); the reduced
+    /// model uses `k_rc = 2 k_c` (4.3.3).
+    pub contact_stiffness_n_per_m: f64,
+    /// `d_c` of one contact of the full model, N·s/m (estimate; the reduced model: `2 d_c`).
+    pub contact_damping_ns_per_m: f64,
+    /// Unstressed spring length `z_0`: the ground height in the frame `T`, m.
+    pub ground_height_m: f64,
+    /// Foot extent `l` in the plane (sole length sagittal, sole width lateral), m (estimate,
+    /// as `PatternParams::sole_length_m/sole_width_m`).
+    pub foot_length_m: f64,
+    /// `K_p` of (4.16), N·m/rad (estimate).
+    pub kp_nm_per_rad: f64,
+    /// `K_d` of (4.16), N·m·s/rad (estimate).
+    pub kd_nms_per_rad: f64,
+    /// `K_λ` of the force control (4.17)/(4.18), 1/s (estimate, as the local force control).
+    pub k_force_per_s: f64,
+    /// `K_x` of the swing-foot position control in (4.18), 1/s (estimate).
+    pub k_position_per_s: f64,
+    /// Desired foot angle `α_d` relative to `T`, rad (feet planned parallel to the body frame).
+    pub alpha_d_rad: f64,
+}
+
+impl Default for ModelParams {
+    fn default() -> Self {
+        ModelParams {
+            total_mass_kg: 60.0,
+            foot_mass_kg: 3.0,
+            inertia_kg_m2: 4.0,
+            gravity_m_per_s2: 9.81,
+            contact_stiffness_n_per_m: 1.5e5,
+            contact_damping_ns_per_m: 1000.0,
+            ground_height_m: 0.0,
+            foot_length_m: 0.24,
+            kp_nm_per_rad: 2000.0,
+            kd_nms_per_rad: 300.0,
+            k_force_per_s: 20.0,
+            k_position_per_s: 20.0,
+            alpha_d_rad: 0.0,
+        }
+    }
+}
+
+impl ModelParams {
+    /// Defaults for a plane: sagittal as [`Default`]; lateral with the sole width (0.11 m) as
+    /// foot extent and the lateral stabilisation gains (`K_p,x = 1500`, `K_d,x = 300`).
+    pub fn for_plane(plane: Plane) -> Self {
+        match plane {
+            Plane::Sagittal => Self::default(),
+            Plane::Lateral => ModelParams { foot_length_m: 0.11, kp_nm_per_rad: 1500.0, ..Self::default() },
+        }
+    }
+
+    /// Body mass `m_b = m − 2 m_f`, kg.
+    pub fn body_mass_kg(&self) -> f64 {
+        self.total_mass_kg - 2.0 * self.foot_mass_kg
+    }
+
+    /// Checks that every value is finite and in range.
+    pub fn validate(&self) -> Result<(), String> {
+        let nonneg = [
+            ("foot_mass_kg", self.foot_mass_kg),
+            ("inertia_kg_m2", self.inertia_kg_m2),
+            ("gravity_m_per_s2", self.gravity_m_per_s2),
+            ("contact_stiffness_n_per_m", self.contact_stiffness_n_per_m),
+            ("contact_damping_ns_per_m", self.contact_damping_ns_per_m),
+            ("foot_length_m", self.foot_length_m),
+            ("kp_nm_per_rad", self.kp_nm_per_rad),
+            ("kd_nms_per_rad", self.kd_nms_per_rad),
+            ("k_force_per_s", self.k_force_per_s),
+            ("k_position_per_s", self.k_position_per_s),
+        ];
+        for (n, v) in nonneg {
+            if !v.is_finite() || v < 0.0 {
+                return Err(format!("{n} must be finite and >= 0, found {v}"));
+            }
+        }
+        for (n, v) in [("ground_height_m", self.ground_height_m), ("alpha_d_rad", self.alpha_d_rad)] {
+            if !v.is_finite() {
+                return Err(format!("{n} must be finite, found {v}"));
+            }
+        }
+        if !(self.total_mass_kg.is_finite() && self.total_mass_kg > 0.0) {
+            return Err(format!("total_mass_kg must be finite and > 0, found {}", self.total_mass_kg));
+        }
+        if self.body_mass_kg() <= 0.0 {
+            return Err(format!("foot_mass_kg ({}) must be below half the total mass ({})", self.foot_mass_kg, self.total_mass_kg));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,487 @@
+//! The spatial three-DoF prediction model (thesis section 4.5, eqs. (4.59)–(4.67)), with the
+//! optional arm/wall contact of section 4.4.4, eqs. (4.56)–(4.58).
+//!
+//! Generalised coordinates `q_s = [φx, φy, z]` (4.59): the two inclinations (φx positive about
+//! the `y` axis, φy positive about the `x` axis) and the vertical translation between the
+//! robot frame `T` and the inertial frame `I`. Three point masses — body `r_b` and feet
+//! `r_f1`, `r_f2` — follow the planned motion in `T` perfectly and are mapped into `I` with
+//! (4.62): `I r_j = [0, 0, z] + A_IT(φx, φy) T r_j(t)`, with `A_IT` of (4.61) ([`a_it`]). The
+//! feet are point contacts as in the reduced planar model (4.21)–(4.24): unilateral
+//! spring/dampers in `I z` on the contact distance (4.65). A saturated stabilisation torque
+//! (4.20) acts on each inclination.
+//!
+//! The equations of motion (4.66) follow from Lagrange's equations (4.7) exactly as the thesis
+//! describes; we evaluate them in the equivalent point-mass form: with `J_j = ∂ I r_j / ∂q_s`
+//! and `I r̈_j = J_j q̈_s + b_j(q_s, q̇_s, t)`,
+//!
+//! `M_s = Σ m_j J_jᵀ J_j + N(φ)`,  `h_s = Σ m_j J_jᵀ (b_j + g e_z) + Ṅ φ̇ − ½ ∂(φ̇ᵀ N φ̇)/∂φ`,
+//!
+//! where `½ φ̇ᵀ N φ̇ = ½ Tωᵀ TΘ Tω` is the rotational energy of (4.63)–(4.64). The contact
+//! forces are `λ_s = Σ_active (∂Δz_i/∂q_s)ᵀ F_zi`, `F_zi = −k Δz_i − d Δż_i` (clamped at zero:
+//! a pulling contact opens, 4.3.1).
+//!
+//! Ambiguities of the thesis text and how they are resolved here:
+//!
+//! - (4.61) is not a rotation matrix: its first two columns are unit vectors but
+//!   `e_xT · e_yT = −sin φx sin φy`. We use it as printed (it is the inclination definition of
+//!   Buschmann 2010 the thesis cites); for `φy = 0` it reduces to `A_y(−φx)` of (4.6), and the
+//!   contact distance (4.65) follows from it exactly.
+//! - (4.63) lacks the factor ½ of (4.8); we use `E_kin = ½ (Σ m_j ṙ_j² + Tωᵀ TΘ Tω)`.
+//! - (4.64) writes `Tω = A_ITᵀ [φ̇x, φ̇y, 0]ᵀ`; since φx turns about `y` and φy about `x`
+//!   (4.60), the inertial angular velocity is `[φ̇y, φ̇x, 0]ᵀ`. We use that, so that for
+//!   `φy = 0` the rotational energy is `½ Θyy φ̇x²` as in the planar model (4.8).
+//! - (4.66) writes `T_s = [0, T_stab,x, T_stab,y]ᵀ`, i.e. in the order `[z, φx, φy]` of the
+//!   planar models; with the order (4.59) used here it is `[T_stab,x, T_stab,y, 0]ᵀ`.
+//! - The stabilisation torque uses `Δφ̇ = −φ̇` (the planned inclination rate is zero) and
+//!   limits given by the input (see [`SpatialInput::from_sample`] for the default: planned
+//!   vertical force times half the foot length resp. width).
+//!
+//! Parameter defaults: masses and contact stiffness are the thesis's (60 kg total, 3 kg per
+//! foot, Figure 4.16; `k_rc = 2 k_c = 3·10⁵ N/m` per point foot, 4.3.3 and 4.3.6). The thesis
+//! gives no numbers for the inertias, the contact damping, the stabilisation gains or the foot
+//! size; ours (marked "(our choice)") are the planar models' estimates of
+//! `prediction::params::ModelParams` (Θ = 4 kg·m², `d_rc = 2 · 1000 N·s/m`, `K_p` = 2000 /
+//! 1500 N·m/rad sagittal / lateral, `K_d` = 300 N·m·s/rad, sole 0.24 m × 0.11 m), copied, not
+//! imported, so that this file does not depend on the planar models.
+//!
+//! Everything is plain Rust with fixed-size nalgebra types: [`SpatialModel::rhs`] does not
+//! allocate. [`euler_step`] / [`integrate_euler`] are the fixed-step forward Euler scheme the
+//! thesis uses for this model (4.5: `Δt = 3 ms`).
+
+use crate::signals::{Kin3, MotionSample};
+use nalgebra::{Matrix2, Matrix3, Matrix3x2, Vector2, Vector3};
+
+/// Parameters of the spatial model.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SpatialParams {
+    /// Body mass `m_b` (robot without the feet), kg (60 kg − 2 × 3 kg, Figure 4.16).
+    pub body_mass_kg: f64,
+    /// Mass of each foot `m_f`, kg (Figure 4.16).
+    pub foot_mass_kg: f64,
+    /// Constant mean inertia about the `x` axis (lateral inclination φy), kg·m² (our choice).
+    pub theta_xx_kg_m2: f64,
+    /// Constant mean inertia about the `y` axis (sagittal inclination φx), kg·m² (our choice).
+    pub theta_yy_kg_m2: f64,
+    /// Stiffness of each point-foot contact `k_rc = 2 k_c`, N/m (4.3.3 with `k_c = 1.5·10⁵`).
+    pub contact_stiffness_n_per_m: f64,
+    /// Damping of each point-foot contact `d_rc`, N·s/m (our choice).
+    pub contact_damping_n_s_per_m: f64,
+    /// Unstressed spring length `z0`, m.
+    pub z0_m: f64,
+    /// Gravity, m/s².
+    pub gravity_m_per_s2: f64,
+    /// Stabilisation gains `K_p` for `[φx, φy]`, N·m/rad (4.20; our choice).
+    pub kp_nm_per_rad: [f64; 2],
+    /// Stabilisation gains `K_d` for `[φx, φy]`, N·m·s/rad (4.20; our choice).
+    pub kd_nm_s_per_rad: [f64; 2],
+    /// Foot length (sagittal torque limit), m (our choice).
+    pub foot_length_m: f64,
+    /// Foot width (lateral torque limit), m (our choice).
+    pub foot_width_m: f64,
+    /// Optional arm/wall contact (4.56)–(4.58).
+    pub wall: Option<WallContact>,
+}
+
+impl Default for SpatialParams {
+    fn default() -> Self {
+        SpatialParams {
+            body_mass_kg: 54.0,
+            foot_mass_kg: 3.0,
+            theta_xx_kg_m2: 4.0,
+            theta_yy_kg_m2: 4.0,
+            contact_stiffness_n_per_m: 3.0e5,
+            contact_damping_n_s_per_m: 2.0e3,
+            z0_m: 0.0,
+            gravity_m_per_s2: 9.81,
+            kp_nm_per_rad: [2000.0, 1500.0],
+            kd_nm_s_per_rad: [300.0, 300.0],
+            foot_length_m: 0.24,
+            foot_width_m: 0.11,
+            wall: None,
+        }
+    }
+}
+
+impl SpatialParams {
+    /// Total mass `m`, kg.
+    pub fn total_mass_kg(&self) -> f64 {
+        self.body_mass_kg + 2.0 * self.foot_mass_kg
+    }
+}
+
+/// A planar wall the hand can lean against (4.4.4): unit-less normal `n_s` (pointing out of
+/// the wall, towards the robot), a neutral point `I r_a,0` (on the wall plane shifted by the
+/// spring length along `n_s`), stiffness `k_a` and damping `d_a`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WallContact {
+    pub normal: Vector3<f64>,
+    pub neutral_point_m: Vector3<f64>,
+    pub stiffness_n_per_m: f64,
+    pub damping_n_s_per_m: f64,
+}
+
+/// The state `z_s = [q_s, q̇_s]` (4.67) with `q_s = [φx, φy, z]` (rad, rad, m). Also used for
+/// its time derivative.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SpatialState {
+    pub q: Vector3<f64>,
+    pub qd: Vector3<f64>,
+}
+
+impl SpatialState {
+    /// `self + h · d`.
+    pub fn add_scaled(&self, d: &SpatialState, h: f64) -> SpatialState {
+        SpatialState { q: self.q + d.q * h, qd: self.qd + d.qd * h }
+    }
+
+    /// All entries finite.
+    pub fn is_finite(&self) -> bool {
+        self.q.iter().chain(self.qd.iter()).all(|v| v.is_finite())
+    }
+}
+
+/// The planned motion at one instant as the model needs it, all in the frame `T`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SpatialInput {
+    /// Body mass `T r_b` with velocity and acceleration.
+    pub body: Kin3,
+    /// Feet `[T r_f1, T r_f2]` (including any swing-foot modification, 4.36–4.37).
+    pub feet: [Kin3; 2],
+    /// Ideal contact moment acting on `[φx, φy]` (about `y` resp. `x`), N·m.
+    pub t_id_nm: [f64; 2],
+    /// Desired inclinations `[φx,d, φy,d]`, rad.
+    pub inclination_d_rad: [f64; 2],
+    /// Stabilisation torque limits `[[T_min, T_max] for φx, [T_min, T_max] for φy]`, N·m.
+    pub torque_limits_nm: [[f64; 2]; 2],
+    /// Hand position `T r_a` for the wall contact (`None`: no hand contact).
+    pub hand: Option<Kin3>,
+}
+
+impl SpatialInput {
+    /// From a sample already expressed in `T` (e.g. `PlannedMotion::local_sample_at`): body
+    /// and feet as planned; `T_id` about `y` acts on φx and about `x` on φy; the desired
+    /// inclinations are converted from the stabilisation's convention
+    /// (`[asin R_20, asin R_21]`, see `prediction::input`) to (4.60): `φx = −φx,stab`,
+    /// `φy = φy,stab`; torque limits
+    /// `±F_z l/2` for φx and `±F_z w/2` for φy with the planned vertical force `F_z` and the
+    /// foot length `l` / width `w` of `params` (the feasible range of a centred CoP shift).
+    pub fn from_sample(s: &MotionSample, params: &SpatialParams) -> SpatialInput {
+        let fz = s.force_n[2].max(0.0);
+        let (lx, ly) = (0.5 * fz * params.foot_length_m, 0.5 * fz * params.foot_width_m);
+        SpatialInput {
+            body: s.body,
+            feet: s.feet,
+            t_id_nm: [s.t_id_nm[1], s.t_id_nm[0]],
+            inclination_d_rad: [-s.inclination_d_rad[0], s.inclination_d_rad[1]],
+            torque_limits_nm: [[-lx, lx], [-ly, ly]],
+            hand: None,
+        }
+    }
+}
+
+/// A time-dependent planned motion for the model: anything that gives the [`SpatialInput`] at
+/// a time (closures included).
+pub trait SpatialMotion {
+    fn input_at(&self, t: f64) -> SpatialInput;
+}
+
+impl<F: Fn(f64) -> SpatialInput> SpatialMotion for F {
+    fn input_at(&self, t: f64) -> SpatialInput {
+        self(t)
+    }
+}
+
+/// `A_IT(φx, φy)` of (4.61): columns are the axes of `T` in `I`, (4.60).
+pub fn a_it(phi_x: f64, phi_y: f64) -> Matrix3<f64> {
+    let (sx, cx) = phi_x.sin_cos();
+    let (sy, cy) = phi_y.sin_cos();
+    Matrix3::new(cx, 0.0, sx * cy, 0.0, cy, -cx * sy, -sx, sy, cx * cy)
+}
+
+/// `A_IT` and its first and second partial derivatives with respect to φx, φy.
+struct Rot {
+    a: Matrix3<f64>,
+    ax: Matrix3<f64>,
+    ay: Matrix3<f64>,
+    axx: Matrix3<f64>,
+    axy: Matrix3<f64>,
+    ayy: Matrix3<f64>,
+}
+
+impl Rot {
+    fn new(phi_x: f64, phi_y: f64) -> Rot {
+        let (sx, cx) = phi_x.sin_cos();
+        let (sy, cy) = phi_y.sin_cos();
+        Rot {
+            a: Matrix3::new(cx, 0.0, sx * cy, 0.0, cy, -cx * sy, -sx, sy, cx * cy),
+            ax: Matrix3::new(-sx, 0.0, cx * cy, 0.0, 0.0, sx * sy, -cx, 0.0, -sx * cy),
+            ay: Matrix3::new(0.0, 0.0, -sx * sy, 0.0, -sy, -cx * cy, 0.0, cy, -cx * sy),
+            axx: Matrix3::new(-cx, 0.0, -sx * cy, 0.0, 0.0, cx * sy, sx, 0.0, -cx * cy),
+            axy: Matrix3::new(0.0, 0.0, -cx * sy, 0.0, 0.0, sx * cy, 0.0, 0.0, sx * sy),
+            ayy: Matrix3::new(0.0, 0.0, -sx * cy, 0.0, -cy, cx * sy, 0.0, -sy, -cx * cy),
+        }
+    }
+
+    /// `J = ∂(z e_z + A p)/∂[φx, φy, z]`.
+    fn jacobian(&self, p: &Vector3<f64>) -> Matrix3<f64> {
+        Matrix3::from_columns(&[self.ax * p, self.ay * p, Vector3::z()])
+    }
+}
+
+/// Maps `[φ̇x, φ̇y]` to the inertial angular velocity `[φ̇y, φ̇x, 0]`.
+fn s_map() -> Matrix3x2<f64> {
+    Matrix3x2::new(0.0, 1.0, 1.0, 0.0, 0.0, 0.0)
+}
+
+/// Everything the right-hand side computes at one instant.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SpatialEval {
+    /// `ż_s` (4.67).
+    pub derivative: SpatialState,
+    /// Vertical contact forces `[F_z1, F_z2]`, N (0 when open).
+    pub contact_force_n: [f64; 2],
+    /// Contact distances `[Δz_1, Δz_2]` (4.65), m.
+    pub contact_distance_m: [f64; 2],
+    /// Applied stabilisation torques `[T_stab,x, T_stab,y]`, N·m.
+    pub t_stab_nm: [f64; 2],
+    /// Wall contact force `F_a` (4.56) in `I`, N (zero without contact).
+    pub wall_force_n: Vector3<f64>,
+    /// The mass matrix could not be inverted (accelerations set to zero).
+    pub singular: bool,
+}
+
+/// Energy terms of the model at one instant, J (see [`SpatialModel::energy`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SpatialEnergy {
+    pub kinetic: f64,
+    pub gravity: f64,
+    pub contact: f64,
+}
+
+impl SpatialEnergy {
+    pub fn total(&self) -> f64 {
+        self.kinetic + self.gravity + self.contact
+    }
+}
+
+/// The spatial model (4.66)–(4.67).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SpatialModel {
+    pub params: SpatialParams,
+}
+
+impl SpatialModel {
+    pub fn new(params: SpatialParams) -> Self {
+        SpatialModel { params }
+    }
+
+    fn masses<'a>(&self, u: &'a SpatialInput) -> [(f64, &'a Kin3); 3] {
+        let p = &self.params;
+        [(p.body_mass_kg, &u.body), (p.foot_mass_kg, &u.feet[0]), (p.foot_mass_kg, &u.feet[1])]
+    }
+
+    /// Contact distance (4.65) of a point `p` given in `T`, its gradient `∂Δz/∂q_s` and rate
+    /// `Δż`.
+    fn distance(&self, rot: &Rot, z: &SpatialState, k: &Kin3) -> (f64, Vector3<f64>, f64) {
+        let row = rot.a.row(2);
+        let dz = z.q[2] + (row * k.p)[0] - self.params.z0_m;
+        let grad = Vector3::new((rot.ax.row(2) * k.p)[0], (rot.ay.row(2) * k.p)[0], 1.0);
+        let rate = grad.dot(&z.qd) + (row * k.v)[0];
+        (dz, grad, rate)
+    }
+
+    /// Mass matrix `M_s` and vector `h_s` (4.66).
+    fn mass_and_bias(&self, rot: &Rot, z: &SpatialState, u: &SpatialInput) -> (Matrix3<f64>, Vector3<f64>) {
+        let p = &self.params;
+        let (wx, wy) = (z.qd[0], z.qd[1]);
+        let ge = Vector3::new(0.0, 0.0, p.gravity_m_per_s2);
+        let mut m = Matrix3::zeros();
+        let mut h = Vector3::zeros();
+        for (mass, k) in self.masses(u) {
+            let j = rot.jacobian(&k.p);
+            let b = (rot.axx * k.p) * (wx * wx)
+                + (rot.axy * k.p) * (2.0 * wx * wy)
+                + (rot.ayy * k.p) * (wy * wy)
+                + (rot.ax * k.v * wx + rot.ay * k.v * wy) * 2.0
+                + rot.a * k.a;
+            m += j.transpose() * j * mass;
+            h += j.transpose() * (b + ge) * mass;
+        }
+        // Rotational energy ½ φ̇ᵀ N φ̇ with N = Cᵀ Θ C, C = A_ITᵀ S (4.63)–(4.64).
+        let theta = Matrix3::from_diagonal(&Vector3::new(p.theta_xx_kg_m2, p.theta_yy_kg_m2, 0.0));
+        let s = s_map();
+        let c = rot.a.transpose() * s;
+        let cx = rot.ax.transpose() * s;
+        let cy = rot.ay.transpose() * s;
+        let n: Matrix2<f64> = c.transpose() * theta * c;
+        let nx: Matrix2<f64> = cx.transpose() * theta * c + c.transpose() * theta * cx;
+        let ny: Matrix2<f64> = cy.transpose() * theta * c + c.transpose() * theta * cy;
+        let w = Vector2::new(wx, wy);
+        let hr = (nx * wx + ny * wy) * w - Vector2::new(w.dot(&(nx * w)), w.dot(&(ny * w))) * 0.5;
+        for r in 0..2 {
+            for col in 0..2 {
+                m[(r, col)] += n[(r, col)];
+            }
+            h[r] += hr[r];
+        }
+        (m, h)
+    }
+
+    /// The right-hand side (4.67) and its by-products for state `z` and input `u`.
+    pub fn eval(&self, z: &SpatialState, u: &SpatialInput) -> SpatialEval {
+        let p = &self.params;
+        let rot = Rot::new(z.q[0], z.q[1]);
+        let (m, h) = self.mass_and_bias(&rot, z, u);
+        let mut out = SpatialEval::default();
+        let mut rhs = -h;
+        // Point-foot contacts (4.65), forces as in (4.14) with the reduced-model parameters.
+        for (i, f) in u.feet.iter().enumerate() {
+            let (dz, grad, rate) = self.distance(&rot, z, f);
+            out.contact_distance_m[i] = dz;
+            if dz < 0.0 {
+                let fz = (-p.contact_stiffness_n_per_m * dz - p.contact_damping_n_s_per_m * rate).max(0.0);
+                out.contact_force_n[i] = fz;
+                rhs += grad * fz;
+            }
+        }
+        // Stabilisation torque (4.20) per inclination.
+        for a in 0..2 {
+            let raw = u.t_id_nm[a] + p.kp_nm_per_rad[a] * (u.inclination_d_rad[a] - z.q[a]) - p.kd_nm_s_per_rad[a] * z.qd[a];
+            let [lo, hi] = u.torque_limits_nm[a];
+            let t = if raw < lo {
+                lo
+            } else if raw > hi {
+                hi
+            } else {
+                raw
+            };
+            out.t_stab_nm[a] = t;
+            rhs[a] += t;
+        }
+        // Arm/wall contact (4.56)–(4.58).
+        if let (Some(w), Some(hand)) = (p.wall, u.hand) {
+            let nn = w.normal.norm_squared();
+            if nn > 0.0 {
+                let j = rot.jacobian(&hand.p);
+                let r = Vector3::new(0.0, 0.0, z.q[2]) + rot.a * hand.p;
+                let v = j * z.qd + rot.a * hand.v;
+                let d = w.normal.dot(&(r - w.neutral_point_m));
+                if d < 0.0 {
+                    // (4.56) with the sign that pushes out of the wall: F_a = −n nᵀ (k Δr + d ṙ)/|n|².
+                    let mag = -(w.stiffness_n_per_m * d + w.damping_n_s_per_m * w.normal.dot(&v));
+                    if mag > 0.0 {
+                        let f = w.normal * (mag / nn);
+                        out.wall_force_n = f;
+                        rhs += j.transpose() * f; // (4.57)
+                    }
+                }
+            }
+        }
+        let qdd = match m.cholesky() {
+            Some(ch) => ch.solve(&rhs),
+            None => match m.lu().solve(&rhs) {
+                Some(x) => x,
+                None => {
+                    out.singular = true;
+                    Vector3::zeros()
+                }
+            },
+        };
+        out.derivative = SpatialState { q: z.qd, qd: qdd };
+        out
+    }
+
+    /// `ż_s = f_s(z_s, t)` (4.67) with the planned motion evaluated at `t`.
+    pub fn rhs<M: SpatialMotion + ?Sized>(&self, t: f64, z: &SpatialState, motion: &M) -> SpatialState {
+        self.eval(z, &motion.input_at(t)).derivative
+    }
+
+    /// Mass matrix `M_s(q_s, t)` of (4.66).
+    pub fn mass_matrix(&self, z: &SpatialState, u: &SpatialInput) -> Matrix3<f64> {
+        self.mass_and_bias(&Rot::new(z.q[0], z.q[1]), z, u).0
+    }
+
+    /// Kinetic energy (4.63) (with ½), gravity and contact-spring energy (4.12). With a
+    /// motion at rest in `T`, zero contact damping and no stabilisation torque their sum is
+    /// conserved; an unsaturated proportional stabiliser with `T_id = 0` adds
+    /// `½ K_p (φ − φ_d)²` per axis.
+    pub fn energy(&self, z: &SpatialState, u: &SpatialInput) -> SpatialEnergy {
+        let p = &self.params;
+        let rot = Rot::new(z.q[0], z.q[1]);
+        let mut e = SpatialEnergy::default();
+        for (mass, k) in self.masses(u) {
+            let v = rot.jacobian(&k.p) * z.qd + rot.a * k.v;
+            e.kinetic += 0.5 * mass * v.norm_squared();
+            e.gravity += mass * p.gravity_m_per_s2 * (z.q[2] + (rot.a.row(2) * k.p)[0]);
+        }
+        let c = rot.a.transpose() * s_map();
+        let theta = Matrix3::from_diagonal(&Vector3::new(p.theta_xx_kg_m2, p.theta_yy_kg_m2, 0.0));
+        let w = Vector2::new(z.qd[0], z.qd[1]);
+        e.kinetic += 0.5 * w.dot(&(c.transpose() * theta * c * w));
+        for f in &u.feet {
+            let (dz, _, _) = self.distance(&rot, z, f);
+            if dz < 0.0 {
+                e.contact += 0.5 * p.contact_stiffness_n_per_m * dz * dz;
+            }
+        }
+        e
+    }
+
+    /// Static vertical equilibrium `z` for given inclinations (the spatial analogue of
+    /// Algorithm 1, lines 3–9): `Σ_active k (−Δz_i) = m g`, iterated until the set of active
+    /// contacts is stable (at most 8 iterations). Returns `None` if no foot can touch.
+    pub fn equilibrium_height(&self, phi_x: f64, phi_y: f64, u: &SpatialInput) -> Option<f64> {
+        let p = &self.params;
+        let rot = Rot::new(phi_x, phi_y);
+        let c: [f64; 2] = [0usize, 1].map(|i| (rot.a.row(2) * u.feet[i].p)[0] - p.z0_m);
+        let mg = p.total_mass_kg() * p.gravity_m_per_s2;
+        // Start with the lower foot alone, then add contacts while they are compressed.
+        let mut active = [c[0] <= c[1], c[1] < c[0]];
+        let mut z = 0.0;
+        for _ in 0..8 {
+            let n = active.iter().filter(|a| **a).count();
+            if n == 0 || p.contact_stiffness_n_per_m <= 0.0 {
+                return None;
+            }
+            let sum: f64 = (0..2).filter(|i| active[*i]).map(|i| c[i]).sum();
+            z = -(mg / p.contact_stiffness_n_per_m + sum) / n as f64;
+            let next = [z + c[0] < 0.0, z + c[1] < 0.0];
+            if next == active {
+                break;
+            }
+            active = next;
+        }
+        Some(z)
+    }
+}
+
+/// One forward Euler step of (4.67): `z(t + dt) = z(t) + dt f_s(z, t)`.
+pub fn euler_step<M: SpatialMotion + ?Sized>(model: &SpatialModel, t: f64, z: &SpatialState, motion: &M, dt: f64) -> SpatialState {
+    z.add_scaled(&model.rhs(t, z, motion), dt)
+}
+
+/// `n` forward Euler steps from `(t0, z0)` with step `dt`; `observe(k, t_k, z_k)` sees every
+/// state including the initial (`k = 0`) and the final one. Stops early (returning the last
+/// finite state) if the state becomes non-finite. Allocation-free.
+pub fn integrate_euler<M: SpatialMotion + ?Sized>(
+    model: &SpatialModel,
+    t0: f64,
+    z0: SpatialState,
+    motion: &M,
+    dt: f64,
+    n: usize,
+    mut observe: impl FnMut(usize, f64, &SpatialState),
+) -> SpatialState {
+    let mut z = z0;
+    observe(0, t0, &z);
+    for k in 0..n {
+        let t = t0 + dt * k as f64;
+        let next = euler_step(model, t, &z, motion, dt);
+        if !next.is_finite() {
+            break;
+        }
+        z = next;
+        observe(k + 1, t0 + dt * (k + 1) as f64, &z);
+    }
+    z
+}

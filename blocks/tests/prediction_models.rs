@@ -1,0 +1,326 @@
+//! Prediction models of thesis section 4.3 against the thesis's claims: the reduction of the
+//! reduced model to the LIPM (4.30) (section 4.3.4), energy conservation of the equations of
+//! motion (4.14) without damping and control, Algorithm 1 ("for most cases the algorithm
+//! converges after 2–3 iterations", (4.33)/(4.34) met), recovery of a small and fall after a
+//! large initial inclination error, and the LIPM diverging where the nonlinear models recover
+//! (Figures 4.3 and 4.12: the pendulum "predicts divergence for cases where the robot remains
+//! stable"). The planned motion is steady walking in place from the global control
+//! (`prediction_support`).
+//!
+//! `cargo test -p gaitflow-blocks --test prediction_models -- --nocapture` prints the numbers.
+
+mod prediction_support;
+
+use gaitflow_blocks::prediction::{
+    FallCause, FallCriteria, FullModel, Integrator, IntegratorSetup, Lipm, LipmVariant, ModelParams, PlanarKin, PlanarSample, Plane,
+    PredictionInput, PredictionReport, ReducedModel, Trajectory, init_full, init_reduced, predict,
+};
+use gaitflow_blocks::signals::PlannedMotion;
+use nalgebra::{Vector2, Vector4, Vector6};
+
+const G: f64 = 9.81;
+
+fn input_for(m: &PlannedMotion, plane: Plane, horizon: f64, dt: f64) -> PredictionInput {
+    let mut input = PredictionInput::default();
+    input.fill_from(m, plane, m.t0_s, horizon, dt, ModelParams::for_plane(plane).foot_length_m);
+    input
+}
+
+/// Reduced-model prediction from `φ0`, `φ̇0` at the input's start.
+fn run_reduced(input: &PredictionInput, p: &ModelParams, phi0: f64, phid0: f64, horizon: f64) -> (Trajectory<4>, PredictionReport) {
+    let model = ReducedModel::new(p.clone()).unwrap_or_else(|e| panic!("{e}"));
+    let (x0, _) = init_reduced(&model, &input.samples[0], phi0, phid0);
+    let mut tr = Trajectory::new(0.01, 200);
+    let r =
+        predict(&model.system(input), x0, input.t0_s, horizon, &IntegratorSetup::EulerFine.integrator(), &FallCriteria::default(), &mut tr);
+    (tr, r)
+}
+
+fn run_full(input: &PredictionInput, p: &ModelParams, phi0: f64, phid0: f64, horizon: f64) -> (Trajectory<6>, PredictionReport) {
+    let model = FullModel::new(p.clone()).unwrap_or_else(|e| panic!("{e}"));
+    let (x0, _) = init_full(&model, &input.samples[0], phi0, phid0);
+    let mut tr = Trajectory::new(0.01, 200);
+    let r =
+        predict(&model.system(input), x0, input.t0_s, horizon, &IntegratorSetup::EulerFine.integrator(), &FallCriteria::default(), &mut tr);
+    (tr, r)
+}
+
+fn run_lipm(input: &PredictionInput, p: &ModelParams, v: LipmVariant, phi0: f64, phid0: f64, horizon: f64) -> PredictionReport {
+    let model = Lipm::new(p.clone(), v).unwrap_or_else(|e| panic!("{e}"));
+    let x0 = model.initial_state(&input.samples[0], phi0, phid0);
+    let mut tr = Trajectory::new(0.01, 200);
+    predict(&model.system(input), x0, input.t0_s, horizon, &IntegratorSetup::EulerFine.integrator(), &FallCriteria::default(), &mut tr)
+}
+
+/// Section 4.3.4: with `Θ = 0`, `z = ż = z̈ = 0` and `φ = φ̇ = φ̈ = 0` the second row of the
+/// reduced model's EoM (4.23) becomes `z_c/g ẍ_c − x_c = T_φ/(m g)` (4.30). Checked on a CoG
+/// motion that solves the LIPM (4.5) for a varying `T_id`: the model's φ-row residual
+/// `h_φ − T_stab` vanishes (so `φ̈ = 0`: φ stays removed) and the CoG acceleration the row
+/// implies equals the LIPM's.
+#[test]
+fn reduced_model_reduces_to_lipm() {
+    let p = ModelParams { foot_mass_kg: 0.0, inertia_kg_m2: 0.0, ..ModelParams::default() };
+    let (m, zc) = (p.total_mass_kg, 0.9);
+    let reduced = ReducedModel::new(p.clone()).unwrap_or_else(|e| panic!("{e}"));
+    let lipm = Lipm::new(p.clone(), LipmVariant::Plain).unwrap_or_else(|e| panic!("{e}"));
+    let t_id = |t: f64| 40.0 * (3.0 * t).sin() - 10.0;
+    // LIPM solution by fine RK4 on a 1 ms grid; the acceleration is that of (4.5) at each sample.
+    let (mut x, mut v) = (0.01, -0.02);
+    let f = |t: f64, x: f64| G / zc * x + t_id(t) / (m * zc);
+    let mut max_res = 0.0f64;
+    let mut max_acc_diff = 0.0f64;
+    let mut max_phidd = 0.0f64;
+    for k in 0..1000 {
+        let t = k as f64 * 1e-3;
+        let a = f(t, x);
+        let s = PlanarSample {
+            body: PlanarKin { x, z: zc, xd: v, zd: 0.0, xdd: a, zdd: 0.0 },
+            cog: PlanarKin { x, z: zc, xd: v, zd: 0.0, xdd: a, zdd: 0.0 },
+            t_id_nm: t_id(t),
+            t_min_nm: -1e6,
+            t_max_nm: 1e6,
+            ..Default::default()
+        };
+        let q = Vector4::zeros();
+        let eom = reduced.eom(&s, &q);
+        let t_stab = reduced.stabilization_torque(&s, 0.0, 0.0);
+        max_res = max_res.max((eom.h2 - t_stab).abs());
+        // With z held (z̈ = 0) the second row gives φ̈ = (T_stab − h_φ)/M_φφ.
+        max_phidd = max_phidd.max(((t_stab - eom.h2) / eom.m22).abs());
+        // Solving the φ-row for ẍ_c at φ = 0 (h_φ = m z_c ẍ_c − m g x_c) against (4.5)/(4.30).
+        let xdd_model = (t_stab + m * G * x) / (m * zc);
+        let xdd_lipm = lipm.derivative(&s, &Vector2::new(x, v))[1];
+        max_acc_diff = max_acc_diff.max((xdd_model - xdd_lipm).abs());
+        // RK4 step.
+        let h = 1e-3;
+        let (k1x, k1v) = (v, f(t, x));
+        let (k2x, k2v) = (v + 0.5 * h * k1v, f(t + 0.5 * h, x + 0.5 * h * k1x));
+        let (k3x, k3v) = (v + 0.5 * h * k2v, f(t + 0.5 * h, x + 0.5 * h * k2x));
+        let (k4x, k4v) = (v + h * k3v, f(t + h, x + h * k3x));
+        x += h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x);
+        v += h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
+    }
+    println!(
+        "(4.30) reduction: max |h_phi - T_stab| = {max_res:.3e} N m, max |phi_dd| = {max_phidd:.3e} rad/s^2, max |xdd_model - xdd_lipm| = {max_acc_diff:.3e} m/s^2"
+    );
+    assert!(max_res < 1e-9 && max_phidd < 1e-9 && max_acc_diff < 1e-12, "{max_res} {max_phidd} {max_acc_diff}");
+}
+
+/// A standing pose (constant input) with the feet at `x = ±d`.
+fn standing(plane_feet_x: [f64; 2]) -> PlanarSample {
+    PlanarSample {
+        body: PlanarKin { x: 0.01, z: 1.0, ..Default::default() },
+        feet: [PlanarKin { x: plane_feet_x[0], ..Default::default() }, PlanarKin { x: plane_feet_x[1], ..Default::default() }],
+        cog: PlanarKin { x: 0.01, z: 0.9, ..Default::default() },
+        rho: [0.5, 0.5],
+        t_min_nm: -100.0,
+        t_max_nm: 100.0,
+        contact: [true, true],
+        ..Default::default()
+    }
+}
+
+fn conservative(plane: Plane) -> ModelParams {
+    ModelParams {
+        contact_damping_ns_per_m: 0.0,
+        kp_nm_per_rad: 0.0,
+        kd_nms_per_rad: 0.0,
+        k_force_per_s: 0.0,
+        k_position_per_s: 0.0,
+        ..ModelParams::for_plane(plane)
+    }
+}
+
+const TIGHT: Integrator = Integrator::Rk23 { abs_tol: 1e-12, rel_tol: 1e-10, max_step_s: 0.0 };
+
+/// Energy (4.8) + (4.12) of the full model is conserved with damping and control off and a
+/// constant planned pose: toe/heel contacts stay closed (sagittal, feet side by side).
+#[test]
+fn energy_is_conserved_full_model() {
+    let p = conservative(Plane::Sagittal);
+    let model = FullModel::new(p).unwrap_or_else(|e| panic!("{e}"));
+    let mut input = PredictionInput::default();
+    let s = standing([0.0, 0.0]);
+    input.fill_with(0.0, 0.01, 101, |_| s);
+    let (mut x0, _) = init_full(&model, &s, 0.004, 0.0);
+    x0[2] = 0.01;
+    let mut tr = Trajectory::<6>::new(0.01, 101);
+    let r = predict(&model.system(&input), x0, 0.0, 1.0, &TIGHT, &FallCriteria::default(), &mut tr);
+    let e0 = model.energy(&s, &x0);
+    let mut drift = 0.0f64;
+    let mut all_closed = true;
+    for x in &tr.states {
+        drift = drift.max((model.energy(&s, x) - e0).abs() / e0.abs());
+        all_closed &= model.derivative(&s, x).1 == 0b1111;
+    }
+    let phi_range = tr.states.iter().map(|x| x[1]).fold((f64::INFINITY, f64::NEG_INFINITY), |a, v| (a.0.min(v), a.1.max(v)));
+    println!(
+        "full model energy: E0 = {e0:.6} J, max relative drift over 1 s = {drift:.3e}, phi in [{:.5}, {:.5}], {} steps",
+        phi_range.0, phi_range.1, r.steps
+    );
+    assert!(all_closed, "a contact opened");
+    assert!(drift < 1e-6, "{drift}");
+}
+
+/// The same for the reduced model in the lateral plane (point feet at `y = ±0.1 m`, which give
+/// it a rotational stiffness; in the sagittal plane walking in place its feet are in line).
+#[test]
+fn energy_is_conserved_reduced_model() {
+    let p = conservative(Plane::Lateral);
+    let model = ReducedModel::new(p).unwrap_or_else(|e| panic!("{e}"));
+    let mut input = PredictionInput::default();
+    let s = standing([-0.1, 0.1]);
+    input.fill_with(0.0, 0.01, 101, |_| s);
+    let (mut x0, _) = init_reduced(&model, &s, 0.003, 0.0);
+    x0[2] = 0.01;
+    let mut tr = Trajectory::<4>::new(0.01, 101);
+    let r = predict(&model.system(&input), x0, 0.0, 1.0, &TIGHT, &FallCriteria::default(), &mut tr);
+    let e0 = model.energy(&s, &x0);
+    let mut drift = 0.0f64;
+    let mut all_closed = true;
+    for x in &tr.states {
+        drift = drift.max((model.energy(&s, x) - e0).abs() / e0.abs());
+        all_closed &= model.derivative(&s, x).1 == 0b11;
+    }
+    println!("reduced model energy: E0 = {e0:.6} J, max relative drift over 1 s = {drift:.3e}, {} steps", r.steps);
+    assert!(all_closed, "a contact opened");
+    assert!(drift < 1e-6, "{drift}");
+}
+
+/// Algorithm 1 ("Model Initialization (Reduced Model)") over a sweep of initial inclinations
+/// (±0.1 rad) and phases (every 20 ms of the two-step walking-in-place horizon), both planes:
+/// at most 3 iterations for the reduced model (the thesis: "for most cases the algorithm
+/// converges after 2–3 iterations"), and the final `z` meets (4.34) to 1e-9 N. The same loop
+/// with (4.33) on the full model's four toe/heel contacts is reported (it may need one pass
+/// more: two contacts per foot can enter one after the other) and must meet (4.33) as well.
+#[test]
+fn algorithm1_converges_within_three_iterations() {
+    let m = prediction_support::walking_in_place();
+    let mut hist = [[0usize; 6]; 2];
+    let mut worst_res = 0.0f64;
+    let mut cases = 0;
+    for plane in [Plane::Sagittal, Plane::Lateral] {
+        let p = ModelParams::for_plane(plane);
+        let input = input_for(&m, plane, 1.6, 0.02);
+        let full = FullModel::new(p.clone()).unwrap_or_else(|e| panic!("{e}"));
+        let reduced = ReducedModel::new(p.clone()).unwrap_or_else(|e| panic!("{e}"));
+        for s in &input.samples {
+            for k in -10..=10 {
+                let phi = 0.01 * f64::from(k);
+                let (_, a) = init_reduced(&reduced, s, phi, 0.0);
+                let (_, b) = init_full(&full, s, phi, 0.0);
+                assert!(a.converged && a.iterations <= 3, "reduced {plane:?} phi {phi}: {a:?}");
+                assert!(b.converged && b.iterations <= 5, "full {plane:?} phi {phi}: {b:?}");
+                for (j, r) in [a, b].into_iter().enumerate() {
+                    cases += 1;
+                    hist[j][r.iterations as usize] += 1;
+                    worst_res = worst_res.max(r.residual_n.abs());
+                }
+            }
+        }
+    }
+    println!(
+        "Algorithm 1: {cases} cases; reduced model iterations 1/2/3: {}/{}/{}; full model 1/2/3/4/5: {}/{}/{}/{}/{}; worst |residual| = {worst_res:.3e} N",
+        hist[0][1], hist[0][2], hist[0][3], hist[1][1], hist[1][2], hist[1][3], hist[1][4], hist[1][5]
+    );
+    assert!(worst_res < 1e-9, "{worst_res}");
+}
+
+/// A small inclination error is predicted to recover, a large one to fall, by both models in
+/// both planes (walking in place, Euler 1 ms, 1.2 s).
+#[test]
+fn small_error_recovers_large_error_falls() {
+    let m = prediction_support::walking_in_place();
+    for plane in [Plane::Sagittal, Plane::Lateral] {
+        let p = ModelParams::for_plane(plane);
+        let input = input_for(&m, plane, 1.2, 1e-3);
+        for (phi0, expect_fall) in [(0.02, false), (0.2, true)] {
+            let (tr, rr) = run_reduced(&input, &p, phi0, 0.0, 1.2);
+            let (tf, rf) = run_full(&input, &p, phi0, 0.0, 1.2);
+            let end_r = tr.last().map(|x| x[1]).unwrap_or(f64::NAN);
+            let end_f = tf.last().map(|x| x[1]).unwrap_or(f64::NAN);
+            println!(
+                "{plane:?} phi0 = {phi0}: reduced fell {} ({:?} at +{:.3} s) final phi {end_r:.4}; full fell {} ({:?} at +{:.3} s) final phi {end_f:.4}",
+                rr.fell,
+                rr.cause,
+                rr.fall_time_s - input.t0_s,
+                rf.fell,
+                rf.cause,
+                rf.fall_time_s - input.t0_s
+            );
+            assert_eq!(rr.fell, expect_fall, "reduced {plane:?} {phi0}: {rr:?}");
+            assert_eq!(rf.fell, expect_fall, "full {plane:?} {phi0}: {rf:?}");
+            if !expect_fall {
+                // Recovered: the error against the undisturbed prediction has decayed.
+                let (tr0, _) = run_reduced(&input, &p, 0.0, 0.0, 1.2);
+                let (tf0, _) = run_full(&input, &p, 0.0, 0.0, 1.2);
+                let d_r = (end_r - tr0.last().map(|x| x[1]).unwrap_or(f64::NAN)).abs();
+                let d_f = (end_f - tf0.last().map(|x| x[1]).unwrap_or(f64::NAN)).abs();
+                println!("  final error against the undisturbed prediction: reduced {d_r:.4} rad, full {d_f:.4} rad");
+                assert!(d_r < 0.5 * phi0 && d_f < 0.5 * phi0, "{d_r} {d_f}");
+            }
+        }
+    }
+}
+
+/// Figures 4.3/4.12: the LIPM (4.5) predicts divergence for a disturbance the robot — here
+/// the nonlinear controlled models — recovers from. The PD-LIPM (4.35) result is printed.
+#[test]
+fn lipm_diverges_where_nonlinear_model_recovers() {
+    let m = prediction_support::walking_in_place();
+    for plane in [Plane::Sagittal, Plane::Lateral] {
+        let p = ModelParams::for_plane(plane);
+        let input = input_for(&m, plane, 1.2, 1e-3);
+        let (phi0, phid0) = (0.02, 0.05);
+        let (_, rr) = run_reduced(&input, &p, phi0, phid0, 1.2);
+        let (_, rf) = run_full(&input, &p, phi0, phid0, 1.2);
+        let rl = run_lipm(&input, &p, LipmVariant::Plain, phi0, phid0, 1.2);
+        let rp = run_lipm(&input, &p, LipmVariant::PdSaturated, phi0, phid0, 1.2);
+        println!(
+            "{plane:?} phi0 = {phi0} rad, phid0 = {phid0} rad/s: LIPM fell {} (+{:.3} s), PD-LIPM fell {} (max |phi| {:.4}), reduced fell {} (max |phi| {:.4}), full fell {} (max |phi| {:.4})",
+            rl.fell,
+            rl.fall_time_s - input.t0_s,
+            rp.fell,
+            rp.max_abs_inclination_rad,
+            rr.fell,
+            rr.max_abs_inclination_rad,
+            rf.fell,
+            rf.max_abs_inclination_rad
+        );
+        assert!(rl.fell && rl.cause == FallCause::Inclination, "{rl:?}");
+        assert!(!rr.fell && !rf.fell, "{rr:?} {rf:?}");
+    }
+}
+
+/// A prediction whose feet are all planned off the ground falls by flight.
+#[test]
+fn flight_is_a_fall() {
+    let p = ModelParams::default();
+    let model = ReducedModel::new(p).unwrap_or_else(|e| panic!("{e}"));
+    let mut s = standing([0.0, 0.0]);
+    for f in &mut s.feet {
+        f.z = 0.05;
+    }
+    let mut input = PredictionInput::default();
+    input.fill_with(0.0, 1e-3, 501, |_| s);
+    let x0 = Vector4::new(0.0, 0.0, 0.0, 0.0);
+    let mut tr = Trajectory::<4>::new(1e-3, 501);
+    let r = predict(&model.system(&input), x0, 0.0, 0.5, &IntegratorSetup::EulerFine.integrator(), &FallCriteria::default(), &mut tr);
+    println!("flight: {r:?}");
+    assert!(r.fell && r.cause == FallCause::Flight, "{r:?}");
+    assert!(r.fall_time_s > 0.1 && r.fall_time_s < 0.12, "{}", r.fall_time_s);
+}
+
+/// The setups are selected by the thesis's names.
+#[test]
+fn integrator_setups_by_name() {
+    for s in IntegratorSetup::ALL {
+        let j = serde_json::to_string(&s).unwrap_or_default();
+        assert_eq!(j, format!("\"{}\"", s.name()));
+        let back: IntegratorSetup = serde_json::from_str(&j).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(back, s);
+    }
+    let full = FullModel::new(ModelParams::default()).unwrap_or_else(|e| panic!("{e}"));
+    let _ = Vector6::<f64>::zeros();
+    assert!(full.params().validate().is_ok());
+}

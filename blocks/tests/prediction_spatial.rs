@@ -1,0 +1,470 @@
+//! The spatial three-DoF prediction model of thesis section 4.5 (`prediction::spatial`),
+//! eqs. (4.59)–(4.67), and the arm/wall contact (4.56)–(4.58).
+//!
+//! What each test compares with:
+//! - `rotation_matches_4_60_and_4_61`: the columns of `A_IT` against (4.60) (`e_z = e_x × e_y`)
+//!   and, for `φy = 0`, against `A_y(−φx)` of (4.6)/(4.9); the contact distance against (4.65).
+//! - `reduces_to_the_planar_reduced_model`: with all masses in the `x–z` plane (`y = 0`) and
+//!   `φy = 0`, the accelerations `φ̈x, z̈` against the planar reduced model (4.21)–(4.24)
+//!   written out independently in this file from (4.9) (mass matrix as (4.14); second row of
+//!   `h` with `m̄(zẍ − xz̈)` as Lagrange's equations give it).
+//! - `planar_motion_keeps_the_lateral_inclination_zero`: a sagittal walking-like motion
+//!   (`y = 0`) integrated for 1.6 s: φy and φ̇y stay exactly zero by symmetry.
+//! - `energy_is_conserved_without_damping`: total mechanical energy (kinetic (4.63), gravity and
+//!   contact springs (4.12), plus `½ K_p φ²` of an unsaturated P stabiliser) for a pose at
+//!   rest in `T` with contact and stabiliser damping off; classic RK4 (test-local) shows
+//!   conservation to integration accuracy, Euler shows first-order drift.
+//! - `small_inclination_recovers_large_one_falls`: thesis defaults, Euler at the thesis's
+//!   `Δt = 3 ms` (4.5): 0.03 rad recovers (sagittal and lateral), 0.3 rad falls.
+//! - `equations_of_motion_satisfy_lagranges_equations`: for a time-varying 3-D motion with the
+//!   feet in the air, `d/dt ∂L/∂q̇ − ∂L/∂q = 0` by finite differences of a Lagrangian written
+//!   out in the test from (4.62)–(4.64).
+//! - `input_from_a_planned_sample`: the mapping of `MotionSample` to the model input.
+//! - `wall_contact_catches_a_fall`: (4.56)–(4.58): the generalised force equals `J_aᵀ F_a`
+//!   and a hand on a wall keeps the 0.3 rad case from falling.
+//!
+//! Run: `cargo test -p gaitflow-blocks --test prediction_spatial -- --nocapture`.
+
+use gaitflow_blocks::prediction::spatial::{
+    SpatialInput, SpatialModel, SpatialParams, SpatialState, WallContact, a_it, euler_step, integrate_euler,
+};
+use gaitflow_blocks::signals::{Kin3, MotionSample};
+use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
+mod common;
+use common::allocations;
+
+#[global_allocator]
+static A: common::Counting = common::Counting;
+
+fn point(x: f64, y: f64, z: f64) -> Kin3 {
+    Kin3 { p: Vector3::new(x, y, z), ..Default::default() }
+}
+
+/// Standing in double support: feet at `y = ±0.1 m`, body at 0.9 m, limits `±F l/2`, `±F w/2`.
+fn standing(params: &SpatialParams) -> SpatialInput {
+    let f = params.total_mass_kg() * params.gravity_m_per_s2;
+    let (lx, ly) = (0.5 * f * params.foot_length_m, 0.5 * f * params.foot_width_m);
+    SpatialInput {
+        body: point(0.0, 0.0, 0.9),
+        feet: [point(0.0, -0.1, 0.0), point(0.0, 0.1, 0.0)],
+        torque_limits_nm: [[-lx, lx], [-ly, ly]],
+        ..Default::default()
+    }
+}
+
+fn start(model: &SpatialModel, phi_x: f64, phi_y: f64, u: &SpatialInput) -> SpatialState {
+    let z = model.equilibrium_height(phi_x, phi_y, u).unwrap();
+    SpatialState { q: Vector3::new(phi_x, phi_y, z), qd: Vector3::zeros() }
+}
+
+#[test]
+fn rotation_matches_4_60_and_4_61() {
+    let (px, py) = (0.3, -0.2);
+    let a = a_it(px, py);
+    let ex = Vector3::new(px.cos(), 0.0, -px.sin());
+    let ey = Vector3::new(0.0, py.cos(), py.sin());
+    assert!((a.column(0) - ex).norm() < 1e-15 && (a.column(1) - ey).norm() < 1e-15);
+    assert!((a.column(2) - ex.cross(&ey)).norm() < 1e-15);
+    println!("A_IT(0.3, -0.2): e_x·e_y = {:.6} (= −sin φx sin φy = {:.6}; (4.61) is not orthonormal)", ex.dot(&ey), -px.sin() * py.sin());
+    // φy = 0: (4.9), I r = [x cφ + z sφ, y, −x sφ + z cφ].
+    let a0 = a_it(px, 0.0);
+    let (x, y, z) = (0.2, 0.1, 0.9);
+    let r = a0 * Vector3::new(x, y, z);
+    let r49 = Vector3::new(x * px.cos() + z * px.sin(), y, -x * px.sin() + z * px.cos());
+    assert!((r - r49).norm() < 1e-15);
+    // (4.65) through the model's contact distances.
+    let model = SpatialModel::default();
+    let mut u = standing(&model.params);
+    u.feet[0] = point(0.07, -0.1, 0.02);
+    let st = SpatialState { q: Vector3::new(px, py, 0.01), qd: Vector3::zeros() };
+    let e = model.eval(&st, &u);
+    let f = u.feet[0].p;
+    let d465 = 0.01 - f[0] * px.sin() + f[1] * py.sin() + f[2] * px.cos() * py.cos() - model.params.z0_m;
+    assert!((e.contact_distance_m[0] - d465).abs() < 1e-15, "{} vs {d465}", e.contact_distance_m[0]);
+}
+
+/// The planar reduced model (4.21)–(4.24) in generalised coordinates `[z, φ]`, written out from
+/// (4.9) here so that the comparison does not share code with the spatial model.
+fn planar_reduced(p: &SpatialParams, z: f64, phi: f64, zd: f64, phid: f64, u: &SpatialInput) -> (f64, f64) {
+    let (s, c) = phi.sin_cos();
+    let g = p.gravity_m_per_s2;
+    let mut sum = [0.0f64; 10]; // m, mx, mz, mxd, mzd, mxdd, mzdd, mr2, mrrd, m(zẍ − xz̈)
+    for (m, k) in [(p.body_mass_kg, &u.body), (p.foot_mass_kg, &u.feet[0]), (p.foot_mass_kg, &u.feet[1])] {
+        let (x, zz) = (k.p[0], k.p[2]);
+        let v = [1.0, x, zz, k.v[0], k.v[2], k.a[0], k.a[2], x * x + zz * zz, x * k.v[0] + zz * k.v[2], zz * k.a[0] - x * k.a[2]];
+        for i in 0..10 {
+            sum[i] += m * v[i];
+        }
+    }
+    let [m, mx, mz, mxd, mzd, mxdd, mzdd, mr2, mrrd, mzx] = sum;
+    let off = -(mx * c + mz * s);
+    let mm = Matrix2::new(m, off, off, mr2 + p.theta_yy_kg_m2);
+    let h = Vector2::new(
+        m * g + mzdd * c - mxdd * s - phid * phid * (mz * c - mx * s) - 2.0 * phid * (mxd * c + mzd * s),
+        mzx + 2.0 * phid * mrrd - g * (mx * c + mz * s),
+    );
+    let mut lam = Vector2::zeros();
+    for f in &u.feet {
+        let (x, zf) = (f.p[0], f.p[2]);
+        let dz = z - x * s + zf * c - p.z0_m; // (4.21)
+        let dzd = zd - f.v[0] * s - x * phid * c + f.v[2] * c - zf * phid * s; // (4.22)
+        if dz < 0.0 {
+            let fz = (-p.contact_stiffness_n_per_m * dz - p.contact_damping_n_s_per_m * dzd).max(0.0);
+            lam += Vector2::new(1.0, -x * c - zf * s) * fz;
+        }
+    }
+    let t = (u.t_id_nm[0] + p.kp_nm_per_rad[0] * (u.inclination_d_rad[0] - phi) - p.kd_nm_s_per_rad[0] * phid)
+        .clamp(u.torque_limits_nm[0][0], u.torque_limits_nm[0][1]); // (4.20)
+    let qdd = mm.lu().solve(&(lam + Vector2::new(0.0, t) - h)).unwrap();
+    (qdd[0], qdd[1])
+}
+
+#[test]
+fn reduces_to_the_planar_reduced_model() {
+    let model = SpatialModel::default();
+    let p = model.params;
+    let mut worst = 0.0f64;
+    let mut cases = 0;
+    for k in 0..200 {
+        let f = k as f64;
+        let w = |a: f64, b: f64| a * (b * f).sin();
+        let kin = |x: f64, z: f64, i: f64| Kin3 {
+            p: Vector3::new(x + w(0.05, 0.3 + i), 0.0, z + w(0.02, 0.7 + i)),
+            v: Vector3::new(w(0.3, 1.1 + i), 0.0, w(0.2, 0.9 + i)),
+            a: Vector3::new(w(2.0, 1.7 + i), 0.0, w(1.5, 2.3 + i)),
+        };
+        let mut u = standing(&p);
+        u.body = kin(0.02, 0.9, 0.0);
+        u.feet = [kin(0.1, 0.01, 0.1), kin(-0.1, 0.02, 0.2)];
+        u.t_id_nm = [w(20.0, 0.37), 0.0];
+        u.inclination_d_rad = [w(0.01, 0.53), 0.0];
+        let st =
+            SpatialState { q: Vector3::new(w(0.3, 0.13), 0.0, w(0.004, 0.41) - 0.002), qd: Vector3::new(w(1.0, 0.29), 0.0, w(0.1, 0.61)) };
+        let e = model.eval(&st, &u);
+        let (zdd, phidd) = planar_reduced(&p, st.q[2], st.q[0], st.qd[2], st.qd[0], &u);
+        let d = (e.derivative.qd[0] - phidd).abs().max((e.derivative.qd[2] - zdd).abs());
+        assert_eq!(e.derivative.qd[1], 0.0, "lateral acceleration for a planar motion");
+        worst = worst.max(d / (1.0 + phidd.abs().max(zdd.abs())));
+        cases += 1;
+    }
+    println!("planar reduction: {cases} random states, largest relative difference of (φ̈x, z̈) vs the planar (4.23): {worst:.3e}");
+    assert!(worst < 1e-10, "{worst}");
+}
+
+#[test]
+fn planar_motion_keeps_the_lateral_inclination_zero() {
+    let model = SpatialModel::default();
+    let p = model.params;
+    let base = standing(&p);
+    // Sagittal walking-in-place-like motion in the x–z plane (side view: both feet at x = 0):
+    // the body sways slightly in x, the feet lift in turn.
+    let motion = move |t: f64| {
+        let mut u = base;
+        let w = 2.0 * std::f64::consts::PI / 1.6;
+        u.body = Kin3 {
+            p: Vector3::new(0.01 * (w * t).sin(), 0.0, 0.9),
+            v: Vector3::new(0.01 * w * (w * t).cos(), 0.0, 0.0),
+            a: Vector3::new(-0.01 * w * w * (w * t).sin(), 0.0, 0.0),
+        };
+        let lift = |t0: f64, t1: f64, x: f64| {
+            if t > t0 && t < t1 {
+                let v = std::f64::consts::PI / (t1 - t0);
+                let s = (v * (t - t0)).sin();
+                let c = (v * (t - t0)).cos();
+                Kin3 {
+                    p: Vector3::new(x, 0.0, 0.04 * s * s),
+                    v: Vector3::new(0.0, 0.0, 0.08 * s * c * v),
+                    a: Vector3::new(0.0, 0.0, 0.08 * v * v * (c * c - s * s)),
+                }
+            } else {
+                point(x, 0.0, 0.0)
+            }
+        };
+        u.feet = [lift(0.16, 0.8, 0.0), lift(0.96, 1.6, 0.0)];
+        u
+    };
+    let z0 = start(&model, 0.02, 0.0, &motion(0.0));
+    let mut max_y = 0.0f64;
+    let mut max_x = 0.0f64;
+    let end = integrate_euler(&model, 0.0, z0, &motion, 0.001, 1600, |_, _, z| {
+        max_y = max_y.max(z.q[1].abs()).max(z.qd[1].abs());
+        max_x = max_x.max(z.q[0].abs());
+    });
+    println!(
+        "planar motion, 1.6 s Euler 1 ms from φx = 0.02: max |φy|,|φ̇y| = {max_y:e}, max |φx| = {max_x:.4}, final φx = {:.5}",
+        end.q[0]
+    );
+    assert_eq!(max_y, 0.0);
+    assert!(end.is_finite() && max_x < 0.1);
+}
+
+fn rk4<M: Fn(f64) -> SpatialInput>(model: &SpatialModel, t: f64, z: &SpatialState, m: &M, h: f64) -> SpatialState {
+    let k1 = model.rhs(t, z, m);
+    let k2 = model.rhs(t + 0.5 * h, &z.add_scaled(&k1, 0.5 * h), m);
+    let k3 = model.rhs(t + 0.5 * h, &z.add_scaled(&k2, 0.5 * h), m);
+    let k4 = model.rhs(t + h, &z.add_scaled(&k3, h), m);
+    SpatialState {
+        q: z.q + (k1.q + k2.q * 2.0 + k3.q * 2.0 + k4.q) * (h / 6.0),
+        qd: z.qd + (k1.qd + k2.qd * 2.0 + k3.qd * 2.0 + k4.qd) * (h / 6.0),
+    }
+}
+
+#[test]
+fn energy_is_conserved_without_damping() {
+    let params = SpatialParams {
+        contact_damping_n_s_per_m: 0.0,
+        kd_nm_s_per_rad: [0.0; 2],
+        theta_xx_kg_m2: 3.0,
+        theta_yy_kg_m2: 5.0,
+        ..Default::default()
+    };
+    let model = SpatialModel::new(params);
+    let mut u = standing(&params);
+    u.body = point(0.02, 0.01, 0.9);
+    u.feet = [point(0.05, -0.1, 0.0), point(-0.03, 0.1, 0.01)];
+    u.torque_limits_nm = [[f64::NEG_INFINITY, f64::INFINITY]; 2];
+    let motion = move |_t: f64| u;
+    let energy = |z: &SpatialState| {
+        let e = model.energy(z, &u);
+        e.total() + 0.5 * params.kp_nm_per_rad[0] * z.q[0] * z.q[0] + 0.5 * params.kp_nm_per_rad[1] * z.q[1] * z.q[1]
+    };
+    let z0 = start(&model, 0.03, -0.02, &u);
+    let z0 = SpatialState { qd: Vector3::new(0.1, 0.05, 0.0), ..z0 };
+    let e0 = energy(&z0);
+    let scale = model.energy(&z0, &u).kinetic + 0.5 * params.kp_nm_per_rad[0] * 0.03f64.powi(2);
+    let run = |h: f64, use_rk4: bool| {
+        let n = (2.0 / h).round() as usize;
+        let mut z = z0;
+        let mut drift = 0.0f64;
+        let mut min_phi_y = 0.0f64;
+        for k in 0..n {
+            let t = k as f64 * h;
+            z = if use_rk4 { rk4(&model, t, &z, &motion, h) } else { euler_step(&model, t, &z, &motion, h) };
+            drift = drift.max((energy(&z) - e0).abs());
+            min_phi_y = min_phi_y.min(z.q[1]);
+        }
+        (drift, min_phi_y)
+    };
+    let (rk, phi_y) = run(1e-4, true);
+    let (eu1, _) = run(1e-4, false);
+    let (eu2, _) = run(5e-5, false);
+    println!(
+        "energy over 2 s (oscillation energy scale {scale:.3} J, total {e0:.3} J): RK4 1e-4 s max |ΔE| = {rk:.3e} J; Euler 1e-4 s {eu1:.3e} J, 5e-5 s {eu2:.3e} J (ratio {:.2}); min φy {phi_y:.4}",
+        eu1 / eu2
+    );
+    assert!(rk < 1e-6 * scale.max(1.0), "{rk}");
+    assert!(eu1 / eu2 > 1.7 && eu1 / eu2 < 2.3, "Euler drift is first order");
+}
+
+#[test]
+fn small_inclination_recovers_large_one_falls() {
+    let model = SpatialModel::default();
+    let u = standing(&model.params);
+    let motion = move |_t: f64| u;
+    let dt = 0.003;
+    let mut report = Vec::new();
+    for (axis, phi0, expect_fall) in [(0usize, 0.03, false), (0, 0.3, true), (1, 0.03, false), (1, 0.3, true)] {
+        let (px, py) = if axis == 0 { (phi0, 0.0) } else { (0.0, phi0) };
+        let z0 = start(&model, px, py, &u);
+        let mut max_abs = 0.0f64;
+        let end = integrate_euler(&model, 0.0, z0, &motion, dt, 1000, |_, _, z| max_abs = max_abs.max(z.q[axis].abs()));
+        report.push(format!("axis {axis} φ0 = {phi0}: max |φ| = {max_abs:.4} rad, φ(3 s) = {:.3e} rad", end.q[axis]));
+        if expect_fall {
+            assert!(max_abs > 1.0, "{}", report.last().unwrap());
+        } else {
+            assert!(end.q[axis].abs() < 1e-3 && max_abs <= phi0 + 1e-9, "{}", report.last().unwrap());
+        }
+    }
+    println!("Euler Δt = 3 ms, 3 s, standing in DS with thesis defaults:\n  {}", report.join("\n  "));
+}
+
+#[test]
+fn wall_contact_catches_a_fall() {
+    let wall = WallContact {
+        normal: Vector3::new(-1.0, 0.0, 0.0),
+        neutral_point_m: Vector3::new(0.5, 0.0, 0.0),
+        stiffness_n_per_m: 5000.0,
+        damping_n_s_per_m: 500.0,
+    };
+    let params = SpatialParams { wall: Some(wall), ..Default::default() };
+    let model = SpatialModel::new(params);
+    let mut u = standing(&params);
+    u.hand = Some(point(0.2, 0.0, 1.2));
+    // (4.57): the generalised wall force is J_aᵀ F_a (J_a by central differences here).
+    let st = SpatialState { q: Vector3::new(0.3, 0.05, -0.001), qd: Vector3::new(0.2, -0.1, 0.01) };
+    let with = model.eval(&st, &u);
+    let without = model.eval(&st, &SpatialInput { hand: None, ..u });
+    assert!(with.wall_force_n[0] < 0.0, "pushes out of the wall: {:?}", with.wall_force_n);
+    let r = |q: Vector3<f64>| Vector3::new(0.0, 0.0, q[2]) + a_it(q[0], q[1]) * Vector3::new(0.2, 0.0, 1.2);
+    let mut j = Matrix3::zeros();
+    for c in 0..3 {
+        let mut e = Vector3::zeros();
+        e[c] = 1e-6;
+        j.set_column(c, &((r(st.q + e) - r(st.q - e)) / 2e-6));
+    }
+    let m = model.mass_matrix(&st, &u);
+    let lam = m * (with.derivative.qd - without.derivative.qd);
+    let expect = j.transpose() * with.wall_force_n;
+    println!("wall force {:?} N; M Δq̈ = {:?}, J_aᵀ F_a = {:?}", with.wall_force_n.as_slice(), lam.as_slice(), expect.as_slice());
+    assert!((lam - expect).norm() < 1e-6 * expect.norm().max(1.0));
+    // The 0.3 rad forward lean that falls without the wall is caught by the hand.
+    let motion = move |_t: f64| u;
+    let z0 = start(&model, 0.3, 0.0, &u);
+    let mut max_phi = 0.0f64;
+    let end = integrate_euler(&model, 0.0, z0, &motion, 0.001, 3000, |_, _, z| max_phi = max_phi.max(z.q[0]));
+    println!(
+        "leaning on the wall from φx = 0.3: max φx = {max_phi:.4} rad, φx(3 s) = {:.4} rad, hand force {:.1} N",
+        end.q[0],
+        model.eval(&end, &u).wall_force_n.norm()
+    );
+    assert!(max_phi < 0.4 && end.q[0] > 0.2);
+}
+
+#[test]
+fn right_hand_side_does_not_allocate() {
+    let model = SpatialModel::default();
+    let u = standing(&model.params);
+    let motion = move |_t: f64| u;
+    let z0 = start(&model, 0.05, -0.03, &u);
+    let before = allocations();
+    let mut acc = 0.0;
+    for k in 0..100 {
+        acc += model.rhs(k as f64 * 0.003, &z0, &motion).qd[0];
+    }
+    let end = integrate_euler(&model, 0.0, z0, &motion, 0.003, 300, |_, _, _| {});
+    assert_eq!(allocations() - before, 0, "allocations in rhs / Euler");
+    assert!(acc.is_finite() && end.is_finite());
+    let v: Vec<u8> = Vec::with_capacity(8);
+    assert!(allocations() > before, "{}", v.capacity());
+}
+
+/// The equations of motion satisfy Lagrange's equations (4.7) for a time-varying 3-D motion:
+/// the Lagrangian `L = E_kin − E_grav` is written out here from (4.62)–(4.64) (velocities from
+/// central differences of [`a_it`], rotational energy with `Tω = A_ITᵀ [φ̇y, φ̇x, 0]ᵀ`), and
+/// `d/dt ∂L/∂q̇ − ∂L/∂q` is evaluated by finite differences along the model's own
+/// acceleration. Feet in the air and the stabiliser off, so there are no other forces: the
+/// residual must vanish. This checks the Coriolis, time-varying and rotational terms that the
+/// planar and the static energy tests do not reach.
+#[test]
+fn equations_of_motion_satisfy_lagranges_equations() {
+    let params = SpatialParams {
+        kp_nm_per_rad: [0.0; 2],
+        kd_nm_s_per_rad: [0.0; 2],
+        theta_xx_kg_m2: 3.0,
+        theta_yy_kg_m2: 5.0,
+        ..Default::default()
+    };
+    let model = SpatialModel::new(params);
+    let sin_kin = |o: [f64; 3], a: [f64; 3], w: [f64; 3], t: f64| {
+        let mut k = Kin3::default();
+        for c in 0..3 {
+            k.p[c] = o[c] + a[c] * (w[c] * t).sin();
+            k.v[c] = a[c] * w[c] * (w[c] * t).cos();
+            k.a[c] = -a[c] * w[c] * w[c] * (w[c] * t).sin();
+        }
+        k
+    };
+    let motion = move |t: f64| SpatialInput {
+        body: sin_kin([0.02, 0.01, 0.9], [0.05, 0.04, 0.02], [3.0, 2.1, 5.3], t),
+        feet: [
+            sin_kin([0.1, -0.1, 0.3], [0.1, 0.02, 0.05], [2.0, 3.3, 4.1], t),
+            sin_kin([-0.1, 0.1, 0.35], [0.08, 0.03, 0.04], [2.7, 1.9, 3.6], t),
+        ],
+        torque_limits_nm: [[-1e9, 1e9]; 2],
+        ..Default::default()
+    };
+    let lagrangian = |q: Vector3<f64>, qd: Vector3<f64>, t: f64| {
+        let u = motion(t);
+        let a = a_it(q[0], q[1]);
+        let h = 1e-5;
+        let da = |k: usize| {
+            let mut e = [0.0; 2];
+            e[k] = h;
+            (a_it(q[0] + e[0], q[1] + e[1]) - a_it(q[0] - e[0], q[1] - e[1])) / (2.0 * h)
+        };
+        let (ax, ay) = (da(0), da(1));
+        let mut l = 0.0;
+        for (m, k) in [(params.body_mass_kg, &u.body), (params.foot_mass_kg, &u.feet[0]), (params.foot_mass_kg, &u.feet[1])] {
+            let v = ax * k.p * qd[0] + ay * k.p * qd[1] + Vector3::new(0.0, 0.0, qd[2]) + a * k.v;
+            let r_z = q[2] + (a * k.p)[2];
+            l += 0.5 * m * v.norm_squared() - m * params.gravity_m_per_s2 * r_z;
+        }
+        let w = a.transpose() * Vector3::new(qd[1], qd[0], 0.0);
+        l + 0.5 * (params.theta_xx_kg_m2 * w[0] * w[0] + params.theta_yy_kg_m2 * w[1] * w[1])
+    };
+    let mut worst = 0.0f64;
+    for (i, (q, qd)) in [
+        (Vector3::new(0.2, -0.15, 0.0), Vector3::new(0.5, -0.4, 0.1)),
+        (Vector3::new(-0.4, 0.3, 0.05), Vector3::new(-1.0, 0.7, -0.2)),
+        (Vector3::new(0.05, 0.02, -0.01), Vector3::new(0.1, 0.2, 0.0)),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let t0 = 0.37 * i as f64;
+        let st = SpatialState { q, qd };
+        let e = model.eval(&st, &motion(t0));
+        assert!(e.contact_force_n == [0.0, 0.0], "feet must be in the air");
+        let qdd = e.derivative.qd;
+        let momentum = |tau: f64| {
+            let (qq, qv) = (q + qd * tau + qdd * (0.5 * tau * tau), qd + qdd * tau);
+            let mut p = Vector3::zeros();
+            for c in 0..3 {
+                let mut d = Vector3::zeros();
+                d[c] = 1e-3;
+                p[c] = (lagrangian(qq, qv + d, t0 + tau) - lagrangian(qq, qv - d, t0 + tau)) / 2e-3;
+            }
+            p
+        };
+        let h = 1e-4;
+        let dp = (momentum(h) - momentum(-h)) / (2.0 * h);
+        let mut dl = Vector3::zeros();
+        for c in 0..3 {
+            let mut d = Vector3::zeros();
+            d[c] = 1e-4;
+            dl[c] = (lagrangian(q + d, qd, t0) - lagrangian(q - d, qd, t0)) / 2e-4;
+        }
+        let r = dp - dl;
+        let rel = r.norm() / dl.norm().max(dp.norm());
+        println!("state {i}: d/dt ∂L/∂q̇ = {:?}, ∂L/∂q = {:?}, relative residual {rel:.3e}", dp.as_slice(), dl.as_slice());
+        worst = worst.max(rel);
+    }
+    assert!(worst < 1e-6, "{worst}");
+}
+
+#[test]
+fn input_from_a_planned_sample() {
+    let p = SpatialParams::default();
+    let s = MotionSample {
+        body: point(0.01, 0.02, 0.9),
+        t_id_nm: Vector2::new(1.0, 2.0),
+        inclination_d_rad: Vector2::new(0.1, 0.2),
+        force_n: Vector3::new(0.0, 0.0, 600.0),
+        ..Default::default()
+    };
+    let u = SpatialInput::from_sample(&s, &p);
+    assert_eq!(u.body, s.body);
+    assert_eq!(u.t_id_nm, [2.0, 1.0], "moment about y acts on φx, about x on φy");
+    assert_eq!(u.inclination_d_rad, [-0.1, 0.2], "stabilisation convention to (4.60)");
+    assert_eq!(u.torque_limits_nm, [[-72.0, 72.0], [-33.0, 33.0]]);
+}
+
+/// Prints the time of one prediction over the thesis's horizon (0.8 s with Euler `Δt = 3 ms`,
+/// section 4.5: "approx. 150 µs" on an i7-3770K for the thesis's implementation). Informative
+/// only: no assertion on wall time (the machine is shared).
+#[test]
+fn prediction_horizon_timing() {
+    let model = SpatialModel::default();
+    let u = standing(&model.params);
+    let motion = move |_t: f64| u;
+    let z0 = start(&model, 0.05, -0.03, &u);
+    let runs = 200;
+    let t = std::time::Instant::now();
+    let mut acc = 0.0;
+    for _ in 0..runs {
+        acc += integrate_euler(&model, 0.0, z0, &motion, 0.003, 267, |_, _, _| {}).q[0];
+    }
+    let us = t.elapsed().as_secs_f64() * 1e6 / runs as f64;
+    println!("spatial model, 267 Euler steps of 3 ms (0.8 s horizon): {us:.1} µs per prediction (thesis: approx. 150 µs)");
+    assert!(acc.is_finite());
+}
