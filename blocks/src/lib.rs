@@ -2,6 +2,7 @@
 
 use gaitflow_framework::Registry;
 
+pub mod estimation;
 pub mod global;
 pub mod local;
 pub mod model;
@@ -16,6 +17,7 @@ pub fn register(r: &mut Registry) {
     global::register(r);
     local::register(r);
     prediction::register(r);
+    estimation::register(r);
     viz::register(r);
     r.add::<sim::robot::SimulatedRobot>().add::<sim::monitor::WalkingMonitor>();
 }

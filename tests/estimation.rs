@@ -1,0 +1,159 @@
+//! State estimators in closed loop (thesis section 5.5.2, Figures 5.8 and 5.12): the main job
+//! `push_in_place.ron` (walking in place, 10 N s push from behind at 5.8 s) with the estimator
+//! block `est` between the robot's sensors and the inertial stabilisation
+//! (`graphs/ablation/estimator_lipm_kf.ron`, the kind swapped with `--set blocks.est.kind=...`).
+//! Prints, for raw (`PassThrough`), `Butterworth` (10 Hz, 2nd order) and `LipmKalman`, the
+//! RMSE of φ̇x and φ̇y against the simulator's `true_inclination_rate_rad_per_s` and the lag
+//! (peak of the cross-correlation of truth and estimate, 0–100 ms), over 1–12 s and over the
+//! push window 5.8–7.3 s.
+//!
+//! Run: `cargo test --release --test estimation -- --nocapture`.
+//!
+//! Each run is closed loop, so every estimator sees (slightly) different motion. Asserted is
+//! only what holds and matters: the robot walks and stands the push with every estimator;
+//! the Butterworth lag is the 2nd-order group delay `√2 / (2π f_c) = 22.5 ms` plus the IMU's
+//! own delay; the LIPM Kalman filter has less lag and a lower RMSE than the Butterworth
+//! filter (the thesis's claims, Figures 5.8, 5.12 x direction), and it runs (not in fallback)
+//! after the set-down. Not asserted: that filtering beats the raw IMU — in this simulator the
+//! IMU noise is small (raw RMSE ≈ 2.5e-3 rad/s against ≈ 2.1e-2 rad/s RMS of the true rate),
+//! so the raw signal has the lowest RMSE and the lag of a filter costs more than it removes.
+
+use gaitflow_framework::golden::Recording;
+use gaitflow_framework::{RunOptions, build, load_file};
+use std::path::Path;
+
+struct Run {
+    t: Vec<f64>,
+    truth: [Vec<f64>; 2],
+    est: [Vec<f64>; 2],
+    raw: [Vec<f64>; 2],
+    active: Vec<bool>,
+    faults: usize,
+    fell_at_s: f64,
+    touch_downs: f64,
+    /// Measured ZMP (LipmKalman only) and the contact switches.
+    zmp: Option<[Vec<f64>; 2]>,
+    switch: Vec<[bool; 2]>,
+}
+
+fn pairs(rec: &Recording, topic: &str) -> [Vec<f64>; 2] {
+    let s = rec.series(topic).unwrap_or_else(|| panic!("no {topic}"));
+    [0, 1].map(|i| s.iter().map(|(_, v)| v[i].as_f64().unwrap()).collect())
+}
+
+fn run(kind: &str) -> Run {
+    let g = Path::new(env!("CARGO_MANIFEST_DIR")).join("graphs/ablation/estimator_lipm_kf.ron");
+    let mut sets = vec![
+        "record=Only([\"robot.true_inclination_rate_rad_per_s\", \"robot.inclination_rate_rad_per_s\", \"est.*\", \"monitor.*\", \"fsm.state\", \"robot.contact_switch\"])".to_string(),
+        format!("blocks.est.kind={kind}"),
+    ];
+    if kind != "LipmKalman" {
+        sets.push("blocks.est.params=()".into());
+    }
+    let spec = load_file(&g, &sets).unwrap_or_else(|e| panic!("{e}"));
+    let mut p = build(spec, &gaitflow::registry()).unwrap_or_else(|e| panic!("{e}"));
+    let ticks = p.default_ticks(12.0);
+    let (_, bytes) = p.run_to_mcap(ticks, None, &RunOptions::default()).unwrap_or_else(|e| panic!("{kind}: {e}"));
+    let rec = Recording::from_mcap(&bytes).unwrap();
+    let t = rec.series("/robot/true_inclination_rate_rad_per_s").unwrap().iter().map(|(t, _)| *t).collect();
+    let bools = |topic: &str| rec.series(topic).map(|s| s.iter().map(|(_, v)| v.as_bool().unwrap()).collect::<Vec<_>>());
+    let last = |topic: &str| rec.series(topic).and_then(|s| s.last().map(|(_, v)| (*v).clone())).unwrap_or_else(|| panic!("no {topic}"));
+    Run {
+        t,
+        truth: pairs(&rec, "/robot/true_inclination_rate_rad_per_s"),
+        est: pairs(&rec, "/est/estimated_inclination_rate_rad_per_s"),
+        raw: pairs(&rec, "/robot/inclination_rate_rad_per_s"),
+        active: bools("/est/active").unwrap_or_default(),
+        faults: bools("/est/fault").unwrap().iter().filter(|f| **f).count(),
+        fell_at_s: last("/monitor/fell_at_s").as_f64().unwrap(),
+        touch_downs: last("/fsm/state")["touch_downs"].as_f64().unwrap_or(-1.0),
+        zmp: rec.series("/est/zmp_m").map(|_| pairs(&rec, "/est/zmp_m")),
+        switch: rec
+            .series("/robot/contact_switch")
+            .unwrap()
+            .iter()
+            .map(|(_, v)| [v[0].as_bool().unwrap(), v[1].as_bool().unwrap()])
+            .collect(),
+    }
+}
+
+/// RMSE and lag (ms, cross-correlation peak over 0..=100 samples of 1 ms) of `e` against `x`
+/// on the samples with `t0 <= t < t1`.
+fn metrics(t: &[f64], x: &[f64], e: &[f64], t0: f64, t1: f64) -> (f64, usize) {
+    let idx: Vec<usize> = (0..t.len()).filter(|&k| t[k] >= t0 && t[k] < t1).collect();
+    let rmse = (idx.iter().map(|&k| (x[k] - e[k]).powi(2)).sum::<f64>() / idx.len() as f64).sqrt();
+    let xc = |lag: usize| idx.iter().filter(|&&k| k + lag < e.len()).map(|&k| x[k] * e[k + lag]).sum::<f64>();
+    let lag = (0..=100).max_by(|a, b| xc(*a).total_cmp(&xc(*b))).unwrap();
+    (rmse, lag)
+}
+
+#[test]
+fn estimators_in_closed_loop_rmse_and_lag_table() {
+    let kinds = ["PassThrough", "Butterworth", "LipmKalman"];
+    let runs: Vec<Run> = kinds.iter().map(|k| run(k)).collect();
+    let windows = [("1-12 s", 1.0, 12.0), ("push 5.8-7.3 s", 5.8, 7.3)];
+    println!("estimator     window          RMSE φ̇x rad/s  lag x ms  RMSE φ̇y rad/s  lag y ms   (IMU raw of the same run: RMSE x, y)");
+    let mut table = Vec::new();
+    for (k, r) in kinds.iter().zip(&runs) {
+        for (w, t0, t1) in windows {
+            let mx = metrics(&r.t, &r.truth[0], &r.est[0], t0, t1);
+            let my = metrics(&r.t, &r.truth[1], &r.est[1], t0, t1);
+            let rx = metrics(&r.t, &r.truth[0], &r.raw[0], t0, t1);
+            let ry = metrics(&r.t, &r.truth[1], &r.raw[1], t0, t1);
+            println!("{k:<13} {w:<15} {:>13.3e} {:>9} {:>14.3e} {:>9}   ({:.3e}, {:.3e})", mx.0, mx.1, my.0, my.1, rx.0, ry.0);
+            table.push((*k, w, mx, my));
+        }
+        let active = if r.active.is_empty() {
+            "-".to_string()
+        } else {
+            let n: Vec<bool> = r.t.iter().zip(&r.active).filter(|(t, _)| **t >= 1.0).map(|(_, a)| *a).collect();
+            format!("{:.4}", n.iter().filter(|a| **a).count() as f64 / n.len() as f64)
+        };
+        println!(
+            "{k:<13} fell_at_s {} touch-downs {} fault ticks {} Kalman active (t >= 1 s) {active}",
+            r.fell_at_s, r.touch_downs, r.faults
+        );
+    }
+    let get = |k: &str| table.iter().find(|(kk, w, ..)| *kk == k && *w == "1-12 s").unwrap();
+    for r in &runs {
+        assert!(r.fell_at_s < 0.0, "the robot fell");
+        assert!(r.touch_downs >= 10.0, "the robot did not walk: {} touch-downs", r.touch_downs);
+    }
+    let (raw, bw, kf) = (get("PassThrough"), get("Butterworth"), get("LipmKalman"));
+    for (m_raw, m_bw, m_kf) in [(raw.2, bw.2, kf.2), (raw.3, bw.3, kf.3)] {
+        let extra = m_bw.1 as i64 - m_raw.1 as i64;
+        assert!((15..=32).contains(&extra), "Butterworth lag {} ms (raw {} ms): expected ≈ 22.5 ms more", m_bw.1, m_raw.1);
+        assert!(m_kf.1 < m_bw.1, "LIPM-KF lag {} ms vs Butterworth {} ms", m_kf.1, m_bw.1);
+        assert!(m_kf.0 < m_bw.0, "LIPM-KF RMSE {} vs Butterworth {}", m_kf.0, m_bw.0);
+    }
+    let kf_run = &runs[2];
+    // The ZMP of (5.31)-(5.32) moves continuously in single support.
+    let zmp = kf_run.zmp.as_ref().expect("LipmKalman records zmp_m");
+    let (mut jump, mut ss_range, mut ss_n) = (0.0f64, 0.0f64, 0);
+    let mut ss_start: Option<usize> = None;
+    for k in 1..kf_run.t.len() {
+        if kf_run.t[k] < 1.0 {
+            continue;
+        }
+        jump = jump.max((zmp[0][k] - zmp[0][k - 1]).hypot(zmp[1][k] - zmp[1][k - 1]));
+        let ss = kf_run.switch[k][0] != kf_run.switch[k][1];
+        match (ss, ss_start) {
+            (true, None) => ss_start = Some(k),
+            (false, Some(s)) => {
+                let r =
+                    (s..k).map(|i| zmp[1][i]).fold(f64::NEG_INFINITY, f64::max) - (s..k).map(|i| zmp[1][i]).fold(f64::INFINITY, f64::min);
+                ss_range = ss_range.max(r);
+                ss_n += 1;
+                ss_start = None;
+            }
+            _ => {}
+        }
+    }
+    println!(
+        "LipmKalman run: measured ZMP max step-to-step change {jump:.4} m; {ss_n} single-support phases, largest y travel within one {ss_range:.4} m"
+    );
+    assert!(jump < 0.05, "ZMP jumps by {jump} m in one tick");
+    assert!(ss_n >= 5 && ss_range > 0.005, "the ZMP does not move in single support");
+    let after: Vec<bool> = kf_run.t.iter().zip(&kf_run.active).filter(|(t, _)| **t >= 1.0).map(|(_, a)| *a).collect();
+    assert!(after.iter().filter(|a| **a).count() as f64 > 0.95 * after.len() as f64, "the Kalman filter is mostly in fallback");
+}
