@@ -533,7 +533,8 @@ impl InverseKinematics {
             self.jw.column_mut(c).scale_mut(w);
         }
         let a: SMatrix<f64, NT, NT> = self.jw * self.jac.transpose();
-        let sigma = match Cholesky::new(a) {
+        let undamped = Cholesky::new(a);
+        let sigma = match &undamped {
             Some(ch) => {
                 let mut v = self.eig;
                 let mut lam = 0.0;
@@ -555,6 +556,10 @@ impl InverseKinematics {
             None => 0.0,
         };
         let damped = sigma < self.eps;
+        if !damped {
+            // No damping: the factor of `J W⁻¹ Jᵀ` just computed is the one to use.
+            return undamped.map(|ch| (ch, sigma, false));
+        }
         let l2 = if damped { (self.lambda_max * self.lambda_max * (1.0 - (sigma / self.eps).powi(2))).max(1e-12) } else { 0.0 };
         let mut ad = a;
         for i in 0..NT {
