@@ -11,10 +11,13 @@ mod prediction_support;
 mod util;
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use gaitflow_blocks::prediction::spatial::{SpatialInput, SpatialModel, SpatialState, integrate_euler};
 use gaitflow_blocks::prediction::{
     FallCriteria, FullModel, Integrator, IntegratorSetup, Lipm, LipmVariant, ModelParams, Plane, PredictionInput, ReducedModel, Trajectory,
     init_full, init_reduced, predict,
 };
+use gaitflow_blocks::signals::Kin3;
+use nalgebra::Vector3;
 use std::hint::black_box;
 
 const HORIZON: f64 = 0.8;
@@ -91,6 +94,29 @@ fn bench(c: &mut Criterion) {
             })
         })
     });
+    // Spatial 3-DoF model (4.59)-(4.67), standing in double support, disturbed, 267 Euler
+    // steps of 3 ms.
+    let sp = SpatialModel::default();
+    let f = sp.params.total_mass_kg() * sp.params.gravity_m_per_s2;
+    let (lx, ly) = (0.5 * f * sp.params.foot_length_m, 0.5 * f * sp.params.foot_width_m);
+    let kin = |x: f64, y: f64, z: f64| Kin3 { p: Vector3::new(x, y, z), ..Default::default() };
+    let u = SpatialInput {
+        body: kin(0.0, 0.0, 0.9),
+        feet: [kin(0.0, -0.1, 0.0), kin(0.0, 0.1, 0.0)],
+        torque_limits_nm: [[-lx, lx], [-ly, ly]],
+        ..Default::default()
+    };
+    let z = sp.equilibrium_height(0.05, -0.03, &u).expect("equilibrium");
+    let z0 = SpatialState { q: Vector3::new(0.05, -0.03, z), qd: Vector3::zeros() };
+    let smotion = move |_t: f64| u;
+    steps.insert("spatial3", 267);
+    g.bench_function("spatial_euler_3ms", |b| {
+        b.iter_custom(|n| {
+            util::timed("spatial3", n, || {
+                black_box(integrate_euler(&sp, 0.0, z0, &smotion, 3e-3, 267, |_, _, _| {}).q[0]);
+            })
+        })
+    });
     g.finish();
     let base = util::mean_ns("lipm3");
     println!("prediction (0.8 s horizon, sagittal, walking in place, disturbed):");
@@ -100,6 +126,7 @@ fn bench(c: &mut Criterion) {
         ("red1", "reduced (4.24), Euler 1 ms"),
         ("full3", "full (4.19), Euler 3 ms"),
         ("red23", "reduced (4.24), ode23-c"),
+        ("spatial3", "spatial (4.67), Euler 3 ms, standing"),
     ] {
         let ns = util::mean_ns(key);
         let n = steps.get(key).copied().unwrap_or(1).max(1);

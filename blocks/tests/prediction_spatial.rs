@@ -448,23 +448,3 @@ fn input_from_a_planned_sample() {
     assert_eq!(u.inclination_d_rad, [-0.1, 0.2], "stabilisation convention to (4.60)");
     assert_eq!(u.torque_limits_nm, [[-72.0, 72.0], [-33.0, 33.0]]);
 }
-
-/// Prints the time of one prediction over the thesis's horizon (0.8 s with Euler `Δt = 3 ms`,
-/// section 4.5: "approx. 150 µs" on an i7-3770K for the thesis's implementation). Informative
-/// only: no assertion on wall time (the machine is shared).
-#[test]
-fn prediction_horizon_timing() {
-    let model = SpatialModel::default();
-    let u = standing(&model.params);
-    let motion = move |_t: f64| u;
-    let z0 = start(&model, 0.05, -0.03, &u);
-    let runs = 200;
-    let t = std::time::Instant::now();
-    let mut acc = 0.0;
-    for _ in 0..runs {
-        acc += integrate_euler(&model, 0.0, z0, &motion, 0.003, 267, |_, _, _| {}).q[0];
-    }
-    let us = t.elapsed().as_secs_f64() * 1e6 / runs as f64;
-    println!("spatial model, 267 Euler steps of 3 ms (0.8 s horizon): {us:.1} µs per prediction (thesis: approx. 150 µs)");
-    assert!(acc.is_finite());
-}
