@@ -300,14 +300,6 @@ pub struct BodyTruth {
     pub rotation: Matrix3<f64>,
 }
 
-/// The inclination rates `φ̇ = Ṙ_2j / √(1 − R_2j²)` for `Ṙ = R [ω]×` (ω in body coordinates).
-pub fn inclination_rates(r: &Matrix3<f64>, w: &Vector3<f64>) -> Vector2<f64> {
-    let rd20 = r[(2, 1)] * w.z - r[(2, 2)] * w.y;
-    let rd21 = -r[(2, 0)] * w.z + r[(2, 2)] * w.x;
-    let d = |x: f64| (1.0 - x * x).max(1e-12).sqrt();
-    Vector2::new(rd20 / d(r[(2, 0)]), rd21 / d(r[(2, 1)]))
-}
-
 /// The simulated robot block (module doc).
 pub struct SimulatedRobot {
     sim: Simulator,
@@ -426,7 +418,8 @@ impl SimulatedRobot {
         let w_imu = r_bi.transpose() * w;
         BodyTruth {
             inclination_rad: inclinations_from_rotation(&r_imu),
-            inclination_rate_rad_per_s: inclination_rates(&r_imu, &w_imu),
+            // Exact rate of (3.9)-(3.10); zero at the ±90° singularity (the robot lies then).
+            inclination_rate_rad_per_s: super::sensors::inclination_rates(&r_imu, &w_imu).unwrap_or_default(),
             angular_velocity_rad_per_s: w_imu,
             specific_force_m_per_s2: r_bi.transpose() * specific_base,
             rotation: r_imu,
