@@ -75,6 +75,19 @@ impl ErrorCounts {
     pub fn total(&self) -> u64 {
         self.gaps + self.duplicates + self.invalid + self.out_of_range + self.transport
     }
+
+    /// The run summary line of a sensor block: link, frames and every counter, plus the last
+    /// transport error if any.
+    pub fn summary(&self, link: &str, frames: u64, last_error: Option<&dyn std::fmt::Display>) -> String {
+        let mut s = format!(
+            "{link}: {frames} frames, {} counter gaps, {} repeats, {} bad frames, {} out of range, {} transport errors, {} foreign frames",
+            self.gaps, self.duplicates, self.invalid, self.out_of_range, self.transport, self.foreign
+        );
+        if let Some(err) = last_error {
+            s.push_str(&format!(" (last transport error: {err})"));
+        }
+        s
+    }
 }
 
 const INFO: usize = 0;

@@ -148,21 +148,7 @@ impl Block for CanImu {
     }
 
     fn summary(&self) -> Option<String> {
-        let e = &self.dec.errors;
-        let mut s = format!(
-            "{}: {} frames, {} counter gaps, {} repeats, {} bad frames, {} out of range, {} transport errors, {} foreign frames",
-            self.transport.describe(),
-            self.frames,
-            e.gaps,
-            e.duplicates,
-            e.invalid,
-            e.out_of_range,
-            e.transport,
-            e.foreign
-        );
-        if let Some(err) = &self.last_error {
-            s.push_str(&format!(" (last transport error: {err})"));
-        }
-        Some(s)
+        let last = self.last_error.as_ref().map(|e| e as &dyn std::fmt::Display);
+        Some(self.dec.errors.summary(&self.transport.describe(), self.frames, last))
     }
 }
