@@ -49,7 +49,7 @@
 //! thesis uses for this model (4.5: `Δt = 3 ms`).
 
 use crate::signals::{Kin3, MotionSample};
-use nalgebra::{Matrix2, Matrix3, Matrix3x2, Vector2, Vector3};
+use nalgebra::{Matrix3, Vector3};
 
 /// Parameters of the spatial model.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -198,39 +198,75 @@ pub fn a_it(phi_x: f64, phi_y: f64) -> Matrix3<f64> {
     Matrix3::new(cx, 0.0, sx * cy, 0.0, cy, -cx * sy, -sx, sy, cx * cy)
 }
 
-/// `A_IT` and its first and second partial derivatives with respect to φx, φy.
+/// Sines and cosines of the inclinations and their products; `A_IT` (4.61) and its partial
+/// derivatives applied to a vector are written out component by component below (they are
+/// sparse: every entry of `A_IT` is a product of at most two of the sines and cosines).
+#[derive(Clone, Copy)]
 struct Rot {
-    a: Matrix3<f64>,
-    ax: Matrix3<f64>,
-    ay: Matrix3<f64>,
-    axx: Matrix3<f64>,
-    axy: Matrix3<f64>,
-    ayy: Matrix3<f64>,
+    sx: f64,
+    cx: f64,
+    sy: f64,
+    cy: f64,
+    cxcy: f64,
+    sxcy: f64,
+    cxsy: f64,
+    sxsy: f64,
 }
 
 impl Rot {
     fn new(phi_x: f64, phi_y: f64) -> Rot {
         let (sx, cx) = phi_x.sin_cos();
         let (sy, cy) = phi_y.sin_cos();
-        Rot {
-            a: Matrix3::new(cx, 0.0, sx * cy, 0.0, cy, -cx * sy, -sx, sy, cx * cy),
-            ax: Matrix3::new(-sx, 0.0, cx * cy, 0.0, 0.0, sx * sy, -cx, 0.0, -sx * cy),
-            ay: Matrix3::new(0.0, 0.0, -sx * sy, 0.0, -sy, -cx * cy, 0.0, cy, -cx * sy),
-            axx: Matrix3::new(-cx, 0.0, -sx * cy, 0.0, 0.0, cx * sy, sx, 0.0, -cx * cy),
-            axy: Matrix3::new(0.0, 0.0, -cx * sy, 0.0, 0.0, sx * cy, 0.0, 0.0, sx * sy),
-            ayy: Matrix3::new(0.0, 0.0, -sx * cy, 0.0, -cy, cx * sy, 0.0, -sy, -cx * cy),
-        }
+        Rot { sx, cx, sy, cy, cxcy: cx * cy, sxcy: sx * cy, cxsy: cx * sy, sxsy: sx * sy }
+    }
+
+    /// `A_IT p`.
+    fn a(&self, p: &Vector3<f64>) -> Vector3<f64> {
+        let r = self;
+        Vector3::new(r.cx * p.x + r.sxcy * p.z, r.cy * p.y - r.cxsy * p.z, -r.sx * p.x + r.sy * p.y + r.cxcy * p.z)
+    }
+
+    /// `(∂A_IT/∂φx) p`.
+    fn ax(&self, p: &Vector3<f64>) -> Vector3<f64> {
+        let r = self;
+        Vector3::new(-r.sx * p.x + r.cxcy * p.z, r.sxsy * p.z, -r.cx * p.x - r.sxcy * p.z)
+    }
+
+    /// `(∂A_IT/∂φy) p`.
+    fn ay(&self, p: &Vector3<f64>) -> Vector3<f64> {
+        let r = self;
+        Vector3::new(-r.sxsy * p.z, -r.sy * p.y - r.cxcy * p.z, r.cy * p.y - r.cxsy * p.z)
+    }
+
+    /// `(∂²A_IT/∂φx²) p wx² + 2 (∂²A_IT/∂φx∂φy) p wx wy + (∂²A_IT/∂φy²) p wy²`, given
+    /// `ap = A_IT p`. Uses `∂²A_IT/∂φx² p = −A_IT p + [0, cy py, sy py]` and
+    /// `∂²A_IT/∂φy² p = −A_IT p + [cx px, 0, −sx px]` (differentiate (4.61) twice).
+    fn second(&self, p: &Vector3<f64>, ap: &Vector3<f64>, wx: f64, wy: f64) -> Vector3<f64> {
+        let r = self;
+        let (xx, xy, yy) = (wx * wx, 2.0 * wx * wy, wy * wy);
+        let xy_z = xy * p.z;
+        Vector3::new(r.cx * p.x * yy - r.cxsy * xy_z, r.cy * p.y * xx + r.sxcy * xy_z, r.sy * p.y * xx - r.sx * p.x * yy + r.sxsy * xy_z)
+            - ap * (xx + yy)
     }
 
     /// `J = ∂(z e_z + A p)/∂[φx, φy, z]`.
     fn jacobian(&self, p: &Vector3<f64>) -> Matrix3<f64> {
-        Matrix3::from_columns(&[self.ax * p, self.ay * p, Vector3::z()])
+        Matrix3::from_columns(&[self.ax(p), self.ay(p), Vector3::z()])
     }
-}
 
-/// Maps `[φ̇x, φ̇y]` to the inertial angular velocity `[φ̇y, φ̇x, 0]`.
-fn s_map() -> Matrix3x2<f64> {
-    Matrix3x2::new(0.0, 1.0, 1.0, 0.0, 0.0, 0.0)
+    /// The rotational inertia `N(φ)` of `½ φ̇ᵀ N φ̇ = ½ Tωᵀ TΘ Tω` (4.63)–(4.64). With
+    /// `Tω = A_ITᵀ [φ̇y, φ̇x, 0]ᵀ`, whose first two entries are `cx φ̇y` and `cy φ̇x`, and
+    /// `TΘ = diag(Θxx, Θyy, 0)`, `N = diag(Θyy cy², Θxx cx²)`.
+    fn rotational_inertia(&self, p: &SpatialParams) -> [f64; 2] {
+        [p.theta_yy_kg_m2 * self.cy * self.cy, p.theta_xx_kg_m2 * self.cx * self.cx]
+    }
+
+    /// The rotational part of `h_s`: `Ṅ φ̇ − ½ ∂(φ̇ᵀ N φ̇)/∂φ` for the diagonal `N` above.
+    fn rotational_bias(&self, p: &SpatialParams, wx: f64, wy: f64) -> [f64; 2] {
+        let gx = p.theta_xx_kg_m2 * self.cx * self.sx; // −½ ∂N₁₁/∂φx
+        let gy = p.theta_yy_kg_m2 * self.cy * self.sy; // −½ ∂N₀₀/∂φy
+        [-2.0 * gy * wx * wy + gx * wy * wy, -2.0 * gx * wx * wy + gy * wx * wx]
+    }
 }
 
 /// Everything the right-hand side computes at one instant.
@@ -283,47 +319,41 @@ impl SpatialModel {
     /// Contact distance (4.65) of a point `p` given in `T`, its gradient `∂Δz/∂q_s` and rate
     /// `Δż`.
     fn distance(&self, rot: &Rot, z: &SpatialState, k: &Kin3) -> (f64, Vector3<f64>, f64) {
-        let row = rot.a.row(2);
-        let dz = z.q[2] + (row * k.p)[0] - self.params.z0_m;
-        let grad = Vector3::new((rot.ax.row(2) * k.p)[0], (rot.ay.row(2) * k.p)[0], 1.0);
-        let rate = grad.dot(&z.qd) + (row * k.v)[0];
+        let r = rot;
+        let (p, v) = (&k.p, &k.v);
+        // Third rows of A_IT, ∂A_IT/∂φx, ∂A_IT/∂φy applied to p (and A_IT to v).
+        let dz = z.q[2] + (-r.sx * p.x + r.sy * p.y + r.cxcy * p.z) - self.params.z0_m;
+        let grad = Vector3::new(-r.cx * p.x - r.sxcy * p.z, r.cy * p.y - r.cxsy * p.z, 1.0);
+        let rate = grad.dot(&z.qd) + (-r.sx * v.x + r.sy * v.y + r.cxcy * v.z);
         (dz, grad, rate)
     }
 
-    /// Mass matrix `M_s` and vector `h_s` (4.66).
+    /// Mass matrix `M_s` and vector `h_s` (4.66). With `J_j = [a_x, a_y, e_z]`
+    /// (`a_x = ∂A_IT/∂φx p_j`, `a_y` likewise), `J_jᵀ J_j` and `J_jᵀ (b_j + g e_z)` are
+    /// written out as dot products; `M_s` is symmetric (only its upper triangle is summed).
     fn mass_and_bias(&self, rot: &Rot, z: &SpatialState, u: &SpatialInput) -> (Matrix3<f64>, Vector3<f64>) {
         let p = &self.params;
         let (wx, wy) = (z.qd[0], z.qd[1]);
-        let ge = Vector3::new(0.0, 0.0, p.gravity_m_per_s2);
-        let mut m = Matrix3::zeros();
+        let (mut m00, mut m01, mut m02, mut m11, mut m12, mut m22) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
         let mut h = Vector3::zeros();
         for (mass, k) in self.masses(u) {
-            let j = rot.jacobian(&k.p);
-            let b = (rot.axx * k.p) * (wx * wx)
-                + (rot.axy * k.p) * (2.0 * wx * wy)
-                + (rot.ayy * k.p) * (wy * wy)
-                + (rot.ax * k.v * wx + rot.ay * k.v * wy) * 2.0
-                + rot.a * k.a;
-            m += j.transpose() * j * mass;
-            h += j.transpose() * (b + ge) * mass;
+            let (jx, jy) = (rot.ax(&k.p), rot.ay(&k.p));
+            // Acceleration of the point apart from J q̈, plus gravity.
+            let mut b = rot.second(&k.p, &rot.a(&k.p), wx, wy) + (rot.ax(&k.v) * wx + rot.ay(&k.v) * wy) * 2.0 + rot.a(&k.a);
+            b.z += p.gravity_m_per_s2;
+            m00 += mass * jx.norm_squared();
+            m01 += mass * jx.dot(&jy);
+            m02 += mass * jx.z;
+            m11 += mass * jy.norm_squared();
+            m12 += mass * jy.z;
+            m22 += mass;
+            h += Vector3::new(jx.dot(&b), jy.dot(&b), b.z) * mass;
         }
-        // Rotational energy ½ φ̇ᵀ N φ̇ with N = Cᵀ Θ C, C = A_ITᵀ S (4.63)–(4.64).
-        let theta = Matrix3::from_diagonal(&Vector3::new(p.theta_xx_kg_m2, p.theta_yy_kg_m2, 0.0));
-        let s = s_map();
-        let c = rot.a.transpose() * s;
-        let cx = rot.ax.transpose() * s;
-        let cy = rot.ay.transpose() * s;
-        let n: Matrix2<f64> = c.transpose() * theta * c;
-        let nx: Matrix2<f64> = cx.transpose() * theta * c + c.transpose() * theta * cx;
-        let ny: Matrix2<f64> = cy.transpose() * theta * c + c.transpose() * theta * cy;
-        let w = Vector2::new(wx, wy);
-        let hr = (nx * wx + ny * wy) * w - Vector2::new(w.dot(&(nx * w)), w.dot(&(ny * w))) * 0.5;
-        for r in 0..2 {
-            for col in 0..2 {
-                m[(r, col)] += n[(r, col)];
-            }
-            h[r] += hr[r];
-        }
+        let n = rot.rotational_inertia(p);
+        let hr = rot.rotational_bias(p, wx, wy);
+        let m = Matrix3::new(m00 + n[0], m01, m02, m01, m11 + n[1], m12, m02, m12, m22);
+        h.x += hr[0];
+        h.y += hr[1];
         (m, h)
     }
 
@@ -363,8 +393,8 @@ impl SpatialModel {
             let nn = w.normal.norm_squared();
             if nn > 0.0 {
                 let j = rot.jacobian(&hand.p);
-                let r = Vector3::new(0.0, 0.0, z.q[2]) + rot.a * hand.p;
-                let v = j * z.qd + rot.a * hand.v;
+                let r = Vector3::new(0.0, 0.0, z.q[2]) + rot.a(&hand.p);
+                let v = j * z.qd + rot.a(&hand.v);
                 let d = w.normal.dot(&(r - w.neutral_point_m));
                 if d < 0.0 {
                     // (4.56) with the sign that pushes out of the wall: F_a = −n nᵀ (k Δr + d ṙ)/|n|².
@@ -377,15 +407,12 @@ impl SpatialModel {
                 }
             }
         }
-        let qdd = match m.cholesky() {
-            Some(ch) => ch.solve(&rhs),
-            None => match m.lu().solve(&rhs) {
-                Some(x) => x,
-                None => {
-                    out.singular = true;
-                    Vector3::zeros()
-                }
-            },
+        let qdd = match solve_symmetric3(&m, &rhs) {
+            Some(x) => x,
+            None => {
+                out.singular = true;
+                Vector3::zeros()
+            }
         };
         out.derivative = SpatialState { q: z.qd, qd: qdd };
         out
@@ -410,14 +437,12 @@ impl SpatialModel {
         let rot = Rot::new(z.q[0], z.q[1]);
         let mut e = SpatialEnergy::default();
         for (mass, k) in self.masses(u) {
-            let v = rot.jacobian(&k.p) * z.qd + rot.a * k.v;
+            let v = rot.jacobian(&k.p) * z.qd + rot.a(&k.v);
             e.kinetic += 0.5 * mass * v.norm_squared();
-            e.gravity += mass * p.gravity_m_per_s2 * (z.q[2] + (rot.a.row(2) * k.p)[0]);
+            e.gravity += mass * p.gravity_m_per_s2 * (z.q[2] + rot.a(&k.p).z);
         }
-        let c = rot.a.transpose() * s_map();
-        let theta = Matrix3::from_diagonal(&Vector3::new(p.theta_xx_kg_m2, p.theta_yy_kg_m2, 0.0));
-        let w = Vector2::new(z.qd[0], z.qd[1]);
-        e.kinetic += 0.5 * w.dot(&(c.transpose() * theta * c * w));
+        let n = rot.rotational_inertia(p);
+        e.kinetic += 0.5 * (n[0] * z.qd[0] * z.qd[0] + n[1] * z.qd[1] * z.qd[1]);
         for f in &u.feet {
             let (dz, _, _) = self.distance(&rot, z, f);
             if dz < 0.0 {
@@ -433,7 +458,7 @@ impl SpatialModel {
     pub fn equilibrium_height(&self, phi_x: f64, phi_y: f64, u: &SpatialInput) -> Option<f64> {
         let p = &self.params;
         let rot = Rot::new(phi_x, phi_y);
-        let c: [f64; 2] = [0usize, 1].map(|i| (rot.a.row(2) * u.feet[i].p)[0] - p.z0_m);
+        let c: [f64; 2] = [0usize, 1].map(|i| rot.a(&u.feet[i].p).z - p.z0_m);
         let mg = p.total_mass_kg() * p.gravity_m_per_s2;
         // Start with the lower foot alone, then add contacts while they are compressed.
         let mut active = [c[0] <= c[1], c[1] < c[0]];
@@ -453,6 +478,29 @@ impl SpatialModel {
         }
         Some(z)
     }
+}
+
+/// Solves `m x = r` for a symmetric 3×3 `m` by its adjugate (one division instead of the
+/// three square roots and six divisions of a Cholesky factorisation: this is the hot path of
+/// every prediction step). `None` if `m` is singular relative to its scale or not finite.
+/// `M_s` is a well-conditioned positive definite mass matrix (its eigenvalues are the total
+/// mass and the inertias about the feet), for which the adjugate is as accurate as Cholesky.
+fn solve_symmetric3(m: &Matrix3<f64>, r: &Vector3<f64>) -> Option<Vector3<f64>> {
+    let (a, b, c, d, e, f) = (m[(0, 0)], m[(0, 1)], m[(0, 2)], m[(1, 1)], m[(1, 2)], m[(2, 2)]);
+    // Cofactors of the symmetric matrix [[a, b, c], [b, d, e], [c, e, f]].
+    let (c00, c01, c02) = (d * f - e * e, c * e - b * f, b * e - c * d);
+    let (c11, c12, c22) = (a * f - c * c, b * c - a * e, a * d - b * b);
+    let det = a * c00 + b * c01 + c * c02;
+    let scale = a.abs() * d.abs() * f.abs();
+    if !(det.is_finite() && det.abs() > 1e-12 * scale && scale > 0.0) {
+        return None;
+    }
+    let inv = 1.0 / det;
+    Some(Vector3::new(
+        (c00 * r.x + c01 * r.y + c02 * r.z) * inv,
+        (c01 * r.x + c11 * r.y + c12 * r.z) * inv,
+        (c02 * r.x + c12 * r.y + c22 * r.z) * inv,
+    ))
 }
 
 /// One forward Euler step of (4.67): `z(t + dt) = z(t) + dt f_s(z, t)`.
