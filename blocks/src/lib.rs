@@ -6,6 +6,7 @@ pub mod estimation;
 pub mod global;
 pub mod local;
 pub mod model;
+pub mod obstacles;
 pub mod prediction;
 pub mod signals;
 pub mod sim;
@@ -17,6 +18,7 @@ pub fn register(r: &mut Registry) {
     global::register(r);
     local::register(r);
     prediction::register(r);
+    obstacles::register(r);
     estimation::register(r);
     viz::register(r);
     r.add::<sim::robot::SimulatedRobot>().add::<sim::monitor::WalkingMonitor>();

@@ -1,0 +1,188 @@
+//! Safe regions and closest valid footholds (thesis section 6.6.2, Algorithm 4) on randomised
+//! scenes: up to four SSV obstacles (spheres, capsules, triangles; low ones that can be
+//! over-stepped and high ones that shadow the area behind them, Fig. 6.22) around a random
+//! stance-foot pose, and infeasible footholds (inside obstacles or beyond the reach).
+//!
+//! Checked against a brute-force oracle at 1 mm resolution (the acceptance check):
+//! every region is valid, the returned foothold is valid, and no valid grid point is closer to
+//! the proposed foothold than the returned one (up to the grid's half-diagonal, 0.71 mm).
+
+use gaitflow_blocks::obstacles::{
+    SafeRegions, Scene, SceneParams, Ssv, SsvShape, SwingSide, closest_valid, closest_valid_exact, find_convex_regions, penalty,
+};
+use nalgebra::Vector2;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Uniform draws from the seeded generator.
+trait Draw {
+    fn random_range(&mut self, r: std::ops::Range<f64>) -> f64;
+    fn random_bool(&mut self, p: f64) -> bool;
+    fn index(&mut self, n: usize) -> usize;
+}
+
+impl Draw for ChaCha8Rng {
+    fn random_range(&mut self, r: std::ops::Range<f64>) -> f64 {
+        r.start + (r.end - r.start) * ((self.next_u64() >> 11) as f64 / (1u64 << 53) as f64)
+    }
+    fn random_bool(&mut self, p: f64) -> bool {
+        self.random_range(0.0..1.0) < p
+    }
+    fn index(&mut self, n: usize) -> usize {
+        ((self.random_range(0.0..1.0) * n as f64) as usize).min(n - 1)
+    }
+}
+
+fn random_ssv(rng: &mut ChaCha8Rng, around: Vector2<f64>) -> Ssv {
+    let mut p = || {
+        let high = rng.random_bool(0.3);
+        [around.x + rng.random_range(-0.3..0.7), around.y + rng.random_range(-0.5..0.5), if high { 0.3 } else { 0.0 }]
+    };
+    let (a, b, c) = (p(), p(), p());
+    let small = |q: [f64; 3], r: &mut ChaCha8Rng| {
+        [a[0] + (q[0] - a[0]) * r.random_range(0.05..0.3), a[1] + (q[1] - a[1]) * r.random_range(0.05..0.3), a[2]]
+    };
+    let shape = match rng.index(3) {
+        0 => SsvShape::Point(a),
+        1 => SsvShape::Line(a, small(b, rng)),
+        _ => SsvShape::Triangle(a, small(b, rng), small(c, rng)),
+    };
+    Ssv { shape, radius_m: rng.random_range(0.0..0.06) }
+}
+
+struct Scenario {
+    scene: Scene,
+    ideal: Vector2<f64>,
+}
+
+fn scenario(rng: &mut ChaCha8Rng) -> Option<Scenario> {
+    let stance = Vector2::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+    let yaw = rng.random_range(-0.6..0.6);
+    let side = if rng.random_bool(0.5) { SwingSide::Left } else { SwingSide::Right };
+    let n = 1 + rng.index(4);
+    let ssvs: Vec<Ssv> = (0..n).map(|_| random_ssv(rng, stance)).collect();
+    let scene = Scene::build(&SceneParams::default(), stance, yaw, side, yaw + rng.random_range(-0.3..0.3), &ssvs).ok()?;
+    // The ideal foothold: a valid point near the nominal step (as the step planner gives).
+    let sign = if side == SwingSide::Left { 1.0 } else { -1.0 };
+    let (s, c) = yaw.sin_cos();
+    for _ in 0..200 {
+        let local = Vector2::new(rng.random_range(-0.2..0.5), sign * rng.random_range(0.16..0.4));
+        let ideal = stance + Vector2::new(c * local.x - s * local.y, s * local.x + c * local.y);
+        if scene.is_valid(&ideal) {
+            return Some(Scenario { scene, ideal });
+        }
+    }
+    None
+}
+
+/// Smallest distance from `target` to a valid point of the 1 mm grid, searched within
+/// `radius` (`None` if there is none that close).
+fn oracle(scene: &Scene, target: &Vector2<f64>, radius: f64) -> Option<f64> {
+    let h = 1e-3;
+    let n = (radius / h).ceil() as i64 + 1;
+    let (gx, gy) = ((target.x / h).round() as i64, (target.y / h).round() as i64);
+    let mut best: Option<f64> = None;
+    for i in gx - n..=gx + n {
+        for j in gy - n..=gy + n {
+            let p = Vector2::new(i as f64 * h, j as f64 * h);
+            let d = (p - target).norm();
+            if d <= radius && best.is_none_or(|b| d < b) && scene.is_valid(&p) {
+                best = Some(d);
+            }
+        }
+    }
+    best
+}
+
+#[test]
+fn closest_valid_foothold_is_valid_and_no_valid_grid_point_is_closer() {
+    let mut rng = ChaCha8Rng::seed_from_u64(6_6_2);
+    let mut regions = SafeRegions::default();
+    let (mut scenes, mut targets, mut region_counts, mut exact_better) = (0, 0, Vec::new(), 0);
+    let mut worst_gap: f64 = 0.0;
+    while scenes < 100 {
+        let Some(sc) = scenario(&mut rng) else { continue };
+        scenes += 1;
+        find_convex_regions(&sc.scene, &sc.ideal, 0.02, &mut regions);
+        region_counts.push(regions.regions().len());
+        assert!(!regions.regions().is_empty(), "the ideal foothold is valid, so its region exists");
+        assert!(regions.regions()[0].contains(&sc.ideal), "the first region grows around the ideal foothold");
+        // Every region is valid: its vertices and a grid inside it.
+        for r in regions.regions() {
+            let (lo, hi) = r.bounds().unwrap();
+            for i in 0..=20 {
+                for j in 0..=20 {
+                    let p = lo + Vector2::new((hi.x - lo.x) * i as f64 / 20.0, (hi.y - lo.y) * j as f64 / 20.0);
+                    if r.contains_strictly(&p) {
+                        assert!(sc.scene.is_valid(&p), "region point {p:?} is invalid");
+                    }
+                }
+            }
+        }
+        // Infeasible footholds: inside an obstacle or beyond the reach.
+        for _ in 0..4 {
+            let target = if !sc.scene.obstacles().is_empty() && rng.random_bool(0.7) {
+                let o = &sc.scene.obstacles()[rng.index(sc.scene.obstacles().len())];
+                let vs = o.vertices();
+                let w: Vec<f64> = vs.iter().map(|_| rng.random_range(0.0..1.0)).collect();
+                let sum: f64 = w.iter().sum();
+                vs.iter().zip(&w).fold(Vector2::zeros(), |acc, (v, wi)| acc + v * (wi / sum))
+            } else {
+                sc.ideal + Vector2::new(rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3))
+            };
+            if sc.scene.is_valid(&target) {
+                continue;
+            }
+            targets += 1;
+            let got = closest_valid(&sc.scene, &regions, &target).expect("a region exists");
+            assert!(sc.scene.is_valid(&got), "returned foothold {got:?} is invalid");
+            let d = (got - target).norm();
+            let exact = closest_valid_exact(&sc.scene, &target).expect("the valid area is not empty");
+            let de = (exact - target).norm();
+            assert!(sc.scene.is_valid(&exact));
+            // The oracle: no valid 1 mm grid point closer than the returned foothold.
+            if let Some(dg) = oracle(&sc.scene, &target, d) {
+                assert!(d <= dg + 0.71e-3, "a valid grid point is {dg:.4} m from {target:?}, the returned foothold {d:.4} m");
+            }
+            assert!(de <= d + 1e-9, "the exact method must not be worse than the regions");
+            if d > de + 1e-6 {
+                exact_better += 1;
+            }
+            worst_gap = worst_gap.max(d - de);
+            // (6.92): the penalty is β times the squared distance to the valid point.
+            let beta = 1e4;
+            assert!((penalty(&sc.scene, &regions, &target, beta) - beta * d * d).abs() <= 1e-9 * beta);
+            assert_eq!(penalty(&sc.scene, &regions, &got, beta), 0.0);
+        }
+    }
+    region_counts.sort();
+    println!(
+        "{scenes} scenes, {targets} infeasible footholds; regions per scene: median {}, max {}; region method worse than exact in {exact_better} cases (worst by {:.2} mm)",
+        region_counts[region_counts.len() / 2],
+        region_counts.last().unwrap(),
+        worst_gap * 1e3
+    );
+}
+
+#[test]
+fn a_small_obstacle_can_be_over_stepped() {
+    // A low 0.1 m box right in front of the ideal foothold: footholds beyond it stay valid and
+    // a proposed foothold inside it goes to the nearer side — here the far side.
+    let stance = Vector2::new(0.0, -0.1);
+    let box_ = Ssv { shape: SsvShape::Triangle([0.30, -0.05, 0.0], [0.40, 0.15, 0.0], [0.30, 0.15, 0.0]), radius_m: 0.02 };
+    let scene = Scene::build(&SceneParams::default(), stance, 0.0, SwingSide::Left, 0.0, &[box_]).unwrap();
+    let ideal = Vector2::new(0.0, 0.1);
+    let mut regions = SafeRegions::default();
+    find_convex_regions(&scene, &ideal, 0.02, &mut regions);
+    let beyond = Vector2::new(0.58, 0.1);
+    assert!(scene.is_valid(&beyond) && regions.covers(&beyond), "the area beyond the low obstacle is reachable");
+    let got = closest_valid(&scene, &regions, &Vector2::new(0.50, 0.1)).unwrap();
+    assert!(got.x > 0.5, "projected beyond the obstacle: {got:?}");
+    // The same obstacle 0.3 m high cannot be over-stepped.
+    let high = Ssv { shape: SsvShape::Triangle([0.30, -0.05, 0.3], [0.40, 0.15, 0.3], [0.30, 0.15, 0.3]), radius_m: 0.02 };
+    let scene = Scene::build(&SceneParams::default(), stance, 0.0, SwingSide::Left, 0.0, &[high]).unwrap();
+    find_convex_regions(&scene, &ideal, 0.02, &mut regions);
+    assert!(!scene.is_valid(&beyond));
+    let got = closest_valid(&scene, &regions, &Vector2::new(0.50, 0.1)).unwrap();
+    assert!(got.x < 0.3, "stays in front of a high obstacle: {got:?}");
+}
