@@ -13,7 +13,7 @@ mod prediction_support;
 
 use gaitflow_blocks::prediction::{
     FallCause, FallCriteria, FullModel, Integrator, IntegratorSetup, Lipm, LipmVariant, ModelParams, PlanarKin, PlanarSample, Plane,
-    PredictionInput, PredictionReport, ReducedModel, Trajectory, init_full, init_reduced, predict,
+    PredictionInput, PredictionReport, ReducedModel, Trajectory, algorithm1, init_full, init_reduced, predict,
 };
 use gaitflow_blocks::signals::PlannedMotion;
 use nalgebra::{Vector2, Vector4, Vector6};
@@ -189,14 +189,16 @@ fn energy_is_conserved_reduced_model() {
 
 /// Algorithm 1 ("Model Initialization (Reduced Model)") over a sweep of initial inclinations
 /// (±0.1 rad) and phases (every 20 ms of the two-step walking-in-place horizon), both planes:
-/// at most 3 iterations for the reduced model (the thesis: "for most cases the algorithm
-/// converges after 2–3 iterations"), and the final `z` meets (4.34) to 1e-9 N. The same loop
-/// with (4.33) on the full model's four toe/heel contacts is reported (it may need one pass
-/// more: two contacts per foot can enter one after the other) and must meet (4.33) as well.
+/// at most 3 iterations (issue 5; the thesis: "for most cases the algorithm converges after
+/// 2–3 iterations") for the reduced model with (4.34) and for the full model with (4.33) (its
+/// line 3 from the reduced model's solution, `init` module doc), and the final `z` meets
+/// (4.34)/(4.33) to 1e-9 N. The full model's `z(t0)` must equal, bit for bit, the one the loop
+/// reaches from the thesis's line 3 `z_0 − m g/(4 k_c)`, whose pass counts are printed too
+/// (up to 4 before the change).
 #[test]
 fn algorithm1_converges_within_three_iterations() {
     let m = prediction_support::walking_in_place();
-    let mut hist = [[0usize; 6]; 2];
+    let mut hist = [[0usize; 6]; 4];
     let mut worst_res = 0.0f64;
     let mut cases = 0;
     for plane in [Plane::Sagittal, Plane::Lateral] {
@@ -204,24 +206,32 @@ fn algorithm1_converges_within_three_iterations() {
         let input = input_for(&m, plane, 1.6, 0.02);
         let full = FullModel::new(p.clone()).unwrap_or_else(|e| panic!("{e}"));
         let reduced = ReducedModel::new(p.clone()).unwrap_or_else(|e| panic!("{e}"));
+        let (k, mg) = (p.contact_stiffness_n_per_m, p.total_mass_kg * G);
         for s in &input.samples {
-            for k in -10..=10 {
-                let phi = 0.01 * f64::from(k);
+            for kk in -10..=10 {
+                let phi = 0.01 * f64::from(kk);
                 let (_, a) = init_reduced(&reduced, s, phi, 0.0);
                 let (_, b) = init_full(&full, s, phi, 0.0);
+                let offsets: [f64; 4] = std::array::from_fn(|i| full.contact_offset(s, i, phi, [p.alpha_d_rad; 2]));
+                let thesis = algorithm1(&offsets, k, mg, p.ground_height_m - mg / (4.0 * k));
                 assert!(a.converged && a.iterations <= 3, "reduced {plane:?} phi {phi}: {a:?}");
-                assert!(b.converged && b.iterations <= 5, "full {plane:?} phi {phi}: {b:?}");
-                for (j, r) in [a, b].into_iter().enumerate() {
-                    cases += 1;
-                    hist[j][r.iterations as usize] += 1;
-                    worst_res = worst_res.max(r.residual_n.abs());
+                assert!(b.converged && b.iterations <= 3, "full {plane:?} phi {phi}: {b:?}");
+                assert!(thesis.converged && thesis.z_m == b.z_m, "full {plane:?} phi {phi}: {b:?} vs thesis start {thesis:?}");
+                cases += 1;
+                for (j, it) in [a.iterations, b.iterations, b.start_iterations, thesis.iterations].into_iter().enumerate() {
+                    hist[j][(it as usize).min(5)] += 1;
                 }
+                worst_res = worst_res.max(a.residual_n.abs()).max(b.residual_n.abs());
             }
         }
     }
+    let h = |j: usize| format!("{}/{}/{}/{}", hist[j][1], hist[j][2], hist[j][3], hist[j][4] + hist[j][5]);
     println!(
-        "Algorithm 1: {cases} cases; reduced model iterations 1/2/3: {}/{}/{}; full model 1/2/3/4/5: {}/{}/{}/{}/{}; worst |residual| = {worst_res:.3e} N",
-        hist[0][1], hist[0][2], hist[0][3], hist[1][1], hist[1][2], hist[1][3], hist[1][4], hist[1][5]
+        "Algorithm 1: {cases} cases per model; passes 1/2/3/>=4: reduced {}; full {} (its reduced-model start {}); full from the thesis's line 3 {}; worst |residual| = {worst_res:.3e} N",
+        h(0),
+        h(1),
+        h(2),
+        h(3)
     );
     assert!(worst_res < 1e-9, "{worst_res}");
 }
