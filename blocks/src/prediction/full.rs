@@ -31,8 +31,8 @@ use nalgebra::Vector6;
 /// The full model (4.19) with its parameters.
 #[derive(Clone, Debug)]
 pub struct FullModel {
-    p: ModelParams,
-    mb: f64,
+    pub(super) p: ModelParams,
+    pub(super) mb: f64,
 }
 
 /// `(σ_i, foot k)` of contact `i − 1` (Table 4.1): right toe, right heel, left toe, left heel.
@@ -56,11 +56,11 @@ impl FullModel {
         -s.feet[k].x * sn + s.feet[k].z * c + sigma * 0.5 * self.p.foot_length_m * (alpha[k] + phi).sin() - self.p.ground_height_m
     }
 
-    /// `T_d` of (4.16), projected onto `[T_min, T_max]`, N·m.
+    /// `T_d` of (4.16), saturated to `[T_min, T_max]` by [`ModelParams::saturation`], N·m.
     #[inline]
     pub fn desired_torque(&self, s: &PlanarSample, phi: f64, phid: f64) -> f64 {
         let t = s.t_id_nm + self.p.kp_nm_per_rad * (s.phi_d_rad - phi) - self.p.kd_nms_per_rad * phid;
-        t.max(s.t_min_nm).min(s.t_max_nm)
+        self.p.saturation.apply(t, s.t_min_nm, s.t_max_nm)
     }
 
     /// `M` and `h` of (4.14) at state `x`.

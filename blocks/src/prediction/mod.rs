@@ -15,6 +15,7 @@
 //! | [`reduced`] | reduced controlled model: point feet, saturated `T_stab`, `2 k_c`, `2 d_c` | (4.20)–(4.24) |
 //! | [`lipm`] | LIPM and PD-controlled saturated LIPM baselines | (4.5), (4.35) |
 //! | [`integrate`] | explicit Euler, RK 2(3) Bogacki–Shampine, the setups of Table 4.2, fall detection | 4.3.5, (4.32) |
+//! | [`gradient`] | analytic Jacobians of the reduced and full models (state, CoG, footstep), Euler sensitivities | (4.42)–(4.55), App. B |
 //! | [`init`] | initial `z(t0)` from the static contact equilibrium | Algorithm 1, (4.33), (4.34) |
 //! | [`predictor`] | block `Predictor`: estimated state + planned motion → predicted φ summary, fall flag | 4.3.6 |
 //!
@@ -32,6 +33,7 @@
 
 pub mod eom;
 pub mod full;
+pub mod gradient;
 pub mod init;
 pub mod input;
 pub mod integrate;
@@ -47,7 +49,7 @@ pub use init::{InitReport, algorithm1, init_full, init_reduced};
 pub use input::{PlanarKin, PlanarSample, Plane, PredictionInput};
 pub use integrate::{FallCause, FallCriteria, Integrator, IntegratorSetup, OdeSystem, PredictionReport, Trajectory, predict};
 pub use lipm::{Lipm, LipmVariant};
-pub use params::ModelParams;
+pub use params::{ModelParams, Saturation};
 pub use predictor::{PredictionSummary, Predictor, PredictorModel, PredictorParams};
 pub use reduced::ReducedModel;
 

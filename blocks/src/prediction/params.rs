@@ -41,6 +41,53 @@ pub struct ModelParams {
     pub k_position_per_s: f64,
     /// Desired foot angle `α_d` relative to `T`, rad (feet planned parallel to the body frame).
     pub alpha_d_rad: f64,
+    /// The saturation of the stabilisation torque (4.16)/(4.20): `Hard` (the default, as
+    /// printed) or the smooth inverse-tangent approximation (4.45) that the analytic gradients
+    /// ([`gradient`](super::gradient)) need to be the derivative of what is integrated.
+    pub saturation: Saturation,
+}
+
+/// The saturation `sat_[T_min, T_max](u)` of the stabilisation torque.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub enum Saturation {
+    /// `min(max(u, T_min), T_max)` ((4.16), (4.20)).
+    #[default]
+    Hard,
+    /// (4.45): `c + (T_max − T_min)/π · atan(κ (u − c))` with `c = (T_min + T_max)/2`, slope
+    /// `κ (T_max − T_min)/π` at the centre, `kappa_per_nm` = κ in 1/(N·m) (the thesis gives no
+    /// value). Deviation: the printed (4.45) takes `atan(κ u)`, which maps `u = 0` to the centre
+    /// `c`; with the asymmetric limits of double support (`c ≠ 0`, up to ±90 N·m here) that is a
+    /// bias torque at zero error, so the argument is taken relative to `c`. Both agree when
+    /// `T_min = −T_max` (single support: the limits are symmetric about the stance foot).
+    Smooth { kappa_per_nm: f64 },
+}
+
+impl Saturation {
+    /// `sat(u)` and its slope `d sat / d u` (hard: 1 strictly inside the limits, else 0).
+    #[inline]
+    pub fn eval(self, u: f64, lo: f64, hi: f64) -> (f64, f64) {
+        match self {
+            Saturation::Hard => (u.max(lo).min(hi), if u > lo && u < hi { 1.0 } else { 0.0 }),
+            Saturation::Smooth { kappa_per_nm } => {
+                let w = hi - lo;
+                let c = 0.5 * (lo + hi);
+                if w <= 0.0 {
+                    return (c, 0.0);
+                }
+                let a = kappa_per_nm * (u - c);
+                (c + w * std::f64::consts::FRAC_1_PI * a.atan(), w * std::f64::consts::FRAC_1_PI * kappa_per_nm / (1.0 + a * a))
+            }
+        }
+    }
+
+    /// `sat(u)` alone.
+    #[inline]
+    pub fn apply(self, u: f64, lo: f64, hi: f64) -> f64 {
+        match self {
+            Saturation::Hard => u.max(lo).min(hi),
+            Saturation::Smooth { .. } => self.eval(u, lo, hi).0,
+        }
+    }
 }
 
 impl Default for ModelParams {
@@ -59,6 +106,7 @@ impl Default for ModelParams {
             k_force_per_s: 20.0,
             k_position_per_s: 20.0,
             alpha_d_rad: 0.0,
+            saturation: Saturation::Hard,
         }
     }
 }
@@ -101,6 +149,11 @@ impl ModelParams {
             if !v.is_finite() {
                 return Err(format!("{n} must be finite, found {v}"));
             }
+        }
+        if let Saturation::Smooth { kappa_per_nm } = self.saturation
+            && !(kappa_per_nm.is_finite() && kappa_per_nm > 0.0)
+        {
+            return Err(format!("saturation: Smooth(kappa_per_nm) must be finite and > 0, found {kappa_per_nm}"));
         }
         if !(self.total_mass_kg.is_finite() && self.total_mass_kg > 0.0) {
             return Err(format!("total_mass_kg must be finite and > 0, found {}", self.total_mass_kg));

@@ -6,7 +6,7 @@
 //! (4.22); it is closed when `Δz_r,i < 0` and its force `F = −k_rc Δz − d_rc Δż` is positive,
 //! otherwise open (4.3.1: resolved at every evaluation). `k_rc = 2 k_c`, `d_rc = 2 d_c`
 //! (4.3.3). The stabilisation torque (4.20) `T_stab = sat_[T_min, T_max](T_id + K_p Δφ + K_d
-//! Δφ̇)`, `Δφ = φ_d − φ`, `Δφ̇ = −φ̇` (the planned inclination rate is zero), is the generalised
+//! Δφ̇)` (hard, or smooth (4.45) by [`ModelParams::saturation`]), `Δφ = φ_d − φ`, `Δφ̇ = −φ̇` (the planned inclination rate is zero), is the generalised
 //! force on `φ` (4.23).
 //!
 //! Resolved ambiguity: the thesis applies `T_stab` unconditionally; here it acts only while at
@@ -22,10 +22,10 @@ use nalgebra::Vector4;
 /// The reduced model (4.24) with its parameters.
 #[derive(Clone, Debug)]
 pub struct ReducedModel {
-    p: ModelParams,
-    mb: f64,
-    k: f64,
-    d: f64,
+    pub(super) p: ModelParams,
+    pub(super) mb: f64,
+    pub(super) k: f64,
+    pub(super) d: f64,
 }
 
 impl ReducedModel {
@@ -54,7 +54,7 @@ impl ReducedModel {
     #[inline]
     pub fn stabilization_torque(&self, s: &PlanarSample, phi: f64, phid: f64) -> f64 {
         let t = s.t_id_nm + self.p.kp_nm_per_rad * (s.phi_d_rad - phi) - self.p.kd_nms_per_rad * phid;
-        t.max(s.t_min_nm).min(s.t_max_nm)
+        self.p.saturation.apply(t, s.t_min_nm, s.t_max_nm)
     }
 
     /// `M` and `h` of (4.23) at state `x`.
