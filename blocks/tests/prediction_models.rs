@@ -12,8 +12,8 @@
 mod prediction_support;
 
 use gaitflow_blocks::prediction::{
-    FallCause, FallCriteria, FullModel, Integrator, IntegratorSetup, Lipm, LipmVariant, ModelParams, PlanarKin, PlanarSample, Plane,
-    PredictionInput, PredictionReport, ReducedModel, Trajectory, algorithm1, init_full, init_reduced, predict,
+    FallCause, FallCriteria, FullModel, Integrator, IntegratorSetup, Lipm, LipmVariant, ModelParams, OdeSystem, PlanarKin, PlanarSample,
+    Plane, PredictionInput, PredictionReport, ReducedModel, Trajectory, algorithm1, init_full, init_reduced, predict,
 };
 use gaitflow_blocks::signals::PlannedMotion;
 use nalgebra::{Vector2, Vector4, Vector6};
@@ -333,4 +333,114 @@ fn integrator_setups_by_name() {
     let full = FullModel::new(ModelParams::default()).unwrap_or_else(|e| panic!("{e}"));
     let _ = Vector6::<f64>::zeros();
     assert!(full.params().validate().is_ok());
+}
+
+/// The fast `sin_cos` of the models' hot paths (`eom::sin_cos`, Taylor polynomials for
+/// `|x| ≤ 0.5`) is within 1 ulp of `f64::sin_cos` on a dense grid of `[−0.6, 0.6]` rad
+/// (libm beyond 0.5).
+#[test]
+fn fast_sin_cos_within_one_ulp() {
+    let ulps = |a: f64, b: f64| (a.to_bits() as i64 - b.to_bits() as i64).unsigned_abs();
+    let (mut worst, mut differing, n) = (0u64, 0usize, 240_001);
+    for i in 0..n {
+        let x = -0.6 + 1.2 * i as f64 / (n - 1) as f64;
+        let (s, c) = gaitflow_blocks::prediction::eom::sin_cos(x);
+        let (s0, c0) = x.sin_cos();
+        let d = ulps(s, s0).max(ulps(c, c0));
+        worst = worst.max(d);
+        differing += usize::from(d > 0);
+    }
+    println!("fast sin_cos on [-0.6, 0.6] ({n} points): worst {worst} ulp, {differing} points differ from f64::sin_cos");
+    assert!(worst <= 1, "{worst} ulp");
+}
+
+/// The reduced model (4.24) exactly as printed, mass by mass, with `f64::sin_cos` and a
+/// division by `det M` (the form before the speed-ups of `eom`/`reduced`): reference for
+/// [`reduced_model_matches_reference_formulation`].
+struct ReferenceReduced<'a> {
+    p: ModelParams,
+    input: &'a PredictionInput,
+}
+
+impl OdeSystem<4> for ReferenceReduced<'_> {
+    fn eval(&self, t: f64, x: &Vector4<f64>) -> (Vector4<f64>, u32) {
+        let s = self.input.at(t);
+        let p = &self.p;
+        let (k, d) = (2.0 * p.contact_stiffness_n_per_m, 2.0 * p.contact_damping_ns_per_m);
+        let (z, phi, zd, phid) = (x[0], x[1], x[2], x[3]);
+        let (sn, c) = phi.sin_cos();
+        let (mut lz, mut lphi, mut mask) = (0.0, 0.0, 0);
+        for (i, ft) in s.feet.iter().enumerate() {
+            let dz = z - ft.x * sn + ft.z * c - p.ground_height_m;
+            let dzd = zd - ft.xd * sn - ft.x * phid * c + ft.zd * c - ft.z * phid * sn;
+            let f = -k * dz - d * dzd;
+            if dz < 0.0 && f > 0.0 {
+                lz += f;
+                lphi += f * (-ft.x * c - ft.z * sn);
+                mask |= 1 << i;
+            }
+        }
+        if mask != 0 {
+            let u = s.t_id_nm + p.kp_nm_per_rad * (s.phi_d_rad - phi) - p.kd_nms_per_rad * phid;
+            lphi += u.max(s.t_min_nm).min(s.t_max_nm);
+        }
+        let mb = p.total_mass_kg - 2.0 * p.foot_mass_kg;
+        let (mut m, mut mx, mut mz, mut mxd, mut mzd, mut mxdd, mut mzdd, mut mr2, mut mrrd, mut mzx) =
+            (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        for (kk, mj) in [(&s.body, mb), (&s.feet[0], p.foot_mass_kg), (&s.feet[1], p.foot_mass_kg)] {
+            m += mj;
+            mx += mj * kk.x;
+            mz += mj * kk.z;
+            mxd += mj * kk.xd;
+            mzd += mj * kk.zd;
+            mxdd += mj * kk.xdd;
+            mzdd += mj * kk.zdd;
+            mr2 += mj * (kk.x * kk.x + kk.z * kk.z);
+            mrrd += mj * (kk.x * kk.xd + kk.z * kk.zd);
+            mzx += mj * (kk.z * kk.xdd - kk.x * kk.zdd);
+        }
+        let g = p.gravity_m_per_s2;
+        let a = mx * c + mz * sn;
+        let m22 = mr2 + p.inertia_kg_m2;
+        let h1 = m * g + mzdd * c - mxdd * sn - phid * phid * (mz * c - mx * sn) - 2.0 * phid * (mxd * c + mzd * sn);
+        let h2 = mzx + 2.0 * phid * mrrd - g * a;
+        let (r1, r2) = (lz - h1, lphi - h2);
+        let det = m * m22 - a * a;
+        (Vector4::new(zd, phid, (m22 * r1 + a * r2) / det, (m * r2 + a * r1) / det), mask)
+    }
+    fn inclination(&self, _t: f64, x: &Vector4<f64>) -> f64 {
+        x[1]
+    }
+}
+
+/// The reduced model's right-hand side as implemented (fast `sin_cos`, feet summed before the
+/// mass, reassociated contact sums, `1/det` — changes made for speed, issue 5) against the
+/// printed form evaluated term by term ([`ReferenceReduced`]): the Euler predictions of the
+/// benchmark (0.8 s, 3 ms and 1 ms, walking in place, `φ0 = 0.03`, `φ̇0 = 0.1`, and an
+/// undisturbed and a falling one) agree to 1e-12 in every state component.
+#[test]
+fn reduced_model_matches_reference_formulation() {
+    let m = prediction_support::walking_in_place();
+    let mut worst = 0.0f64;
+    for plane in [Plane::Sagittal, Plane::Lateral] {
+        let p = ModelParams::for_plane(plane);
+        let model = ReducedModel::new(p.clone()).unwrap_or_else(|e| panic!("{e}"));
+        for dt in [3e-3, 1e-3] {
+            let input = input_for(&m, plane, 0.8, dt);
+            let reference = ReferenceReduced { p: p.clone(), input: &input };
+            for (phi0, phid0) in [(0.03, 0.1), (0.0, 0.0), (0.2, 0.0)] {
+                let (x0, _) = init_reduced(&model, &input.samples[0], phi0, phid0);
+                let integ = Integrator::Euler { dt_s: dt };
+                let (mut a, mut b) = (Trajectory::<4>::new(dt, 300), Trajectory::<4>::new(dt, 300));
+                predict(&model.system(&input), x0, input.t0_s, 0.8, &integ, &FallCriteria::default(), &mut a);
+                predict(&reference, x0, input.t0_s, 0.8, &integ, &FallCriteria::default(), &mut b);
+                assert_eq!(a.states.len(), b.states.len(), "{plane:?} {dt} {phi0}");
+                for (u, v) in a.states.iter().zip(&b.states) {
+                    worst = worst.max((u - v).amax());
+                }
+            }
+        }
+    }
+    println!("reduced model vs the term-by-term reference: max |state difference| over 12 Euler predictions = {worst:.2e}");
+    assert!(worst < 1e-12, "{worst}");
 }

@@ -21,6 +21,33 @@
 
 use super::input::PlanarSample;
 
+/// `(sin x, cos x)` on the models' hot paths. For `|x| ≤ 0.5` rad (every inclination short
+/// of a fall: [`FallCriteria`](super::integrate::FallCriteria) stops at 0.3 rad by default) by
+/// the Taylor polynomials through `x¹⁵` resp. `x¹⁴` in Estrin's scheme (truncation below
+/// 3·10⁻²⁰), otherwise `f64::sin_cos`. Why: `f64::sin_cos` is a libm call (`sincos`) in every
+/// evaluation of the right-hand side; inlined multiply-adds are cheaper
+/// (`benches/prediction.rs`). The deviation from `f64::sin_cos` is checked to be ≤ 1 ulp in
+/// `blocks/tests/prediction_models.rs`.
+#[inline]
+pub fn sin_cos(x: f64) -> (f64, f64) {
+    if x.abs() <= 0.5 {
+        let y = x * x;
+        let y2 = y * y;
+        let y4 = y2 * y2;
+        // sin x = x + x y P(y), P = Σ_{k=0..6} (−1)^{k+1} y^k / (2k+3)!
+        let p = (-1.0 / 6.0 + y * (1.0 / 120.0))
+            + y2 * (-1.0 / 5040.0 + y * (1.0 / 362_880.0))
+            + y4 * ((-1.0 / 39_916_800.0 + y * (1.0 / 6_227_020_800.0)) + y2 * (-1.0 / 1_307_674_368_000.0));
+        // cos x = 1 + y Q(y), Q = Σ_{k=0..7} (−1)^{k+1} y^k / (2k+2)!
+        let q = (-0.5 + y * (1.0 / 24.0))
+            + y2 * (-1.0 / 720.0 + y * (1.0 / 40_320.0))
+            + y4 * ((-1.0 / 3_628_800.0 + y * (1.0 / 479_001_600.0)) + y2 * (-1.0 / 87_178_291_200.0 + y * (1.0 / 20_922_789_888_000.0)));
+        (x + x * y * p, 1.0 + y * q)
+    } else {
+        x.sin_cos()
+    }
+}
+
 /// Sums `m̄a` over the three masses for one input sample.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct MassSums {
@@ -40,23 +67,28 @@ pub struct MassSums {
 }
 
 impl MassSums {
-    /// The sums for body mass `mb` at `s.body` and foot masses `mf` at `s.feet`.
+    /// The sums for body mass `mb` at `s.body` and foot masses `mf` at `s.feet` (the two
+    /// feet are summed before multiplying by their common mass: fewer multiplications per
+    /// evaluation than mass by mass, the same sums up to rounding).
     #[inline]
     pub fn new(s: &PlanarSample, mb: f64, mf: f64) -> Self {
-        let mut o = MassSums::default();
-        for (k, m) in [(&s.body, mb), (&s.feet[0], mf), (&s.feet[1], mf)] {
-            o.m += m;
-            o.mx += m * k.x;
-            o.mz += m * k.z;
-            o.mxd += m * k.xd;
-            o.mzd += m * k.zd;
-            o.mxdd += m * k.xdd;
-            o.mzdd += m * k.zdd;
-            o.mr2 += m * (k.x * k.x + k.z * k.z);
-            o.mrrd += m * (k.x * k.xd + k.z * k.zd);
-            o.mzx_xz += m * (k.z * k.xdd - k.x * k.zdd);
+        let (b, f1, f2) = (&s.body, &s.feet[0], &s.feet[1]);
+        let q = |k: &super::input::PlanarKin| (k.x * k.x + k.z * k.z, k.x * k.xd + k.z * k.zd, k.z * k.xdd - k.x * k.zdd);
+        let (b2, bd, bx) = q(b);
+        let (f12, f1d, f1x) = q(f1);
+        let (f22, f2d, f2x) = q(f2);
+        MassSums {
+            m: mb + 2.0 * mf,
+            mx: mb * b.x + mf * (f1.x + f2.x),
+            mz: mb * b.z + mf * (f1.z + f2.z),
+            mxd: mb * b.xd + mf * (f1.xd + f2.xd),
+            mzd: mb * b.zd + mf * (f1.zd + f2.zd),
+            mxdd: mb * b.xdd + mf * (f1.xdd + f2.xdd),
+            mzdd: mb * b.zdd + mf * (f1.zdd + f2.zdd),
+            mr2: mb * b2 + mf * (f12 + f22),
+            mrrd: mb * bd + mf * (f1d + f2d),
+            mzx_xz: mb * bx + mf * (f1x + f2x),
         }
-        o
     }
 }
 
@@ -68,6 +100,8 @@ pub struct Eom {
     pub m22: f64,
     pub h1: f64,
     pub h2: f64,
+    /// `1 / det M`, computed with `M` (off the critical path of the accelerations).
+    pub inv_det: f64,
 }
 
 impl Eom {
@@ -82,21 +116,24 @@ impl Eom {
     #[inline]
     pub fn with_sin_cos(ms: &MassSums, theta: f64, g: f64, s: f64, c: f64, phid: f64) -> Self {
         let a = ms.mx * c + ms.mz * s;
+        let m22 = ms.mr2 + theta;
         Eom {
             m11: ms.m,
             m12: -a,
-            m22: ms.mr2 + theta,
+            m22,
+            inv_det: 1.0 / (ms.m * m22 - a * a),
             h1: ms.m * g + ms.mzdd * c - ms.mxdd * s - phid * phid * (ms.mz * c - ms.mx * s) - 2.0 * phid * (ms.mxd * c + ms.mzd * s),
             h2: ms.mzx_xz + 2.0 * phid * ms.mrrd - g * a,
         }
     }
 
-    /// `q̈ = M⁻¹ (f − h)` for the generalised forces `f = [f_z, f_φ]`.
+    /// `q̈ = M⁻¹ (f − h)` for the generalised forces `f = [f_z, f_φ]` (the adjugate times
+    /// [`inv_det`](Self::inv_det): a multiplication instead of a division at the end of the
+    /// dependency chain of every step; differs from dividing by `det` by at most an ulp).
     #[inline]
     pub fn accelerations(&self, fz: f64, fphi: f64) -> (f64, f64) {
         let (r1, r2) = (fz - self.h1, fphi - self.h2);
-        let det = self.m11 * self.m22 - self.m12 * self.m12;
-        ((self.m22 * r1 - self.m12 * r2) / det, (self.m11 * r2 - self.m12 * r1) / det)
+        ((self.m22 * r1 - self.m12 * r2) * self.inv_det, (self.m11 * r2 - self.m12 * r1) * self.inv_det)
     }
 }
 

@@ -53,7 +53,7 @@
 //! the feasible moment range when a modified foot is on the ground in double support).
 //! Nothing here allocates.
 
-use super::eom::{Eom, MassSums};
+use super::eom::{Eom, MassSums, sin_cos};
 use super::full::FullModel;
 use super::input::{PlanarSample, PredictionInput};
 use super::modification::{CogInputKind, MAX_SWINGS, SwingSchedule, cog_propagate, swing_offset};
@@ -182,23 +182,18 @@ impl ReducedModel {
         type T = SVector<f64, R_D>;
         let p = &self.p;
         let (z, phi, zd, phid) = (x[0], x[1], x[2], x[3]);
-        let (sn, c) = phi.sin_cos();
+        let (sn, c) = sin_cos(phi);
         let (mut lz, mut lphi) = (0.0, 0.0);
         let (mut dlz, mut dlphi) = (T::zeros(), T::zeros());
         let mut mask = 0;
         for (i, ft) in s.feet.iter().enumerate() {
             let (ix, ixd) = (INP + input_col(1 + i, 0), INP + input_col(1 + i, 1));
             // (4.21), (4.22) and Appendix B.3.
-            let dz = z - ft.x * sn + ft.z * c - p.ground_height_m;
-            let mut fi = 0.0;
-            let mut dfi = T::zeros();
+            let (dz, dzd, jac) = self.deformation(ft, z, zd, phid, sn, c);
             if dz < 0.0 {
-                let dzd = zd - ft.xd * sn - ft.x * phid * c + ft.zd * c - ft.z * phid * sn;
-                let f = -self.k * dz - self.d * dzd;
-                if f > 0.0 {
-                    fi = f;
+                let fi = -self.k * dz - self.d * dzd;
+                if fi > 0.0 {
                     mask |= 1 << i;
-                    let jac = -ft.x * c - ft.z * sn; // ∂Δz/∂φ
                     let mut d_dz = T::zeros();
                     d_dz[Z] = 1.0;
                     d_dz[PHI] = jac;
@@ -209,19 +204,16 @@ impl ReducedModel {
                     d_dzd[PHID] = jac;
                     d_dzd[ix] = -phid * c;
                     d_dzd[ixd] = -sn;
-                    dfi = d_dz * (-self.k) - d_dzd * self.d;
+                    let dfi = d_dz * (-self.k) - d_dzd * self.d;
+                    // (4.46)–(4.48): λ = Σ (∂Δz/∂q)ᵀ F, ∂λ = Σ (∂²Δz/∂q ∂·)ᵀ F + (∂Δz/∂q)ᵀ ∂F.
+                    let mut djac = T::zeros();
+                    djac[PHI] = ft.x * sn - ft.z * c;
+                    djac[ix] = -c; // ∂²Δz/∂φ∂x_f
+                    lz += fi;
+                    lphi += fi * jac;
+                    dlz += dfi;
+                    dlphi += dfi * jac + djac * fi;
                 }
-            }
-            // (4.46)–(4.48): λ = Σ (∂Δz/∂q)ᵀ F, ∂λ = Σ (∂²Δz/∂q ∂·)ᵀ F + (∂Δz/∂q)ᵀ ∂F.
-            let jac = -ft.x * c - ft.z * sn;
-            lz += fi;
-            lphi += fi * jac;
-            if fi > 0.0 {
-                let mut djac = T::zeros();
-                djac[PHI] = ft.x * sn - ft.z * c;
-                djac[ix] = -c; // ∂²Δz/∂φ∂x_f
-                dlz += dfi;
-                dlphi += dfi * jac + djac * fi;
             }
         }
         if mask != 0 {

@@ -13,7 +13,7 @@
 //! least one contact is closed (a moment can only be exerted through the ground; in flight the
 //! fall detection ends the prediction anyway).
 
-use super::eom::{Eom, MassSums, mechanical_energy};
+use super::eom::{Eom, MassSums, mechanical_energy, sin_cos};
 use super::input::{PlanarSample, PredictionInput};
 use super::integrate::OdeSystem;
 use super::params::ModelParams;
@@ -66,8 +66,21 @@ impl ReducedModel {
     /// Contact forces `[F_zr,1, F_zr,2]` (0 when open) and the closed-contact mask.
     #[inline]
     pub fn contact_forces(&self, s: &PlanarSample, x: &Vector4<f64>) -> ([f64; 2], u32) {
-        let (sn, c) = x[1].sin_cos();
+        let (sn, c) = sin_cos(x[1]);
         self.contact_forces_sc(s, x, sn, c)
+    }
+
+    /// Deformation `Δz_r,i` (4.21), its rate `Δż_r,i` (4.22) and the lever `∂Δz_r,i/∂φ =
+    /// −x_fi c_φ − z_fi s_φ` of foot `ft` (Appendix B.3). The state enters each sum last
+    /// (`z + (…)`, `ż + (φ̇ ∂Δz/∂φ + …)`), which shortens the dependency chain from one Euler step
+    /// to the next; the sums differ from the left-to-right order of the printed equations by
+    /// rounding only.
+    #[inline]
+    pub(super) fn deformation(&self, ft: &super::input::PlanarKin, z: f64, zd: f64, phid: f64, sn: f64, c: f64) -> (f64, f64, f64) {
+        let lever = -ft.x * c - ft.z * sn;
+        let dz = z + (ft.z * c - ft.x * sn - self.p.ground_height_m);
+        let dzd = zd + (phid * lever + (ft.zd * c - ft.xd * sn));
+        (dz, dzd, lever)
     }
 
     #[inline]
@@ -76,9 +89,8 @@ impl ReducedModel {
         let mut f = [0.0; 2];
         let mut mask = 0;
         for (i, ft) in s.feet.iter().enumerate() {
-            let dz = z - ft.x * sn + ft.z * c - self.p.ground_height_m;
+            let (dz, dzd, _) = self.deformation(ft, z, zd, phid, sn, c);
             if dz < 0.0 {
-                let dzd = zd - ft.xd * sn - ft.x * phid * c + ft.zd * c - ft.z * phid * sn;
                 let fi = -self.k * dz - self.d * dzd;
                 if fi > 0.0 {
                     f[i] = fi;
@@ -92,21 +104,28 @@ impl ReducedModel {
     /// `ż_r = f_r(z_r, t)` of (4.24) for the input sample `s`, and the closed-contact mask.
     #[inline]
     pub fn derivative(&self, s: &PlanarSample, x: &Vector4<f64>) -> (Vector4<f64>, u32) {
-        let phi = x[1];
-        let (sn, c) = phi.sin_cos();
-        let (f, mask) = self.contact_forces_sc(s, x, sn, c);
+        let (z, phi, zd, phid) = (x[0], x[1], x[2], x[3]);
+        let (sn, c) = sin_cos(phi);
         let (mut lz, mut lphi) = (0.0, 0.0);
-        for (ft, fi) in s.feet.iter().zip(f) {
-            lz += fi;
-            lphi += fi * (-ft.x * c - ft.z * sn);
+        let mut mask = 0;
+        for (i, ft) in s.feet.iter().enumerate() {
+            let (dz, dzd, lever) = self.deformation(ft, z, zd, phid, sn, c);
+            if dz < 0.0 {
+                let fi = -self.k * dz - self.d * dzd;
+                if fi > 0.0 {
+                    lz += fi;
+                    lphi += fi * lever;
+                    mask |= 1 << i;
+                }
+            }
         }
         if mask != 0 {
-            lphi += self.stabilization_torque(s, phi, x[3]);
+            lphi += self.stabilization_torque(s, phi, phid);
         }
         let ms = MassSums::new(s, self.mb, self.p.foot_mass_kg);
-        let eom = Eom::with_sin_cos(&ms, self.p.inertia_kg_m2, self.p.gravity_m_per_s2, sn, c, x[3]);
+        let eom = Eom::with_sin_cos(&ms, self.p.inertia_kg_m2, self.p.gravity_m_per_s2, sn, c, phid);
         let (zdd, phidd) = eom.accelerations(lz, lphi);
-        (Vector4::new(x[2], x[3], zdd, phidd), mask)
+        (Vector4::new(zd, phid, zdd, phidd), mask)
     }
 
     /// Energy: kinetic (4.8) + gravity + springs of the closed contacts (4.12), J. Conserved
