@@ -25,6 +25,7 @@
 //! `cargo test -p gaitflow-blocks --test prediction_gradients -- --nocapture` prints the
 //! worst errors and the rejection counts.
 
+mod common;
 mod prediction_support;
 
 use gaitflow_blocks::prediction::gradient::{
@@ -40,6 +41,9 @@ use nalgebra::{DMatrix, SMatrix, SVector};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestCaseError, TestRng, TestRunner};
 use std::cell::Cell;
+
+#[global_allocator]
+static A: common::Counting = common::Counting;
 
 const TOL: f64 = 1e-6;
 
@@ -525,4 +529,42 @@ fn report(name: &str, c1: Option<SensCase>, c2: Option<SensCase>, ok: &mut [bool
         );
         assert!(e < TOL, "{name} {what}: {e:.3e}\nanalytic {}\nfd {}", c.analytic, c.fd);
     }
+}
+
+/// Jacobians and the Euler sensitivity (with the swing-foot and CoG-input tangents) allocate
+/// nothing (fixed-size matrices on the stack; issue 5: "no allocation per call").
+#[test]
+fn gradients_allocate_nothing() {
+    let (input, schedule) = walking_input(Plane::Sagittal);
+    let p = params(Plane::Sagittal, true);
+    let reduced = ReducedModel::new(p.clone()).unwrap_or_else(|e| panic!("{e}"));
+    let full = FullModel::new(p).unwrap_or_else(|e| panic!("{e}"));
+    let (xr, _) = init_reduced(&reduced, &input.samples[0], 0.03, 0.1);
+    let (xf, _) = init_full(&full, &input.samples[0], 0.03, 0.1);
+    let swing = SwingTangent { schedule, set_points: 2, component: 0 };
+    let tangent = |t: f64, _: &PlanarSample, b: &mut SMatrix<f64, INPUT_DIRS, 3>| {
+        swing.fill(t, b);
+        let d = cog_input_tangent(CogInputKind::Jerk, input.t0_s, 0.04, 3, t);
+        b[(input_col(0, 0), 2)] = d.p;
+        b[(input_col(0, 1), 2)] = d.v;
+        b[(input_col(0, 2), 2)] = d.a;
+    };
+    let before = common::allocations();
+    let mut checksum = 0.0;
+    for s in &input.samples {
+        checksum += reduced.jacobian(s, &xr).2.state[(3, 1)] + full.jacobian(s, &xf).2.state[(3, 1)];
+    }
+    let r = euler_sensitivity(&reduced, &input, xr, SMatrix::<f64, 4, 3>::zeros(), input.t0_s, HORIZON, DT, tangent, |_, _, s| {
+        checksum += s[(1, 0)]
+    });
+    let f = euler_sensitivity(&full, &input, xf, SMatrix::<f64, 6, 3>::zeros(), input.t0_s, HORIZON, DT, tangent, |_, _, s| {
+        checksum += s[(1, 0)]
+    });
+    let n = common::allocations() - before;
+    println!(
+        "gradients: {n} allocations for {} Jacobians of each model and two 1.2 s sensitivity runs (checksum {checksum:.6})",
+        input.samples.len()
+    );
+    assert!(!r.fault && !f.fault && checksum.is_finite());
+    assert_eq!(n, 0);
 }
