@@ -9,6 +9,11 @@
 //! | [`zmp`] | ZMP from both feet's wrenches in world coordinates (5.31)–(5.32) | `FootZmp` |
 //! | [`lipm_kf`] | LIPM Kalman filter with external force state (5.28)–(5.30), CoG measurement (5.33)–(5.34) | `LipmKalman` |
 //! | [`kinematics`] | leg odometry shared by `FootZmp` and `LipmKalman` (plain Rust, no block) | — |
+//! | [`ekf`] | EKF on the two-DoF model (4.19) without feedback control, external-force state, divergence guard (5.8)–(5.19) | `Ekf` |
+//! | [`ekf_model`] | its process model: regularised contacts, `J_b` force, `ΔT` input, dual-number Jacobian (5.13)–(5.15), (5.26) (plain Rust) | — |
+//! | [`model_error`] | model-error compensation `ΔT` from the inverse dynamics of the planned motion, DT1 (5.24)–(5.27) | `ModelErrorCompensation` |
+//! | [`observability`] | rank test of the nonlinear observability matrix (5.20)–(5.23) (plain Rust) | — |
+//! | [`task_space_delay`] | one tick of delay for `w_mod` (the EKF's `u_{k−1}`, (5.8)) | `TaskSpaceDelay` |
 //!
 //! The inclination estimators (`PassThrough`, `Butterworth`, `LipmKalman`) share their port
 //! names, so a graph swaps them with one `--set blocks.est.kind=...`: inputs
@@ -20,16 +25,28 @@
 //! cannot reuse the input names.)
 //! The blocks that do not need the optional inputs declare them anyway and ignore them;
 //! `LipmKalman` without them sees unloaded feet and stays in its Butterworth fallback.
+//! `Ekf` has the same ports plus the optional inputs `acceleration_m_per_s2` (IMU),
+//! `w_mod` (the previous tick's task space of the local control) and `model_error_nm`; without
+//! `w_mod` it stays in its Butterworth fallback. `graphs/ablation/estimator_ekf.ron` wires them.
 //! No estimator allocates in `step()`; none outputs a NaN (the last good value is held and
 //! `fault` raised).
 
 pub mod butterworth;
+pub mod ekf;
+pub mod ekf_model;
 pub mod kinematics;
 pub mod lipm_kf;
+pub mod model_error;
+pub mod observability;
 pub mod passthrough;
+pub mod task_space_delay;
 pub mod zmp;
 
 pub use butterworth::{Butterworth, Butterworth2, ButterworthParams};
+pub use ekf::{Ekf, EkfFilter, EkfParams};
+pub use ekf_model::{AxisInput, Dual5, EkfModel};
+pub use model_error::{ModelErrorCompensation, ModelErrorParams};
+pub use task_space_delay::TaskSpaceDelay;
 pub use kinematics::{LegOdometry, OdometrySample};
 pub use lipm_kf::{LipmKalman, LipmKalmanFilter, LipmKalmanParams};
 pub use passthrough::PassThrough;
@@ -41,6 +58,7 @@ use gaitflow_framework::prelude::*;
 /// Registers the estimation block kinds.
 pub fn register(r: &mut gaitflow_framework::Registry) {
     r.add::<PassThrough>().add::<Butterworth>().add::<FootZmp>().add::<LipmKalman>();
+    r.add::<Ekf>().add::<ModelErrorCompensation>().add::<TaskSpaceDelay>();
 }
 
 /// The optional inputs every inclination estimator declares (module doc), so that the kinds
