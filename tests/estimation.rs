@@ -21,6 +21,7 @@
 use gaitflow_framework::golden::Recording;
 use gaitflow_framework::{RunOptions, build, load_file};
 use std::path::Path;
+use std::sync::OnceLock;
 
 struct Run {
     t: Vec<f64>,
@@ -34,6 +35,24 @@ struct Run {
     /// Measured ZMP (LipmKalman only) and the contact switches.
     zmp: Option<[Vec<f64>; 2]>,
     switch: Vec<[bool; 2]>,
+    /// EKF only: estimated external force, the simulator's push force (x, y), tr P.
+    force: Option<[Vec<f64>; 2]>,
+    push: [Vec<f64>; 2],
+    trace: Option<Vec<f64>>,
+    /// EkfMec only: ΔT (x, y) of the model-error compensation and L̇_G (x, y).
+    model_error: Option<[Vec<f64>; 2]>,
+    momentum_rate: Option<[Vec<f64>; 2]>,
+}
+
+/// The estimator kinds of the closed-loop comparison; `EkfMec` is `Ekf` with model-error
+/// compensation (estimator_ekf_mec.ron).
+const KINDS: [&str; 5] = ["PassThrough", "Butterworth", "LipmKalman", "Ekf", "EkfMec"];
+
+/// Each closed-loop run once per test binary (both tests share the Butterworth run).
+fn cached(kind: &str) -> &'static Run {
+    static CACHE: [OnceLock<Run>; 5] = [const { OnceLock::new() }; 5];
+    let i = KINDS.iter().position(|k| *k == kind).expect("known kind");
+    CACHE[i].get_or_init(|| run(kind))
 }
 
 fn pairs(rec: &Recording, topic: &str) -> [Vec<f64>; 2] {
@@ -42,12 +61,19 @@ fn pairs(rec: &Recording, topic: &str) -> [Vec<f64>; 2] {
 }
 
 fn run(kind: &str) -> Run {
-    let g = Path::new(env!("CARGO_MANIFEST_DIR")).join("graphs/ablation/estimator_lipm_kf.ron");
+    let graph = match kind {
+        "Ekf" => "graphs/ablation/estimator_ekf.ron",
+        "EkfMec" => "graphs/ablation/estimator_ekf_mec.ron",
+        _ => "graphs/ablation/estimator_lipm_kf.ron",
+    };
+    let g = Path::new(env!("CARGO_MANIFEST_DIR")).join(graph);
     let mut sets = vec![
-        "record=Only([\"robot.true_inclination_rate_rad_per_s\", \"robot.inclination_rate_rad_per_s\", \"est.*\", \"monitor.*\", \"fsm.state\", \"robot.contact_switch\"])".to_string(),
-        format!("blocks.est.kind={kind}"),
+        "record=Only([\"robot.true_inclination_rate_rad_per_s\", \"robot.inclination_rate_rad_per_s\", \"robot.push_force_n\", \"est.*\", \"mec.*\", \"monitor.*\", \"fsm.state\", \"robot.contact_switch\"])".to_string(),
     ];
-    if kind != "LipmKalman" {
+    if !kind.starts_with("Ekf") {
+        sets.push(format!("blocks.est.kind={kind}"));
+    }
+    if !matches!(kind, "LipmKalman" | "Ekf" | "EkfMec") {
         sets.push("blocks.est.params=()".into());
     }
     let spec = load_file(&g, &sets).unwrap_or_else(|e| panic!("{e}"));
@@ -74,6 +100,11 @@ fn run(kind: &str) -> Run {
             .iter()
             .map(|(_, v)| [v[0].as_bool().unwrap(), v[1].as_bool().unwrap()])
             .collect(),
+        force: rec.series("/est/external_force_n").map(|_| pairs(&rec, "/est/external_force_n")),
+        push: pairs(&rec, "/robot/push_force_n"),
+        trace: rec.series("/est/trace_p").map(|s| s.iter().map(|(_, v)| v.as_f64().unwrap()).collect()),
+        model_error: rec.series("/mec/model_error_nm").map(|_| pairs(&rec, "/mec/model_error_nm")),
+        momentum_rate: rec.series("/mec/momentum_rate_nm").map(|_| pairs(&rec, "/mec/momentum_rate_nm")),
     }
 }
 
@@ -90,7 +121,7 @@ fn metrics(t: &[f64], x: &[f64], e: &[f64], t0: f64, t1: f64) -> (f64, usize) {
 #[test]
 fn estimators_in_closed_loop_rmse_and_lag_table() {
     let kinds = ["PassThrough", "Butterworth", "LipmKalman"];
-    let runs: Vec<Run> = kinds.iter().map(|k| run(k)).collect();
+    let runs: Vec<&Run> = kinds.iter().map(|k| cached(k)).collect();
     let windows = [("1-12 s", 1.0, 12.0), ("push 5.8-7.3 s", 5.8, 7.3)];
     println!("estimator     window          RMSE φ̇x rad/s  lag x ms  RMSE φ̇y rad/s  lag y ms   (IMU raw of the same run: RMSE x, y)");
     let mut table = Vec::new();
@@ -115,7 +146,7 @@ fn estimators_in_closed_loop_rmse_and_lag_table() {
         );
     }
     let get = |k: &str| table.iter().find(|(kk, w, ..)| *kk == k && *w == "1-12 s").unwrap();
-    for r in &runs {
+    for r in runs.iter() {
         assert!(r.fell_at_s < 0.0, "the robot fell");
         assert!(r.touch_downs >= 10.0, "the robot did not walk: {} touch-downs", r.touch_downs);
     }
@@ -126,7 +157,7 @@ fn estimators_in_closed_loop_rmse_and_lag_table() {
         assert!(m_kf.1 < m_bw.1, "LIPM-KF lag {} ms vs Butterworth {} ms", m_kf.1, m_bw.1);
         assert!(m_kf.0 < m_bw.0, "LIPM-KF RMSE {} vs Butterworth {}", m_kf.0, m_bw.0);
     }
-    let kf_run = &runs[2];
+    let kf_run = runs[2];
     // The ZMP of (5.31)-(5.32) moves continuously in single support.
     let zmp = kf_run.zmp.as_ref().expect("LipmKalman records zmp_m");
     let (mut jump, mut ss_range, mut ss_n) = (0.0f64, 0.0f64, 0);
@@ -156,4 +187,86 @@ fn estimators_in_closed_loop_rmse_and_lag_table() {
     assert!(ss_n >= 5 && ss_range > 0.005, "the ZMP does not move in single support");
     let after: Vec<bool> = kf_run.t.iter().zip(&kf_run.active).filter(|(t, _)| **t >= 1.0).map(|(_, a)| *a).collect();
     assert!(after.iter().filter(|a| **a).count() as f64 > 0.95 * after.len() as f64, "the Kalman filter is mostly in fallback");
+}
+
+fn window_mean(t: &[f64], x: &[f64], t0: f64, t1: f64) -> f64 {
+    let v: Vec<f64> = t.iter().zip(x).filter(|(t, _)| **t >= t0 && **t < t1).map(|(_, x)| *x).collect();
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+fn window_max(t: &[f64], x: &[f64], t0: f64, t1: f64) -> f64 {
+    t.iter().zip(x).filter(|(t, _)| **t >= t0 && **t < t1).map(|(_, x)| *x).fold(f64::NEG_INFINITY, f64::max)
+}
+
+/// The EKF (thesis section 5.2, "Ext.") and the EKF with model-error compensation (5.3,
+/// "Ext.Model") in the closed loop of `push_in_place.ron` (estimator_ekf*.ron), against the
+/// Butterworth low-pass of the same scenario. Thesis claims: Fig. 5.8 — the EKF's φ̇x has a
+/// lower RMSE against the truth and less lag than the 10 Hz Butterworth; Fig. 5.10 — the
+/// estimated f_ext,x rises during the push (70 N peak, 10 N s, from behind at 5.8 s) and
+/// returns towards zero after it.
+#[test]
+fn ekf_in_closed_loop_rmse_lag_and_external_force() {
+    let windows = [("1-12 s", 1.0, 12.0), ("push 5.8-7.3 s", 5.8, 7.3)];
+    println!("estimator     window          RMSE φ̇x rad/s  lag x ms  RMSE φ̇y rad/s  lag y ms");
+    let mut res = Vec::new();
+    for kind in ["Butterworth", "Ekf", "EkfMec"] {
+        let r = cached(kind);
+        for (w, t0, t1) in windows {
+            let mx = metrics(&r.t, &r.truth[0], &r.est[0], t0, t1);
+            let my = metrics(&r.t, &r.truth[1], &r.est[1], t0, t1);
+            println!("{kind:<13} {w:<15} {:>13.3e} {:>9} {:>14.3e} {:>9}", mx.0, mx.1, my.0, my.1);
+            res.push((kind, w, mx, my));
+        }
+        let after: Vec<bool> = r.t.iter().zip(&r.active).filter(|(t, _)| **t >= 1.0).map(|(_, a)| *a).collect();
+        let active = if after.is_empty() { f64::NAN } else { after.iter().filter(|a| **a).count() as f64 / after.len() as f64 };
+        println!("{kind:<13} fell_at_s {} touch-downs {} fault ticks {} EKF active (t >= 1 s) {active:.4}", r.fell_at_s, r.touch_downs, r.faults);
+        assert!(r.fell_at_s < 0.0, "{kind}: the robot fell");
+        assert!(r.touch_downs >= 10.0, "{kind}: the robot did not walk");
+        if kind != "Butterworth" {
+            assert!(active > 0.95, "{kind}: the EKF is mostly in fallback ({active})");
+            let f = r.force.as_ref().expect("external_force_n recorded");
+            let tr = r.trace.as_ref().expect("trace_p recorded");
+            let before = window_mean(&r.t, &f[0], 4.8, 5.8);
+            let peak = window_max(&r.t, &f[0], 5.8, 6.3);
+            let after = window_mean(&r.t, &f[0], 7.5, 9.0);
+            let sd = {
+                let m = before;
+                let v: Vec<f64> = r.t.iter().zip(&f[0]).filter(|(t, _)| **t >= 4.8 && **t < 5.8).map(|(_, x)| (x - m).powi(2)).collect();
+                (v.iter().sum::<f64>() / v.len() as f64).sqrt()
+            };
+            let push_peak = window_max(&r.t, &r.push[0], 5.8, 6.3);
+            let t_peak = r.t.iter().zip(&f[0]).filter(|(t, _)| **t >= 5.8 && **t < 6.3).max_by(|a, b| a.1.total_cmp(b.1)).map(|(t, _)| *t).unwrap();
+            println!(
+                "{kind:<13} f̂_x: mean 4.8-5.8 s {before:+.1} N (sd {sd:.1}), peak 5.8-6.3 s {peak:+.1} N at {t_peak:.3} s (push peak {push_peak:.1} N), mean 7.5-9 s {after:+.1} N; tr P mean 1-12 s {:.3e}, max {:.3e}",
+                window_mean(&r.t, tr, 1.0, 12.0),
+                window_max(&r.t, tr, 1.0, 12.0)
+            );
+            if let Some(dt) = &r.model_error {
+                let rms = |x: &[f64]| (window_mean(&r.t, &x.iter().map(|v| v * v).collect::<Vec<_>>(), 1.0, 12.0)).sqrt();
+                println!(
+                    "{kind:<13} ΔT (5.24)-(5.25): mean x {:+.2} N·m, y {:+.2} N·m; RMS x {:.2}, y {:.2} N·m",
+                    window_mean(&r.t, &dt[0], 1.0, 12.0),
+                    window_mean(&r.t, &dt[1], 1.0, 12.0),
+                    rms(&dt[0]),
+                    rms(&dt[1])
+                );
+                if let Some(ld) = &r.momentum_rate {
+                    println!("{kind:<13} L̇_G of the planned motion: RMS x {:.2}, y {:.2} N·m", rms(&ld[0]), rms(&ld[1]));
+                }
+            }
+            // Fig. 5.10: f̂ rises during the push (well outside its pre-push spread) and returns.
+            assert!(peak - before > 3.0 * sd.max(1.0), "{kind}: f̂_x does not rise during the push");
+            assert!((after - before).abs() < 0.5 * (peak - before), "{kind}: f̂_x does not return after the push");
+        }
+    }
+    let get = |k: &str| res.iter().find(|(kk, w, ..)| *kk == k && *w == "1-12 s").unwrap();
+    let (b, e) = (get("Butterworth"), get("Ekf"));
+    println!(
+        "Fig. 5.8 claims, x, 1-12 s: RMSE EKF/Butterworth = {:.3}, lag EKF {} ms vs Butterworth {} ms",
+        e.2.0 / b.2.0,
+        e.2.1,
+        b.2.1
+    );
+    assert!(e.2.1 < b.2.1, "EKF lag {} ms vs Butterworth {} ms", e.2.1, b.2.1);
+    assert!(e.2.0 < b.2.0, "EKF RMSE {} vs Butterworth {}", e.2.0, b.2.0);
 }

@@ -15,7 +15,8 @@
 //!
 //! with `O` and `T_ideal` the reference point and moment of the ideal contact wrench `λ_d` of
 //! the CoG planning, `ν_d = [ω_b; 0; q̇_d]` (base angular velocity from the `w_mod`
-//! orientation rates; the base translation does not enter `L_G`). The accelerations are
+//! orientation rates; the base translation does not enter `L_G`), `r_G`, `ṙ_G` the CoG of
+//! `w_mod` (which the IK realises). The accelerations are
 //! "generated with a low-pass filtered derivative (DT1-filter)" (5.27),
 //! `G(s) = s / (T s + 1)`, discretised by backward Euler,
 //! `y_k = (T y_{k−1} + u_k − u_{k−1}) / (T + Δt)`. Deviation (documented): the DT1 is applied
@@ -103,7 +104,9 @@ pub struct PlannedMomentum {
     bodies: Vec<(BodyId, f64, Matrix3<f64>)>,
 }
 
-/// CoG position, velocity and centroidal angular momentum of one configuration.
+/// CoG position, velocity relative to the base origin (the base translation is not known:
+/// `ν_b,lin = 0`) and centroidal angular momentum (independent of the base translation) of
+/// one configuration.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Momentum {
     pub cog_m: Vector3<f64>,
@@ -255,10 +258,12 @@ impl Block for ModelErrorCompensation {
             let ideal_ok = ideal.torque_nm.iter().chain(ideal.point_m.iter()).all(|x| x.is_finite());
             match (m, ideal_ok) {
                 (Some(m), true) => {
+                    // CoG velocity: the planned one (the IK tracks it; the base translation of
+                    // the multibody evaluation is arbitrary, so its own CoG velocity is not).
                     let u = [
-                        m.cog_velocity_m_per_s.x,
-                        m.cog_velocity_m_per_s.y,
-                        m.cog_velocity_m_per_s.z,
+                        w.vel.cog_m.x,
+                        w.vel.cog_m.y,
+                        w.vel.cog_m.z,
                         m.angular_momentum_nms.x,
                         m.angular_momentum_nms.y,
                         m.angular_momentum_nms.z,
