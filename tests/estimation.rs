@@ -7,6 +7,12 @@
 //! (peak of the cross-correlation of truth and estimate, 0–100 ms), over 1–12 s and over the
 //! push window 5.8–7.3 s.
 //!
+//! The second test compares the EKF (`Ekf`, `graphs/ablation/estimator_ekf.ron`) and the EKF
+//! with model-error compensation (`EkfMec`, `estimator_ekf_mec.ron`) with the Butterworth run:
+//! RMSE and lag of φ̇x, φ̇y (Fig. 5.8) and the estimated external force before, during and
+//! after the push (Fig. 5.10); it also prints `tr P` and the model error ΔT. The runs are
+//! cached per test binary, so the Butterworth run is shared.
+//!
 //! Run: `cargo test --release --test estimation -- --nocapture`.
 //!
 //! Each run is closed loop, so every estimator sees (slightly) different motion. Asserted is
@@ -219,7 +225,10 @@ fn ekf_in_closed_loop_rmse_lag_and_external_force() {
         }
         let after: Vec<bool> = r.t.iter().zip(&r.active).filter(|(t, _)| **t >= 1.0).map(|(_, a)| *a).collect();
         let active = if after.is_empty() { f64::NAN } else { after.iter().filter(|a| **a).count() as f64 / after.len() as f64 };
-        println!("{kind:<13} fell_at_s {} touch-downs {} fault ticks {} EKF active (t >= 1 s) {active:.4}", r.fell_at_s, r.touch_downs, r.faults);
+        println!(
+            "{kind:<13} fell_at_s {} touch-downs {} fault ticks {} EKF active (t >= 1 s) {active:.4}",
+            r.fell_at_s, r.touch_downs, r.faults
+        );
         assert!(r.fell_at_s < 0.0, "{kind}: the robot fell");
         assert!(r.touch_downs >= 10.0, "{kind}: the robot did not walk");
         if kind != "Butterworth" {
@@ -235,7 +244,8 @@ fn ekf_in_closed_loop_rmse_lag_and_external_force() {
                 (v.iter().sum::<f64>() / v.len() as f64).sqrt()
             };
             let push_peak = window_max(&r.t, &r.push[0], 5.8, 6.3);
-            let t_peak = r.t.iter().zip(&f[0]).filter(|(t, _)| **t >= 5.8 && **t < 6.3).max_by(|a, b| a.1.total_cmp(b.1)).map(|(t, _)| *t).unwrap();
+            let t_peak =
+                r.t.iter().zip(&f[0]).filter(|(t, _)| **t >= 5.8 && **t < 6.3).max_by(|a, b| a.1.total_cmp(b.1)).map(|(t, _)| *t).unwrap();
             println!(
                 "{kind:<13} f̂_x: mean 4.8-5.8 s {before:+.1} N (sd {sd:.1}), peak 5.8-6.3 s {peak:+.1} N at {t_peak:.3} s (push peak {push_peak:.1} N), mean 7.5-9 s {after:+.1} N; tr P mean 1-12 s {:.3e}, max {:.3e}",
                 window_mean(&r.t, tr, 1.0, 12.0),
@@ -261,12 +271,7 @@ fn ekf_in_closed_loop_rmse_lag_and_external_force() {
     }
     let get = |k: &str| res.iter().find(|(kk, w, ..)| *kk == k && *w == "1-12 s").unwrap();
     let (b, e) = (get("Butterworth"), get("Ekf"));
-    println!(
-        "Fig. 5.8 claims, x, 1-12 s: RMSE EKF/Butterworth = {:.3}, lag EKF {} ms vs Butterworth {} ms",
-        e.2.0 / b.2.0,
-        e.2.1,
-        b.2.1
-    );
+    println!("Fig. 5.8 claims, x, 1-12 s: RMSE EKF/Butterworth = {:.3}, lag EKF {} ms vs Butterworth {} ms", e.2.0 / b.2.0, e.2.1, b.2.1);
     assert!(e.2.1 < b.2.1, "EKF lag {} ms vs Butterworth {} ms", e.2.1, b.2.1);
     assert!(e.2.0 < b.2.0, "EKF RMSE {} vs Butterworth {}", e.2.0, b.2.0);
 }

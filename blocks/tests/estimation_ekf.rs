@@ -128,7 +128,10 @@ fn model_equals_the_chapter_4_full_model_with_closed_contacts() {
     for (z, phi, zd, phid) in [(-1.8e-3, 0.0, 0.0, 0.0), (-2.0e-3, 0.002, 0.01, 0.02), (-1.6e-3, -0.001, -0.01, -0.05)] {
         let (fd, mask) = full.derivative(&s, &Vector6::new(z, phi, zd, phid, u.alpha_rad[0], u.alpha_rad[1]));
         let e = ekf.derivative(&u, &Vector5::new(z, phi, zd, phid, 0.0));
-        println!("z {z:+.4} φ {phi:+.4}: full z̈ {:+.6e} φ̈ {:+.6e} (contacts {mask:04b}), EKF z̈ {:+.6e} φ̈ {:+.6e}", fd[2], fd[3], e[2], e[3]);
+        println!(
+            "z {z:+.4} φ {phi:+.4}: full z̈ {:+.6e} φ̈ {:+.6e} (contacts {mask:04b}), EKF z̈ {:+.6e} φ̈ {:+.6e}",
+            fd[2], fd[3], e[2], e[3]
+        );
         assert_eq!(mask, 0b1111, "all four contacts should be closed");
         worst = worst.max((fd[2] - e[2]).abs()).max((fd[3] - e[3]).abs());
     }
@@ -217,12 +220,11 @@ fn external_force_estimate_rises_during_a_push_and_returns_after() {
     };
     let (before, during, after) = (mean(0.5, 1.0, 2), mean(1.5, 2.0, 2), mean(3.0, 3.5, 2));
     let rise = r.iter().find(|s| s[0] >= 1.0 && s[2] > 10.0).map(|s| s[0] - 1.0).unwrap_or(f64::NAN);
-    println!("synthetic push 20 N, 1-2 s: f̂ mean before {before:.2} N, during (1.5-2 s) {during:.2} N, after (3-3.5 s) {after:.2} N; 50 % rise after {:.0} ms", rise * 1e3);
     println!(
-        "φ̇ RMSE vs truth (0.5-3.5 s): IMU {:.4} rad/s, EKF {:.4} rad/s",
-        rms(0.5, 3.5, 3, 4),
-        rms(0.5, 3.5, 3, 5)
+        "synthetic push 20 N, 1-2 s: f̂ mean before {before:.2} N, during (1.5-2 s) {during:.2} N, after (3-3.5 s) {after:.2} N; 50 % rise after {:.0} ms",
+        rise * 1e3
     );
+    println!("φ̇ RMSE vs truth (0.5-3.5 s): IMU {:.4} rad/s, EKF {:.4} rad/s", rms(0.5, 3.5, 3, 4), rms(0.5, 3.5, 3, 5));
     assert!(before.abs() < 3.0, "f̂ before the push {before}");
     assert!(during > 0.7 * 20.0 && during < 1.3 * 20.0, "f̂ during the push {during}");
     assert!(after.abs() < 3.0, "f̂ after the push {after}");
@@ -241,12 +243,18 @@ fn divergence_guard_nan_spike_stale_and_trace_bound_recover_and_never_output_nan
     let mut n = Noise(3);
     let mut log: Vec<(usize, bool, bool)> = Vec::new();
     let mut k_glob = 0usize;
-    let mut run = |kf: &mut EkfFilter, ticks: usize, bad: &dyn Fn(usize) -> Option<(Vector2<f64>, Vector2<f64>)>, log: &mut Vec<(usize, bool, bool)>| {
+    let mut run = |kf: &mut EkfFilter,
+                   ticks: usize,
+                   bad: &dyn Fn(usize) -> Option<(Vector2<f64>, Vector2<f64>)>,
+                   log: &mut Vec<(usize, bool, bool)>| {
         for k in 0..ticks {
-            let (incl, rate) = bad(k).unwrap_or((Vector2::new(1e-3 * n.next(), 1e-3 * n.next()), Vector2::new(0.02 * n.next(), 0.02 * n.next())));
+            let (incl, rate) =
+                bad(k).unwrap_or((Vector2::new(1e-3 * n.next(), 1e-3 * n.next()), Vector2::new(0.02 * n.next(), 0.02 * n.next())));
             let acc = Vector3::new(0.0, 0.0, 9.81 + 0.02 * n.next());
             let e = kf.step(&measure(&incl, &rate, &acc, &w));
-            for v in e.inclination_rad.iter().chain(e.inclination_rate_rad_per_s.iter()).chain(e.external_force_n.iter()).chain(e.z_m.iter()) {
+            for v in
+                e.inclination_rad.iter().chain(e.inclination_rate_rad_per_s.iter()).chain(e.external_force_n.iter()).chain(e.z_m.iter())
+            {
                 assert!(v.is_finite(), "NaN output at tick {k_glob}");
             }
             assert!(e.trace_p.is_finite());
@@ -348,4 +356,3 @@ fn block_ports_swap_with_the_other_estimators_and_step_does_not_allocate() {
     d.step();
     assert!(!d.get(&y).valid);
 }
-

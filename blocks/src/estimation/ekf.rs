@@ -396,12 +396,7 @@ impl EkfFilter {
                     return self.give_up(out);
                 };
                 let zdd = frame_vertical_acceleration(az, &inputs[i], phi_m[i], phid_m[i], 0.0);
-                axes[i] = EkfAxis::init(
-                    Vector5::new(z, phi_m[i], 0.0, phid_m[i], 0.0),
-                    &self.p.r_f,
-                    self.p.initial_force_variance_n2,
-                    zdd,
-                );
+                axes[i] = EkfAxis::init(Vector5::new(z, phi_m[i], 0.0, phid_m[i], 0.0), &self.p.r_f, self.p.initial_force_variance_n2, zdd);
             }
             self.axes = Some(axes);
             self.settle = self.p.settle_steps;
@@ -485,9 +480,21 @@ impl BlockKind for Ekf {
             incl: b.input("inclination_rad", "IMU inclination [φx, φy], rad"),
             rate: b.input("inclination_rate_rad_per_s", "IMU inclination rate [φ̇x, φ̇y], rad/s"),
             _aux: aux_inputs(b),
-            acc: b.input_or("acceleration_m_per_s2", Vector3::new(0.0, 0.0, g), "IMU specific force (IMU frame), m/s² (default upright at rest)"),
-            w_mod: b.input_or("w_mod", TaskSpaceSample::default(), "w_mod of the previous tick (TaskSpaceDelay of force.w_mod); default invalid: fallback"),
-            model_error: b.input_or("model_error_nm", Vector2::zeros(), "model error [ΔT_x, ΔT_y] (5.24)-(5.25), N·m (model_error_compensation)"),
+            acc: b.input_or(
+                "acceleration_m_per_s2",
+                Vector3::new(0.0, 0.0, g),
+                "IMU specific force (IMU frame), m/s² (default upright at rest)",
+            ),
+            w_mod: b.input_or(
+                "w_mod",
+                TaskSpaceSample::default(),
+                "w_mod of the previous tick (TaskSpaceDelay of force.w_mod); default invalid: fallback",
+            ),
+            model_error: b.input_or(
+                "model_error_nm",
+                Vector2::zeros(),
+                "model error [ΔT_x, ΔT_y] (5.24)-(5.25), N·m (model_error_compensation)",
+            ),
             o_incl: b.output("estimated_inclination_rad", "estimated inclination, rad"),
             o_rate: b.output("estimated_inclination_rate_rad_per_s", "estimated inclination rate, rad/s"),
             o_fault: b.output("fault", "bad input, divergence guard or rejected measurement (fallback output)"),

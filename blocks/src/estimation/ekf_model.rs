@@ -274,8 +274,7 @@ impl AxisInput {
             zdd: lin(cog.zdd, feet[0].zdd, feet[1].zdd),
         };
         // Horizontal origin of T: the feet's midpoint (module doc).
-        let (ox, oxd, oxdd) =
-            (0.5 * (feet[0].x + feet[1].x), 0.5 * (feet[0].xd + feet[1].xd), 0.5 * (feet[0].xdd + feet[1].xdd));
+        let (ox, oxd, oxdd) = (0.5 * (feet[0].x + feet[1].x), 0.5 * (feet[0].xd + feet[1].xd), 0.5 * (feet[0].xdd + feet[1].xdd));
         for k in feet.iter_mut().chain(std::iter::once(&mut body)) {
             k.x -= ox;
             k.xd -= oxd;

@@ -45,11 +45,11 @@ pub mod zmp;
 pub use butterworth::{Butterworth, Butterworth2, ButterworthParams};
 pub use ekf::{Ekf, EkfFilter, EkfParams};
 pub use ekf_model::{AxisInput, Dual5, EkfModel};
-pub use model_error::{ModelErrorCompensation, ModelErrorParams};
-pub use task_space_delay::TaskSpaceDelay;
 pub use kinematics::{LegOdometry, OdometrySample};
 pub use lipm_kf::{LipmKalman, LipmKalmanFilter, LipmKalmanParams};
+pub use model_error::{ModelErrorCompensation, ModelErrorParams};
 pub use passthrough::PassThrough;
+pub use task_space_delay::TaskSpaceDelay;
 pub use zmp::{FootZmp, zmp_from_wrenches};
 
 use crate::local::{FootWrenches, JointVector};

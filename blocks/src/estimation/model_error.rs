@@ -270,7 +270,8 @@ impl Block for ModelErrorCompensation {
                     ];
                     let d = self.dt1.step(&u);
                     let g = crate::model::GRAVITY;
-                    let mut e = model_error(self.mass, g, &m.cog_m, &Vector3::new(d[0], d[1], d[2]), &Vector3::new(d[3], d[4], d[5]), &ideal);
+                    let mut e =
+                        model_error(self.mass, g, &m.cog_m, &Vector3::new(d[0], d[1], d[2]), &Vector3::new(d[3], d[4], d[5]), &ideal);
                     let lim = self.p.max_error_nm;
                     e.model_error_nm = e.model_error_nm.map(|v| v.clamp(-lim, lim));
                     self.last = e;

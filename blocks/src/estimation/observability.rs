@@ -47,7 +47,13 @@ impl Observability {
 
 /// `O` of (5.23) for `outputs` at `(x_a, u)`; errors unless `x_a` is an equilibrium
 /// (`|f_c| ≤ tol` componentwise, with `tol` in the state's units per second).
-pub fn observability_matrix(model: &EkfModel, u: &AxisInput, x_a: &Vector5<f64>, outputs: &[Output], tol: f64) -> Result<Observability, String> {
+pub fn observability_matrix(
+    model: &EkfModel,
+    u: &AxisInput,
+    x_a: &Vector5<f64>,
+    outputs: &[Output],
+    tol: f64,
+) -> Result<Observability, String> {
     let (f, a) = model.derivative_and_jacobian(u, x_a);
     if let Some((i, v)) = f.iter().enumerate().find(|(_, v)| !(v.abs() <= tol)) {
         return Err(format!("expected an equilibrium (|f_c| <= {tol}), found f_c[{i}] = {v} at x = {:?}", x_a.as_slice()));
