@@ -196,7 +196,7 @@ impl EkfAxis {
             return Correction::Rejected(f64::INFINITY);
         };
         let nis = (nu.transpose() * s_inv * nu)[(0, 0)];
-        if !(nis <= gate) {
+        if nis.is_nan() || nis > gate {
             return Correction::Rejected(nis);
         }
         let pyt: Matrix5x4<f64> = self.p.fixed_view::<5, 4>(0, 0).into_owned();

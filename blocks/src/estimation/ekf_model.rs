@@ -150,6 +150,8 @@ impl Sub for Dual5 {
         Dual5 { v: self.v - o.v, d: std::array::from_fn(|i| self.d[i] - o.d[i]) }
     }
 }
+// The product and quotient rules need `+`/`−` inside `Mul`/`Div`.
+#[allow(clippy::suspicious_arithmetic_impl)]
 impl Mul for Dual5 {
     type Output = Self;
     #[inline]
@@ -157,6 +159,7 @@ impl Mul for Dual5 {
         Dual5 { v: self.v * o.v, d: std::array::from_fn(|i| self.d[i] * o.v + self.v * o.d[i]) }
     }
 }
+#[allow(clippy::suspicious_arithmetic_impl)]
 impl Div for Dual5 {
     type Output = Self;
     #[inline]

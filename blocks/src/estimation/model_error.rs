@@ -81,8 +81,8 @@ impl<const N: usize> Dt1<N> {
             self.started = true;
             return self.y;
         }
-        for i in 0..N {
-            self.y[i] = (self.t * self.y[i] + u[i] - self.u[i]) / (self.t + self.dt);
+        for ((y, u), u_prev) in self.y.iter_mut().zip(u).zip(&self.u) {
+            *y = (self.t * *y + u - u_prev) / (self.t + self.dt);
         }
         self.u = *u;
         self.y

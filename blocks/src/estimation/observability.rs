@@ -55,7 +55,7 @@ pub fn observability_matrix(
     tol: f64,
 ) -> Result<Observability, String> {
     let (f, a) = model.derivative_and_jacobian(u, x_a);
-    if let Some((i, v)) = f.iter().enumerate().find(|(_, v)| !(v.abs() <= tol)) {
+    if let Some((i, v)) = f.iter().enumerate().find(|(_, v)| v.is_nan() || v.abs() > tol) {
         return Err(format!("expected an equilibrium (|f_c| <= {tol}), found f_c[{i}] = {v} at x = {:?}", x_a.as_slice()));
     }
     let n = 5;
