@@ -2,6 +2,7 @@
 
 use gaitflow_framework::Registry;
 
+pub mod adaptation;
 pub mod estimation;
 pub mod global;
 pub mod local;

@@ -1,0 +1,62 @@
+//! Problem B (thesis 6.5.1) against the thesis's QNX figure (section 6.5.4 / Table 6.5: CoG
+//! optimisation with three CG iterations per direction, max 3.5 ms; our target ≤ 350 µs): three
+//! conjugate-gradient iterations on the section 6.5.1 example (0.8 s horizon, Δt = 4 ms,
+//! reduced model, Table 6.3), from a cold start each time. Baseline in the same run: one plain
+//! forward prediction of the same model over the same grid (`predict`, Euler 4 ms), so the
+//! ratio says how many predictions one solve costs.
+
+#[path = "../blocks/tests/prediction_support/mod.rs"]
+mod prediction_support;
+mod util;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use gaitflow_blocks::adaptation::{CogOptimizer, CogParams};
+use gaitflow_blocks::prediction::params::Saturation;
+use gaitflow_blocks::prediction::{
+    FallCriteria, Integrator, ModelParams, Plane, PredictionInput, ReducedModel, Trajectory, init_reduced, predict,
+};
+use std::hint::black_box;
+
+fn bench(c: &mut Criterion) {
+    let (dt, horizon) = (0.004, 0.8);
+    let motion = prediction_support::walking_in_place();
+    let mut p = ModelParams::for_plane(Plane::Sagittal);
+    p.saturation = Saturation::Smooth { kappa_per_nm: 0.05 };
+    let model = ReducedModel::new(p.clone()).expect("params");
+    let mut input = PredictionInput::default();
+    input.fill_from(&motion, Plane::Sagittal, motion.t0_s, horizon, dt, p.foot_length_m);
+    let (x0, _) = init_reduced(&model, &input.samples[0], 0.15, 0.35);
+    let n = input.samples.len() - 1;
+    let mut opt = CogOptimizer::new(CogParams { max_iterations: 3, ..CogParams::default() }, dt, n);
+    let mut tr = Trajectory::<4>::new(dt, n + 1);
+    let fall = FallCriteria { stop_on_fall: false, ..FallCriteria::default() };
+    let mut evals = 0;
+    let mut g = c.benchmark_group("problem_b");
+    g.bench_function("predict_reduced_4ms", |b| {
+        b.iter_custom(|k| {
+            util::timed("predict", k, || {
+                drop(black_box(predict(&model.system(&input), x0, motion.t0_s, horizon, &Integrator::Euler { dt_s: dt }, &fall, &mut tr)))
+            })
+        })
+    });
+    g.bench_function("cg_3_iterations", |b| {
+        b.iter_custom(|k| {
+            util::timed("cg3", k, || {
+                opt.u.iter_mut().for_each(|u| *u = 0.0);
+                evals = black_box(opt.solve(&model, &input, &x0, None)).evaluations;
+            })
+        })
+    });
+    g.finish();
+    let (base, cg) = (util::mean_ns("predict"), util::mean_ns("cg3"));
+    println!("Problem B, 0.8 s horizon at 4 ms ({n} steps), one direction:");
+    println!("  forward prediction (baseline): {:8.2} us", base / 1e3);
+    println!(
+        "  3 CG iterations ({evals} evaluations): {:8.2} us = {:.1}x the prediction; per direction, thesis max 3500 us, target <= 350 us",
+        cg / 1e3,
+        cg / base
+    );
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
