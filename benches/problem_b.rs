@@ -35,7 +35,7 @@ fn bench(c: &mut Criterion) {
     g.bench_function("predict_reduced_4ms", |b| {
         b.iter_custom(|k| {
             util::timed("predict", k, || {
-                drop(black_box(predict(&model.system(&input), x0, motion.t0_s, horizon, &Integrator::Euler { dt_s: dt }, &fall, &mut tr)))
+                black_box(predict(&model.system(&input), x0, motion.t0_s, horizon, &Integrator::Euler { dt_s: dt }, &fall, &mut tr));
             })
         })
     });

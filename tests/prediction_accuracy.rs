@@ -136,7 +136,7 @@ fn nonlinear_models_predict_the_pushed_robot_better_than_the_lipms() {
         predict(&reduced.system(&input), x0, t0, HORIZON_S, &integ, &fall, &mut t4);
         let e_red = rmse(&run, &t4, |_, x| x[1]);
 
-        let mut lipm_rmse = |m: &Lipm| {
+        let lipm_rmse = |m: &Lipm| {
             let mut t2 = Trajectory::<2>::new(dt, 1000);
             predict(&m.system(&input), m.initial_state(&s0, phi0, phid0), t0, HORIZON_S, &integ, &fall, &mut t2);
             rmse(&run, &t2, |t, x| m.inclination(&input.at(t), x))
