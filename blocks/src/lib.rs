@@ -2,6 +2,7 @@
 
 use gaitflow_framework::Registry;
 
+pub mod adaptation;
 pub mod estimation;
 pub mod global;
 pub mod local;
@@ -18,6 +19,7 @@ pub fn register(r: &mut Registry) {
     local::register(r);
     prediction::register(r);
     estimation::register(r);
+    adaptation::register(r);
     viz::register(r);
     r.add::<sim::robot::SimulatedRobot>().add::<sim::monitor::WalkingMonitor>();
 }

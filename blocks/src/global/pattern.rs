@@ -81,6 +81,7 @@ use super::preview::PreviewController;
 use super::quintic::Track;
 use super::step_planner::foothold;
 use super::support::{Sole, zmp_margin};
+use crate::adaptation::FootholdOffset;
 use crate::signals::{
     Foot, Kin1, Kin3, MAX_PHASES, MotionSample, PhaseInterval, PlannedMotion, Pose2, Step, StepEvent, StepKind, StepPlan, WalkingPhase,
     WalkingState,
@@ -638,6 +639,22 @@ impl PatternGenerator {
     /// which holds the previous motion on entry (its state at `t0` is the initial state).
     /// On a numerical failure `out` keeps the previous motion with `fault` set.
     pub fn plan(&mut self, t0: f64, ev: &StepEvent, state: &WalkingState, plan: &StepPlan, out: &mut PlannedMotion) -> PlanReport {
+        self.plan_from(t0, ev, state, plan, &[Vector3::zeros(); 2], out)
+    }
+
+    /// [`plan`](Self::plan) with the feet of the initial state moved by `foot_offset_m`
+    /// (planning frame): the footholds a trajectory adaptation modified (thesis 6.4, see
+    /// `adaptation`), so the new step starts — and its footholds follow — from where the feet
+    /// actually are. A zero offset plans exactly as `plan`.
+    pub fn plan_from(
+        &mut self,
+        t0: f64,
+        ev: &StepEvent,
+        state: &WalkingState,
+        plan: &StepPlan,
+        foot_offset_m: &[Vector3<f64>; 2],
+        out: &mut PlannedMotion,
+    ) -> PlanReport {
         let p = self.p.clone();
         let (m, mf, g) = (p.total_mass_kg, p.foot_mass_kg, p.gravity_m_per_s2);
         let mb = p.body_mass_kg();
@@ -645,7 +662,12 @@ impl PatternGenerator {
 
         // ---- current state -------------------------------------------------------------
         let (s0, lookup) = out.sample_at(t0);
-        let s0 = if lookup == Lookup::Empty { self.standing_sample() } else { s0 };
+        let mut s0 = if lookup == Lookup::Empty { self.standing_sample() } else { s0 };
+        for (f, d) in s0.feet.iter_mut().zip(foot_offset_m) {
+            if *d != Vector3::zeros() && d.iter().all(|v| v.is_finite()) {
+                f.p += d;
+            }
+        }
         let p_now = three_mass_zmp(&s0.body, &s0.feet, mb, mf, g).unwrap_or(s0.zmp_m);
         let esum0 = if out.samples.is_empty() || out.dt_s <= 0.0 {
             Vector2::zeros()
@@ -932,6 +954,7 @@ pub struct PatternAdapter {
     plan: In<StepPlan>,
     state: In<WalkingState>,
     step_start: EventIn<StepEvent>,
+    foot_offset: In<FootholdOffset>,
     motion: Out<PlannedMotion>,
     reserved: bool,
     last_index: Option<u64>,
@@ -944,6 +967,11 @@ impl PatternAdapter {
             plan: b.input("plan", "step plan (current and future steps)"),
             state: b.input("state", "walking state (the current step as the state machine runs it)"),
             step_start: b.event_in("step_start", "a step starts: plan the motion (make it the block's trigger)"),
+            foot_offset: b.input_or(
+                "foot_offset",
+                FootholdOffset::default(),
+                "footholds moved by a trajectory adaptation (FootTrajectoryModifier via FootholdOffsetDelay; default none)",
+            ),
             motion: b.output("motion", "planned motion over the two-step horizon, sampled on the grid"),
             reserved: false,
             last_index: None,
@@ -975,6 +1003,7 @@ impl PatternAdapter {
         };
         self.last_index = Some(ev.index);
         let plan = *cx.get(&self.plan);
+        let offset = cx.get(&self.foot_offset).feet_m;
         let out = cx.out(&self.motion);
         if !self.reserved {
             // Once, on the first plan (the output slot is the framework's): later plans reuse it.
@@ -982,7 +1011,7 @@ impl PatternAdapter {
             out.samples.reserve(need);
             self.reserved = true;
         }
-        self.generator.plan(t, &ev, &state, &plan, out);
+        self.generator.plan_from(t, &ev, &state, &plan, &offset, out);
         Ok(())
     }
 

@@ -1,0 +1,386 @@
+//! Problem A, decoupled (thesis 6.3.1, 6.4.1): the next footstep position `ΔL` of one plane by
+//! direct shooting on the reduced prediction model, Newton with central differences and the
+//! backtracking line search (Algorithm 2), initial guess from the LIPM heuristic.
+//!
+//! Procedure of one solve ([`PlanarFootstep::setup`] then [`PlanarFootstep::solve`]):
+//!
+//! 1. **Initial integration** ("Algorithm Initialization"): the reduced model (4.24) is
+//!    initialised at the current time `t0` with the estimated `φ`, `φ̇` (Algorithm 1 for `z`)
+//!    and integrated with the *ideal* plan to the end of the current step `t1` (the planned
+//!    touch-down of the current swing foot); `z_r(t1)` is the initial value (6.3) of the
+//!    optimisation, `t_a = t1`, `t_e = t2` (the end of the next step).
+//! 2. **Direct shooting** (6.10): for a candidate `p = ΔL`, the planned motion on `[t1, t2]`
+//!    with the landed foot moved by `p` in the plane's horizontal direction (the swing
+//!    set point of (4.36): the foot lands at `L_id + ΔL` and stays there) is integrated from
+//!    `z_r(t1)`; `J_A(p)` (6.1) is `½ z(t_e)ᵀ S_z z(t_e) + ½ S_p p² + ∫ ½ zᵀ Q z dt` on the
+//!    integration grid (rectangle rule), `z_r = [z, φ − φ_d, ż, φ̇]` (the planned inclination
+//!    is zero in every plan, so this is the thesis's `z_r`).
+//!    The ideal trajectories are sampled once onto the integration grid (6.4.1: "evaluated at
+//!    the time steps for the prediction horizon in advance and are stored into an array");
+//!    an evaluation only rewrites the landed foot's position, its ρ-weighted reference point
+//!    and the feasible moment range of the samples (the centre of pressure stays within the
+//!    soles on the ground, `prediction::input`), then integrates. No allocation after the
+//!    first solve with the longest horizon.
+//! 3. **Newton + Algorithm 2** ([`super::newton::minimize`]), the result bounded to the box
+//!    `P` (6.4): the section 6.6 polytopes are the obstacle issue's part; here `P` is a box
+//!    relative to the ideal foothold.
+//! 4. **Initial guess** (6.16)–(6.18): `p⁰ = k_step,a (Δx_c(t1) + Δẋ_c(t1)/ω)` with the CoG
+//!    error of the three masses at `t1` from the predicted `φ(t1)`, `φ̇(t1)` and
+//!    `ω = √(g / z_c(t1))`.
+//!
+//! Defaults: Table 6.1 (`S_z = 0`, `S_p = 1.3`, `Q = diag(0.001, 3, 0.001, 0.1)`,
+//! `k_step,a = 0.5`, `δ = 0.01`, `α_init = 1`, `c = 0.01`, `ρ = 0.2`); integrator Euler 3 ms
+//! (`euler-c`, thesis 4.3.5). Signs: the model convention of `prediction::input` — `φ > 0`
+//! moves the body towards `+h`, so a push from behind (`φ > 0` sagittal) gives `ΔL_x > 0`.
+
+use super::newton::{Iterates, NewtonParams, Solution, SolveStatus, minimize};
+use crate::prediction::eom::MassSums;
+use crate::prediction::init::init_reduced;
+use crate::prediction::input::{Plane, PredictionInput};
+use crate::prediction::integrate::{FallCause, FallCriteria, Integrator, PredictionReport, Trajectory, predict};
+use crate::prediction::{ModelParams, ReducedModel};
+use crate::signals::{PlannedMotion, WalkingPhase};
+use nalgebra::Vector4;
+use serde::{Deserialize, Serialize};
+
+/// Cost weights and solver settings of Problem A for one plane (module doc; Table 6.1).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ProblemAParams {
+    /// Diagonal of the final-state weight `S_z` on `[z, φ, ż, φ̇]` (Table 6.1: 0).
+    pub s_z: [f64; 4],
+    /// Weight `S_p` of `½ S_p ΔL²`, 1/m² (Table 6.1: 1.3).
+    pub s_p: f64,
+    /// Diagonal of `Q` on `[z, φ, ż, φ̇]` (Table 6.1: diag(0.001, 3, 0.001, 0.1)).
+    pub q: [f64; 4],
+    /// Heuristic factor `k_step,a` of (6.16) (Table 6.1: 0.5).
+    pub k_step_a: f64,
+    /// Newton / line-search settings (Table 6.1).
+    pub newton: NewtonParams,
+    /// Euler step of the shooting integration, s (4.3.5: `euler-c`, 3 ms).
+    pub integrator_dt_s: f64,
+    /// Model parameters; `None`: `ModelParams::for_plane(plane)`.
+    pub model_params: Option<ModelParams>,
+    /// A prediction with `|φ|` beyond this counts as a predicted fall, rad (estimate, as the
+    /// predictor's 0.3 rad).
+    pub fall_inclination_rad: f64,
+}
+
+impl Default for ProblemAParams {
+    fn default() -> Self {
+        ProblemAParams {
+            s_z: [0.0; 4],
+            s_p: 1.3,
+            q: [0.001, 3.0, 0.001, 0.1],
+            k_step_a: 0.5,
+            newton: NewtonParams::default(),
+            integrator_dt_s: 0.003,
+            model_params: None,
+            fall_inclination_rad: 0.3,
+        }
+    }
+}
+
+impl ProblemAParams {
+    pub fn validate(&self) -> Result<(), String> {
+        self.newton.validate()?;
+        let sp = [self.s_p];
+        for v in self.s_z.iter().chain(self.q.iter()).chain(sp.iter()) {
+            if !(v.is_finite() && *v >= 0.0) {
+                return Err(format!("problem A weights: expected finite values >= 0, found {v}"));
+            }
+        }
+        if !(self.s_p > 0.0) {
+            return Err(format!("s_p: expected > 0 (it keeps the Hessian positive definite, 6.4.1), found {}", self.s_p));
+        }
+        if !(self.k_step_a.is_finite() && (0.0..=1.0).contains(&self.k_step_a)) {
+            return Err(format!("k_step_a: expected a value in [0, 1], found {}", self.k_step_a));
+        }
+        if !(self.integrator_dt_s.is_finite() && self.integrator_dt_s > 1e-5 && self.integrator_dt_s <= 0.02) {
+            return Err(format!("integrator_dt_s: expected (1e-5, 0.02] s, found {}", self.integrator_dt_s));
+        }
+        if !(self.fall_inclination_rad.is_finite() && self.fall_inclination_rad > 0.0) {
+            return Err(format!("fall_inclination_rad: expected > 0, found {}", self.fall_inclination_rad));
+        }
+        Ok(())
+    }
+}
+
+/// The current and the next step of a planned motion as Problem A sees them.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepWindows {
+    /// Index of the step whose swing is modified.
+    pub step_index: u64,
+    /// Foot that swings in the current step (0 right, 1 left) and lands at `t1`.
+    pub swing_foot: usize,
+    /// Lift-off `t_ds` and touch-down `t1` of the current swing, s.
+    pub lift_off_s: f64,
+    pub t1_s: f64,
+    /// End of the next step `t2`, s.
+    pub t2_s: f64,
+}
+
+impl StepWindows {
+    /// The SS phase of the current step that ends after `t0` and the end of the SS after it
+    /// (or, when no further swing is planned — a stop — one step duration later, within the
+    /// motion's horizon). `None` when the motion plans no swing after `t0`.
+    pub fn find(motion: &PlannedMotion, t0: f64) -> Option<Self> {
+        let ph = motion.phases();
+        let i = ph.iter().position(|p| p.phase == WalkingPhase::SingleSupport && p.end_s > t0 && p.end_s > p.start_s)?;
+        let cur = ph[i];
+        let next = ph[i + 1..].iter().find(|p| p.phase == WalkingPhase::SingleSupport && p.end_s > p.start_s);
+        let step_start = ph[..i].iter().rev().find(|p| p.step_index == cur.step_index).map(|p| p.start_s).unwrap_or(cur.start_s);
+        let t2 = match next {
+            Some(n) => n.end_s,
+            None => {
+                let d = (cur.end_s - step_start).max(cur.end_s - cur.start_s).max(0.2);
+                (cur.end_s + d).min(motion.end_s().max(cur.end_s + 0.2))
+            }
+        };
+        Some(StepWindows {
+            step_index: cur.step_index,
+            swing_foot: cur.swing_foot.index(),
+            lift_off_s: cur.start_s,
+            t1_s: cur.end_s,
+            t2_s: t2,
+        })
+    }
+}
+
+/// Errors of setting up a solve (the block turns them into its `fault` output).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ProblemAError {
+    #[error("problem A ({plane:?}): expected finite φ, φ̇, found φ = {phi}, φ̇ = {phid}")]
+    NonFiniteState { plane: Plane, phi: f64, phid: f64 },
+    #[error("problem A ({plane:?}): the motion does not cover [t0, t2] = [{t0_s}, {t2_s}] s (it ends at {end_s} s while moving)")]
+    MotionTooShort { plane: Plane, t0_s: f64, t2_s: f64, end_s: f64 },
+    #[error("problem A ({plane:?}): the initial integration from t0 = {t0_s} s to t1 = {t1_s} s did not stay finite")]
+    InitialIntegration { plane: Plane, t0_s: f64, t1_s: f64 },
+}
+
+/// Per-sample data of the shooting horizon that an evaluation rewrites.
+#[derive(Clone, Copy, Debug, Default)]
+struct Base {
+    /// Horizontal positions of both feet (ideal).
+    x: [f64; 2],
+    /// Planned vertical contact force (from the ideal moment range), N.
+    fz: f64,
+}
+
+/// Result of [`PlanarFootstep::setup`].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SetupReport {
+    pub windows: StepWindows,
+    /// `z_r(t1)` of the initial integration `[z, φ, ż, φ̇]`.
+    pub z1: [f64; 4],
+    /// Heuristic initial guess `p⁰` (6.16), m (before bounding).
+    pub p0_m: f64,
+    /// The initial integration predicted a fall before `t1`.
+    pub fell_before_t1: bool,
+}
+
+/// Problem A for one plane (module doc). Buffers are reused across solves.
+pub struct PlanarFootstep {
+    pub params: ProblemAParams,
+    plane: Plane,
+    model: ReducedModel,
+    foot_length_m: f64,
+    head: PredictionInput,
+    shoot: PredictionInput,
+    base: Vec<Base>,
+    traj: Trajectory<4>,
+    setup: Option<SetupReport>,
+    last_report: PredictionReport,
+}
+
+impl PlanarFootstep {
+    pub fn new(plane: Plane, params: ProblemAParams) -> Result<Self, String> {
+        params.validate()?;
+        let mp = params.model_params.clone().unwrap_or_else(|| ModelParams::for_plane(plane));
+        let model = ReducedModel::new(mp.clone())?;
+        let n = PredictionInput::grid_len(2.5, params.integrator_dt_s);
+        Ok(PlanarFootstep {
+            plane,
+            foot_length_m: mp.foot_length_m,
+            model,
+            head: PredictionInput::with_capacity(n),
+            shoot: PredictionInput::with_capacity(n),
+            base: Vec::with_capacity(n),
+            traj: Trajectory::new(params.integrator_dt_s, n + 1),
+            setup: None,
+            last_report: PredictionReport::default(),
+            params,
+        })
+    }
+
+    pub fn plane(&self) -> Plane {
+        self.plane
+    }
+
+    fn fall_criteria(&self) -> FallCriteria {
+        // Integrate to the end even past the fall limit: the cost then reflects the
+        // divergence; a non-finite state ends the integration (cost = ∞).
+        FallCriteria { max_abs_inclination_rad: self.params.fall_inclination_rad, max_flight_s: 0.1, stop_on_fall: false }
+    }
+
+    /// Initial integration from `t0` to `t1` with the ideal plan (module doc, step 1) and the
+    /// shooting input on `[t1, t2]`. `phi`, `phid` are in the model convention.
+    pub fn setup(&mut self, motion: &PlannedMotion, w: &StepWindows, t0: f64, phi: f64, phid: f64) -> Result<SetupReport, ProblemAError> {
+        let plane = self.plane;
+        self.setup = None;
+        if !(phi.is_finite() && phid.is_finite()) {
+            return Err(ProblemAError::NonFiniteState { plane, phi, phid });
+        }
+        let dt = self.params.integrator_dt_s;
+        let t1 = w.t1_s.max(t0);
+        // Whole grid steps within the motion (its horizon ends at t2 exactly).
+        let t_end = if motion.at_rest_after_end { w.t2_s } else { w.t2_s.min(motion.end_s()) };
+        let n = (((t_end - t1) / dt) + 1e-9).floor().max(1.0);
+        let t2 = t1 + n * dt;
+        // Step 1: initial integration with the ideal plan.
+        let h1 = (t1 - t0).max(0.0);
+        self.head.fill_from(motion, plane, t0, h1.max(dt), dt, self.foot_length_m);
+        self.shoot.fill_from(motion, plane, t1, t2 - t1, dt, self.foot_length_m);
+        if self.head.beyond_motion || self.shoot.beyond_motion {
+            return Err(ProblemAError::MotionTooShort { plane, t0_s: t0, t2_s: t2, end_s: motion.end_s() });
+        }
+        let s0 = self.head.samples[0];
+        let (x0, _) = init_reduced(&self.model, &s0, phi, phid);
+        let crit = self.fall_criteria();
+        let z1 = if h1 > 1e-9 {
+            let integ = Integrator::Euler { dt_s: dt };
+            self.traj.dt_s = dt;
+            let r = predict(&self.model.system(&self.head), x0, t0, h1, &integ, &crit, &mut self.traj);
+            let last = self.traj.last().copied().unwrap_or(x0);
+            if r.cause == FallCause::Numerical || !last.iter().all(|v| v.is_finite()) {
+                return Err(ProblemAError::InitialIntegration { plane, t0_s: t0, t1_s: t1 });
+            }
+            self.last_report = r;
+            last
+        } else {
+            x0
+        };
+        let fell_before_t1 = h1 > 1e-9 && self.last_report.fell;
+        // Shooting input: remember the ideal foot positions and vertical forces.
+        self.base.clear();
+        let half = 0.5 * self.foot_length_m;
+        for s in &self.shoot.samples {
+            let (mut lo, mut up) = (f64::INFINITY, f64::NEG_INFINITY);
+            for (f, c) in s.feet.iter().zip(s.contact) {
+                if c {
+                    lo = lo.min(f.x - half);
+                    up = up.max(f.x + half);
+                }
+            }
+            let fz = if lo.is_finite() && up - lo > 1e-9 { (s.t_max_nm - s.t_min_nm) / (up - lo) } else { 0.0 };
+            self.base.push(Base { x: [s.feet[0].x, s.feet[1].x], fz });
+        }
+        // Heuristic (6.16)-(6.18) at t1.
+        let s1 = self.shoot.samples[0];
+        let p = self.model.params();
+        let ms = MassSums::new(&s1, p.body_mass_kg(), p.foot_mass_kg);
+        let (sn, c) = z1[1].sin_cos();
+        let pd = z1[3];
+        let dx = ((c - 1.0) * ms.mx + sn * ms.mz) / ms.m;
+        let dxd = ((c - 1.0) * ms.mxd - sn * pd * ms.mx + sn * ms.mzd + c * pd * ms.mz) / ms.m;
+        let zc = (ms.mz / ms.m).max(0.1);
+        let omega = (p.gravity_m_per_s2 / zc).sqrt();
+        let p0 = self.params.k_step_a * (dx + dxd / omega);
+        let rep =
+            SetupReport { windows: *w, z1: [z1[0], z1[1], z1[2], z1[3]], p0_m: if p0.is_finite() { p0 } else { 0.0 }, fell_before_t1 };
+        self.setup = Some(rep);
+        Ok(rep)
+    }
+
+    /// Writes the landed foot's modification `p` into the shooting input.
+    fn apply(&mut self, p: f64) {
+        let Some(rep) = self.setup else { return };
+        let landed = rep.windows.swing_foot.min(1);
+        let half = 0.5 * self.foot_length_m;
+        for (s, b) in self.shoot.samples.iter_mut().zip(&self.base) {
+            let mut x = b.x;
+            x[landed] += p;
+            s.feet[0].x = x[0];
+            s.feet[1].x = x[1];
+            let cbar = s.rho[0] * x[0] + s.rho[1] * x[1];
+            let (mut lo, mut up) = (f64::INFINITY, f64::NEG_INFINITY);
+            for (xi, c) in x.iter().zip(s.contact) {
+                if c {
+                    lo = lo.min(xi - half);
+                    up = up.max(xi + half);
+                }
+            }
+            if !lo.is_finite() {
+                (lo, up) = (cbar, cbar);
+            }
+            s.cbar_m = cbar;
+            s.t_min_nm = -(up - cbar) * b.fz;
+            s.t_max_nm = -(lo - cbar) * b.fz;
+        }
+    }
+
+    /// `J_A(p)` (6.1) for the prepared problem; `∞` before a setup or for a non-finite
+    /// prediction. One call = one integration over `[t1, t2]`.
+    pub fn cost(&mut self, p: f64) -> f64 {
+        let Some(rep) = self.setup else { return f64::INFINITY };
+        if !p.is_finite() {
+            return f64::INFINITY;
+        }
+        self.apply(p);
+        let dt = self.params.integrator_dt_s;
+        let t1 = self.shoot.t0_s;
+        let horizon = self.shoot.end_s() - t1;
+        let z1 = Vector4::from(rep.z1);
+        let crit = self.fall_criteria();
+        self.traj.dt_s = dt;
+        let r = predict(&self.model.system(&self.shoot), z1, t1, horizon, &Integrator::Euler { dt_s: dt }, &crit, &mut self.traj);
+        self.last_report = r;
+        if r.cause == FallCause::Numerical {
+            return f64::INFINITY;
+        }
+        let q = &self.params.q;
+        let quad = |x: &Vector4<f64>, wgt: &[f64; 4]| 0.5 * (0..4).map(|i| wgt[i] * x[i] * x[i]).sum::<f64>();
+        let n = self.traj.states.len();
+        let mut j = 0.0;
+        for x in &self.traj.states[..n.saturating_sub(1)] {
+            j += quad(x, q) * dt;
+        }
+        if let Some(last) = self.traj.states.last() {
+            j += quad(last, &self.params.s_z);
+        }
+        j += 0.5 * self.params.s_p * p * p;
+        if j.is_finite() { j } else { f64::INFINITY }
+    }
+
+    /// The report of the last integration (e.g. after `cost(p*)`: fall flag, largest `|φ|`).
+    pub fn last_report(&self) -> &PredictionReport {
+        &self.last_report
+    }
+
+    /// The states of the last integration on the grid `t1 + k dt`.
+    pub fn last_trajectory(&self) -> &Trajectory<4> {
+        &self.traj
+    }
+
+    /// Solves the prepared problem from the heuristic guess, bounded to `[lo_m, hi_m]`.
+    /// Afterwards the last integration is the one of the result (for its fall flag).
+    pub fn solve(&mut self, lo_m: f64, hi_m: f64, trace: Option<&mut Iterates<1>>) -> Solution<1> {
+        let Some(rep) = self.setup else {
+            return Solution {
+                p: [0.0],
+                cost0: f64::INFINITY,
+                cost: f64::INFINITY,
+                iterations: 0,
+                evaluations: 0,
+                steepest_descent_steps: 0,
+                status: SolveStatus::NonFinite,
+            };
+        };
+        let prm = self.params.newton;
+        let s_p = self.params.s_p;
+        let sol = minimize(|p: &[f64; 1]| self.cost(p[0]), [rep.p0_m], [lo_m], [hi_m], [s_p], &prm, trace);
+        // Leave the result's prediction in the buffers (counted as an evaluation).
+        let _ = self.cost(sol.p[0]);
+        Solution { evaluations: sol.evaluations + 1, ..sol }
+    }
+}

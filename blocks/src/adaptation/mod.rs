@@ -1,0 +1,104 @@
+//! Model-predictive trajectory adaptation (thesis chapter 6): Problem A — the next footstep
+//! position by direct shooting on the reduced prediction model (6.4.1), the predictive
+//! inclination compensation of the swing foot (6.4.3) and the continuous replanning of the leg
+//! modifications (6.4.4) — run at 50 Hz and applied to the ideal task-space target `w_d` at
+//! 1 kHz.
+//!
+//! | file | what | equations | block kind | rate |
+//! |---|---|---|---|---|
+//! | [`newton`] | Newton with central differences, PD safeguard, Algorithm 2; BFGS variant | (6.11)–(6.15), (6.24), (6.25) | — | — |
+//! | [`footstep`] | Problem A for one plane: initial integration, shooting cost `J_A`, heuristic | (6.1)–(6.4), (6.10), (6.16)–(6.18) | — | — |
+//! | [`inclination`] | predictive inclination compensation, stance-height rule | (6.27)–(6.31) | — | — |
+//! | [`replanning`] | C² quintic replanning of one modified coordinate | (6.32)–(6.33) | — | — |
+//! | [`optimizer`] | estimated state + planned motion → Γ, fall flag, evaluations | Fig. 6.9 | `FootstepOptimizer` | 50 Hz |
+//! | [`modifier`] | Γ → `Δw_legs(t)`, `w_d + Δw` (6.34), early-contact stop, foothold hand-over | (6.33), (6.34) | `FootTrajectoryModifier` | 1 kHz |
+//! | [`offset_delay`] | one-tick delay of the foothold hand-over to the pattern generator | — | `FootholdOffsetDelay` | 1 kHz |
+//!
+//! Data flow (graphs/push_in_place_adapt.ron): `pattern.motion` and the estimated inclination
+//! (`robot.inclination_*` or an estimator's `estimated_*`) → `FootstepOptimizer` (50 Hz) →
+//! `modification` (a [`FootModification`], crossing to the 1 kHz group one 50 Hz period later
+//! by logical execution time) → `FootTrajectoryModifier` between `sampler.w_d` and the local
+//! control (`stab.w_d`, `force.w_d`).
+//!
+//! **The modified footstep persists** as the new stance position: when the next step starts,
+//! the ideal pattern generator plans the new step from the feet where they actually are
+//! (thesis 3.2.3: trajectories "continue from the current state"; Fig. 2.9, 7.8: after a
+//! modified step the robot keeps walking from the modified foothold). The modifier publishes
+//! the horizontal part of its current modification as a [`FootholdOffset`]; the pattern
+//! generator (input `foot_offset`, read one tick late through `FootholdOffsetDelay` to break
+//! the loop pattern → sampler → modifier → pattern) adds it to the feet of its initial state,
+//! and the modifier subtracts the same amount from its own trajectories when the new motion
+//! arrives, so `w_d + Δw` is continuous (in position, velocity and acceleration) across the
+//! hand-over. Height and orientation modifications stay with the modifier (the stance foot's
+//! height follows the rule (6.30), its orientation is kept).
+
+pub mod footstep;
+pub mod inclination;
+pub mod modifier;
+pub mod newton;
+pub mod offset_delay;
+pub mod optimizer;
+pub mod replanning;
+
+pub use footstep::{PlanarFootstep, ProblemAParams, StepWindows};
+pub use modifier::{FootTrajectoryModifier, ModifierParams};
+pub use newton::{NewtonParams, Solution, SolveStatus, minimize};
+pub use offset_delay::FootholdOffsetDelay;
+pub use optimizer::{FootstepOptimizer, FootstepOptimizerCore, OptimizerParams};
+
+use crate::signals::Foot;
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+/// The 50 Hz result Γ (6.32) with what the 1 kHz modifier needs to apply it and the
+/// optimiser's diagnostics. Directions `[x, y]` are in the frame `T` of the step
+/// (`origin_yaw_rad` is its heading in the planning frame). No field is ever NaN.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct FootModification {
+    /// False: no modification (no swing planned, or the solve failed and nothing was held).
+    pub valid: bool,
+    /// Counts solves (a new value means "replan").
+    pub sequence: u64,
+    /// Logical time of the solve, s.
+    pub time_s: f64,
+    /// Step whose swing is modified, its swing foot, lift-off and touch-down, s.
+    pub step_index: u64,
+    pub swing_foot: Foot,
+    pub lift_off_s: f64,
+    pub touch_down_s: f64,
+    /// Heading of `T` in the planning frame, rad.
+    pub origin_yaw_rad: f64,
+    /// `[ΔL_x, ΔL_y]` in `T`, m.
+    pub dl_m: [f64; 2],
+    /// `[Δc_φx, Δc_φy]` (6.28), (6.29).
+    pub dc_phi: [f64; 2],
+    /// First term of (6.31), m (the modifier adds `Δz_st` of (6.30)).
+    pub dz_sw_geometric_m: f64,
+    /// Predicted inclination at `t1`, `[φx, φy]` (stabilisation convention), rad.
+    pub predicted_inclination_t1_rad: [f64; 2],
+    /// Cost at the heuristic guess and at the result, `[sagittal, lateral]`.
+    pub cost0: [f64; 2],
+    pub cost: [f64; 2],
+    /// Newton iterations and cost evaluations, `[sagittal, lateral]`.
+    pub iterations: [u32; 2],
+    pub evaluations: [u32; 2],
+    /// The prediction with the result still falls (`|φ|` beyond the limit before `t2`).
+    pub fall_predicted: bool,
+    /// A plane's solve failed; the previous value of that plane was kept.
+    pub fault: bool,
+}
+gaitflow_framework::impl_signal!(FootModification, "gaitflow::FootModification");
+
+/// Horizontal foot position offsets handed to the pattern generator (module doc), planning
+/// frame, m (`z` is always 0).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct FootholdOffset {
+    pub feet_m: [Vector3<f64>; 2],
+}
+gaitflow_framework::impl_signal!(FootholdOffset, "gaitflow::FootholdOffset");
+
+/// Registers the adaptation block kinds and signal types.
+pub fn register(r: &mut gaitflow_framework::Registry) {
+    r.add_signal::<FootModification>().add_signal::<FootholdOffset>();
+    r.add::<FootstepOptimizer>().add::<FootTrajectoryModifier>().add::<FootholdOffsetDelay>();
+}

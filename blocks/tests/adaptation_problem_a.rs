@@ -1,0 +1,177 @@
+//! Problem A (thesis 6.4.1) on a planned motion of walking in place from the real global
+//! control (state machine, step planner, ideal pattern generator), after a push from behind.
+
+#[path = "prediction_support/mod.rs"]
+mod prediction_support;
+
+use gaitflow_blocks::adaptation::footstep::{PlanarFootstep, ProblemAParams, StepWindows};
+use gaitflow_blocks::adaptation::newton::Iterates;
+use gaitflow_blocks::adaptation::optimizer::{FootstepOptimizerCore, OptimizerParams};
+use gaitflow_blocks::prediction::Plane;
+use gaitflow_blocks::signals::PlannedMotion;
+
+/// The state right after a push from behind: a 10 N s push at 1.2 m height gives an angular
+/// momentum of 12 N·m·s about the stance foot, on ≈ 60 kg · (0.9 m)² that is φ̇ ≈ 0.25 rad/s;
+/// we take a slightly stronger one (model convention: positive = forward).
+const PHI: f64 = 0.02;
+const PHID: f64 = 0.3;
+
+fn motion_and_t0() -> (PlannedMotion, f64) {
+    let m = prediction_support::walking_in_place();
+    // 0.6 s into the 0.8 s step (its SS, 0.2 s before the touch-down t1); the next step ends
+    // at t2.
+    let t0 = m.t0_s + 0.6;
+    (m, t0)
+}
+
+#[test]
+fn newton_reaches_the_sampled_minimum_within_1_mm_in_4_iterations() {
+    // Thesis Fig. 6.3 (Table 6.1 weights): "the optimization is able to converge almost to the
+    // minimum of J_A" in four iterations. Claim checked: |ΔL_x* − argmin_sampled J_A| ≤ 1 mm
+    // with at most 4 Newton iterations (Algorithm 2 line search).
+    let (motion, t0) = motion_and_t0();
+    let w = StepWindows::find(&motion, t0).expect("a swing is planned");
+    let mut pa = PlanarFootstep::new(Plane::Sagittal, ProblemAParams::default()).unwrap();
+    let rep = pa.setup(&motion, &w, t0, PHI, PHID).unwrap();
+    eprintln!(
+        "t0 = {t0:.3} s, t1 = {:.3} s, t2 = {:.3} s; z_r(t1) = [{:.5}, {:.4}, {:.4}, {:.4}], heuristic p0 = {:.4} m",
+        w.t1_s, w.t2_s, rep.z1[0], rep.z1[1], rep.z1[2], rep.z1[3], rep.p0_m
+    );
+    // The cost landscape sampled at 1 mm (as Fig. 6.3).
+    let (mut best_p, mut best_j) = (0.0, f64::INFINITY);
+    let mut table = String::new();
+    for i in 0..=500 {
+        let p = -0.1 + i as f64 * 1e-3;
+        let j = pa.cost(p);
+        if j < best_j {
+            best_j = j;
+            best_p = p;
+        }
+        if i % 50 == 0 {
+            table += &format!("  J_A({p:+.3}) = {j:.5}\n");
+        }
+    }
+    eprintln!("sampled landscape:\n{table}  sampled minimum: J_A({best_p:+.4}) = {best_j:.6}");
+    let mut tr = Iterates::<1>::default();
+    let sol = pa.solve(-0.2, 0.3, Some(&mut tr));
+    for k in 0..tr.count {
+        eprintln!("  iteration {k}: ΔL_x = {:+.5} m, J_A = {:.6}", tr.p[k][0], tr.cost[k]);
+    }
+    eprintln!(
+        "Newton: ΔL_x = {:+.5} m, J_A = {:.6} (from {:.6}), {} iterations, {} evaluations, {} steepest-descent steps, {:?}",
+        sol.p[0], sol.cost, sol.cost0, sol.iterations, sol.evaluations, sol.steepest_descent_steps, sol.status
+    );
+    assert!(sol.iterations <= 4, "{sol:?}");
+    assert!((sol.p[0] - best_p).abs() <= 1e-3 + 0.5e-3, "Newton {:.4} vs sampled minimum {best_p:.4}", sol.p[0]);
+    assert!(sol.cost <= best_j * (1.0 + 1e-3), "{} > {best_j}", sol.cost);
+    // A push from behind is answered by a step forward.
+    assert!(sol.p[0] > 0.01, "{sol:?}");
+    // And the optimised step reduces the cost markedly (Fig. 6.5: "the costs are significantly
+    // reduced by the optimization right after the disturbance").
+    let j0 = pa.cost(0.0);
+    eprintln!("J_A(0) = {j0:.5} (ideal foothold) -> {:.5}", sol.cost);
+    assert!(sol.cost < 0.8 * j0);
+}
+
+#[test]
+fn undisturbed_costs_and_modifications_are_small() {
+    // Thesis Fig. 6.5: "in the undisturbed case initial and optimized costs are close to zero".
+    let (motion, t0) = motion_and_t0();
+    let mut core = FootstepOptimizerCore::new(OptimizerParams::default()).unwrap();
+    let calm = core.update(&motion, t0, [0.0, 0.0], [0.0, 0.0]);
+    // Pushed from behind: φx < 0 in the stabilisation's convention (forward inclination).
+    let pushed = core.update(&motion, t0, [-PHI, 0.0], [-PHID, 0.0]);
+    for (n, m) in [("undisturbed", calm), ("pushed", pushed)] {
+        eprintln!(
+            "{n}: ΔL = [{:+.4}, {:+.4}] m, cost0 = [{:.5}, {:.5}], cost = [{:.5}, {:.5}], evaluations {:?}, iterations {:?}, \
+             φ(t1) = [{:+.4}, {:+.4}] rad, Δc_φ = [{:+.4}, {:+.4}], Δz_sw(geom) = {:+.4} m, fall {}",
+            m.dl_m[0],
+            m.dl_m[1],
+            m.cost0[0],
+            m.cost0[1],
+            m.cost[0],
+            m.cost[1],
+            m.evaluations,
+            m.iterations,
+            m.predicted_inclination_t1_rad[0],
+            m.predicted_inclination_t1_rad[1],
+            m.dc_phi[0],
+            m.dc_phi[1],
+            m.dz_sw_geometric_m,
+            m.fall_predicted
+        );
+    }
+    assert!(calm.valid && pushed.valid);
+    assert!(calm.dl_m[0].abs() < 0.02 && calm.dl_m[1].abs() < 0.02, "{calm:?}");
+    assert!(pushed.cost0[0] > 20.0 * calm.cost0[0].max(1e-6), "{pushed:?}");
+    assert!(pushed.dl_m[0] > 0.02);
+    // The budget of the thesis: at most six evaluations per iteration (+1 for the result).
+    for k in 0..2 {
+        assert!(pushed.evaluations[k] <= 6 * pushed.iterations[k] + 2, "{pushed:?}");
+    }
+}
+
+#[test]
+fn adversarial_states_give_no_nan() {
+    // Robustness (issue 7): huge inclinations and rates must neither panic nor produce NaN.
+    let (motion, t0) = motion_and_t0();
+    let mut core = FootstepOptimizerCore::new(OptimizerParams::default()).unwrap();
+    for (incl, rate) in
+        [([1.2, -1.0], [5.0, -5.0]), ([f64::NAN, 0.0], [0.0, 0.0]), ([0.0, 0.0], [f64::INFINITY, 0.0]), ([-0.4, 0.3], [-3.0, 2.0])]
+    {
+        let m = core.update(&motion, t0, incl, rate);
+        let v = serde_json::to_value(m).unwrap();
+        eprintln!("{incl:?} {rate:?}: ΔL = {:?}, fault {}, fall {}", m.dl_m, m.fault, m.fall_predicted);
+        assert!(!v.to_string().contains("null"), "{v}");
+        assert!(m.dl_m[0] >= -0.2 && m.dl_m[0] <= 0.3, "bounded to P: {m:?}");
+    }
+    // An empty motion: no modification.
+    let none = core.update(&PlannedMotion::default(), 0.0, [0.0; 2], [0.0; 2]);
+    assert!(!none.valid);
+}
+
+#[test]
+fn newton_versus_the_sampled_minimum_over_push_states() {
+    // Study (printed): how close Newton + Algorithm 2 (Table 6.1, 4 iterations) gets to the
+    // sampled minimum over a range of post-push states and solve times. The landscape is not
+    // smooth (contacts open and close with ΔL), so the claim asserted is only the one that
+    // holds for every state: the result never costs more than the heuristic guess p⁰, and it
+    // stays in P.
+    let (motion, t_start) = motion_and_t0();
+    let mut rows = String::from("t0-step  φ0     φ̇0    φ(t1)   p0      sampled  J*       Newton   J        it ev  status\n");
+    let mut within_1mm = 0;
+    let mut n = 0;
+    for dt0 in [0.0, 0.3, 0.5] {
+        for (phi, phid) in [(0.02, 0.3), (0.02, 0.35), (0.03, 0.4), (0.01, 0.4)] {
+            let t0 = t_start - 0.6 + 0.1 + dt0;
+            let w = StepWindows::find(&motion, t0).unwrap();
+            let mut pa = PlanarFootstep::new(Plane::Sagittal, ProblemAParams::default()).unwrap();
+            let rep = pa.setup(&motion, &w, t0, phi, phid).unwrap();
+            let (mut bp, mut bj) = (0.0, f64::INFINITY);
+            for i in 0..=500 {
+                let p = -0.2 + i as f64 * 1e-3;
+                let j = pa.cost(p);
+                if j < bj {
+                    bj = j;
+                    bp = p;
+                }
+            }
+            let sol = pa.solve(-0.2, 0.3, None);
+            n += 1;
+            within_1mm += usize::from((sol.p[0] - bp).abs() <= 1.5e-3);
+            rows += &format!(
+                "{:.2}     {phi:.2}  {phid:.2}  {:+.3}  {:+.4} {bp:+.4}  {bj:.5}  {:+.4}  {:.5}  {}  {:>2}  {:?}\n",
+                0.1 + dt0,
+                rep.z1[1],
+                rep.p0_m,
+                sol.p[0],
+                sol.cost,
+                sol.iterations,
+                sol.evaluations,
+                sol.status
+            );
+            assert!(sol.cost <= sol.cost0 && sol.p[0] >= -0.2 && sol.p[0] <= 0.3, "{sol:?}");
+        }
+    }
+    eprintln!("{rows}Newton within 1 mm (+ sampling) of the sampled minimum in {within_1mm} of {n} states");
+}
