@@ -1,0 +1,62 @@
+//! Trajectory adaptation of thesis chapter 6, Problem A "both directions" (Table 6.5 "Adapt
+//! total": avg 1000 µs, max 2500 µs on the QNX computer; target here ≤ 200 µs): one call of
+//! `FootstepOptimizerCore::update` — initial integration to t1 and the Newton solve in x and
+//! y (decoupled, reduced model, Euler 3 ms), inclination compensation — on a walking-in-place
+//! motion after a push from behind. Baseline in the same run: one shooting evaluation (one
+//! integration of the reduced model over [t1, t2]), so the ratio is the cost in evaluations.
+
+#[path = "../blocks/tests/prediction_support/mod.rs"]
+mod prediction_support;
+mod util;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use gaitflow_blocks::adaptation::footstep::{PlanarFootstep, ProblemAParams, StepWindows};
+use gaitflow_blocks::adaptation::optimizer::{FootstepOptimizerCore, OptimizerParams};
+use gaitflow_blocks::prediction::Plane;
+use std::hint::black_box;
+
+fn bench(c: &mut Criterion) {
+    let motion = prediction_support::walking_in_place();
+    let t0 = motion.t0_s + 0.6;
+    // Pushed from behind (stabilisation convention: forward = φx < 0), as the Problem A test.
+    let (incl, rate) = ([-0.02, 0.0], [-0.3, 0.0]);
+    let mut core = FootstepOptimizerCore::new(OptimizerParams::default()).expect("params");
+    let w = StepWindows::find(&motion, t0).expect("swing");
+    let mut one = PlanarFootstep::new(Plane::Sagittal, ProblemAParams::default()).expect("params");
+    one.setup(&motion, &w, t0, 0.02, 0.3).expect("setup");
+    let probe = core.update(&motion, t0, incl, rate);
+    let evals = probe.evaluations[0] + probe.evaluations[1];
+
+    let mut g = c.benchmark_group("adaptation");
+    g.bench_function("one_evaluation", |b| {
+        b.iter_custom(|n| {
+            util::timed("eval", n, || {
+                black_box(one.cost(black_box(0.03)));
+            })
+        })
+    });
+    g.bench_function("problem_a_both_directions", |b| {
+        b.iter_custom(|n| {
+            util::timed("adapt", n, || {
+                black_box(core.update(&motion, t0, incl, rate));
+            })
+        })
+    });
+    g.finish();
+    let (e, a) = (util::mean_ns("eval"), util::mean_ns("adapt"));
+    println!("Problem A (walking in place, pushed):");
+    println!(
+        "  one shooting evaluation (reduced model, [t1, t2] = 0.8 s, Euler 3 ms): {:.1} us (baseline; thesis: ~150 us per evaluation, 6.4.2)",
+        e / 1e3
+    );
+    println!(
+        "  both directions (Adapt total): {:.1} us = {:.1}x one evaluation, {evals} evaluations (x: {}, y: {}); thesis avg 1000 us, max 2500 us; target <= 200 us",
+        a / 1e3,
+        a / e,
+        probe.evaluations[0],
+        probe.evaluations[1]
+    );
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
