@@ -60,12 +60,37 @@ fn print(name: &str, v: &Verdict) {
 
 #[test]
 fn footstep_adaptation_against_adaptation_off_on_a_20_ns_push() {
+    // Thesis ch. 6 / 7.2 claim: the adaptation stabilises pushes the local control alone
+    // cannot. Measured before this issue: 10 N s is survived without adaptation, 20 and 30 N s
+    // topple it (tests/closed_loop.rs). Same push (20 N s from behind at 5.8 s), same seed.
     let sets = [push(20.0)];
     let off = run("ablation/adaptation_off.ron", &sets, 10.0);
     print("adaptation_off, 20 N s", &off);
     let on = run("push_in_place_adapt.ron", &sets, 10.0);
     print("push_in_place_adapt, 20 N s", &on);
-    // The 20 N s push topples the stack without adaptation (measured before adaptation
-    // existed, see the brief / tests/closed_loop.rs for 30 N s).
     assert!(off.fell_at_s > 5.8, "adaptation_off survived 20 N s:\n{}", off.summary);
+    assert!(on.fell_at_s < 0.0, "the adapted stack fell from 20 N s:\n{}", on.summary);
+    assert!(on.max_inclination_rad[0] < 0.15, "{}", on.summary);
+    // The recovery is a footstep modification, not luck.
+    assert!(on.summary.contains("modified steps") && !on.summary.contains(" 0 modified steps"), "{}", on.summary);
+}
+
+#[test]
+fn footstep_adaptation_keeps_walking_in_place_and_survives_10_ns() {
+    // Undisturbed walking in place with the adaptation running must stay as good as without
+    // (walk_in_place: max |φx| 0.0020, |φy| 0.0069 rad, drift 0.03 m, tests/closed_loop.rs);
+    // the 10 N s push of the main job is survived with and without adaptation.
+    let calm = run("push_in_place_adapt.ron", &["blocks.robot.params.pushes=[]".to_string()], 10.0);
+    print("push_in_place_adapt, no push", &calm);
+    assert!(calm.fell_at_s < 0.0, "{}", calm.summary);
+    assert!(calm.max_inclination_rad.iter().all(|x| *x < 0.03), "{}", calm.summary);
+    assert!(calm.distance_m[0].hypot(calm.distance_m[1]) < 0.3, "{}", calm.summary);
+    let ten = run("push_in_place_adapt.ron", &[push(10.0)], 10.0);
+    print("push_in_place_adapt, 10 N s", &ten);
+    assert!(ten.fell_at_s < 0.0, "{}", ten.summary);
+    // 30 N s (topples the stack without adaptation, tests/closed_loop.rs): survived, but
+    // marginally (measured: max |φx| 0.279 rad = 16°, four modified steps).
+    let thirty = run("push_in_place_adapt.ron", &[push(30.0)], 10.0);
+    print("push_in_place_adapt, 30 N s", &thirty);
+    assert!(thirty.fell_at_s < 0.0, "{}", thirty.summary);
 }
