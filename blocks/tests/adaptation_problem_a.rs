@@ -4,10 +4,10 @@
 #[path = "prediction_support/mod.rs"]
 mod prediction_support;
 
-use gaitflow_blocks::adaptation::footstep::{PlanarFootstep, ProblemAParams, StepWindows};
+use gaitflow_blocks::adaptation::footstep::{MotionGrid, PlanarFootstep, ProblemAParams, StepWindows};
 use gaitflow_blocks::adaptation::newton::Iterates;
 use gaitflow_blocks::adaptation::optimizer::{FootstepOptimizerCore, OptimizerParams};
-use gaitflow_blocks::prediction::Plane;
+use gaitflow_blocks::prediction::{ModelParams, Plane, PredictionInput};
 use gaitflow_blocks::signals::PlannedMotion;
 
 /// The state right after a push from behind: a 10 N s push at 1.2 m height gives an angular
@@ -174,4 +174,37 @@ fn newton_versus_the_sampled_minimum_over_push_states() {
         }
     }
     eprintln!("{rows}Newton within 1 mm (+ sampling) of the sampled minimum in {within_1mm} of {n} states");
+}
+
+#[test]
+fn the_shared_motion_grid_projects_as_the_prediction_input_does() {
+    // MotionGrid samples the motion once for both planes; its projection must equal
+    // PredictionInput::fill_from on the same grid (prediction::input), sample by sample.
+    let (motion, t0) = motion_and_t0();
+    let dt = 0.003;
+    let mut grid = MotionGrid::default();
+    grid.sample(&motion, t0, 200, dt);
+    for plane in [Plane::Sagittal, Plane::Lateral] {
+        let l = ModelParams::for_plane(plane).foot_length_m;
+        let mut a = PredictionInput::default();
+        grid.project(10, 199, plane, l, &mut a);
+        let mut b = PredictionInput::default();
+        b.fill_from(&motion, plane, t0 + 10.0 * dt, 189.0 * dt, dt, l);
+        assert_eq!(a.samples.len(), b.samples.len());
+        assert!((a.t0_s - b.t0_s).abs() < 1e-12);
+        // Equal up to the rounding of the grid times (t0 + k dt computed two ways).
+        let flat = |s: &gaitflow_blocks::prediction::PlanarSample| {
+            let mut v = vec![s.t_id_nm, s.t_min_nm, s.t_max_nm, s.phi_d_rad, s.cbar_m, s.rho[0], s.rho[1]];
+            for k in [&s.body, &s.feet[0], &s.feet[1], &s.cog] {
+                v.extend([k.x, k.z, k.xd, k.zd, k.xdd, k.zdd]);
+            }
+            v
+        };
+        for (x, y) in a.samples.iter().zip(&b.samples) {
+            assert_eq!(x.contact, y.contact);
+            for (u, w) in flat(x).iter().zip(flat(y)) {
+                assert!((u - w).abs() <= 1e-9 * (1.0 + w.abs()), "{plane:?}: {x:?} vs {y:?}");
+            }
+        }
+    }
 }

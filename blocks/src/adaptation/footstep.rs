@@ -34,12 +34,13 @@
 //! moves the body towards `+h`, so a push from behind (`φ > 0` sagittal) gives `ΔL_x > 0`.
 
 use super::newton::{Iterates, NewtonParams, Solution, SolveStatus, minimize};
+use crate::global::motion::Lookup;
 use crate::prediction::eom::MassSums;
 use crate::prediction::init::init_reduced;
-use crate::prediction::input::{Plane, PredictionInput};
+use crate::prediction::input::{PlanarKin, PlanarSample, Plane, PredictionInput};
 use crate::prediction::integrate::{FallCause, FallCriteria, Integrator, PredictionReport, Trajectory, predict};
 use crate::prediction::{ModelParams, ReducedModel};
-use crate::signals::{PlannedMotion, WalkingPhase};
+use crate::signals::{MotionSample, PlannedMotion, WalkingPhase};
 use nalgebra::Vector4;
 use serde::{Deserialize, Serialize};
 
@@ -167,6 +168,98 @@ struct Base {
     fz: f64,
 }
 
+/// The planned motion sampled once on the grid `t0 + k dt` in the frame of its step
+/// (`PlannedMotion::local_sample_at`), shared by both planes and both parts of a solve (the
+/// initial integration and the shooting horizon): sampling is the expensive part of filling a
+/// [`PredictionInput`], projecting onto a plane is cheap. [`MotionGrid::project`] gives
+/// exactly what `PredictionInput::fill_from` gives for the same grid (tested).
+#[derive(Clone, Debug, Default)]
+pub struct MotionGrid {
+    t0_s: f64,
+    dt_s: f64,
+    samples: Vec<MotionSample>,
+    beyond_motion: bool,
+}
+
+impl MotionGrid {
+    pub fn with_capacity(n: usize) -> Self {
+        MotionGrid { samples: Vec::with_capacity(n), ..Default::default() }
+    }
+
+    /// Samples `motion` at `t0 + k dt`, `k = 0..n`.
+    pub fn sample(&mut self, motion: &PlannedMotion, t0: f64, n: usize, dt: f64) {
+        self.t0_s = t0;
+        self.dt_s = dt;
+        self.samples.clear();
+        self.beyond_motion = false;
+        for k in 0..n {
+            let (s, l) = motion.local_sample_at(t0 + k as f64 * dt);
+            self.beyond_motion |= matches!(l, Lookup::AfterMoving | Lookup::Empty);
+            self.samples.push(s);
+        }
+    }
+
+    /// Time of sample `k`.
+    pub fn time(&self, k: usize) -> f64 {
+        self.t0_s + k as f64 * self.dt_s
+    }
+
+    pub fn len(&self) -> usize {
+        self.samples.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.samples.is_empty()
+    }
+
+    /// Some grid point lay past the end of a motion that does not end at rest.
+    pub fn beyond_motion(&self) -> bool {
+        self.beyond_motion
+    }
+
+    /// Samples `from..=to` projected onto `plane` into `out` (the projection of
+    /// `PredictionInput::fill_from`: sole extent `foot_length_m` bounds the moments).
+    pub fn project(&self, from: usize, to: usize, plane: Plane, foot_length_m: f64, out: &mut PredictionInput) {
+        let to = to.min(self.samples.len().saturating_sub(1));
+        let hi = plane.horizontal_index();
+        let mut k = from;
+        out.fill_with(self.time(from), self.dt_s, (to + 1).saturating_sub(from), |_| {
+            let s = &self.samples[k.min(to)];
+            k += 1;
+            project_sample(s, plane, hi, foot_length_m)
+        });
+    }
+}
+
+/// One motion sample projected onto a plane, as `PredictionInput::fill_from` does.
+fn project_sample(s: &MotionSample, plane: Plane, hi: usize, foot_length_m: f64) -> PlanarSample {
+    let feet = [PlanarKin::from_kin3(&s.feet[0], plane), PlanarKin::from_kin3(&s.feet[1], plane)];
+    let cbar = s.rho[0] * feet[0].x + s.rho[1] * feet[1].x;
+    let (mut lo, mut up) = (f64::INFINITY, f64::NEG_INFINITY);
+    for (f, c) in feet.iter().zip(s.contact) {
+        if c {
+            lo = lo.min(f.x - 0.5 * foot_length_m);
+            up = up.max(f.x + 0.5 * foot_length_m);
+        }
+    }
+    if !lo.is_finite() {
+        (lo, up) = (cbar, cbar);
+    }
+    let fz = s.force_n[2].max(0.0);
+    PlanarSample {
+        body: PlanarKin::from_kin3(&s.body, plane),
+        feet,
+        cog: PlanarKin::from_kin3(&s.cog, plane),
+        rho: s.rho,
+        t_id_nm: plane.model_torque([s.t_id_nm[0], s.t_id_nm[1]]),
+        t_min_nm: -(up - cbar) * fz,
+        t_max_nm: -(lo - cbar) * fz,
+        phi_d_rad: -s.inclination_d_rad[hi],
+        cbar_m: cbar,
+        contact: s.contact,
+    }
+}
+
 /// Result of [`PlanarFootstep::setup`].
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct SetupReport {
@@ -191,6 +284,7 @@ pub struct PlanarFootstep {
     traj: Trajectory<4>,
     setup: Option<SetupReport>,
     last_report: PredictionReport,
+    grid: MotionGrid,
 }
 
 impl PlanarFootstep {
@@ -209,6 +303,7 @@ impl PlanarFootstep {
             traj: Trajectory::new(params.integrator_dt_s, n + 1),
             setup: None,
             last_report: PredictionReport::default(),
+            grid: MotionGrid::with_capacity(n),
             params,
         })
     }
@@ -224,26 +319,51 @@ impl PlanarFootstep {
     }
 
     /// Initial integration from `t0` to `t1` with the ideal plan (module doc, step 1) and the
-    /// shooting input on `[t1, t2]`. `phi`, `phid` are in the model convention.
+    /// shooting input on `[t1, t2]`. `phi`, `phid` are in the model convention. Samples the
+    /// motion itself; [`setup_on_grid`](Self::setup_on_grid) reuses a grid.
     pub fn setup(&mut self, motion: &PlannedMotion, w: &StepWindows, t0: f64, phi: f64, phid: f64) -> Result<SetupReport, ProblemAError> {
+        let mut grid = std::mem::take(&mut self.grid);
+        let n1 = Self::sample_grid(&mut grid, motion, w, t0, self.params.integrator_dt_s);
+        let r = self.setup_on_grid(&grid, n1, w, phi, phid);
+        self.grid = grid;
+        r
+    }
+
+    /// Samples `motion` for a solve at `t0`: the grid `t0 + k dt` up to the end of the next
+    /// step (whole steps within the motion); returns the index `n1` of the grid point where
+    /// the shooting horizon starts (the first at or after the touch-down `t1`).
+    pub fn sample_grid(grid: &mut MotionGrid, motion: &PlannedMotion, w: &StepWindows, t0: f64, dt: f64) -> usize {
+        let t_end = if motion.at_rest_after_end { w.t2_s } else { w.t2_s.min(motion.end_s()) };
+        let n1 = ((((w.t1_s - t0) / dt) - 1e-9).ceil().max(0.0)) as usize;
+        let n2 = ((((t_end - t0) / dt) + 1e-9).floor().max(0.0) as usize).max(n1 + 1);
+        grid.sample(motion, t0, n2 + 1, dt);
+        n1
+    }
+
+    /// [`setup`](Self::setup) on a grid of [`sample_grid`](Self::sample_grid): the initial
+    /// integration covers grid points `0..=n1`, the shooting horizon `n1..`.
+    pub fn setup_on_grid(
+        &mut self,
+        grid: &MotionGrid,
+        n1: usize,
+        w: &StepWindows,
+        phi: f64,
+        phid: f64,
+    ) -> Result<SetupReport, ProblemAError> {
         let plane = self.plane;
         self.setup = None;
+        let t0 = grid.time(0);
         if !(phi.is_finite() && phid.is_finite()) {
             return Err(ProblemAError::NonFiniteState { plane, phi, phid });
         }
         let dt = self.params.integrator_dt_s;
-        let t1 = w.t1_s.max(t0);
-        // Whole grid steps within the motion (its horizon ends at t2 exactly).
-        let t_end = if motion.at_rest_after_end { w.t2_s } else { w.t2_s.min(motion.end_s()) };
-        let n = (((t_end - t1) / dt) + 1e-9).floor().max(1.0);
-        let t2 = t1 + n * dt;
-        // Step 1: initial integration with the ideal plan.
-        let h1 = (t1 - t0).max(0.0);
-        self.head.fill_from(motion, plane, t0, h1.max(dt), dt, self.foot_length_m);
-        self.shoot.fill_from(motion, plane, t1, t2 - t1, dt, self.foot_length_m);
-        if self.head.beyond_motion || self.shoot.beyond_motion {
-            return Err(ProblemAError::MotionTooShort { plane, t0_s: t0, t2_s: t2, end_s: motion.end_s() });
+        if grid.beyond_motion() || grid.len() < n1 + 2 || (grid.dt_s - dt).abs() > 1e-12 {
+            return Err(ProblemAError::MotionTooShort { plane, t0_s: t0, t2_s: w.t2_s, end_s: grid.time(grid.len().saturating_sub(1)) });
         }
+        let t1 = grid.time(n1);
+        let h1 = t1 - t0;
+        grid.project(0, n1, plane, self.foot_length_m, &mut self.head);
+        grid.project(n1, grid.len() - 1, plane, self.foot_length_m, &mut self.shoot);
         let s0 = self.head.samples[0];
         let (x0, _) = init_reduced(&self.model, &s0, phi, phid);
         let crit = self.fall_criteria();
@@ -263,17 +383,8 @@ impl PlanarFootstep {
         let fell_before_t1 = h1 > 1e-9 && self.last_report.fell;
         // Shooting input: remember the ideal foot positions and vertical forces.
         self.base.clear();
-        let half = 0.5 * self.foot_length_m;
-        for s in &self.shoot.samples {
-            let (mut lo, mut up) = (f64::INFINITY, f64::NEG_INFINITY);
-            for (f, c) in s.feet.iter().zip(s.contact) {
-                if c {
-                    lo = lo.min(f.x - half);
-                    up = up.max(f.x + half);
-                }
-            }
-            let fz = if lo.is_finite() && up - lo > 1e-9 { (s.t_max_nm - s.t_min_nm) / (up - lo) } else { 0.0 };
-            self.base.push(Base { x: [s.feet[0].x, s.feet[1].x], fz });
+        for (s, m) in self.shoot.samples.iter().zip(&grid.samples[n1..]) {
+            self.base.push(Base { x: [s.feet[0].x, s.feet[1].x], fz: m.force_n[2].max(0.0) });
         }
         // Heuristic (6.16)-(6.18) at t1.
         let s1 = self.shoot.samples[0];

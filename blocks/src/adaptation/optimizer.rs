@@ -25,10 +25,10 @@
 //! 6.6 (estimates), `inclination_compensation` (true), `count_threshold_m` (0.01).
 
 use super::FootModification;
-use super::footstep::{PlanarFootstep, ProblemAParams, StepWindows};
+use super::footstep::{MotionGrid, PlanarFootstep, ProblemAParams, StepWindows};
 use super::inclination::compensation;
 use super::newton::SolveStatus;
-use crate::prediction::input::Plane;
+use crate::prediction::input::{Plane, PredictionInput};
 use crate::signals::{Foot, PlannedMotion};
 use gaitflow_framework::prelude::*;
 use nalgebra::Vector2;
@@ -75,6 +75,7 @@ pub struct FootstepOptimizerCore {
     sequence: u64,
     counted_step: Option<u64>,
     modifications: u64,
+    grid: MotionGrid,
 }
 
 impl FootstepOptimizerCore {
@@ -92,7 +93,16 @@ impl FootstepOptimizerCore {
             PlanarFootstep::new(Plane::Sagittal, params.sagittal.clone()).map_err(|e| format!("sagittal: {e}"))?,
             PlanarFootstep::new(Plane::Lateral, params.lateral.clone()).map_err(|e| format!("lateral: {e}"))?,
         ];
-        Ok(FootstepOptimizerCore { params, planes, last: FootModification::default(), sequence: 0, counted_step: None, modifications: 0 })
+        let grid = MotionGrid::with_capacity(PredictionInput::grid_len(2.5, params.sagittal.integrator_dt_s));
+        Ok(FootstepOptimizerCore {
+            params,
+            planes,
+            last: FootModification::default(),
+            sequence: 0,
+            counted_step: None,
+            modifications: 0,
+            grid,
+        })
     }
 
     /// Running count of modified steps.
@@ -135,11 +145,16 @@ impl FootstepOptimizerCore {
         ];
         let enabled = [self.params.optimize_sagittal, self.params.optimize_lateral];
         let mut phi_t1 = [0.0; 2];
+        // Sample the motion once for both planes (same grid step) or per plane.
+        let dt = self.params.sagittal.integrator_dt_s;
+        let shared = (self.params.lateral.integrator_dt_s - dt).abs() < 1e-12;
+        let n1 = if shared { PlanarFootstep::sample_grid(&mut self.grid, motion, &w, t0, dt) } else { 0 };
         for (k, pl) in self.planes.iter_mut().enumerate() {
             let plane = pl.plane();
             let phi0 = plane.model_angle(incl);
             let phid0 = plane.model_angle(rate);
-            match pl.setup(motion, &w, t0, phi0, phid0) {
+            let setup = if shared { pl.setup_on_grid(&self.grid, n1, &w, phi0, phid0) } else { pl.setup(motion, &w, t0, phi0, phid0) };
+            match setup {
                 Ok(rep) => {
                     phi_t1[k] = -rep.z1[1];
                     if !enabled[k] {
