@@ -91,7 +91,7 @@ impl ProblemAParams {
                 return Err(format!("problem A weights: expected finite values >= 0, found {v}"));
             }
         }
-        if !(self.s_p > 0.0) {
+        if self.s_p <= 0.0 {
             return Err(format!("s_p: expected > 0 (it keeps the Hessian positive definite, 6.4.1), found {}", self.s_p));
         }
         if !(self.k_step_a.is_finite() && (0.0..=1.0).contains(&self.k_step_a)) {

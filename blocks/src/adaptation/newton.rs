@@ -318,7 +318,7 @@ fn invert_pd<const N: usize>(h: &[[f64; N]; N]) -> Option<[[f64; N]; N]> {
 /// Wright 2006, (6.17)); skipped when the curvature condition `sᵀy > 0` fails.
 fn bfgs_update<const N: usize>(h: &mut [[f64; N]; N], s: &[f64; N], y: &[f64; N]) {
     let sy: f64 = (0..N).map(|i| s[i] * y[i]).sum();
-    if !(sy > 1e-12) {
+    if sy.is_nan() || sy <= 1e-12 {
         return;
     }
     let r = 1.0 / sy;
