@@ -32,6 +32,23 @@
 //! hand-over. Height and orientation modifications stay with the modifier (the stance foot's
 //! height follows the rule (6.30), its orientation is kept).
 
+//!
+//! Measured (December 2026, shared 2-core machine under load):
+//!
+//! - Problem A example (`blocks/tests/adaptation_problem_a.rs`, walking in place, φ = 0.02 rad,
+//!   φ̇ = 0.3 rad/s 0.2 s before touch-down): Newton + Algorithm 2 reaches the 1 mm-sampled
+//!   minimum (ΔL_x = 27.0 mm) within 0.3 mm in 3 iterations, 11 evaluations (Fig. 6.3: "almost
+//!   to the minimum" in 4). Over 12 post-push states it gets within 1 mm in 7; the landscape is
+//!   not smooth (contacts) and the line search then stops early (status `NoDecrease`).
+//! - Closed loop (`tests/adaptation.rs`, 14 s): a 20 N s push from behind topples
+//!   `ablation/adaptation_off.ron` at 8.2 s; `push_in_place_adapt.ron` stays upright (max |φx|
+//!   0.086 rad, 7 modified steps). 25 and 30 N s topple both. With the Butterworth as state
+//!   source the adapted stack fell at 11.1 s after 20 N s.
+//! - `cargo bench --bench adaptation`: one shooting evaluation 17.7 µs, Problem A both
+//!   directions 731 µs with 20 evaluations (thesis "Adapt total" avg 1000 µs; the ≤ 200 µs
+//!   target is not met: sampling the planned motion onto the 3 ms grid takes ≈ 170 µs, the
+//!   projection and initial integration ≈ 65 µs per plane, the solve ≈ 280 µs per plane).
+
 pub mod footstep;
 pub mod inclination;
 pub mod modifier;
