@@ -324,7 +324,7 @@ impl PlanarFootstep {
     pub fn setup(&mut self, motion: &PlannedMotion, w: &StepWindows, t0: f64, phi: f64, phid: f64) -> Result<SetupReport, ProblemAError> {
         let mut grid = std::mem::take(&mut self.grid);
         let n1 = Self::sample_grid(&mut grid, motion, w, t0, self.params.integrator_dt_s);
-        let r = self.setup_on_grid(&grid, n1, w, phi, phid);
+        let r = self.setup_on_grid(&grid, 0, n1, grid.len().saturating_sub(1), w, phi, phid);
         self.grid = grid;
         r
     }
@@ -340,30 +340,34 @@ impl PlanarFootstep {
         n1
     }
 
-    /// [`setup`](Self::setup) on a grid of [`sample_grid`](Self::sample_grid): the initial
-    /// integration covers grid points `0..=n1`, the shooting horizon `n1..`.
+    /// [`setup`](Self::setup) on a sampled grid: the solve starts at grid point `k0` (its time
+    /// is `t0`), the initial integration covers `k0..=n1`, the shooting horizon `n1..=n2`.
+    #[allow(clippy::too_many_arguments)]
     pub fn setup_on_grid(
         &mut self,
         grid: &MotionGrid,
+        k0: usize,
         n1: usize,
+        n2: usize,
         w: &StepWindows,
         phi: f64,
         phid: f64,
     ) -> Result<SetupReport, ProblemAError> {
         let plane = self.plane;
         self.setup = None;
-        let t0 = grid.time(0);
+        let t0 = grid.time(k0);
         if !(phi.is_finite() && phid.is_finite()) {
             return Err(ProblemAError::NonFiniteState { plane, phi, phid });
         }
         let dt = self.params.integrator_dt_s;
-        if grid.beyond_motion() || grid.len() < n1 + 2 || (grid.dt_s - dt).abs() > 1e-12 {
+        let n1 = n1.max(k0);
+        if grid.beyond_motion() || n2 < n1 + 1 || n2 >= grid.len() || (grid.dt_s - dt).abs() > 1e-12 {
             return Err(ProblemAError::MotionTooShort { plane, t0_s: t0, t2_s: w.t2_s, end_s: grid.time(grid.len().saturating_sub(1)) });
         }
         let t1 = grid.time(n1);
         let h1 = t1 - t0;
-        grid.project(0, n1, plane, self.foot_length_m, &mut self.head);
-        grid.project(n1, grid.len() - 1, plane, self.foot_length_m, &mut self.shoot);
+        grid.project(k0, n1, plane, self.foot_length_m, &mut self.head);
+        grid.project(n1, n2, plane, self.foot_length_m, &mut self.shoot);
         let s0 = self.head.samples[0];
         let (x0, _) = init_reduced(&self.model, &s0, phi, phid);
         let crit = self.fall_criteria();
@@ -383,7 +387,7 @@ impl PlanarFootstep {
         let fell_before_t1 = h1 > 1e-9 && self.last_report.fell;
         // Shooting input: remember the ideal foot positions and vertical forces.
         self.base.clear();
-        for (s, m) in self.shoot.samples.iter().zip(&grid.samples[n1..]) {
+        for (s, m) in self.shoot.samples.iter().zip(&grid.samples[n1..=n2]) {
             self.base.push(Base { x: [s.feet[0].x, s.feet[1].x], fz: m.force_n[2].max(0.0) });
         }
         // Heuristic (6.16)-(6.18) at t1.

@@ -76,6 +76,7 @@ pub struct FootstepOptimizerCore {
     counted_step: Option<u64>,
     modifications: u64,
     grid: MotionGrid,
+    grid_key: Option<(u64, u64, usize)>,
 }
 
 impl FootstepOptimizerCore {
@@ -102,6 +103,7 @@ impl FootstepOptimizerCore {
             counted_step: None,
             modifications: 0,
             grid,
+            grid_key: None,
         })
     }
 
@@ -148,12 +150,24 @@ impl FootstepOptimizerCore {
         // Sample the motion once for both planes (same grid step) or per plane.
         let dt = self.params.sagittal.integrator_dt_s;
         let shared = (self.params.lateral.integrator_dt_s - dt).abs() < 1e-12;
-        let n1 = if shared { PlanarFootstep::sample_grid(&mut self.grid, motion, &w, t0, dt) } else { 0 };
+        // The grid is anchored at the motion's start and sampled once per planned motion (a
+        // step); a call starts at the grid point nearest to t0 (at most dt/2 = 1.5 ms off).
+        let key = (motion.t0_s.to_bits(), motion.step_index, motion.samples.len());
+        if shared && self.grid_key != Some(key) {
+            let n = ((((motion.end_s() - motion.t0_s) / dt) + 1e-9).floor().max(0.0)) as usize + 1;
+            self.grid.sample(motion, motion.t0_s, n, dt);
+            self.grid_key = Some(key);
+        }
+        let idx = |t: f64| (t - motion.t0_s) / dt;
+        let k0 = idx(t0).round().max(0.0) as usize;
+        let n1 = (idx(w.t1_s) - 1e-9).ceil().max(0.0) as usize;
+        let n2 = ((idx(w.t2_s) + 1e-9).floor().max(0.0) as usize).min(self.grid.len().saturating_sub(1));
         for (k, pl) in self.planes.iter_mut().enumerate() {
             let plane = pl.plane();
             let phi0 = plane.model_angle(incl);
             let phid0 = plane.model_angle(rate);
-            let setup = if shared { pl.setup_on_grid(&self.grid, n1, &w, phi0, phid0) } else { pl.setup(motion, &w, t0, phi0, phid0) };
+            let setup =
+                if shared { pl.setup_on_grid(&self.grid, k0, n1, n2, &w, phi0, phid0) } else { pl.setup(motion, &w, t0, phi0, phid0) };
             match setup {
                 Ok(rep) => {
                     phi_t1[k] = -rep.z1[1];
