@@ -40,14 +40,23 @@
 //!   minimum (ΔL_x = 27.0 mm) within 0.3 mm in 3 iterations, 11 evaluations (Fig. 6.3: "almost
 //!   to the minimum" in 4). Over 12 post-push states it gets within 1 mm in 7; the landscape is
 //!   not smooth (contacts) and the line search then stops early (status `NoDecrease`).
-//! - Closed loop (`tests/adaptation.rs`, 14 s): a 20 N s push from behind topples
-//!   `ablation/adaptation_off.ron` at 8.2 s; `push_in_place_adapt.ron` stays upright (max |φx|
-//!   0.086 rad, 7 modified steps). 25 and 30 N s topple both. With the Butterworth as state
-//!   source the adapted stack fell at 11.1 s after 20 N s.
-//! - `cargo bench --bench adaptation`: one shooting evaluation 17.7 µs, Problem A both
-//!   directions 731 µs with 20 evaluations (thesis "Adapt total" avg 1000 µs; the ≤ 200 µs
-//!   target is not met: sampling the planned motion onto the 3 ms grid takes ≈ 170 µs, the
-//!   projection and initial integration ≈ 65 µs per plane, the solve ≈ 280 µs per plane).
+//! - Closed loop (`tests/adaptation.rs`; release CLI, 14 s, seeds 1–8): a 20 N s push from
+//!   behind topples `ablation/adaptation_off.ron` in 8 of 8 runs at 8.2 s;
+//!   `push_in_place_adapt.ron` stays upright in 2 of 8 and otherwise falls 0.9–3.5 s later:
+//!   after the push is caught (max |φx| ≈ 0.09 rad, ΔL up to 0.2 m) the robot settles into a
+//!   backward lean of ≈ 0.1 rad which the footstep optimisation does not remove (the reduced
+//!   model predicts the local stabilisation to bring it back). 25 and 30 N s topple both.
+//!   Undisturbed and after 10 N s the adapted stack walks as the plain one (max |φx| 0.0026 /
+//!   0.015 rad, no modified step). Does not reproduce: the thesis's reliable recovery (Fig. 6.5,
+//!   ch. 7).
+//! - `cargo bench --bench adaptation`: one shooting evaluation 21.8 µs, Problem A both
+//!   directions 474 µs with 20 evaluations (thesis "Adapt total" avg 1000 µs; the ≤ 200 µs
+//!   target is not met). The planned motion is sampled once per step (≈ 170 µs, amortised over
+//!   the step's 40 calls); per call the projection and initial integration take ≈ 65 µs per
+//!   plane, the solve ≈ 280 µs per plane (evaluations inside the solve cost about twice the
+//!   isolated one; not investigated). Closed loop in release lockstep: 12.8–15.2× real time with
+//!   the adaptation, 18.7–19.9× without (load average ≈ 5.5 on 2 cores): the 20× target is not
+//!   met on this machine.
 
 pub mod footstep;
 pub mod inclination;
