@@ -21,6 +21,7 @@ pub fn register(r: &mut Registry) {
     prediction::register(r);
     obstacles::register(r);
     estimation::register(r);
+    adaptation::register(r);
     viz::register(r);
     r.add::<sim::robot::SimulatedRobot>().add::<sim::monitor::WalkingMonitor>();
 }

@@ -1,0 +1,112 @@
+//! Closed loop with the model-predictive footstep adaptation (thesis chapter 6, Problem A):
+//! graphs/push_in_place_adapt.ron against its ablation graphs/ablation/adaptation_off.ron
+//! (= push_in_place.ron) on the same push and seed. The monitor summaries of both variants are
+//! printed (`--nocapture`).
+
+use gaitflow_framework::golden::Recording;
+use gaitflow_framework::{RunOptions, build, load_file};
+use std::path::Path;
+use std::time::Instant;
+
+struct Verdict {
+    fell_at_s: f64,
+    max_inclination_rad: [f64; 2],
+    distance_m: [f64; 2],
+    summary: String,
+    real_time_factor: f64,
+}
+
+fn graph(name: &str) -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("graphs").join(name)
+}
+
+/// A push from behind at t = 5.8 s at 1.2 m height (half-sine of 0.2244 s as in
+/// push_in_place.ron) with the given impulse.
+fn push(impulse_ns: f64) -> String {
+    let peak = impulse_ns * std::f64::consts::PI / (2.0 * 0.2244);
+    format!(
+        "blocks.robot.params.pushes=[(start_s: 5.8, duration_s: 0.2244, peak_force_n: {peak}, direction_rad: 0.0, height_m: 1.2, profile: HalfSine)]"
+    )
+}
+
+fn run(name: &str, sets: &[String], seconds: f64) -> Verdict {
+    let mut sets: Vec<String> = sets.to_vec();
+    sets.push("record=Only([\"monitor.*\"])".into());
+    sets.push(format!("duration_s={seconds}"));
+    let spec = load_file(&graph(name), &sets).unwrap_or_else(|e| panic!("{e}"));
+    let mut p = build(spec, &gaitflow::registry()).unwrap_or_else(|e| panic!("{e}"));
+    let ticks = p.default_ticks(seconds);
+    let t = Instant::now();
+    let (report, bytes) = p.run_to_mcap(ticks, None, &RunOptions::default()).unwrap_or_else(|e| panic!("{name}: {e}"));
+    let wall = t.elapsed().as_secs_f64();
+    let rec = Recording::from_mcap(&bytes).unwrap();
+    let last = |topic: &str| rec.series(topic).and_then(|s| s.last().map(|(_, v)| (*v).clone())).unwrap_or_else(|| panic!("no {topic}"));
+    let pair = |v: serde_json::Value| [v[0].as_f64().unwrap(), v[1].as_f64().unwrap()];
+    Verdict {
+        fell_at_s: last("/monitor/fell_at_s").as_f64().unwrap(),
+        max_inclination_rad: pair(last("/monitor/max_inclination_rad")),
+        distance_m: pair(last("/monitor/distance_m")),
+        summary: report.summaries.iter().map(|(b, s)| format!("{b}:\n{s}")).collect::<Vec<_>>().join("\n"),
+        real_time_factor: seconds / wall,
+    }
+}
+
+fn print(name: &str, v: &Verdict) {
+    eprintln!(
+        "=== {name}: fell at {:.2} s, max |φx| {:.4}, |φy| {:.4} rad, CoG travel [{:+.3}, {:+.3}] m, {:.1}x real time (this build)\n{}",
+        v.fell_at_s, v.max_inclination_rad[0], v.max_inclination_rad[1], v.distance_m[0], v.distance_m[1], v.real_time_factor, v.summary
+    );
+}
+
+#[test]
+fn footstep_adaptation_against_adaptation_off_on_a_20_ns_push() {
+    // Thesis ch. 6 / 7.2 claim: the adaptation stabilises pushes the local control alone
+    // cannot. Measured before this issue: 10 N s is survived without adaptation, 20 and 30 N s
+    // topple it (tests/closed_loop.rs). Same push (20 N s from behind at 5.8 s), same seeds.
+    //
+    // What honestly holds (release CLI, 14 s, seeds 1-8): adaptation_off falls in 8 of 8 at
+    // 8.16-8.20 s; the adapted stack stays upright in 2 of 8 (seeds 3, 8) and otherwise falls
+    // 0.9-3.5 s later (9.1-11.7 s) — after recovering from the push it settles into a backward
+    // lean of ≈ 0.1 rad that the footstep optimisation does not remove. The outcome flips with
+    // tiny numerical differences (this test profile keeps seed 1 upright, the release build
+    // does not), so the assertion is "later or never", not "never".
+    let mut upright = 0;
+    for seed in [1, 2, 3] {
+        let sets = [push(20.0), format!("seed={seed}")];
+        let off = run("ablation/adaptation_off.ron", &sets, 14.0);
+        print(&format!("adaptation_off, 20 N s, seed {seed}"), &off);
+        let on = run("push_in_place_adapt.ron", &sets, 14.0);
+        print(&format!("push_in_place_adapt, 20 N s, seed {seed}"), &on);
+        assert!(off.fell_at_s > 5.8, "adaptation_off survived 20 N s:\n{}", off.summary);
+        assert!(
+            on.fell_at_s < 0.0 || on.fell_at_s > off.fell_at_s + 0.8,
+            "seed {seed}: the adaptation did not delay the fall:\n{}",
+            on.summary
+        );
+        // The adapted stack's response is a footstep modification.
+        assert!(!on.summary.contains(" 0 modified steps"), "{}", on.summary);
+        upright += usize::from(on.fell_at_s < 0.0);
+    }
+    eprintln!("20 N s: the adapted stack stayed upright for 14 s with {upright} of 3 seeds, adaptation_off with 0 of 3");
+}
+
+#[test]
+fn footstep_adaptation_keeps_walking_in_place_and_survives_10_ns() {
+    // Undisturbed walking in place with the adaptation running must stay as good as without
+    // (walk_in_place: max |φx| 0.0020, |φy| 0.0069 rad, drift 0.03 m, tests/closed_loop.rs);
+    // the 10 N s push of the main job is survived with and without adaptation.
+    let calm = run("push_in_place_adapt.ron", &["blocks.robot.params.pushes=[]".to_string()], 14.0);
+    print("push_in_place_adapt, no push", &calm);
+    assert!(calm.fell_at_s < 0.0, "{}", calm.summary);
+    assert!(calm.max_inclination_rad.iter().all(|x| *x < 0.03), "{}", calm.summary);
+    assert!(calm.distance_m[0].hypot(calm.distance_m[1]) < 0.3, "{}", calm.summary);
+    let ten = run("push_in_place_adapt.ron", &[push(10.0)], 14.0);
+    print("push_in_place_adapt, 10 N s", &ten);
+    assert!(ten.fell_at_s < 0.0, "{}", ten.summary);
+    // 25 and 30 N s: printed, not asserted — measured (14 s runs): both topple the stack with
+    // and without adaptation (30 N s: adaptation_off at 7.4 s, adapted at 10.1 s).
+    for ns in [25.0, 30.0] {
+        let v = run("push_in_place_adapt.ron", &[push(ns)], 14.0);
+        print(&format!("push_in_place_adapt, {ns} N s"), &v);
+    }
+}
