@@ -4,6 +4,7 @@
 //!   sensor blocks `CanImu` and `CanFootSensors`.
 
 pub mod can;
+pub mod ethercat;
 
 use gaitflow_framework::Registry;
 

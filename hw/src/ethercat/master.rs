@@ -1,0 +1,350 @@
+//! An ethercrab MainDevice over a frame link, run cycle by cycle.
+//!
+//! [`BusMaster::open`] discovers the SubDevices, checks their number, writes the CSP
+//! configuration of every drive over CoE in PRE-OP (mode 8 in 0x6060, the interpolation
+//! period 0x60C2, and the PDO mapping below via 0x1C12/0x1C13, 0x1600/0x1A00), lets
+//! ethercrab size the sync managers and FMMUs from that mapping, and brings the group to OP.
+//! [`BusMaster::cycle`] writes the drive outputs, exchanges one process-data frame (LRW of
+//! the whole image plus the AL status of every SubDevice) and reads the inputs back.
+//!
+//! PDO mapping (CSP with the offsets of section 3.3.4's feedforward): outputs (RxPDO 0x1600,
+//! 12 bytes) target position 0x607A i32, velocity offset 0x60B1 i32, torque offset 0x60B2
+//! i16, controlword 0x6040 u16; inputs (TxPDO 0x1A00, 13 bytes) position actual 0x6064 i32,
+//! velocity actual 0x606C i32, statusword 0x6041 u16, modes display 0x6061 i8, current
+//! actual 0x6078 i16. Expected working counter per cycle: 3 per drive (LRW read + write).
+//!
+//! Links: [`Link::Virtual`] runs ethercrab's futures on the calling thread and hands every
+//! frame to the in-process [`super::VirtualSegment`] and its reply straight back — fully
+//! deterministic: a frame that gets no reply is known to be lost as soon as nothing is left
+//! to send, and the cycle's future is dropped (ethercrab releases the frame) instead of
+//! waiting for a timeout. [`Link::RawSocket`] sends through a Linux AF_PACKET socket
+//! (ethercrab's `tx_rx_task` on its own thread; needs CAP_NET_RAW) and waits for replies
+//! with ethercrab's PDU timeout.
+//!
+//! ethercrab's MainDevice borrows its frame storage for its whole life, so each BusMaster
+//! allocates the storage and the MainDevice once and never frees them (about 20 KiB per
+//! opened bus; a bus is opened once per block build).
+
+use super::cia402::{MODE_CSP, obj};
+use super::segment::SharedSegment;
+use ethercrab::std::ethercat_now;
+use ethercrab::subdevice_group::Op;
+use ethercrab::{DefaultLock, MainDevice, MainDeviceConfig, PduRx, PduStorage, PduTx, RetryBehaviour, SubDeviceGroup, SubDeviceState, Timeouts};
+use std::future::Future;
+use std::pin::pin;
+use std::task::{Context, Poll, Waker};
+use std::time::{Duration, Instant};
+
+/// Most drives one bus block handles (LOLA: 24 joints).
+pub const MAX_DRIVES: usize = 24;
+const MAX_PDI: usize = 1024;
+/// Group capacity (ethercrab needs a power of two).
+const GROUP_CAP: usize = 32;
+const FRAMES: usize = 16;
+const FRAME_DATA: usize = PduStorage::element_size(1100);
+/// Bytes of the outputs and inputs of one drive.
+pub const OUT_BYTES: usize = 12;
+pub const IN_BYTES: usize = 13;
+
+type Storage = PduStorage<FRAMES, FRAME_DATA>;
+type OpGroup = SubDeviceGroup<GROUP_CAP, MAX_PDI, DefaultLock, Op>;
+
+/// What the bus block writes to one drive each bus cycle.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct DriveOutputs {
+    pub target_position: i32,
+    pub velocity_offset: i32,
+    pub torque_offset: i16,
+    pub controlword: u16,
+}
+
+/// What one drive reports each bus cycle.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct DriveInputs {
+    pub position_actual: i32,
+    pub velocity_actual: i32,
+    pub statusword: u16,
+    pub mode_display: i8,
+    pub current_actual: i16,
+}
+
+/// Result of one bus cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CycleOutcome {
+    /// The frame came back with the expected working counter; inputs are fresh.
+    Ok,
+    /// The frame came back with another working counter; inputs are not used.
+    BadWkc { got: u16, expected: u16 },
+    /// No reply (lost frame, timeout).
+    Lost,
+    /// ethercrab reported an error (the text is in [`BusMaster::last_error`]).
+    Error,
+}
+
+/// Errors opening the bus.
+#[derive(Debug, thiserror::Error)]
+pub enum BusError {
+    #[error("EtherCAT link {link}: {reason}")]
+    Link { link: String, reason: String },
+    #[error("EtherCAT discovery: expected {expected} SubDevices, found {found}")]
+    Count { expected: usize, found: usize },
+    #[error("EtherCAT {stage}: {source}")]
+    Ethercrab {
+        stage: String,
+        #[source]
+        source: ethercrab::error::Error,
+    },
+    #[error("EtherCAT {stage}: no answer within {timeout_ms} ms")]
+    Timeout { stage: String, timeout_ms: u64 },
+    #[error("EtherCAT SubDevice {index} ({name}): {what}")]
+    Device { index: usize, name: String, what: String },
+}
+
+/// Frame link of a bus.
+pub enum Link {
+    /// The in-process virtual segment.
+    Virtual(SharedSegment),
+    /// A Linux network interface (raw AF_PACKET socket, CAP_NET_RAW).
+    RawSocket { interface: String },
+}
+
+/// Options of [`BusMaster::open`].
+#[derive(Debug, Clone)]
+pub struct BusOptions {
+    /// Expected number of drives.
+    pub drives: usize,
+    /// Bus cycle, s (written to 0x60C2).
+    pub cycle_s: f64,
+    /// PDU timeout on the raw socket link.
+    pub pdu_timeout: Duration,
+    /// Time allowed for discovery and the state transitions.
+    pub init_timeout: Duration,
+}
+
+impl Default for BusOptions {
+    fn default() -> Self {
+        BusOptions { drives: 24, cycle_s: 0.00025, pdu_timeout: Duration::from_micros(1000), init_timeout: Duration::from_secs(10) }
+    }
+}
+
+enum Driver {
+    Virtual { tx: PduTx<'static>, rx: PduRx<'static>, seg: SharedSegment, reply: Vec<u8> },
+    Raw,
+}
+
+/// The MainDevice and its group of drives in OP (module doc).
+pub struct BusMaster {
+    md: &'static MainDevice<'static>,
+    group: OpGroup,
+    driver: Driver,
+    n: usize,
+    pub last_error: Option<String>,
+    pub names: Vec<String>,
+}
+
+impl Driver {
+    /// Sends every sendable frame; gives whether anything was sent.
+    fn pump(&mut self) -> bool {
+        match self {
+            Driver::Virtual { tx, rx, seg, reply } => {
+                let mut sent = false;
+                while let Some(frame) = tx.next_sendable_frame() {
+                    let mut answer = None;
+                    let r = frame.send_blocking(|bytes| {
+                        answer = seg.lock().process_frame(bytes, reply);
+                        Ok(bytes.len())
+                    });
+                    sent = true;
+                    if r.is_ok()
+                        && let Some(n) = answer
+                    {
+                        let _ = rx.receive_frame(&reply[..n]);
+                    }
+                }
+                sent
+            }
+            Driver::Raw => false,
+        }
+    }
+
+    /// Runs a future to completion. Virtual link: polls and pumps until done, or until
+    /// nothing is left to send (`None`: a frame got no reply) — or, with `patient`, keeps
+    /// polling until `deadline` (ethercrab's wait loops poll timers). Raw link: blocks.
+    fn run<F: Future>(&mut self, fut: F, patient: bool, deadline: Instant) -> Option<F::Output> {
+        match self {
+            Driver::Raw => {
+                let fut = pin!(fut);
+                futures_lite::future::block_on(futures_lite::future::or(async { Some(fut.await) }, async {
+                    async_io::Timer::at(deadline).await;
+                    None
+                }))
+            }
+            Driver::Virtual { .. } => {
+                let mut fut = pin!(fut);
+                let mut cx = Context::from_waker(Waker::noop());
+                loop {
+                    if let Poll::Ready(v) = fut.as_mut().poll(&mut cx) {
+                        return Some(v);
+                    }
+                    if !self.pump() {
+                        if let Poll::Ready(v) = fut.as_mut().poll(&mut cx) {
+                            return Some(v);
+                        }
+                        if !patient || Instant::now() > deadline {
+                            return None;
+                        }
+                        std::thread::yield_now();
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn crab(stage: &str) -> impl FnOnce(ethercrab::error::Error) -> BusError + '_ {
+    move |source| BusError::Ethercrab { stage: stage.to_string(), source }
+}
+
+impl BusMaster {
+    /// Discovers and configures the drives and brings them to OP (module doc).
+    pub fn open(link: Link, o: &BusOptions) -> Result<BusMaster, BusError> {
+        if o.drives == 0 || o.drives > MAX_DRIVES {
+            return Err(BusError::Count { expected: o.drives, found: 0 });
+        }
+        let storage: &'static Storage = Box::leak(Box::new(Storage::new()));
+        let (tx, rx, pdu_loop) = storage.try_split().map_err(|()| BusError::Link { link: "storage".into(), reason: "frame storage already split".into() })?;
+        let virtual_link = matches!(link, Link::Virtual(_));
+        let timeouts = Timeouts {
+            // In process a reply is there before the future is polled again; the timeout only
+            // guards against a stalled process (lost frames are detected without it).
+            pdu: if virtual_link { Duration::from_secs(2) } else { o.pdu_timeout },
+            state_transition: o.init_timeout,
+            mailbox_response: Duration::from_millis(1000),
+            ..Timeouts::default()
+        };
+        let config = MainDeviceConfig { dc_static_sync_iterations: 0, retry_behaviour: RetryBehaviour::None };
+        let md: &'static MainDevice<'static> = Box::leak(Box::new(MainDevice::new(pdu_loop, timeouts, config)));
+        let mut driver = match link {
+            Link::Virtual(seg) => Driver::Virtual { tx, rx, seg, reply: vec![0u8; 1600] },
+            Link::RawSocket { interface } => {
+                super::raw::spawn_tx_rx(&interface, tx, rx)?;
+                Driver::Raw
+            }
+        };
+        let deadline = Instant::now() + o.init_timeout;
+        let tmo = |stage: &str| BusError::Timeout { stage: stage.into(), timeout_ms: o.init_timeout.as_millis() as u64 };
+        let group = driver
+            .run(md.init_single_group::<GROUP_CAP, MAX_PDI>(ethercat_now), true, deadline)
+            .ok_or_else(|| tmo("discovery"))?
+            .map_err(crab("discovery"))?;
+        if group.len() != o.drives {
+            return Err(BusError::Count { expected: o.drives, found: group.len() });
+        }
+        let mut names = Vec::with_capacity(group.len());
+        let period_us = (o.cycle_s * 1e6).round().clamp(1.0, 255.0) as u8;
+        for i in 0..group.len() {
+            let sd = group.subdevice(md, i).map_err(crab("subdevice"))?;
+            names.push(sd.name().to_string());
+            let stage = format!("CoE configuration of SubDevice {i}");
+            let rx_map: [u32; 4] = [0x607A_0020, 0x60B1_0020, 0x60B2_0010, 0x6040_0010];
+            let tx_map: [u32; 5] = [0x6064_0020, 0x606C_0020, 0x6041_0010, 0x6061_0008, 0x6078_0010];
+            let fut = async {
+                sd.sdo_write(obj::MODES_OF_OPERATION, 0, MODE_CSP).await?;
+                sd.sdo_write(obj::INTERPOLATION_PERIOD, 1, period_us).await?;
+                sd.sdo_write(obj::INTERPOLATION_PERIOD, 2, -6i8).await?;
+                for (assign, map, entries) in [(obj::RXPDO_ASSIGN, obj::RXPDO_MAP, &rx_map[..]), (obj::TXPDO_ASSIGN, obj::TXPDO_MAP, &tx_map[..])] {
+                    sd.sdo_write(assign, 0, 0u8).await?;
+                    sd.sdo_write(map, 0, 0u8).await?;
+                    for (k, e) in entries.iter().enumerate() {
+                        sd.sdo_write(map, k as u8 + 1, *e).await?;
+                    }
+                    sd.sdo_write(map, 0, entries.len() as u8).await?;
+                    sd.sdo_write(assign, 1, map).await?;
+                    sd.sdo_write(assign, 0, 1u8).await?;
+                }
+                Ok::<(), ethercrab::error::Error>(())
+            };
+            driver.run(fut, true, deadline).ok_or_else(|| tmo(&stage))?.map_err(crab(&stage))?;
+        }
+        let group = driver.run(group.into_op(md), true, deadline).ok_or_else(|| tmo("transition to OP"))?.map_err(crab("transition to OP"))?;
+        for (i, sd) in group.iter(md).enumerate() {
+            let io = sd.io_raw();
+            if io.outputs().len() != OUT_BYTES || io.inputs().len() != IN_BYTES {
+                return Err(BusError::Device {
+                    index: i,
+                    name: names.get(i).cloned().unwrap_or_default(),
+                    what: format!(
+                        "expected {OUT_BYTES} output and {IN_BYTES} input bytes of the CSP mapping, found {} and {}",
+                        io.outputs().len(),
+                        io.inputs().len()
+                    ),
+                });
+            }
+        }
+        Ok(BusMaster { md, group, driver, n: o.drives, last_error: None, names })
+    }
+
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// Working counter of a good cycle.
+    pub fn expected_wkc(&self) -> u16 {
+        3 * self.n as u16
+    }
+
+    /// One bus cycle: writes `outputs`, exchanges the process data, and on success reads
+    /// `inputs` and the AL state of every SubDevice (`al_op[i]`: SubDevice i reported OP).
+    pub fn cycle(&mut self, outputs: &[DriveOutputs], inputs: &mut [DriveInputs], al_op: &mut [bool]) -> CycleOutcome {
+        for (i, sd) in self.group.iter(self.md).enumerate() {
+            let Some(o) = outputs.get(i) else { break };
+            let mut io = sd.io_raw_mut();
+            let b = io.outputs();
+            if b.len() >= OUT_BYTES {
+                b[0..4].copy_from_slice(&o.target_position.to_le_bytes());
+                b[4..8].copy_from_slice(&o.velocity_offset.to_le_bytes());
+                b[8..10].copy_from_slice(&o.torque_offset.to_le_bytes());
+                b[10..12].copy_from_slice(&o.controlword.to_le_bytes());
+            }
+        }
+        let deadline = Instant::now() + Duration::from_secs(2);
+        let r = self.driver.run(self.group.tx_rx(self.md), false, deadline);
+        let resp = match r {
+            None => return CycleOutcome::Lost,
+            Some(Err(ethercrab::error::Error::Timeout(_))) => return CycleOutcome::Lost,
+            Some(Err(e)) => {
+                self.last_error = Some(e.to_string());
+                return CycleOutcome::Error;
+            }
+            Some(Ok(resp)) => resp,
+        };
+        let expected = self.expected_wkc();
+        if resp.working_counter != expected {
+            return CycleOutcome::BadWkc { got: resp.working_counter, expected };
+        }
+        for (i, st) in resp.subdevice_states.iter().enumerate() {
+            if let Some(a) = al_op.get_mut(i) {
+                *a = *st == SubDeviceState::Op;
+            }
+        }
+        for (i, sd) in self.group.iter(self.md).enumerate() {
+            let Some(d) = inputs.get_mut(i) else { break };
+            let io = sd.io_raw();
+            let b = io.inputs();
+            if b.len() >= IN_BYTES {
+                *d = DriveInputs {
+                    position_actual: i32::from_le_bytes([b[0], b[1], b[2], b[3]]),
+                    velocity_actual: i32::from_le_bytes([b[4], b[5], b[6], b[7]]),
+                    statusword: u16::from_le_bytes([b[8], b[9]]),
+                    mode_display: b[10] as i8,
+                    current_actual: i16::from_le_bytes([b[11], b[12]]),
+                };
+            }
+        }
+        CycleOutcome::Ok
+    }
+}

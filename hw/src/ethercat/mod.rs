@@ -1,0 +1,22 @@
+//! EtherCAT I/O: LOLA's servo drives (ELMO Gold, CiA 402) on an EtherCAT bus cycling at
+//! 4 kHz while the controller produces targets at 1 kHz (thesis sections 3.2.2, 3.3.4).
+//!
+//! - [`cia402`]: the drive profile's state machine (both sides);
+//! - [`esc`], [`drive`], [`segment`]: the virtual segment — emulated SubDevice controllers
+//!   with simulated CiA 402 drives that answer ethercrab's frames in process;
+//! - [`master`]: an ethercrab MainDevice over a frame link (the virtual segment in process,
+//!   or a Linux raw socket), run synchronously cycle by cycle;
+//! - [`bus_block`]: the `EthercatBus` block.
+
+pub mod cia402;
+pub mod drive;
+pub mod esc;
+pub mod master;
+pub mod raw;
+pub mod segment;
+
+pub use cia402::{DriveState, next_controlword};
+pub use drive::{DriveParams, DriveSnapshot, SimDrive};
+pub use esc::{Esc, EscApplication, Identity};
+pub use segment::{CycleWindow, DriveFault, FaultPlan, SegmentParams, SharedSegment, VirtualSegment};
+pub use master::{BusError, BusMaster, BusOptions, CycleOutcome, DriveInputs, DriveOutputs, Link, MAX_DRIVES};
