@@ -43,3 +43,214 @@ fn drives_reach_op_with_the_csp_mapping_and_enable() {
         assert!(op[i]);
     }
 }
+
+// ---------------------------------------------------------------------------------------
+// The bus logic (BusCore) against the virtual segment: 1 kHz ticks, 4 bus cycles per tick.
+
+use gaitflow_hw::ethercat::bus_block::reason;
+use gaitflow_hw::ethercat::{BusCore, EthercatBusParams, LinkParams, TickInputs};
+use nalgebra::SVector;
+use std::f64::consts::TAU;
+
+type V24 = SVector<f64, 24>;
+const N: usize = 4;
+const DT: f64 = 0.001;
+
+fn core(n: usize) -> BusCore {
+    let p = EthercatBusParams {
+        link: LinkParams::Virtual(SegmentParams { drives: n, ..SegmentParams::default() }),
+        drives: n,
+        ..EthercatBusParams::default()
+    };
+    BusCore::new(&p, DT).unwrap()
+}
+
+struct Sine {
+    amp: f64,
+    f_hz: f64,
+    ff: bool,
+}
+
+impl Sine {
+    fn at(&self, t: f64) -> (V24, V24) {
+        let w = TAU * self.f_hz;
+        let mut th = V24::zeros();
+        let mut v = V24::zeros();
+        for i in 0..N {
+            let phase = i as f64 * 0.3;
+            th[i] = self.amp * (w * t + phase).sin();
+            if self.ff {
+                v[i] = self.amp * w * (w * t + phase).cos();
+            }
+        }
+        (th, v)
+    }
+}
+
+fn tick(c: &mut BusCore, th: &V24, v: &V24, reset: bool) -> gaitflow_hw::ethercat::bus_block::TickResult {
+    let z = V24::zeros();
+    c.tick(&TickInputs { theta_d: th, theta_dot_ff: v, torque_ff: &z, sim_theta: None, reset })
+}
+
+/// Max |θ_d(t) − θ(t)| over ticks `from..to` (motor rad), for drive 0.
+fn run_sine(c: &mut BusCore, s: &Sine, from: usize, to: usize, t0: usize) -> f64 {
+    let mut e: f64 = 0.0;
+    for k in t0..t0 + to {
+        let t = k as f64 * DT;
+        let (th, v) = s.at(t);
+        tick(c, &th, &v, false);
+        if k - t0 >= from {
+            let theta = c.conversion().theta(0, f64::from(c.inputs()[0].position_actual));
+            e = e.max((th[0] - theta).abs());
+        }
+    }
+    e
+}
+
+#[test]
+fn sine_in_csp_is_followed_with_the_servo_lag_of_section_3_3_3() {
+    // Thesis 3.3.3: the joint servo tracks with e ≈ k_e θ̇_d, k_e = 0.005 s (the drives' τ).
+    // Here: θ_d = A sin(ωt), A = 2 rad motor side, f = 1 Hz: without feedforward the lag of
+    // a first-order loop is |e| = A ωτ / √(1 + (ωτ)²) plus the bus delays (interpolation
+    // reaches the tick's target at its end, feedback is one bus cycle old).
+    let s = Sine { amp: 2.0, f_hz: 1.0, ff: false };
+    let mut c = core(N);
+    let e_lag = run_sine(&mut c, &s, 200, 2000, 0);
+    let w = TAU * s.f_hz;
+    let tau = 0.005;
+    let predicted = s.amp * w * tau / (1.0 + (w * tau).powi(2)).sqrt();
+    // Bus delays on top: the interpolated target reaches θ_d(t_k) only at the end of tick k,
+    // and the feedback read in a cycle is one bus cycle old — together ≈ 1 ms, i.e. A ω · 1 ms.
+    let delays = s.amp * w * 0.001;
+    println!("no feedforward: max error {e_lag:.5} rad; first-order lag {predicted:.5} rad, + delays ≈ {delays:.5} rad");
+    assert!(e_lag > 0.8 * predicted && e_lag < 1.2 * (predicted + delays), "lag {e_lag} vs {predicted} + {delays}");
+    for i in 0..N {
+        assert_eq!(c.state(i), DriveState::OperationEnabled);
+    }
+    assert!(c.latched().is_none());
+
+    // With the velocity offset 0x60B1 = θ̇_d the lag term is cancelled: only the bus delays
+    // remain.
+    let s2 = Sine { ff: true, ..s };
+    let mut c2 = core(N);
+    let e_ff = run_sine(&mut c2, &s2, 200, 2000, 0);
+    println!("with velocity feedforward: max error {e_ff:.5} rad ({:.1} % of the lag without)", 100.0 * e_ff / e_lag);
+    assert!(e_ff < 0.5 * e_lag, "feedforward must remove most of the lag: {e_ff} vs {e_lag}");
+    let cn = c2.counters;
+    println!("counters {cn:?}");
+    assert_eq!(cn.cycles, 4 * 2000);
+    assert_eq!(cn.lost + cn.bad_wkc + cn.errors, 0);
+}
+
+#[test]
+fn targets_are_interpolated_linearly_between_ticks() {
+    // Section 3.3.4: 1 kHz targets, 4 kHz bus, linear interpolation in between.
+    let mut c = core(N);
+    let z = V24::zeros();
+    for _ in 0..20 {
+        tick(&mut c, &z, &z, false); // enable
+    }
+    let mut th = V24::zeros();
+    let step_rad = 0.1; // per tick: 0.1 rad = 183.3 counts
+    let mut last = 0.0;
+    for k in 1..=10 {
+        last = step_rad * k as f64;
+        th[0] = last;
+        tick(&mut c, &th, &z, false);
+    }
+    let seg = c.segment.clone().unwrap();
+    let hist = seg.lock().drive_mut(0).unwrap().target_history();
+    let cpr = 11520.0 / TAU;
+    let expect: Vec<i32> = (0..8).map(|j| ((last - step_rad + step_rad * (j as f64 - 3.0) / 4.0) * cpr).round() as i32).collect();
+    println!("targets of the last 8 bus cycles {hist:?}, expected {expect:?}");
+    for j in 0..8 {
+        assert!((hist[j] - expect[j]).abs() <= 1, "cycle {j}: {} vs {}", hist[j], expect[j]);
+    }
+}
+
+#[test]
+fn one_dropped_frame_is_ridden_through_and_k_lost_frames_quick_stop_until_reset() {
+    let s = Sine { amp: 1.0, f_hz: 2.0, ff: true };
+    let mut c = core(N);
+    run_sine(&mut c, &s, 0, 300, 0);
+    let seg = c.segment.clone().unwrap();
+
+    // One lost frame (and one corrupted working counter): no fault, feedback held a cycle.
+    seg.lock().drop_next_frames(1);
+    let e = run_sine(&mut c, &s, 0, 50, 300);
+    seg.lock().corrupt_next_frames(1);
+    let e2 = run_sine(&mut c, &s, 0, 50, 350);
+    println!("after 1 lost + 1 corrupted frame: counters {:?}, max error {e:.4} / {e2:.4} rad", c.counters);
+    assert_eq!(c.counters.lost, 1);
+    assert_eq!(c.counters.bad_wkc, 1);
+    assert!(c.latched().is_none(), "a single bad cycle must not fault the bus");
+    assert!((0..N).all(|i| c.state(i) == DriveState::OperationEnabled));
+
+    // k = 4 lost frames in a row: watchdog fault, hold, then quick stop.
+    seg.lock().drop_next_frames(4);
+    let (th, v) = s.at(0.4);
+    let r = tick(&mut c, &th, &v, false);
+    assert_eq!(r.new_fault, Some(reason::WATCHDOG));
+    let frozen: Vec<i32> = c.outputs().iter().map(|o| o.target_position).collect();
+    for k in 401..460 {
+        let (th, v) = s.at(k as f64 * DT);
+        tick(&mut c, &th, &v, false);
+    }
+    let states: Vec<DriveState> = (0..N).map(|i| c.state(i)).collect();
+    let held: Vec<i32> = c.outputs().iter().map(|o| o.target_position).collect();
+    let pos: Vec<f64> = (0..N).map(|i| seg.lock().drive(i).unwrap().position_counts).collect();
+    println!("after the watchdog: states {states:?}, targets frozen {frozen:?} -> {held:?}, positions {pos:.0?}");
+    assert_eq!(c.latched(), Some(reason::WATCHDOG));
+    assert!(states.iter().all(|s| *s == DriveState::QuickStopActive), "{states:?}");
+    assert_eq!(frozen, held, "targets stay frozen while latched");
+    assert_eq!(c.outputs()[0].controlword, 0x0002, "quick stop commanded");
+    // Frames flow again, but the bus does not resume by itself.
+    for k in 460..800 {
+        let (th, v) = s.at(k as f64 * DT);
+        tick(&mut c, &th, &v, false);
+    }
+    assert_eq!(c.latched(), Some(reason::WATCHDOG));
+    assert!((0..N).all(|i| c.state(i) == DriveState::QuickStopActive));
+
+    // Explicit reset: switched off, enabled again from the actual position, following.
+    let (th, v) = s.at(0.8);
+    tick(&mut c, &th, &v, true);
+    let e_after = run_sine(&mut c, &s, 300, 600, 801);
+    println!("after reset: states {:?}, max error {e_after:.4} rad, counters {:?}", (0..N).map(|i| c.state(i)).collect::<Vec<_>>(), c.counters);
+    assert!(c.latched().is_none());
+    assert!((0..N).all(|i| c.state(i) == DriveState::OperationEnabled));
+    assert!(e_after < 0.05, "following again: {e_after}");
+    assert_eq!(c.counters.resets, 1);
+    assert_eq!(c.counters.faults, 1);
+}
+
+#[test]
+fn a_drive_fault_quick_stops_the_others_and_needs_a_fault_reset() {
+    let s = Sine { amp: 1.0, f_hz: 1.0, ff: true };
+    let mut c = core(N);
+    run_sine(&mut c, &s, 0, 200, 0);
+    let seg = c.segment.clone().unwrap();
+    seg.lock().drive_mut(2).unwrap().inject_fault();
+    let mut fault_at = None;
+    for k in 200..300 {
+        let (th, v) = s.at(k as f64 * DT);
+        let r = tick(&mut c, &th, &v, false);
+        if r.new_fault.is_some() {
+            fault_at = Some((k, r.new_fault));
+        }
+    }
+    let states: Vec<DriveState> = (0..N).map(|i| c.state(i)).collect();
+    let code = seg.lock().drive(2).unwrap().error_code;
+    println!("fault latched at {fault_at:?}; states {states:?}; drive 2 error code {code:#06x}");
+    assert_eq!(fault_at.map(|f| f.1), Some(Some(reason::DRIVE_FAULT)));
+    assert_eq!(states[2], DriveState::Fault);
+    assert!(states.iter().enumerate().all(|(i, s)| i == 2 || *s == DriveState::QuickStopActive));
+    assert_eq!(code, 0x2310);
+    let (th, v) = s.at(0.3);
+    tick(&mut c, &th, &v, true);
+    run_sine(&mut c, &s, 0, 100, 301);
+    let states: Vec<DriveState> = (0..N).map(|i| c.state(i)).collect();
+    println!("after reset: {states:?}, error code {:#06x}", seg.lock().drive(2).unwrap().error_code);
+    assert!(states.iter().all(|s| *s == DriveState::OperationEnabled));
+    assert!(c.latched().is_none());
+}

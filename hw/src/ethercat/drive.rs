@@ -107,6 +107,7 @@ pub struct SimDrive {
     inject_fault: bool,
     external_position: Option<f64>,
     cycles: u64,
+    target_log: [i32; 8],
 }
 
 fn map_entry(index: u16, bits: u8) -> u32 {
@@ -145,6 +146,7 @@ impl SimDrive {
             inject_fault: false,
             external_position: None,
             cycles: 0,
+            target_log: [0; 8],
         }
     }
 
@@ -157,6 +159,15 @@ impl SimDrive {
     /// the next cycles instead of the first-order model; `None` returns to the model.
     pub fn set_external_position(&mut self, counts: Option<f64>) {
         self.external_position = counts;
+    }
+
+    /// The target positions of the last 8 cycles, oldest first.
+    pub fn target_history(&self) -> [i32; 8] {
+        let mut h = [0; 8];
+        for (k, v) in h.iter_mut().enumerate() {
+            *v = self.target_log[(self.cycles as usize + k) % 8];
+        }
+        h
     }
 
     pub fn snapshot(&self) -> DriveSnapshot {
@@ -385,6 +396,7 @@ impl EscApplication for SimDrive {
             // SAFE-OP: outputs are not applied; the drive stays where it is.
             self.target = self.pos.round() as i32;
         }
+        self.target_log[(self.cycles as usize - 1) % 8] = self.target;
         let next = self.state.device_transition(self.cw, self.prev_cw);
         if next == DriveState::SwitchOnDisabled && self.state == DriveState::Fault {
             self.error_code = 0;

@@ -11,6 +11,7 @@
 pub mod cia402;
 pub mod drive;
 pub mod esc;
+pub mod bus_block;
 pub mod master;
 pub mod raw;
 pub mod segment;
@@ -20,3 +21,4 @@ pub use drive::{DriveParams, DriveSnapshot, SimDrive};
 pub use esc::{Esc, EscApplication, Identity};
 pub use segment::{CycleWindow, DriveFault, FaultPlan, SegmentParams, SharedSegment, VirtualSegment};
 pub use master::{BusError, BusMaster, BusOptions, CycleOutcome, DriveInputs, DriveOutputs, Link, MAX_DRIVES};
+pub use bus_block::{BusCore, EthercatBus, EthercatBusParams, LinkParams, TickInputs};
