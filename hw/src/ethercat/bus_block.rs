@@ -337,6 +337,9 @@ impl BusCore {
                 if interface.is_empty() {
                     return Err("link: RawSocket needs an interface name".into());
                 }
+                if interface.len() >= 16 || interface.contains(['/', ' ', '\0']) {
+                    return Err(format!("link: {interface:?} is not a Linux interface name (at most 15 bytes, no '/', space or NUL)"));
+                }
                 core.pending_link = Some((interface.clone(), opts));
             }
         }

@@ -1,0 +1,129 @@
+//! The EthercatBus block in the framework's Harness against the virtual segment: ports,
+//! conversion, a scheduled frame loss that latches the watchdog, the fault event, reset,
+//! bit-identical repeated runs, and parameter errors.
+
+use gaitflow_framework::port::EventCell;
+use gaitflow_framework::testing::{Harness, HarnessOptions};
+use gaitflow_hw::ethercat::EthercatBus;
+use nalgebra::SVector;
+use std::f64::consts::TAU;
+use std::path::PathBuf;
+
+type V24 = SVector<f64, 24>;
+
+const PARAMS: &str = "(drives: 4, gear_ratio: [50, 72, 70, 100],
+    link: Virtual((drives: 4, faults: (drop_frames: [(from_cycle: 2000, count: 6)]))))";
+
+fn harness(params: &str) -> Result<Harness, String> {
+    Harness::with::<EthercatBus>(params, HarnessOptions { base_rate_hz: 1000, period_ticks: Some(1), dir: PathBuf::from("."), seed: 0 })
+}
+
+fn target(t: f64) -> V24 {
+    let mut v = V24::zeros();
+    for i in 0..4 {
+        v[i] = 3.0 * (TAU * 0.5 * t + i as f64).sin();
+    }
+    v
+}
+
+struct Run {
+    theta: Vec<V24>,
+    fault: Vec<bool>,
+    events: Vec<(u64, u32)>,
+    states: Vec<[u8; 24]>,
+}
+
+fn run(ticks: usize, reset_at: Option<usize>) -> Run {
+    let mut h = harness(PARAMS).unwrap();
+    let th_d = h.input::<V24>("theta_d");
+    let reset = h.input::<EventCell<()>>("reset");
+    let theta = h.output::<V24>("theta");
+    let q = h.output::<V24>("q");
+    let fault = h.output::<bool>("fault");
+    let ev = h.output::<EventCell<u32>>("fault_event");
+    let st = h.output::<[u8; 24]>("drive_state");
+    let mut r = Run { theta: vec![], fault: vec![], events: vec![], states: vec![] };
+    let mut seen = 0;
+    for k in 0..ticks {
+        if Some(k) == reset_at {
+            h.fire(&reset, ());
+        }
+        h.set(&th_d, target(k as f64 * 0.001));
+        h.step();
+        let e = h.get(&ev);
+        if e.seq != seen {
+            seen = e.seq;
+            r.events.push((k as u64, e.payload));
+        }
+        let th = h.get(&theta);
+        let qq = h.get(&q);
+        for (i, g) in [50.0, 72.0, 70.0, 100.0].iter().enumerate() {
+            assert!((qq[i] - th[i] / g).abs() < 1e-12, "q = θ / gear ratio");
+        }
+        r.theta.push(th);
+        r.fault.push(h.get(&fault));
+        r.states.push(h.get(&st));
+    }
+    h.finish().unwrap();
+    r
+}
+
+#[test]
+fn block_follows_faults_on_the_scheduled_loss_and_recovers_after_reset() {
+    let r = run(1500, Some(900));
+    // Before the loss (bus cycle 2000 = tick 500): following within the servo lag
+    // (thesis 3.3.3: e ≈ k_e θ̇_d = 0.005 s · 3 rad · π s⁻¹ ≈ 0.047 rad, plus ~1 ms of bus delay).
+    let mut e: f64 = 0.0;
+    for k in 200..499 {
+        let d = target(k as f64 * 0.001);
+        e = e.max((d[0] - r.theta[k][0]).abs());
+    }
+    println!("max following error before the loss: {e:.4} rad; events {:?}", r.events);
+    assert!(e < 0.047 + 0.01 && e > 0.03, "{e}");
+    assert_eq!(r.states[400][..4], [4, 4, 4, 4], "operation enabled");
+    assert_eq!(r.states[400][4], 255, "unused slot");
+    // 6 lost frames in a row ≥ watchdog 4: one fault event (reason 1), latched until reset.
+    assert_eq!(r.events.len(), 1);
+    assert_eq!(r.events[0].1, 1);
+    assert!((500..=502).contains(&r.events[0].0), "{:?}", r.events);
+    assert!(r.fault[600] && r.fault[899]);
+    assert_eq!(r.states[800][..4], [5, 5, 5, 5], "quick stop active");
+    assert!(!r.fault[1400]);
+    assert_eq!(r.states[1400][..4], [4, 4, 4, 4]);
+}
+
+#[test]
+fn two_runs_are_bit_identical() {
+    let a = run(700, None);
+    let b = run(700, None);
+    let same = a.theta.iter().zip(&b.theta).all(|(x, y)| x.iter().zip(y.iter()).all(|(p, q)| p.to_bits() == q.to_bits()));
+    println!("700 ticks, {} faults/events: {:?} vs {:?}", a.events.len(), a.events, b.events);
+    assert!(same && a.events == b.events && a.states == b.states);
+}
+
+#[test]
+fn parameter_errors_say_what_is_wrong() {
+    for (p, want) in [
+        ("(drives: 4, gear_ratio: [1, 2], link: Virtual((drives: 4)))", "gear_ratio: expected 1 value or one per drive (4), found 2"),
+        ("(drives: 4, link: Virtual((drives: 3)))", "the virtual segment has 3 drives but the bus expects 4"),
+        ("(drives: 4, distributed_clocks: true, link: Virtual((drives: 4)))", "distributed_clocks"),
+        ("(drives: 4, link: RawSocket(interface: \"\"))", "needs an interface name"),
+        ("(drives: 4, direction: [2], link: Virtual((drives: 4)))", "direction of drive 0 must be 1 or -1"),
+        ("(drives: 4, bus_cycles: 4)", "bus_cycles"),
+        ("(drives: 4, link: RawSocket(interface: \"a-very-long-interface\"))", "not a Linux interface name"),
+    ] {
+        let e = harness(p).err().unwrap_or_default();
+        println!("{p} -> {e}");
+        assert!(e.contains(want), "{e}");
+    }
+}
+
+#[test]
+fn a_missing_raw_interface_fails_at_the_first_step_with_the_reason() {
+    // The raw-socket link opens at the first step (so `gaitflow check` works without the
+    // robot); a missing interface is a fault with the OS's reason.
+    let mut h = harness("(drives: 2, link: RawSocket(interface: \"gfnoif0\"))").unwrap();
+    let err = h.try_step().err().map(|f| f.to_string()).unwrap_or_default();
+    println!("first step: {err}");
+    assert!(err.contains("gfnoif0"), "{err}");
+}
