@@ -20,4 +20,5 @@ pub fn register(r: &mut Registry) {
     estimation::register(r);
     viz::register(r);
     r.add::<sim::robot::SimulatedRobot>().add::<sim::monitor::WalkingMonitor>();
+    r.add::<local::wrench_array::FootWrenchesFromArray>();
 }

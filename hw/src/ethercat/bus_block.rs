@@ -31,8 +31,12 @@
 //! latch, after which faulted drives get a fault-reset edge, quick-stopped drives are
 //! switched off, and all are enabled again from their actual positions.
 //!
-//! Determinism: in `Lockstep` mode (the only one so far) the bus cycles run inside `step()`
-//! on the runner's thread, so a lockstep and a real-time run see the same frames in the same
+//! Timing: the block has no direct feedthrough — like the simulated robot, its outputs at tick
+//! k come from the inputs of tick k − 1 (the 1 ms transport of targets and feedback), which
+//! also breaks the loops controller → drives → controller.
+//!
+//! Determinism: the bus cycles run inside `step()` on the runner's thread (lockstep; a
+//! free-running bus thread is not implemented), so a lockstep and a real-time run see the same frames in the same
 //! order; with the virtual segment the whole exchange is in process and bit-reproducible.
 //! On the raw socket the bus is opened at the first step (so `gaitflow check` works without
 //! the robot), which blocks until the drives are in OP.
@@ -346,6 +350,17 @@ impl BusCore {
         Ok(core)
     }
 
+    /// Forgets counters, the latch and the interpolation state (the drives are re-enabled
+    /// from their actual positions).
+    pub fn reset_logic(&mut self) {
+        self.counters = BusCounters::default();
+        self.latched = None;
+        self.latched_cycles = 0;
+        self.resetting = true;
+        self.bad_run = 0;
+        self.have_target = false;
+    }
+
     /// Opens a raw-socket bus if that has not happened yet.
     pub fn connect(&mut self) -> Result<(), String> {
         if let Some((iface, opts)) = self.pending_link.take() {
@@ -525,6 +540,8 @@ impl BusCore {
 /// The bus block (module doc).
 pub struct EthercatBus {
     core: BusCore,
+    params: EthercatBusParams,
+    period: f64,
     link: String,
     theta_d: In<V24>,
     theta_dot_ff: In<V24>,
@@ -558,8 +575,13 @@ impl BlockKind for EthercatBus {
             LinkParams::RawSocket { interface } => format!("EtherCAT on {interface}"),
         };
         let core = BusCore::new(&p, period)?;
+        // The bus is a transport delay, like the simulated robot's one tick: outputs at tick
+        // k come from inputs of tick k − 1, which also breaks the loops through the drives.
+        b.no_direct_feedthrough();
         Ok(EthercatBus {
             core,
+            params: p,
+            period,
             link,
             theta_d: b.input("theta_d", "motor angle targets (URDF joint order), rad"),
             theta_dot_ff: b.input_or("theta_dot_ff", V24::zeros(), "motor velocity feedforward → 0x60B1, rad/s"),
@@ -635,6 +657,19 @@ impl Block for EthercatBus {
         cx.set(&self.o_sim_theta_d, sim_d);
         cx.set(&self.o_sim_theta_dot, sim_v);
         Ok(())
+    }
+
+    fn reset(&mut self) {
+        // A virtual segment starts over (drives powered up anew, fault plan from cycle 0);
+        // a real bus keeps its drives and only forgets counters and latches.
+        if matches!(self.params.link, LinkParams::Virtual(_)) {
+            match BusCore::new(&self.params, self.period) {
+                Ok(c) => self.core = c,
+                Err(e) => self.connect_error = Some(e),
+            }
+        } else {
+            self.core.reset_logic();
+        }
     }
 
     fn summary(&self) -> Option<String> {

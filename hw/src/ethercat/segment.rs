@@ -102,6 +102,7 @@ pub struct VirtualSegment {
     plan: FaultPlan,
     drop_next: u64,
     corrupt_next: u64,
+    capture: Option<Vec<Vec<u8>>>,
     pub stats: SegmentStats,
 }
 
@@ -129,7 +130,7 @@ impl VirtualSegment {
             esc.set_last(i + 1 == p.drives);
             devices.push(esc);
         }
-        VirtualSegment { devices, drives, plan: p.faults.clone(), drop_next: 0, corrupt_next: 0, stats: SegmentStats::default() }
+        VirtualSegment { devices, drives, plan: p.faults.clone(), drop_next: 0, corrupt_next: 0, capture: None, stats: SegmentStats::default() }
     }
 
     /// A shareable handle (the bus block owns the segment; tests keep a clone to inject
@@ -164,6 +165,16 @@ impl VirtualSegment {
         self.devices.get(i).map(|d| d.al_state())
     }
 
+    /// Starts (or stops) keeping a copy of every frame received (benchmarks, debugging).
+    pub fn set_capture(&mut self, on: bool) {
+        self.capture = if on { Some(Vec::new()) } else { None };
+    }
+
+    /// The frames kept since capture started or since the last call.
+    pub fn take_captured(&mut self) -> Vec<Vec<u8>> {
+        self.capture.as_mut().map(std::mem::take).unwrap_or_default()
+    }
+
     /// Loses the next `n` process-data frames.
     pub fn drop_next_frames(&mut self, n: u64) {
         self.drop_next += n;
@@ -185,6 +196,9 @@ impl VirtualSegment {
             return None;
         }
         self.stats.frames += 1;
+        if let Some(c) = self.capture.as_mut() {
+            c.push(frame.to_vec());
+        }
         let n = frame.len();
         let buf = &mut reply[..n];
         buf.copy_from_slice(frame);

@@ -1,0 +1,66 @@
+//! Allocations of the EthercatBus block's step after start: 4 bus cycles per tick through
+//! ethercrab and the virtual segment — in steady state, with lost frames, through the
+//! watchdog fault and the reset. (One test in this binary: the counting allocator is global.)
+
+use gaitflow_framework::port::EventCell;
+use gaitflow_framework::testing::{Harness, HarnessOptions};
+use gaitflow_hw::ethercat::EthercatBus;
+use nalgebra::SVector;
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+struct Counting;
+static ALLOCS: AtomicU64 = AtomicU64::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.realloc(p, l, n) }
+    }
+}
+
+#[global_allocator]
+static A: Counting = Counting;
+
+#[test]
+fn stepping_the_bus_allocates_nothing() {
+    let o = HarnessOptions { base_rate_hz: 1000, period_ticks: Some(1), dir: PathBuf::from("."), seed: 0 };
+    let mut h = Harness::with::<EthercatBus>(
+        "(drives: 24, link: Virtual((drives: 24, faults: (drop_frames: [(from_cycle: 2400, count: 1), (from_cycle: 3000, count: 8)]))))",
+        o,
+    )
+    .unwrap();
+    let th = h.input::<SVector<f64, 24>>("theta_d");
+    let reset = h.input::<EventCell<()>>("reset");
+    let fault = h.output::<bool>("fault");
+    let mut v = SVector::<f64, 24>::zeros();
+    // Warm-up: enabling, first timers, first frames.
+    for k in 0..200 {
+        v.fill((k as f64 * 0.01).sin());
+        h.set(&th, v);
+        h.step();
+    }
+    let before = ALLOCS.load(Ordering::Relaxed);
+    let mut faulted = false;
+    for k in 200..1500 {
+        if k == 1000 {
+            h.fire(&reset, ());
+        }
+        v.fill((k as f64 * 0.01).sin());
+        h.set(&th, v);
+        h.step();
+        faulted |= h.get(&fault);
+    }
+    let n = ALLOCS.load(Ordering::Relaxed) - before;
+    println!("1300 ticks (5200 bus cycles, 24 drives, 9 lost frames, a watchdog fault and a reset): {n} allocations");
+    assert!(faulted, "the scheduled loss must fault the bus");
+    assert_eq!(n, 0);
+}
