@@ -32,7 +32,8 @@ use ethercrab::subdevice_group::Op;
 use ethercrab::{DefaultLock, MainDevice, MainDeviceConfig, PduRx, PduStorage, PduTx, RetryBehaviour, SubDeviceGroup, SubDeviceState, Timeouts};
 use std::future::Future;
 use std::pin::pin;
-use std::task::{Context, Poll, Waker};
+use std::sync::{Arc, Mutex};
+use std::task::{Context, Poll, Wake, Waker};
 use std::time::{Duration, Instant};
 
 /// Most drives one bus block handles (LOLA: 24 joints).
@@ -127,8 +128,71 @@ impl Default for BusOptions {
     }
 }
 
+/// The in-process frame pump of the virtual link. It is also the waker ethercrab calls when a
+/// frame becomes sendable, so a frame is answered before its future first waits for the
+/// reply — no PDU timer is armed (and nothing allocated) in a normal cycle.
+struct Pump {
+    inner: Mutex<PumpInner>,
+}
+
+struct PumpInner {
+    tx: PduTx<'static>,
+    rx: PduRx<'static>,
+    seg: SharedSegment,
+    reply: Vec<u8>,
+    waker: Option<Waker>,
+}
+
+impl PumpInner {
+    /// Sends every sendable frame; gives whether anything was sent.
+    fn pump(&mut self) -> bool {
+        let mut sent = false;
+        while let Some(frame) = self.tx.next_sendable_frame() {
+            let mut answer = None;
+            let (seg, reply) = (&self.seg, &mut self.reply);
+            let r = frame.send_blocking(|bytes| {
+                answer = seg.lock().process_frame(bytes, reply);
+                Ok(bytes.len())
+            });
+            sent = true;
+            if r.is_ok()
+                && let Some(n) = answer
+            {
+                let _ = self.rx.receive_frame(&self.reply[..n]);
+            }
+        }
+        // ethercrab takes the waker when it wakes it: register again.
+        if let Some(w) = &self.waker {
+            self.tx.replace_waker(w);
+        }
+        sent
+    }
+}
+
+impl Wake for Pump {
+    fn wake(self: Arc<Self>) {
+        self.wake_by_ref();
+    }
+
+    fn wake_by_ref(self: &Arc<Self>) {
+        // Re-entrant wakes (from inside a pump) are skipped: the running pump sends the frame.
+        if let Ok(mut g) = self.inner.try_lock() {
+            g.pump();
+        }
+    }
+}
+
+impl Pump {
+    fn pump(&self) -> bool {
+        match self.inner.try_lock() {
+            Ok(mut g) => g.pump(),
+            Err(_) => false,
+        }
+    }
+}
+
 enum Driver {
-    Virtual { tx: PduTx<'static>, rx: PduRx<'static>, seg: SharedSegment, reply: Vec<u8> },
+    Virtual(Arc<Pump>),
     Raw,
 }
 
@@ -143,26 +207,9 @@ pub struct BusMaster {
 }
 
 impl Driver {
-    /// Sends every sendable frame; gives whether anything was sent.
     fn pump(&mut self) -> bool {
         match self {
-            Driver::Virtual { tx, rx, seg, reply } => {
-                let mut sent = false;
-                while let Some(frame) = tx.next_sendable_frame() {
-                    let mut answer = None;
-                    let r = frame.send_blocking(|bytes| {
-                        answer = seg.lock().process_frame(bytes, reply);
-                        Ok(bytes.len())
-                    });
-                    sent = true;
-                    if r.is_ok()
-                        && let Some(n) = answer
-                    {
-                        let _ = rx.receive_frame(&reply[..n]);
-                    }
-                }
-                sent
-            }
+            Driver::Virtual(p) => p.pump(),
             Driver::Raw => false,
         }
     }
@@ -179,7 +226,7 @@ impl Driver {
                     None
                 }))
             }
-            Driver::Virtual { .. } => {
+            Driver::Virtual(_) => {
                 let mut fut = pin!(fut);
                 let mut cx = Context::from_waker(Waker::noop());
                 loop {
@@ -225,7 +272,15 @@ impl BusMaster {
         let config = MainDeviceConfig { dc_static_sync_iterations: 0, retry_behaviour: RetryBehaviour::None };
         let md: &'static MainDevice<'static> = Box::leak(Box::new(MainDevice::new(pdu_loop, timeouts, config)));
         let mut driver = match link {
-            Link::Virtual(seg) => Driver::Virtual { tx, rx, seg, reply: vec![0u8; 1600] },
+            Link::Virtual(seg) => {
+                let pump = Arc::new(Pump { inner: Mutex::new(PumpInner { tx, rx, seg, reply: vec![0u8; 1600], waker: None }) });
+                let waker = Waker::from(pump.clone());
+                if let Ok(mut g) = pump.inner.lock() {
+                    g.tx.replace_waker(&waker);
+                    g.waker = Some(waker);
+                }
+                Driver::Virtual(pump)
+            }
             Link::RawSocket { interface } => {
                 super::raw::spawn_tx_rx(&interface, tx, rx)?;
                 Driver::Raw
