@@ -27,7 +27,11 @@ fn bench(c: &mut Criterion) {
     assert_eq!(bus.cycle(&out, &mut inp, &mut op), CycleOutcome::Ok);
     let frames = seg.lock().take_captured();
     seg.lock().set_capture(false);
-    println!("ethercat: one cycle of {N} drives = {} frame(s) of {:?} bytes", frames.len(), frames.iter().map(Vec::len).collect::<Vec<_>>());
+    println!(
+        "ethercat: one cycle of {N} drives = {} frame(s) of {:?} bytes",
+        frames.len(),
+        frames.iter().map(Vec::len).collect::<Vec<_>>()
+    );
     let mut g = c.benchmark_group("ethercat");
     let mut k = 0i32;
     g.bench_function("ethercrab_cycle_24_drives", |b| {

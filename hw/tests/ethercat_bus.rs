@@ -216,7 +216,11 @@ fn one_dropped_frame_is_ridden_through_and_k_lost_frames_quick_stop_until_reset(
     let (th, v) = s.at(0.8);
     tick(&mut c, &th, &v, true);
     let e_after = run_sine(&mut c, &s, 300, 600, 801);
-    println!("after reset: states {:?}, max error {e_after:.4} rad, counters {:?}", (0..N).map(|i| c.state(i)).collect::<Vec<_>>(), c.counters);
+    println!(
+        "after reset: states {:?}, max error {e_after:.4} rad, counters {:?}",
+        (0..N).map(|i| c.state(i)).collect::<Vec<_>>(),
+        c.counters
+    );
     assert!(c.latched().is_none());
     assert!((0..N).all(|i| c.state(i) == DriveState::OperationEnabled));
     assert!(e_after < 0.05, "following again: {e_after}");

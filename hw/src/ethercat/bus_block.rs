@@ -475,7 +475,14 @@ impl BusCore {
                 }
                 self.out[i].target_position = sat_i32(self.cmd[i]);
             }
-            if self.resetting && self.inp[..n].iter().all(|d| !matches!(DriveState::from_statusword(d.statusword), DriveState::Fault | DriveState::FaultReactionActive | DriveState::QuickStopActive)) {
+            if self.resetting
+                && self.inp[..n].iter().all(|d| {
+                    !matches!(
+                        DriveState::from_statusword(d.statusword),
+                        DriveState::Fault | DriveState::FaultReactionActive | DriveState::QuickStopActive
+                    )
+                })
+            {
                 self.resetting = false;
             }
             let Some(master) = self.master.as_mut() else { break };
@@ -511,7 +518,12 @@ impl BusCore {
             } else {
                 let why = if self.bad_run >= self.watchdog {
                     Some(reason::WATCHDOG)
-                } else if good && !self.resetting && self.inp[..n].iter().any(|d| matches!(DriveState::from_statusword(d.statusword), DriveState::Fault | DriveState::FaultReactionActive)) {
+                } else if good
+                    && !self.resetting
+                    && self.inp[..n]
+                        .iter()
+                        .any(|d| matches!(DriveState::from_statusword(d.statusword), DriveState::Fault | DriveState::FaultReactionActive))
+                {
                     Some(reason::DRIVE_FAULT)
                 } else if good && (0..n).any(|i| !self.al_op[i]) {
                     Some(reason::LEFT_OP)
@@ -547,7 +559,6 @@ pub struct EthercatBus {
     theta_dot_ff: In<V24>,
     torque_ff: In<V24>,
     sim_theta: In<V24>,
-    sim_wired: bool,
     reset: PulseIn,
     o_theta: Out<V24>,
     o_theta_dot: Out<V24>,
@@ -586,8 +597,11 @@ impl BlockKind for EthercatBus {
             theta_d: b.input("theta_d", "motor angle targets (URDF joint order), rad"),
             theta_dot_ff: b.input_or("theta_dot_ff", V24::zeros(), "motor velocity feedforward → 0x60B1, rad/s"),
             torque_ff: b.input_or("torque_ff", V24::zeros(), "motor torque feedforward → 0x60B2, N·m"),
-            sim_theta: b.input_or("sim_theta", V24::from_element(f64::NAN), "HIL: motor angles of a simulated robot the virtual drives report, rad"),
-            sim_wired: true,
+            sim_theta: b.input_or(
+                "sim_theta",
+                V24::from_element(f64::NAN),
+                "HIL: motor angles of a simulated robot the virtual drives report, rad",
+            ),
             reset: b.pulse_in("reset", "clears a latched bus fault: fault reset, re-enable"),
             o_theta: b.output("theta", "motor angles (position actual), rad"),
             o_theta_dot: b.output("theta_dot", "motor velocities (velocity actual), rad/s"),
@@ -615,7 +629,7 @@ impl Block for EthercatBus {
         }
         let reset = cx.pulses(&self.reset) > 0;
         let sim = *cx.get(&self.sim_theta);
-        let sim_wired = self.sim_wired && sim.iter().all(|x| x.is_finite());
+        let sim_wired = sim.iter().all(|x| x.is_finite());
         let r = self.core.tick(&TickInputs {
             theta_d: cx.get(&self.theta_d),
             theta_dot_ff: cx.get(&self.theta_dot_ff),

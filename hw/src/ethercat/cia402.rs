@@ -130,24 +130,24 @@ impl DriveState {
         let quick_stop = cw & 0x86 == 0x02;
         let fault_reset_edge = cw & 0x80 != 0 && prev_cw & 0x80 == 0;
         match self {
-            NotReadyToSwitchOn => SwitchOnDisabled, // 1: automatic after self test
+            NotReadyToSwitchOn => SwitchOnDisabled,          // 1: automatic after self test
             SwitchOnDisabled if shutdown => ReadyToSwitchOn, // 2
             SwitchOnDisabled => SwitchOnDisabled,
-            ReadyToSwitchOn if switch_on || enable => SwitchedOn, // 3
+            ReadyToSwitchOn if switch_on || enable => SwitchedOn,                 // 3
             ReadyToSwitchOn if disable_voltage || quick_stop => SwitchOnDisabled, // 7
             ReadyToSwitchOn => ReadyToSwitchOn,
-            SwitchedOn if enable => OperationEnabled, // 4
-            SwitchedOn if shutdown => ReadyToSwitchOn, // 6
+            SwitchedOn if enable => OperationEnabled,                        // 4
+            SwitchedOn if shutdown => ReadyToSwitchOn,                       // 6
             SwitchedOn if disable_voltage || quick_stop => SwitchOnDisabled, // 10
             SwitchedOn => SwitchedOn,
-            OperationEnabled if quick_stop => QuickStopActive, // 11
+            OperationEnabled if quick_stop => QuickStopActive,       // 11
             OperationEnabled if disable_voltage => SwitchOnDisabled, // 9
-            OperationEnabled if shutdown => ReadyToSwitchOn, // 8
-            OperationEnabled if switch_on => SwitchedOn, // 5
+            OperationEnabled if shutdown => ReadyToSwitchOn,         // 8
+            OperationEnabled if switch_on => SwitchedOn,             // 5
             OperationEnabled => OperationEnabled,
             QuickStopActive if disable_voltage => SwitchOnDisabled, // 12
             QuickStopActive => QuickStopActive,
-            FaultReactionActive => Fault, // 14: reaction done
+            FaultReactionActive => Fault,                  // 14: reaction done
             Fault if fault_reset_edge => SwitchOnDisabled, // 15
             Fault => Fault,
         }

@@ -321,7 +321,11 @@ impl EscApplication for SimDrive {
                 if Self::map_bytes(map, n) > 32 {
                     return Err(abort::PDO_LENGTH);
                 }
-                if rx { self.rx_n = n } else { self.tx_n = n }
+                if rx {
+                    self.rx_n = n
+                } else {
+                    self.tx_n = n
+                }
                 Ok(())
             }
             (i, s @ 1..=8) if is_map => {
@@ -333,10 +337,20 @@ impl EscApplication for SimDrive {
                 if !MAPPABLE.iter().any(|&(o, b, r)| o == idx && b == bits && r == rx) {
                     return Err(abort::NOT_MAPPABLE);
                 }
-                if rx { self.rx_map[usize::from(s - 1)] = raw } else { self.tx_map[usize::from(s - 1)] = raw }
+                if rx {
+                    self.rx_map[usize::from(s - 1)] = raw
+                } else {
+                    self.tx_map[usize::from(s - 1)] = raw
+                }
                 Ok(())
             }
-            (_, 0) if is_assign => if raw <= 1 { Ok(()) } else { Err(abort::VALUE_RANGE) },
+            (_, 0) if is_assign => {
+                if raw <= 1 {
+                    Ok(())
+                } else {
+                    Err(abort::VALUE_RANGE)
+                }
+            }
             (i, 1) if is_assign => {
                 let want = if i == obj::RXPDO_ASSIGN { obj::RXPDO_MAP } else { obj::TXPDO_MAP };
                 if raw as u16 == want { Ok(()) } else { Err(abort::VALUE_RANGE) }

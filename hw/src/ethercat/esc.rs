@@ -132,7 +132,9 @@ pub fn sii_image(id: Identity, name: &str) -> Vec<u8> {
     cat(&mut w, 40, vec![0x01, 0x02, 0x03, 0x00]);
     // Sync managers: start, length, control, status, enable, type.
     let mut sm = Vec::new();
-    for (start, len, control, kind) in [(MBX_OUT, MBX_LEN, 0x26u8, 1u8), (MBX_IN, MBX_LEN, 0x22, 2), (PD_OUT, 0, 0x64, 3), (PD_IN, 0, 0x20, 4)] {
+    for (start, len, control, kind) in
+        [(MBX_OUT, MBX_LEN, 0x26u8, 1u8), (MBX_IN, MBX_LEN, 0x22, 2), (PD_OUT, 0, 0x64, 3), (PD_IN, 0, 0x20, 4)]
+    {
         sm.extend_from_slice(&start.to_le_bytes());
         sm.extend_from_slice(&len.to_le_bytes());
         sm.extend_from_slice(&[control, 0, 0x01, kind]);

@@ -29,7 +29,9 @@ use super::cia402::{MODE_CSP, obj};
 use super::segment::SharedSegment;
 use ethercrab::std::ethercat_now;
 use ethercrab::subdevice_group::Op;
-use ethercrab::{DefaultLock, MainDevice, MainDeviceConfig, PduRx, PduStorage, PduTx, RetryBehaviour, SubDeviceGroup, SubDeviceState, Timeouts};
+use ethercrab::{
+    DefaultLock, MainDevice, MainDeviceConfig, PduRx, PduStorage, PduTx, RetryBehaviour, SubDeviceGroup, SubDeviceState, Timeouts,
+};
 use std::future::Future;
 use std::pin::pin;
 use std::sync::{Arc, Mutex};
@@ -259,7 +261,8 @@ impl BusMaster {
             return Err(BusError::Count { expected: o.drives, found: 0 });
         }
         let storage: &'static Storage = Box::leak(Box::new(Storage::new()));
-        let (tx, rx, pdu_loop) = storage.try_split().map_err(|()| BusError::Link { link: "storage".into(), reason: "frame storage already split".into() })?;
+        let (tx, rx, pdu_loop) =
+            storage.try_split().map_err(|()| BusError::Link { link: "storage".into(), reason: "frame storage already split".into() })?;
         let virtual_link = matches!(link, Link::Virtual(_));
         let timeouts = Timeouts {
             // In process a reply is there before the future is polled again; the timeout only
@@ -307,7 +310,9 @@ impl BusMaster {
                 sd.sdo_write(obj::MODES_OF_OPERATION, 0, MODE_CSP).await?;
                 sd.sdo_write(obj::INTERPOLATION_PERIOD, 1, period_us).await?;
                 sd.sdo_write(obj::INTERPOLATION_PERIOD, 2, -6i8).await?;
-                for (assign, map, entries) in [(obj::RXPDO_ASSIGN, obj::RXPDO_MAP, &rx_map[..]), (obj::TXPDO_ASSIGN, obj::TXPDO_MAP, &tx_map[..])] {
+                for (assign, map, entries) in
+                    [(obj::RXPDO_ASSIGN, obj::RXPDO_MAP, &rx_map[..]), (obj::TXPDO_ASSIGN, obj::TXPDO_MAP, &tx_map[..])]
+                {
                     sd.sdo_write(assign, 0, 0u8).await?;
                     sd.sdo_write(map, 0, 0u8).await?;
                     for (k, e) in entries.iter().enumerate() {
@@ -321,7 +326,8 @@ impl BusMaster {
             };
             driver.run(fut, true, deadline).ok_or_else(|| tmo(&stage))?.map_err(crab(&stage))?;
         }
-        let group = driver.run(group.into_op(md), true, deadline).ok_or_else(|| tmo("transition to OP"))?.map_err(crab("transition to OP"))?;
+        let group =
+            driver.run(group.into_op(md), true, deadline).ok_or_else(|| tmo("transition to OP"))?.map_err(crab("transition to OP"))?;
         for (i, sd) in group.iter(md).enumerate() {
             let io = sd.io_raw();
             if io.outputs().len() != OUT_BYTES || io.inputs().len() != IN_BYTES {

@@ -8,17 +8,17 @@
 //!   or a Linux raw socket), run synchronously cycle by cycle;
 //! - [`bus_block`]: the `EthercatBus` block.
 
+pub mod bus_block;
 pub mod cia402;
 pub mod drive;
 pub mod esc;
-pub mod bus_block;
 pub mod master;
 pub mod raw;
 pub mod segment;
 
+pub use bus_block::{BusCore, EthercatBus, EthercatBusParams, LinkParams, TickInputs};
 pub use cia402::{DriveState, next_controlword};
 pub use drive::{DriveParams, DriveSnapshot, SimDrive};
 pub use esc::{Esc, EscApplication, Identity};
-pub use segment::{CycleWindow, DriveFault, FaultPlan, SegmentParams, SharedSegment, VirtualSegment};
 pub use master::{BusError, BusMaster, BusOptions, CycleOutcome, DriveInputs, DriveOutputs, Link, MAX_DRIVES};
-pub use bus_block::{BusCore, EthercatBus, EthercatBusParams, LinkParams, TickInputs};
+pub use segment::{CycleWindow, DriveFault, FaultPlan, SegmentParams, SharedSegment, VirtualSegment};

@@ -58,7 +58,13 @@ pub fn serve_segment(
             return Err(e);
         }
         let tv = libc::timeval { tv_sec: 0, tv_usec: 20_000 };
-        libc::setsockopt(fd, libc::SOL_SOCKET, libc::SO_RCVTIMEO, &tv as *const libc::timeval as *const libc::c_void, std::mem::size_of::<libc::timeval>() as u32);
+        libc::setsockopt(
+            fd,
+            libc::SOL_SOCKET,
+            libc::SO_RCVTIMEO,
+            &tv as *const libc::timeval as *const libc::c_void,
+            std::mem::size_of::<libc::timeval>() as u32,
+        );
         (fd, ifindex)
     };
     std::thread::Builder::new().name(format!("ecat-seg-{interface}")).spawn(move || {
@@ -70,7 +76,14 @@ pub fn serve_segment(
             let mut from: libc::sockaddr_ll = unsafe { std::mem::zeroed() };
             let mut flen = std::mem::size_of::<libc::sockaddr_ll>() as u32;
             let n = unsafe {
-                libc::recvfrom(fd, buf.as_mut_ptr() as *mut libc::c_void, buf.len(), 0, &mut from as *mut libc::sockaddr_ll as *mut libc::sockaddr, &mut flen)
+                libc::recvfrom(
+                    fd,
+                    buf.as_mut_ptr() as *mut libc::c_void,
+                    buf.len(),
+                    0,
+                    &mut from as *mut libc::sockaddr_ll as *mut libc::sockaddr,
+                    &mut flen,
+                )
             };
             if n <= 0 {
                 continue;
@@ -87,7 +100,14 @@ pub fn serve_segment(
             to.sll_addr[..6].copy_from_slice(&reply[0..6]);
             // SAFETY: as above.
             let sent = unsafe {
-                libc::sendto(fd, reply.as_ptr() as *const libc::c_void, len, 0, &to as *const libc::sockaddr_ll as *const libc::sockaddr, std::mem::size_of::<libc::sockaddr_ll>() as u32)
+                libc::sendto(
+                    fd,
+                    reply.as_ptr() as *const libc::c_void,
+                    len,
+                    0,
+                    &to as *const libc::sockaddr_ll as *const libc::sockaddr,
+                    std::mem::size_of::<libc::sockaddr_ll>() as u32,
+                )
             };
             if sent == len as isize {
                 served += 1;

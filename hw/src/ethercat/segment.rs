@@ -130,7 +130,15 @@ impl VirtualSegment {
             esc.set_last(i + 1 == p.drives);
             devices.push(esc);
         }
-        VirtualSegment { devices, drives, plan: p.faults.clone(), drop_next: 0, corrupt_next: 0, capture: None, stats: SegmentStats::default() }
+        VirtualSegment {
+            devices,
+            drives,
+            plan: p.faults.clone(),
+            drop_next: 0,
+            corrupt_next: 0,
+            capture: None,
+            stats: SegmentStats::default(),
+        }
     }
 
     /// A shareable handle (the bus block owns the segment; tests keep a clone to inject
@@ -262,7 +270,11 @@ impl VirtualSegment {
                     }
                     // FPRD, FPWR, FPRW: configured station address
                     4..=6 => {
-                        if dev.station_address() == adp { rw(dev, cmd - 3, ado, data) } else { 0 }
+                        if dev.station_address() == adp {
+                            rw(dev, cmd - 3, ado, data)
+                        } else {
+                            0
+                        }
                     }
                     // BRD (OR), BWR, BRW
                     7 => {
@@ -282,7 +294,11 @@ impl VirtualSegment {
                     12 => dev.logical(laddr, data, true, true),
                     // FRMW: the addressed device reads, all others write
                     14 => {
-                        if dev.station_address() == adp { u16::from(dev.read(ado, data, false)) } else { u16::from(dev.write(ado, data)) }
+                        if dev.station_address() == adp {
+                            u16::from(dev.read(ado, data, false))
+                        } else {
+                            u16::from(dev.write(ado, data))
+                        }
                     }
                     _ => 0,
                 };
