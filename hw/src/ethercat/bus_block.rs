@@ -410,9 +410,9 @@ impl BusCore {
             self.counters.resets += 1;
         }
         let mut target = [0.0; MAX_DRIVES];
-        for i in 0..n {
+        for (i, tg) in target.iter_mut().enumerate().take(n) {
             let t = u.theta_d[i];
-            target[i] = if t.is_finite() {
+            *tg = if t.is_finite() {
                 self.conv.counts(i, t)
             } else {
                 r.nan_target = true;
@@ -621,11 +621,12 @@ impl BlockKind for EthercatBus {
 
 impl Block for EthercatBus {
     fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
-        if self.core.master.is_none() && self.connect_error.is_none() {
-            if let Err(e) = self.core.connect() {
-                self.connect_error = Some(e.clone());
-                return Err(Fault::new(e));
-            }
+        if self.core.master.is_none()
+            && self.connect_error.is_none()
+            && let Err(e) = self.core.connect()
+        {
+            self.connect_error = Some(e.clone());
+            return Err(Fault::new(e));
         }
         let reset = cx.pulses(&self.reset) > 0;
         let sim = *cx.get(&self.sim_theta);

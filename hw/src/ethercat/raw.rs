@@ -88,7 +88,7 @@ pub fn serve_segment(
             if n <= 0 {
                 continue;
             }
-            if from.sll_pkttype == libc::PACKET_OUTGOING as u8 {
+            if from.sll_pkttype == libc::PACKET_OUTGOING {
                 continue; // our own replies
             }
             let Some(len) = seg.lock().process_frame(&buf[..n as usize], &mut reply) else { continue };

@@ -269,13 +269,8 @@ impl VirtualSegment {
                         if me { rw(dev, cmd, ado, data) } else { 0 }
                     }
                     // FPRD, FPWR, FPRW: configured station address
-                    4..=6 => {
-                        if dev.station_address() == adp {
-                            rw(dev, cmd - 3, ado, data)
-                        } else {
-                            0
-                        }
-                    }
+                    4..=6 if dev.station_address() == adp => rw(dev, cmd - 3, ado, data),
+                    4..=6 => 0,
                     // BRD (OR), BWR, BRW
                     7 => {
                         adp = adp.wrapping_add(1);
