@@ -258,3 +258,78 @@ fn a_drive_fault_quick_stops_the_others_and_needs_a_fault_reset() {
     assert!(states.iter().all(|s| *s == DriveState::OperationEnabled));
     assert!(c.latched().is_none());
 }
+
+// ---------------------------------------------------------------------------------------
+// The emulated ESC and drive on their own: what a real device refuses, the virtual one does.
+
+use gaitflow_hw::ethercat::esc::{EscApplication, MBX_IN, MBX_LEN, MBX_OUT, PD_IN, PD_OUT, abort, al, al_code, sii_image};
+use gaitflow_hw::ethercat::{DriveParams, Esc, Identity, SimDrive};
+
+fn sm(esc: &mut Esc, i: u16, start: u16, len: u16, control: u8) {
+    let mut b = [0u8; 8];
+    b[0..2].copy_from_slice(&start.to_le_bytes());
+    b[2..4].copy_from_slice(&len.to_le_bytes());
+    b[4] = control;
+    b[6] = 1;
+    assert!(esc.write(0x0800 + 8 * i, &b));
+}
+
+fn al_status(esc: &mut Esc) -> (u16, u16) {
+    let mut s = [0u8; 2];
+    let mut c = [0u8; 2];
+    esc.read(0x0130, &mut s, false);
+    esc.read(0x0134, &mut c, false);
+    (u16::from_le_bytes(s), u16::from_le_bytes(c))
+}
+
+#[test]
+fn the_esc_refuses_states_its_configuration_does_not_allow() {
+    // ETG.1000.6: INIT → PRE-OP needs the mailbox SMs; PRE-OP → SAFE-OP needs SM2/SM3 sized
+    // for the PDO mapping (else AL status error bit + code 0x001D/0x001E).
+    let id = Identity { vendor_id: 1, product_code: 2, revision: 3, serial: 4 };
+    let mut esc = Esc::new(sii_image(id, "t"), Box::new(SimDrive::new(DriveParams::default())));
+    esc.write(0x0120, &[al::PREOP, 0]);
+    let (st, code) = al_status(&mut esc);
+    println!("PRE-OP without mailbox SMs: status {st:#06x}, code {code:#06x}");
+    assert_eq!((st, code), (0x0011, al_code::INVALID_MAILBOX_CONFIG));
+    sm(&mut esc, 0, MBX_OUT, MBX_LEN, 0x26);
+    sm(&mut esc, 1, MBX_IN, MBX_LEN, 0x22);
+    esc.write(0x0120, &[al::PREOP | 0x10, 0]); // with error acknowledge
+    assert_eq!(al_status(&mut esc), (u16::from(al::PREOP), 0));
+    // Default mapping: 6 output bytes (controlword + target), 6 input bytes.
+    sm(&mut esc, 2, PD_OUT, 12, 0x64);
+    sm(&mut esc, 3, PD_IN, 6, 0x20);
+    esc.write(0x0120, &[al::SAFEOP, 0]);
+    let (st, code) = al_status(&mut esc);
+    println!("SAFE-OP with a 12-byte SM2 for a 6-byte mapping: status {st:#06x}, code {code:#06x}");
+    assert_eq!((st, code), (0x0012, al_code::INVALID_OUTPUT_CONFIG));
+    sm(&mut esc, 2, PD_OUT, 6, 0x64);
+    esc.write(0x0120, &[al::SAFEOP | 0x10, 0]);
+    assert_eq!(al_status(&mut esc), (u16::from(al::SAFEOP), 0));
+    // The SII image identifies the device at word 8 (vendor, product, revision, serial).
+    let mut req = [0u8; 6];
+    req[1] = 0x01; // read
+    req[2..4].copy_from_slice(&8u16.to_le_bytes());
+    esc.write(0x0502, &req);
+    let mut data = [0u8; 8];
+    esc.read(0x0508, &mut data, false);
+    assert_eq!(data, [1, 0, 0, 0, 2, 0, 0, 0]);
+}
+
+#[test]
+fn the_drive_checks_pdo_mappings_like_a_real_one() {
+    let mut d = SimDrive::new(DriveParams::default());
+    // Entries can only change while sub 0 is 0, only in PRE-OP, only mappable objects of
+    // the right direction and size.
+    assert_eq!(d.sdo_download(0x1600, 1, &0x607A_0020u32.to_le_bytes(), al::PREOP), Err(abort::STATE));
+    d.sdo_download(0x1600, 0, &[0], al::PREOP).unwrap();
+    assert_eq!(d.sdo_download(0x1600, 1, &0x6064_0020u32.to_le_bytes(), al::PREOP), Err(abort::NOT_MAPPABLE), "input object in the RxPDO");
+    assert_eq!(d.sdo_download(0x1600, 1, &0x607A_0010u32.to_le_bytes(), al::PREOP), Err(abort::NOT_MAPPABLE), "wrong size");
+    d.sdo_download(0x1600, 1, &0x607A_0020u32.to_le_bytes(), al::PREOP).unwrap();
+    d.sdo_download(0x1600, 0, &[1], al::PREOP).unwrap();
+    assert_eq!(d.process_data_sizes().0, 4);
+    assert_eq!(d.sdo_download(0x1600, 0, &[0], al::SAFEOP), Err(abort::STATE));
+    assert_eq!(d.sdo_upload(0x1234, 0), Err(abort::NO_OBJECT));
+    assert_eq!(d.sdo_upload(0x1018, 4).map(|(b, n)| (u32::from_le_bytes(b), n)), Ok((0, 4)));
+    println!("mapping checks ok; process data sizes {:?}", d.process_data_sizes());
+}

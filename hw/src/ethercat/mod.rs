@@ -6,7 +6,14 @@
 //!   with simulated CiA 402 drives that answer ethercrab's frames in process;
 //! - [`master`]: an ethercrab MainDevice over a frame link (the virtual segment in process,
 //!   or a Linux raw socket), run synchronously cycle by cycle;
+//! - [`raw`]: the Linux raw-socket link (ethercrab's AF_PACKET `tx_rx_task` on its own
+//!   thread) and [`raw::serve_segment`], which puts a virtual segment behind a network
+//!   interface (e.g. the far end of a veth pair);
 //! - [`bus_block`]: the `EthercatBus` block.
+//!
+//! Not implemented: distributed clocks (the virtual drives run SM-synchronous and report no
+//! DC support; the block refuses `distributed_clocks: true`), and a free-running bus thread
+//! (the bus cycles run inside the block's step, on the runner's thread).
 
 pub mod bus_block;
 pub mod cia402;
