@@ -24,4 +24,5 @@ pub fn register(r: &mut Registry) {
     adaptation::register(r);
     viz::register(r);
     r.add::<sim::robot::SimulatedRobot>().add::<sim::monitor::WalkingMonitor>();
+    r.add::<local::wrench_array::FootWrenchesFromArray>();
 }
