@@ -59,6 +59,9 @@ pub struct CogParams {
     /// Iterations per solve.
     pub max_iterations: usize,
     /// Backtracking: initial step, shrink factor, sufficient-decrease constant, max trials.
+    /// The thesis gives no initial step for Problem B; 0.02 (our choice) needs 23 cost
+    /// evaluations for three iterations on the section 6.5.1 example and reaches a lower cost
+    /// after them than 1.0 (30 evaluations; J_B 2945 vs 3091).
     pub alpha0: f64,
     pub shrink: f64,
     pub armijo_c: f64,
@@ -76,7 +79,7 @@ impl Default for CogParams {
             u_max: 3.0,
             conjugate: true,
             max_iterations: 15,
-            alpha0: 1.0,
+            alpha0: 0.02,
             shrink: 0.5,
             armijo_c: 1e-4,
             max_backtracks: 30,
