@@ -56,7 +56,7 @@ fn costate_gradient_equals_finite_differences() {
 /// better than steepest descent except for the first iteration. Checked: within 1 % of its
 /// converged cost in at most 8 iterations, below steepest descent from iteration 2 on. With
 /// the input at its bound (|u| = 3 m/s² is active here) the iteration ends when the line
-/// search finds no further decrease (measured: after 9 iterations, J_B = 2772.9); that is the
+/// search finds no further decrease (measured: after 22 iterations, J_B = 2765.9); that is the
 /// converged cost.
 #[test]
 fn conjugate_gradient_beats_steepest_descent_on_the_thesis_example() {
