@@ -1,33 +1,17 @@
 //! After start, stepping the CAN sensor blocks allocates nothing: receiving from the
 //! in-memory bus, DBC decoding into preallocated buffers, counter/timeout checks, the
 //! inclination conversion and writing the outputs — with fresh, stale and faulty data.
-//! (One test in this binary: the counting allocator is global.)
+//! (Counted per thread by the blocks tests' allocator, `blocks/tests/common`.)
 
 use gaitflow_framework::testing::{Harness, HarnessOptions};
 use gaitflow_hw::can::{CanDatabase, CanFootSensors, CanFrame, CanImu, CanTransport, InMemoryBus};
-use std::alloc::{GlobalAlloc, Layout, System};
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicU64, Ordering};
 
-struct Counting;
-static ALLOCS: AtomicU64 = AtomicU64::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.realloc(p, l, n) }
-    }
-}
+#[path = "../../blocks/tests/common/mod.rs"]
+mod common;
 
 #[global_allocator]
-static A: Counting = Counting;
+static A: common::Counting = common::Counting;
 
 #[test]
 fn stepping_the_can_blocks_allocates_nothing() {
@@ -68,7 +52,7 @@ fn stepping_the_can_blocks_allocates_nothing() {
     tx.send_all(&plan[0]).unwrap();
     imu.step();
     feet.step();
-    let before = ALLOCS.load(Ordering::Relaxed);
+    let before = common::allocations();
     let mut stale_steps = 0;
     for f in &plan[1..] {
         tx.send_all(f).unwrap();
@@ -77,7 +61,7 @@ fn stepping_the_can_blocks_allocates_nothing() {
         stale_steps += usize::from(imu.get(&stale));
         assert!(!feet.get(&fault));
     }
-    let n = ALLOCS.load(Ordering::Relaxed) - before;
+    let n = common::allocations() - before;
     assert_eq!(n, 0, "{n} allocations in 999 steps of two blocks");
     assert_eq!(stale_steps, 13, "last sample before the silence at tick 495: stale at ticks 507..=519");
 }

@@ -3,36 +3,20 @@
 //! a frame while ethercrab wakes its sender, before the reply future arms a timer). A lost
 //! frame makes ethercrab's reply future arm its PDU timer, which async-io's timer reactor
 //! books with an allocation or two — so the fault path (lost frames, watchdog, reset) is
-//! held to at most 2 allocations per lost frame. (One test in this binary: the counting
-//! allocator is global.)
+//! held to at most 2 allocations per lost frame. (The counting allocator is the blocks tests'
+//! per-thread one.)
 
 use gaitflow_framework::port::EventCell;
 use gaitflow_framework::testing::{Harness, HarnessOptions};
 use gaitflow_hw::ethercat::EthercatBus;
 use nalgebra::SVector;
-use std::alloc::{GlobalAlloc, Layout, System};
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicU64, Ordering};
 
-struct Counting;
-static ALLOCS: AtomicU64 = AtomicU64::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.realloc(p, l, n) }
-    }
-}
+#[path = "../../blocks/tests/common/mod.rs"]
+mod common;
 
 #[global_allocator]
-static A: Counting = Counting;
+static A: common::Counting = common::Counting;
 
 #[test]
 fn stepping_the_bus_allocates_nothing() {
@@ -52,16 +36,16 @@ fn stepping_the_bus_allocates_nothing() {
         h.set(&th, v);
         h.step();
     }
-    let before = ALLOCS.load(Ordering::Relaxed);
+    let before = common::allocations();
     for k in 200..590 {
         v.fill((k as f64 * 0.01).sin());
         h.set(&th, v);
         h.step();
     }
-    let good = ALLOCS.load(Ordering::Relaxed) - before;
+    let good = common::allocations() - before;
     println!("390 ticks (1560 good bus cycles, 24 drives): {good} allocations");
     assert_eq!(good, 0);
-    let before = ALLOCS.load(Ordering::Relaxed);
+    let before = common::allocations();
     let mut faulted = false;
     for k in 590..1500 {
         if k == 1000 {
@@ -72,7 +56,7 @@ fn stepping_the_bus_allocates_nothing() {
         h.step();
         faulted |= h.get(&fault);
     }
-    let n = ALLOCS.load(Ordering::Relaxed) - before;
+    let n = common::allocations() - before;
     println!("910 ticks (3640 bus cycles, 9 lost frames, a watchdog fault and a reset): {n} allocations");
     assert!(faulted, "the scheduled loss must fault the bus");
     assert!(n <= 2 * 9, "{n} allocations for 9 lost frames");
