@@ -67,7 +67,7 @@
 
 use super::butterworth::RateLowPass;
 use super::ekf_model::{AxisInput, EkfModel};
-use super::{aux_inputs, finite2};
+use super::{all_positive, aux_inputs, finite2, positive};
 use crate::local::{FootWrenches, JointVector};
 use crate::prediction::{ModelParams, Plane};
 use crate::signals::TaskSpaceSample;
@@ -128,17 +128,11 @@ impl Default for EkfParams {
 
 impl EkfParams {
     pub fn validate(&self) -> Result<(), String> {
-        let pos =
-            |n: &str, v: f64| if v.is_finite() && v > 0.0 { Ok(()) } else { Err(format!("{n}: expected a finite value > 0, found {v}")) };
-        for (i, v) in self.q_f.iter().enumerate() {
-            pos(&format!("q_f[{i}]"), *v)?;
-        }
-        for (i, v) in self.r_f.iter().enumerate() {
-            pos(&format!("r_f[{i}]"), *v)?;
-        }
-        pos("initial_force_variance_n2", self.initial_force_variance_n2)?;
-        pos("max_trace", self.max_trace)?;
-        pos("innovation_gate", self.innovation_gate)?;
+        all_positive("q_f", &self.q_f)?;
+        all_positive("r_f", &self.r_f)?;
+        positive("initial_force_variance_n2", self.initial_force_variance_n2)?;
+        positive("max_trace", self.max_trace)?;
+        positive("innovation_gate", self.innovation_gate)?;
         self.sagittal.validate().map_err(|e| format!("sagittal: {e}"))?;
         self.lateral.validate().map_err(|e| format!("lateral: {e}"))
     }

@@ -70,7 +70,7 @@
 use super::butterworth::RateLowPass;
 use super::kinematics::{LegOdometry, OdometrySample};
 use super::zmp::zmp_from_wrenches;
-use super::{aux_inputs, finite2};
+use super::{all_positive, aux_inputs, finite2, positive};
 use crate::local::{FootWrenches, JointVector};
 use crate::model::Model;
 use gaitflow_framework::prelude::*;
@@ -119,19 +119,13 @@ impl Default for LipmKalmanParams {
 
 impl LipmKalmanParams {
     pub fn validate(&self) -> Result<(), String> {
-        let pos =
-            |n: &str, v: f64| if v.is_finite() && v > 0.0 { Ok(()) } else { Err(format!("{n}: expected a finite value > 0, found {v}")) };
-        for (i, v) in self.q_f.iter().enumerate() {
-            pos(&format!("q_f[{i}]"), *v)?;
-        }
-        for (i, v) in self.r_f.iter().enumerate() {
-            pos(&format!("r_f[{i}]"), *v)?;
-        }
-        pos("initial_force_variance_n2", self.initial_force_variance_n2)?;
-        pos("max_trace", self.max_trace)?;
-        pos("innovation_gate", self.innovation_gate)?;
-        pos("min_force_n", self.min_force_n)?;
-        pos("gravity_m_per_s2", self.gravity_m_per_s2)
+        all_positive("q_f", &self.q_f)?;
+        all_positive("r_f", &self.r_f)?;
+        positive("initial_force_variance_n2", self.initial_force_variance_n2)?;
+        positive("max_trace", self.max_trace)?;
+        positive("innovation_gate", self.innovation_gate)?;
+        positive("min_force_n", self.min_force_n)?;
+        positive("gravity_m_per_s2", self.gravity_m_per_s2)
     }
 }
 

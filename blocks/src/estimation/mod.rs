@@ -71,6 +71,17 @@ pub(crate) fn aux_inputs(b: &mut Build<'_>) -> (In<FootWrenches>, In<JointVector
     )
 }
 
+/// `Ok` if `v` is finite and positive, else an error naming the parameter (shared by the
+/// filters' parameter checks).
+pub(crate) fn positive(name: &str, v: f64) -> Result<(), String> {
+    if v.is_finite() && v > 0.0 { Ok(()) } else { Err(format!("{name}: expected a finite value > 0, found {v}")) }
+}
+
+/// [`positive`] for every entry of `values`, named `name[i]`.
+pub(crate) fn all_positive(name: &str, values: &[f64]) -> Result<(), String> {
+    values.iter().enumerate().try_for_each(|(i, v)| positive(&format!("{name}[{i}]"), *v))
+}
+
 /// `true` if both components are finite.
 pub(crate) fn finite2(v: &nalgebra::Vector2<f64>) -> bool {
     v.x.is_finite() && v.y.is_finite()
