@@ -13,7 +13,7 @@ mod util;
 use criterion::{Criterion, criterion_group, criterion_main};
 use gaitflow_blocks::prediction::spatial::{SpatialInput, SpatialModel, SpatialState, integrate_euler};
 use gaitflow_blocks::prediction::{
-    FallCriteria, FullModel, Integrator, IntegratorSetup, Lipm, LipmVariant, ModelParams, Plane, PredictionInput, ReducedModel, Trajectory,
+    FallCriteria, FullModel, Integrator, IntegratorSetup, Lipm, LipmVariant, ModelParams, OdeSystem, Plane, PredictionInput, ReducedModel, Trajectory,
     init_full, init_reduced, predict,
 };
 use gaitflow_blocks::signals::Kin3;
@@ -21,6 +21,20 @@ use nalgebra::Vector3;
 use std::hint::black_box;
 
 const HORIZON: f64 = 0.8;
+
+/// A system without its input grid: `predict` takes the general Euler path.
+struct TimeLookup<'a, S>(&'a S);
+
+impl<const N: usize, S: OdeSystem<N>> OdeSystem<N> for TimeLookup<'_, S> {
+    #[inline]
+    fn eval(&self, t_s: f64, x: &nalgebra::SVector<f64, N>) -> (nalgebra::SVector<f64, N>, u32) {
+        self.0.eval(t_s, x)
+    }
+    #[inline]
+    fn inclination(&self, t_s: f64, x: &nalgebra::SVector<f64, N>) -> f64 {
+        self.0.inclination(t_s, x)
+    }
+}
 
 fn bench(c: &mut Criterion) {
     let motion = prediction_support::walking_in_place();
@@ -60,6 +74,16 @@ fn bench(c: &mut Criterion) {
         })
     });
     steps.insert("red3", t4.report.steps);
+    // The same prediction through the general Euler path (input looked up by time), as before
+    // the index-based path: the speed-up of that path in the same run.
+    g.bench_function("reduced_euler_3ms_time_lookup", |b| {
+        b.iter_custom(|n| {
+            util::timed("red3g", n, || {
+                black_box(predict(&TimeLookup(&reduced.system(&in3)), xr, t0, HORIZON, &e3, &fall, &mut t4));
+            })
+        })
+    });
+    steps.insert("red3g", t4.report.steps);
     g.bench_function("reduced_euler_1ms", |b| {
         b.iter_custom(|n| {
             util::timed("red1", n, || {
@@ -123,6 +147,7 @@ fn bench(c: &mut Criterion) {
     for (key, label) in [
         ("lipm3", "LIPM (4.5), Euler 3 ms (baseline)"),
         ("red3", "reduced (4.24), Euler 3 ms"),
+        ("red3g", "reduced (4.24), Euler 3 ms, general path (time lookup)"),
         ("red1", "reduced (4.24), Euler 1 ms"),
         ("full3", "full (4.19), Euler 3 ms"),
         ("red23", "reduced (4.24), ode23-c"),
@@ -133,6 +158,11 @@ fn bench(c: &mut Criterion) {
         println!("  {label}: {:.2} us per prediction, {:.1} ns per step ({n} steps), {:.2}x the LIPM", ns / 1e3, ns / n as f64, ns / base);
     }
     println!("  sampling the planned motion onto the 3 ms grid: {:.2} us", util::mean_ns("fill3") / 1e3);
+    println!(
+        "  issue 5 targets (10x the thesis's i7-3770K): reduced Euler 3 ms <= 8 us: {:.2} us; spatial Euler 3 ms <= 15 us: {:.2} us",
+        util::mean_ns("red3") / 1e3,
+        util::mean_ns("spatial3") / 1e3
+    );
 }
 
 criterion_group!(benches, bench);

@@ -206,6 +206,13 @@ impl PredictionInput {
         }
     }
 
+    /// The sampling grid (`None` when empty), for the index-based Euler path of
+    /// [`predict`](super::integrate::predict).
+    #[inline]
+    pub fn grid(&self) -> Option<super::integrate::InputGrid> {
+        (!self.samples.is_empty()).then_some(super::integrate::InputGrid { t0_s: self.t0_s, dt_s: self.dt_s, len: self.samples.len() })
+    }
+
     /// Absolute time of the last grid point, s.
     pub fn end_s(&self) -> f64 {
         self.t0_s + self.dt_s * self.samples.len().saturating_sub(1) as f64

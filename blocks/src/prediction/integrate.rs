@@ -23,6 +23,55 @@ pub trait OdeSystem<const N: usize> {
     fn eval(&self, t_s: f64, x: &SVector<f64, N>) -> (SVector<f64, N>, u32);
     /// The inclination `φ` of state `x` at `t` (fall detection), rad.
     fn inclination(&self, t_s: f64, x: &SVector<f64, N>) -> f64;
+
+    /// The grid the system's input was sampled on in advance (6.4.1), if any: then
+    /// [`eval_on_grid`](Self::eval_on_grid) must equal `eval` at the grid times, and
+    /// [`predict`] takes an index-based explicit-Euler path when the Euler step equals the grid
+    /// step (the input lookup becomes indexing). `None` (the default): `eval` only.
+    #[inline]
+    fn input_grid(&self) -> Option<InputGrid> {
+        None
+    }
+
+    /// `eval(t_s, x)` where `t_s` is the time of grid point `i` of
+    /// [`input_grid`](Self::input_grid) (`i` already clamped to the grid: `eval` holds the
+    /// first/last sample outside it). Must return exactly what `eval(t_s, x)` returns.
+    #[inline]
+    fn eval_on_grid(&self, _i: usize, t_s: f64, x: &SVector<f64, N>) -> (SVector<f64, N>, u32) {
+        self.eval(t_s, x)
+    }
+
+    /// `inclination(t_s, x)` at grid point `i`, as [`eval_on_grid`](Self::eval_on_grid).
+    #[inline]
+    fn inclination_on_grid(&self, _i: usize, t_s: f64, x: &SVector<f64, N>) -> f64 {
+        self.inclination(t_s, x)
+    }
+}
+
+/// A fixed sampling grid of an input: `len` samples at `t0_s + i·dt_s`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InputGrid {
+    pub t0_s: f64,
+    pub dt_s: f64,
+    pub len: usize,
+}
+
+impl InputGrid {
+    /// The grid index of `t0_s` when an Euler integration from `t0_s` with step `h` visits only
+    /// grid points: `h` equals the grid step exactly and `t0_s` lies on the grid to 1e-10 of a
+    /// step (the general lookup treats anything within 1e-9 of a step as the grid point, which
+    /// leaves 9·10⁻¹⁰ steps for the rounding of `t0_s + k h`). `None` otherwise.
+    pub fn euler_offset(&self, t0_s: f64, h: f64) -> Option<i64> {
+        if self.len == 0 || !(self.dt_s > 0.0) || h != self.dt_s {
+            return None;
+        }
+        let x = (t0_s - self.t0_s) / self.dt_s;
+        let j = x.round();
+        if !(x - j).abs().le(&1e-10) || j.abs() > 1e15 {
+            return None;
+        }
+        Some(j as i64)
+    }
 }
 
 /// The four integrator setups compared in thesis 4.3.5 (Table 4.2), by their names there.
@@ -206,6 +255,80 @@ impl Monitor {
     }
 }
 
+/// All entries finite, without a branch per entry: `v − v` is 0 for a finite `v` and NaN for
+/// ±∞ and NaN, so the sum is 0 exactly when every entry is finite.
+#[inline]
+fn finite<const N: usize>(y: &SVector<f64, N>) -> bool {
+    let mut s = 0.0;
+    for v in y.iter() {
+        s += *v - *v;
+    }
+    s == 0.0
+}
+
+/// The state of the fixed-step explicit Euler loop of [`predict`].
+struct Euler<const N: usize> {
+    t0_s: f64,
+    t_end: f64,
+    h: f64,
+    /// Number of steps (the last one may be shorter, ending at `t_end`).
+    n: usize,
+    n_out: usize,
+    /// Next output index.
+    next: usize,
+    t: f64,
+    y: SVector<f64, N>,
+    /// `f(t, y)` of the current point.
+    f0: SVector<f64, N>,
+    stop: bool,
+}
+
+impl<const N: usize> Euler<N> {
+    /// Runs the steps; `eval(k, t, y)` returns `f(t, y)`, the contact mask and `φ` at the start
+    /// of step `k ≥ 1` (step 0 uses the `f0` evaluated by the caller).
+    #[inline(always)]
+    fn run(
+        &mut self,
+        mon: &mut Monitor,
+        r: &mut PredictionReport,
+        out: &mut Trajectory<N>,
+        mut eval: impl FnMut(usize, f64, &SVector<f64, N>) -> (SVector<f64, N>, u32, f64),
+    ) {
+        if self.stop {
+            return;
+        }
+        let (h, t0_s, t_end) = (self.h, self.t0_s, self.t_end);
+        let (mut t, mut y, mut f0) = (self.t, self.y, self.f0);
+        let mut next = self.next;
+        for k in 0..self.n {
+            if k > 0 {
+                let (f, mask, phi) = eval(k, t, &y);
+                f0 = f;
+                r.evaluations += 1;
+                if mon.check(t, phi, mask, finite(&y), r) {
+                    self.stop = true;
+                    break;
+                }
+            }
+            let t1 = (t0_s + (k + 1) as f64 * h).min(t_end);
+            let hk = t1 - t;
+            let y1 = y + f0 * hk;
+            while next <= self.n_out && out.time(next) <= t1 + 1e-12 {
+                let tn = out.time(next);
+                // Output grid = integration grid: no interpolation.
+                let yn = if (tn - t1).abs() < 1e-12 { y1 } else { y + (y1 - y) * ((tn - t) / hk).clamp(0.0, 1.0) };
+                out.states.push(yn);
+                next += 1;
+            }
+            r.steps += 1;
+            r.min_step_s = r.min_step_s.min(hk);
+            t = t1;
+            y = y1;
+        }
+        (self.t, self.y, self.f0, self.next) = (t, y, f0, next);
+    }
+}
+
 /// Integrates `sys` from `x0` at `t0_s` over `horizon_s` with `integ`, writing the states on
 /// `out`'s grid (`out.dt_s`, set by the caller; `out.states` is cleared first) and returning
 /// the report (also stored in `out.report`).
@@ -230,42 +353,35 @@ pub fn predict<const N: usize, S: OdeSystem<N>>(
     let mut next = 1usize;
     let (mut f0, mut mask) = sys.eval(t0_s, &x0);
     r.evaluations = 1;
-    let mut stop = mon.check(t0_s, sys.inclination(t0_s, &x0), mask, x0.iter().all(|v| v.is_finite()), &mut r);
+    let mut stop = mon.check(t0_s, sys.inclination(t0_s, &x0), mask, finite(&x0), &mut r);
     let mut t = t0_s;
     let mut y = x0;
     match *integ {
         Integrator::Euler { dt_s } => {
             let h = if dt_s > 0.0 { dt_s } else { 1e-3 };
             let n = (horizon_s / h - 1e-9).ceil().max(0.0) as usize;
-            for k in 0..n {
-                if stop {
-                    break;
+            let mut e = Euler { t0_s, t_end, h, n, n_out, next, t, y, f0, stop };
+            match sys.input_grid().and_then(|g| Some((g, g.euler_offset(t0_s, h)?))) {
+                // Index-based fast path: the step `k` starts on grid point `j0 + k` (held at
+                // the grid's ends, as `eval` holds the first/last sample), so the input lookup
+                // is indexing; everything else is the general loop below, operation for
+                // operation, so the results are bitwise the same.
+                Some((g, j0)) => {
+                    let last = (g.len - 1) as i64;
+                    e.run(&mut mon, &mut r, out, |k, t, y| {
+                        let i = (j0 + k as i64).clamp(0, last) as usize;
+                        let (f, m) = sys.eval_on_grid(i, t, y);
+                        (f, m, sys.inclination_on_grid(i, t, y))
+                    })
                 }
-                if k > 0 {
-                    (f0, mask) = sys.eval(t, &y);
-                    r.evaluations += 1;
-                    stop = mon.check(t, sys.inclination(t, &y), mask, y.iter().all(|v| v.is_finite()), &mut r);
-                    if stop {
-                        break;
-                    }
-                }
-                let t1 = (t0_s + (k + 1) as f64 * h).min(t_end);
-                let hk = t1 - t;
-                let y1 = y + f0 * hk;
-                while next <= n_out && out.time(next) <= t1 + 1e-12 {
-                    let tn = out.time(next);
-                    // Output grid = integration grid: no interpolation.
-                    let yn = if (tn - t1).abs() < 1e-12 { y1 } else { y + (y1 - y) * ((tn - t) / hk).clamp(0.0, 1.0) };
-                    out.states.push(yn);
-                    next += 1;
-                }
-                r.steps += 1;
-                r.min_step_s = r.min_step_s.min(hk);
-                t = t1;
-                y = y1;
+                None => e.run(&mut mon, &mut r, out, |_, t, y| {
+                    let (f, m) = sys.eval(t, y);
+                    (f, m, sys.inclination(t, y))
+                }),
             }
-            if !stop {
-                stop = mon.check(t, sys.inclination(t, &y), 1, y.iter().all(|v| v.is_finite()), &mut r);
+            (t, y) = (e.t, e.y);
+            if !e.stop {
+                stop = mon.check(t, sys.inclination(t, &y), 1, finite(&y), &mut r);
                 let _ = stop;
             }
         }
@@ -317,7 +433,7 @@ pub fn predict<const N: usize, S: OdeSystem<N>>(
                     y = y1;
                     f0 = f1;
                     mask = m1;
-                    stop = mon.check(t, sys.inclination(t, &y), mask, y.iter().all(|v| v.is_finite()), &mut r);
+                    stop = mon.check(t, sys.inclination(t, &y), mask, finite(&y), &mut r);
                     h *= if err > 0.0 { (0.8 * (rtol / err).cbrt()).min(5.0) } else { 5.0 };
                 } else {
                     r.rejected += 1;

@@ -17,7 +17,7 @@
 //! measurements of φx(t0), φ̇x(t0)").
 
 use super::input::{PlanarSample, PredictionInput};
-use super::integrate::OdeSystem;
+use super::integrate::{InputGrid, OdeSystem};
 use super::params::ModelParams;
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
@@ -102,5 +102,17 @@ impl OdeSystem<2> for LipmSystem<'_> {
     #[inline]
     fn inclination(&self, t_s: f64, x: &Vector2<f64>) -> f64 {
         self.input.with(t_s, |s| self.model.inclination(s, x))
+    }
+    #[inline]
+    fn input_grid(&self) -> Option<InputGrid> {
+        self.input.grid()
+    }
+    #[inline]
+    fn eval_on_grid(&self, i: usize, _t_s: f64, x: &Vector2<f64>) -> (Vector2<f64>, u32) {
+        (self.model.derivative(&self.input.samples[i], x), 1)
+    }
+    #[inline]
+    fn inclination_on_grid(&self, i: usize, _t_s: f64, x: &Vector2<f64>) -> f64 {
+        self.model.inclination(&self.input.samples[i], x)
     }
 }

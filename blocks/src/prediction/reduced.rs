@@ -15,7 +15,7 @@
 
 use super::eom::{Eom, MassSums, mechanical_energy, sin_cos};
 use super::input::{PlanarSample, PredictionInput};
-use super::integrate::OdeSystem;
+use super::integrate::{InputGrid, OdeSystem};
 use super::params::ModelParams;
 use nalgebra::Vector4;
 
@@ -162,5 +162,13 @@ impl OdeSystem<4> for ReducedSystem<'_> {
     #[inline]
     fn inclination(&self, _t_s: f64, x: &Vector4<f64>) -> f64 {
         x[1]
+    }
+    #[inline]
+    fn input_grid(&self) -> Option<InputGrid> {
+        self.input.grid()
+    }
+    #[inline]
+    fn eval_on_grid(&self, i: usize, _t_s: f64, x: &Vector4<f64>) -> (Vector4<f64>, u32) {
+        self.model.derivative(&self.input.samples[i], x)
     }
 }
