@@ -448,3 +448,151 @@ fn input_from_a_planned_sample() {
     assert_eq!(u.inclination_d_rad, [-0.1, 0.2], "stabilisation convention to (4.60)");
     assert_eq!(u.torque_limits_nm, [[-72.0, 72.0], [-33.0, 33.0]]);
 }
+
+/// The right-hand side (4.66)–(4.67) written with full 3×3 matrices, independently of the
+/// model's sparse, fused evaluation: `A_IT` from [`a_it`] with `f64::sin_cos`, its first and
+/// second partial derivatives written out from (4.61), `J_j = [∂A/∂φx p_j, ∂A/∂φy p_j, e_z]`,
+/// `M_s = Σ m_j J_jᵀ J_j + diag(Θyy cy², Θxx cx², 0)`, `h_s = Σ m_j J_jᵀ (b_j + g e_z) +`
+/// the rotational bias, point-foot contacts (4.65), saturated `T_stab` (4.20), the wall
+/// contact (4.56)–(4.58), and an LU solve.
+fn reference_rhs(p: &SpatialParams, z: &SpatialState, u: &SpatialInput) -> SpatialState {
+    let (fx, fy) = (z.q[0], z.q[1]);
+    let (wx, wy) = (z.qd[0], z.qd[1]);
+    let (sx, cx) = fx.sin_cos();
+    let (sy, cy) = fy.sin_cos();
+    let a = a_it(fx, fy);
+    let ax = Matrix3::new(-sx, 0.0, cx * cy, 0.0, 0.0, sx * sy, -cx, 0.0, -sx * cy);
+    let ay = Matrix3::new(0.0, 0.0, -sx * sy, 0.0, -sy, -cx * cy, 0.0, cy, -cx * sy);
+    let axx = Matrix3::new(-cx, 0.0, -sx * cy, 0.0, 0.0, cx * sy, sx, 0.0, -cx * cy);
+    let axy = Matrix3::new(0.0, 0.0, -cx * sy, 0.0, 0.0, sx * cy, 0.0, 0.0, sx * sy);
+    let ayy = Matrix3::new(0.0, 0.0, -sx * cy, 0.0, -cy, cx * sy, 0.0, -sy, -cx * cy);
+    let jac = |q: &Vector3<f64>| Matrix3::from_columns(&[ax * q, ay * q, Vector3::z()]);
+    let mut m = Matrix3::from_diagonal(&Vector3::new(p.theta_yy_kg_m2 * cy * cy, p.theta_xx_kg_m2 * cx * cx, 0.0));
+    let mut h = Vector3::new(
+        -2.0 * p.theta_yy_kg_m2 * cy * sy * wx * wy + p.theta_xx_kg_m2 * cx * sx * wy * wy,
+        -2.0 * p.theta_xx_kg_m2 * cx * sx * wx * wy + p.theta_yy_kg_m2 * cy * sy * wx * wx,
+        0.0,
+    );
+    for (mass, k) in [(p.body_mass_kg, &u.body), (p.foot_mass_kg, &u.feet[0]), (p.foot_mass_kg, &u.feet[1])] {
+        let j = jac(&k.p);
+        let b = (axx * (wx * wx) + axy * (2.0 * wx * wy) + ayy * (wy * wy)) * k.p
+            + (ax * wx + ay * wy) * k.v * 2.0
+            + a * k.a
+            + Vector3::new(0.0, 0.0, p.gravity_m_per_s2);
+        m += j.transpose() * j * mass;
+        h += j.transpose() * b * mass;
+    }
+    let mut rhs = -h;
+    for f in &u.feet {
+        let j = jac(&f.p);
+        let grad = Vector3::new(j[(2, 0)], j[(2, 1)], 1.0);
+        let dz = z.q[2] + (a * f.p)[2] - p.z0_m;
+        let rate = grad.dot(&z.qd) + (a * f.v)[2];
+        if dz < 0.0 {
+            rhs += grad * (-p.contact_stiffness_n_per_m * dz - p.contact_damping_n_s_per_m * rate).max(0.0);
+        }
+    }
+    for i in 0..2 {
+        let raw = u.t_id_nm[i] + p.kp_nm_per_rad[i] * (u.inclination_d_rad[i] - z.q[i]) - p.kd_nm_s_per_rad[i] * z.qd[i];
+        rhs[i] += raw.clamp(u.torque_limits_nm[i][0], u.torque_limits_nm[i][1]);
+    }
+    if let (Some(w), Some(hand)) = (p.wall, u.hand) {
+        let j = jac(&hand.p);
+        let r = Vector3::new(0.0, 0.0, z.q[2]) + a * hand.p;
+        let v = j * z.qd + a * hand.v;
+        let d = w.normal.dot(&(r - w.neutral_point_m));
+        let mag = -(w.stiffness_n_per_m * d + w.damping_n_s_per_m * w.normal.dot(&v));
+        if d < 0.0 && mag > 0.0 {
+            rhs += j.transpose() * (w.normal * (mag / w.normal.norm_squared()));
+        }
+    }
+    let qdd = m.lu().solve(&rhs).expect("M_s is positive definite");
+    SpatialState { q: z.qd, qd: qdd }
+}
+
+/// A walking-like spatial motion with the feet on the ground: body swaying in `x`, `y` and
+/// `z`, a foot sliding in the plane of the sole (velocities and accelerations consistent),
+/// planned moments and inclinations non-zero.
+fn swaying(params: &SpatialParams) -> Box<dyn Fn(f64) -> SpatialInput> {
+    let base = standing(params);
+    Box::new(move |t: f64| {
+        let mut u = base;
+        let s = |a: f64, w: f64| Kin3 {
+            p: Vector3::new(a * (w * t).sin(), 0.0, 0.0),
+            v: Vector3::new(a * w * (w * t).cos(), 0.0, 0.0),
+            a: Vector3::new(-a * w * w * (w * t).sin(), 0.0, 0.0),
+        };
+        let (bx, by, bz) = (s(0.05, 4.0), s(0.04, 3.9), s(0.01, 7.8));
+        u.body.p += Vector3::new(bx.p.x, by.p.x, bz.p.x);
+        u.body.v = Vector3::new(bx.v.x, by.v.x, bz.v.x);
+        u.body.a = Vector3::new(bx.a.x, by.a.x, bz.a.x);
+        let f = s(0.03, 2.5);
+        u.feet[1].p.x += f.p.x;
+        u.feet[1].v.x = f.v.x;
+        u.feet[1].a.x = f.a.x;
+        u.t_id_nm = [10.0 * (3.0 * t).sin(), -5.0 * (2.0 * t).cos()];
+        u.inclination_d_rad = [0.01, -0.005];
+        u
+    })
+}
+
+/// The model's evaluation (fast `sin_cos` ≤ 1 ulp from `f64::sin_cos`, sparse `A_IT` products,
+/// the feet's contact geometry shared with their mass terms, adjugate solve — issue 5's speed
+/// work) against [`reference_rhs`]: 267 Euler steps of 3 ms (the benchmark's 0.8 s) from
+/// disturbed states standing, swaying, leaning on a wall and with a large lateral inclination;
+/// every state component agrees to 1e-12 relative to the largest magnitude of that component
+/// over the trajectory (the two differ by rounding only).
+#[test]
+fn spatial_model_matches_the_matrix_reference() {
+    let wall = WallContact {
+        normal: Vector3::new(-1.0, 0.0, 0.0),
+        neutral_point_m: Vector3::new(0.5, 0.0, 0.0),
+        stiffness_n_per_m: 5000.0,
+        damping_n_s_per_m: 500.0,
+    };
+    let with_wall = SpatialParams { wall: Some(wall), ..Default::default() };
+    let mut on_wall = standing(&with_wall);
+    on_wall.hand = Some(point(0.2, 0.0, 1.2));
+    let sway = swaying(&SpatialParams::default());
+    type Case<'a> = (&'a str, SpatialParams, Box<dyn Fn(f64) -> SpatialInput + 'a>, [f64; 2], [f64; 2]);
+    let stand = standing(&SpatialParams::default());
+    let cases: Vec<Case> = vec![
+        ("standing, bench start", SpatialParams::default(), Box::new(move |_| stand), [0.05, -0.03], [0.0, 0.0]),
+        ("standing, moving start", SpatialParams::default(), Box::new(move |_| stand), [-0.02, 0.04], [0.3, -0.2]),
+        ("swaying", SpatialParams::default(), sway, [0.02, 0.01], [0.1, 0.1]),
+        ("leaning on a wall", with_wall, Box::new(move |_| on_wall), [0.3, 0.0], [0.0, 0.0]),
+        ("large lateral", SpatialParams::default(), Box::new(move |_| stand), [0.0, 0.2], [0.0, 0.5]),
+    ];
+    let (dt, n) = (3e-3, 267);
+    let mut worst = 0.0f64;
+    for (name, params, motion, phi, phid) in &cases {
+        let model = SpatialModel::new(*params);
+        let u0 = motion(0.0);
+        let z = model.equilibrium_height(phi[0], phi[1], &u0).expect("a foot touches");
+        let z0 = SpatialState { q: Vector3::new(phi[0], phi[1], z), qd: Vector3::new(phid[0], phid[1], 0.0) };
+        let mut fast = vec![z0];
+        integrate_euler(&model, 0.0, z0, motion.as_ref(), dt, n, |k, _, z| {
+            if k > 0 {
+                fast.push(*z)
+            }
+        });
+        let mut reference = vec![z0];
+        let mut zr = z0;
+        for k in 0..n {
+            zr = zr.add_scaled(&reference_rhs(params, &zr, &motion(k as f64 * dt)), dt);
+            reference.push(zr);
+        }
+        assert_eq!(fast.len(), reference.len(), "{name}: the model's integration stopped early");
+        let mut rel = 0.0f64;
+        for c in 0..6 {
+            let get = |s: &SpatialState| if c < 3 { s.q[c] } else { s.qd[c - 3] };
+            let scale = reference.iter().map(|s| get(s).abs()).fold(0.0, f64::max).max(1e-300);
+            let diff = fast.iter().zip(&reference).map(|(a, b)| (get(a) - get(b)).abs()).fold(0.0, f64::max);
+            rel = rel.max(diff / scale);
+        }
+        let end = reference.last().unwrap();
+        println!("{name}: max relative state difference {rel:.2e} (final φx {:.4}, φy {:.4})", end.q[0], end.q[1]);
+        worst = worst.max(rel);
+    }
+    assert!(worst <= 1e-12, "{worst}");
+}

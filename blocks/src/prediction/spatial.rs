@@ -40,9 +40,10 @@
 //! foot, Figure 4.16; `k_rc = 2 k_c = 3·10⁵ N/m` per point foot, 4.3.3 and 4.3.6). The thesis
 //! gives no numbers for the inertias, the contact damping, the stabilisation gains or the foot
 //! size; ours (marked "(our choice)") are the planar models' estimates of
-//! `prediction::params::ModelParams` (Θ = 4 kg·m², `d_rc = 2 · 1000 N·s/m`, `K_p` = 2000 /
-//! 1500 N·m/rad sagittal / lateral, `K_d` = 300 N·m·s/rad, sole 0.24 m × 0.11 m), copied, not
-//! imported, so that this file does not depend on the planar models.
+//! `prediction::params::ModelParams` (Θ = 4 kg·m², `d_rc = 2 · 1000 N·s/m`, sole 0.24 m ×
+//! 0.11 m), copied, not imported, so that this file does not depend on the planar models. The
+//! gains are the running stabilisation's, `local::StabilizationGains` (`K_p` = 2000 / 1500
+//! N·m/rad for φx / φy, `K_d` = 300 N·m·s/rad), as the planar models' are.
 //!
 //! Everything is plain Rust with fixed-size nalgebra types: [`SpatialModel::rhs`] does not
 //! allocate. [`euler_step`] / [`integrate_euler`] are the fixed-step forward Euler scheme the
@@ -83,7 +84,11 @@ pub struct SpatialParams {
 }
 
 impl Default for SpatialParams {
+    /// The stabilisation gains are the running `InertialStabilization`'s
+    /// ([`StabilizationGains::default`](crate::local::StabilizationGains)): φx (about `y`,
+    /// sagittal) `K_p,y`, `K_d,y`; φy (about `x`, lateral) `K_p,x`, `K_d,x` — (3.1).
     fn default() -> Self {
+        let g = crate::local::StabilizationGains::default();
         SpatialParams {
             body_mass_kg: 54.0,
             foot_mass_kg: 3.0,
@@ -93,8 +98,8 @@ impl Default for SpatialParams {
             contact_damping_n_s_per_m: 2.0e3,
             z0_m: 0.0,
             gravity_m_per_s2: 9.81,
-            kp_nm_per_rad: [2000.0, 1500.0],
-            kd_nm_s_per_rad: [300.0, 300.0],
+            kp_nm_per_rad: [g.kp_y_nm_per_rad, g.kp_x_nm_per_rad],
+            kd_nm_s_per_rad: [g.kd_y_nms_per_rad, g.kd_x_nms_per_rad],
             foot_length_m: 0.24,
             foot_width_m: 0.11,
             wall: None,
@@ -214,9 +219,12 @@ struct Rot {
 }
 
 impl Rot {
+    /// With the fast [`sin_cos`](super::eom::sin_cos) of the planar models (≤ 1 ulp from
+    /// `f64::sin_cos`, a polynomial for `|φ| ≤ 0.5` instead of two libm calls per evaluation).
+    #[inline]
     fn new(phi_x: f64, phi_y: f64) -> Rot {
-        let (sx, cx) = phi_x.sin_cos();
-        let (sy, cy) = phi_y.sin_cos();
+        let (sx, cx) = super::eom::sin_cos(phi_x);
+        let (sy, cy) = super::eom::sin_cos(phi_y);
         Rot { sx, cx, sy, cy, cxcy: cx * cy, sxcy: sx * cy, cxsy: cx * sy, sxsy: sx * sy }
     }
 
@@ -331,15 +339,24 @@ impl SpatialModel {
     /// Mass matrix `M_s` and vector `h_s` (4.66). With `J_j = [a_x, a_y, e_z]`
     /// (`a_x = ∂A_IT/∂φx p_j`, `a_y` likewise), `J_jᵀ J_j` and `J_jᵀ (b_j + g e_z)` are
     /// written out as dot products; `M_s` is symmetric (only its upper triangle is summed).
-    fn mass_and_bias(&self, rot: &Rot, z: &SpatialState, u: &SpatialInput) -> (Matrix3<f64>, Vector3<f64>) {
+    ///
+    /// Also returns, per foot, the third rows `[(A_IT p)_z, (∂A_IT/∂φx p)_z, (∂A_IT/∂φy p)_z]`
+    /// that the contact distance (4.65) and its gradient consist of (the same products as in
+    /// [`distance`](Self::distance), computed once).
+    #[inline]
+    fn mass_and_bias(&self, rot: &Rot, z: &SpatialState, u: &SpatialInput) -> (Matrix3<f64>, Vector3<f64>, [[f64; 3]; 2]) {
         let p = &self.params;
         let (wx, wy) = (z.qd[0], z.qd[1]);
         let (mut m00, mut m01, mut m02, mut m11, mut m12, mut m22) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
         let mut h = Vector3::zeros();
-        for (mass, k) in self.masses(u) {
-            let (jx, jy) = (rot.ax(&k.p), rot.ay(&k.p));
+        let mut feet = [[0.0; 3]; 2];
+        for (j, (mass, k)) in self.masses(u).into_iter().enumerate() {
+            let (jx, jy, ap) = (rot.ax(&k.p), rot.ay(&k.p), rot.a(&k.p));
+            if j > 0 {
+                feet[j - 1] = [ap.z, jx.z, jy.z];
+            }
             // Acceleration of the point apart from J q̈, plus gravity.
-            let mut b = rot.second(&k.p, &rot.a(&k.p), wx, wy) + (rot.ax(&k.v) * wx + rot.ay(&k.v) * wy) * 2.0 + rot.a(&k.a);
+            let mut b = rot.second(&k.p, &ap, wx, wy) + (rot.ax(&k.v) * wx + rot.ay(&k.v) * wy) * 2.0 + rot.a(&k.a);
             b.z += p.gravity_m_per_s2;
             m00 += mass * jx.norm_squared();
             m01 += mass * jx.dot(&jy);
@@ -354,19 +371,24 @@ impl SpatialModel {
         let m = Matrix3::new(m00 + n[0], m01, m02, m01, m11 + n[1], m12, m02, m12, m22);
         h.x += hr[0];
         h.y += hr[1];
-        (m, h)
+        (m, h, feet)
     }
 
     /// The right-hand side (4.67) and its by-products for state `z` and input `u`.
     pub fn eval(&self, z: &SpatialState, u: &SpatialInput) -> SpatialEval {
         let p = &self.params;
         let rot = Rot::new(z.q[0], z.q[1]);
-        let (m, h) = self.mass_and_bias(&rot, z, u);
+        let (m, h, feet) = self.mass_and_bias(&rot, z, u);
         let mut out = SpatialEval::default();
         let mut rhs = -h;
-        // Point-foot contacts (4.65), forces as in (4.14) with the reduced-model parameters.
+        // Point-foot contacts (4.65), forces as in (4.14) with the reduced-model parameters;
+        // distance, gradient and rate as `distance` from the rows computed with the masses.
         for (i, f) in u.feet.iter().enumerate() {
-            let (dz, grad, rate) = self.distance(&rot, z, f);
+            let [apz, gx, gy] = feet[i];
+            let v = &f.v;
+            let dz = z.q[2] + apz - p.z0_m;
+            let grad = Vector3::new(gx, gy, 1.0);
+            let rate = grad.dot(&z.qd) + (-rot.sx * v.x + rot.sy * v.y + rot.cxcy * v.z);
             out.contact_distance_m[i] = dz;
             if dz < 0.0 {
                 let fz = (-p.contact_stiffness_n_per_m * dz - p.contact_damping_n_s_per_m * rate).max(0.0);
