@@ -100,13 +100,10 @@ fn rmse<const N: usize>(run: &SimRun, tr: &Trajectory<N>, phi_of: impl Fn(f64, &
 #[test]
 fn nonlinear_models_predict_the_pushed_robot_better_than_the_lipms() {
     // The models must use the stabilisation the stack runs: `InertialStabilization`'s
-    // sagittal defaults K_p = 1500 N·m/rad, K_d = 300 N·m·s/rad (local::stabilization).
+    // sagittal defaults, the moment about y per φx error of (3.1), K_p,y = 2000 N·m/rad,
+    // K_d,y = 300 N·m·s/rad (local::stabilization), which `ModelParams::for_plane` takes.
     let stab = gaitflow_blocks::local::StabilizationGains::default();
-    let p = ModelParams {
-        kp_nm_per_rad: stab.kp_x_nm_per_rad,
-        kd_nms_per_rad: stab.kd_x_nms_per_rad,
-        ..ModelParams::for_plane(Plane::Sagittal)
-    };
+    let p = ModelParams::for_plane(Plane::Sagittal).with_stabilization(Plane::Sagittal, &stab);
     let full = FullModel::new(p.clone()).unwrap();
     let reduced = ReducedModel::new(p.clone()).unwrap();
     let lipm = Lipm::new(p.clone(), LipmVariant::Plain).unwrap();

@@ -444,3 +444,29 @@ fn reduced_model_matches_reference_formulation() {
     println!("reduced model vs the term-by-term reference: max |state difference| over 12 Euler predictions = {worst:.2e}");
     assert!(worst < 1e-12, "{worst}");
 }
+
+/// The models predict the stabilisation that runs: the default `K_p`, `K_d` of (4.16)/(4.20)
+/// are the `InertialStabilization` block's defaults for the same inclination — (3.1):
+/// `T_y,stab = K_p,y (φx − φx,d) + …`, so the sagittal (x–z) models use `K_p,y`, `K_d,y` and
+/// the lateral (y–z) ones `K_p,x`, `K_d,x`; the spatial model (φx about `y`, φy about `x`,
+/// (4.60)) `[K_p,y, K_p,x]`. Values: 2000 / 1500 N·m/rad, 300 / 300 N·m·s/rad.
+#[test]
+fn model_gains_are_the_running_stabilisations() {
+    use gaitflow_blocks::local::StabilizationGains;
+    use gaitflow_blocks::prediction::spatial::SpatialParams;
+    let g = StabilizationGains::default();
+    let sag = ModelParams::for_plane(Plane::Sagittal);
+    let lat = ModelParams::for_plane(Plane::Lateral);
+    assert_eq!((sag.kp_nm_per_rad, sag.kd_nms_per_rad), (g.kp_y_nm_per_rad, g.kd_y_nms_per_rad));
+    assert_eq!((lat.kp_nm_per_rad, lat.kd_nms_per_rad), (g.kp_x_nm_per_rad, g.kd_x_nms_per_rad));
+    assert_eq!(ModelParams::default(), sag);
+    assert_eq!((sag.kp_nm_per_rad, lat.kp_nm_per_rad), (2000.0, 1500.0));
+    let sp = SpatialParams::default();
+    assert_eq!(sp.kp_nm_per_rad, [g.kp_y_nm_per_rad, g.kp_x_nm_per_rad]);
+    assert_eq!(sp.kd_nm_s_per_rad, [g.kd_y_nms_per_rad, g.kd_x_nms_per_rad]);
+    // Other gains follow the mapping too.
+    let other = StabilizationGains { kp_x_nm_per_rad: 1.0, kd_x_nms_per_rad: 2.0, kp_y_nm_per_rad: 3.0, kd_y_nms_per_rad: 4.0, ..g };
+    let s = ModelParams::default().with_stabilization(Plane::Sagittal, &other);
+    let l = ModelParams::default().with_stabilization(Plane::Lateral, &other);
+    assert_eq!((s.kp_nm_per_rad, s.kd_nms_per_rad, l.kp_nm_per_rad, l.kd_nms_per_rad), (3.0, 4.0, 1.0, 2.0));
+}

@@ -1,14 +1,15 @@
 //! Parameters shared by the prediction models of section 4.3 and the LIPM baselines.
 
 use super::input::Plane;
+use crate::local::StabilizationGains;
 use serde::{Deserialize, Serialize};
 
 /// Physical and control parameters of the planar models (4.14)–(4.24) and (4.5)/(4.35).
 ///
 /// Thesis values: masses (60 kg total, feet `m_f = 0.05 m` = 3 kg, Figure 4.16), contact
 /// stiffness `k_c = 1.5·10⁵ N/m` per contact (4.3.6). Estimates (the thesis gives no number):
-/// contact damping, mean inertia `Θ`, gains `K_p`, `K_d` (the local stabilisation's estimates,
-/// `local::stabilization`), force/position control gains `K_λ`, `K_x`, foot length/width.
+/// contact damping, mean inertia `Θ`, gains `K_p`, `K_d` (taken from the running local
+/// stabilisation's defaults, `local::stabilization`, [`ModelParams::with_stabilization`]), force/position control gains `K_λ`, `K_x`, foot length/width.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ModelParams {
@@ -91,7 +92,10 @@ impl Saturation {
 }
 
 impl Default for ModelParams {
+    /// The sagittal plane's parameters; `K_p`, `K_d` are the running stabilisation's sagittal
+    /// gains `K_p,y`, `K_d,y` ([`StabilizationGains::default`]).
     fn default() -> Self {
+        let g = StabilizationGains::default();
         ModelParams {
             total_mass_kg: 60.0,
             foot_mass_kg: 3.0,
@@ -101,8 +105,8 @@ impl Default for ModelParams {
             contact_damping_ns_per_m: 1000.0,
             ground_height_m: 0.0,
             foot_length_m: 0.24,
-            kp_nm_per_rad: 2000.0,
-            kd_nms_per_rad: 300.0,
+            kp_nm_per_rad: g.kp_y_nm_per_rad,
+            kd_nms_per_rad: g.kd_y_nms_per_rad,
             k_force_per_s: 20.0,
             k_position_per_s: 20.0,
             alpha_d_rad: 0.0,
@@ -113,12 +117,29 @@ impl Default for ModelParams {
 
 impl ModelParams {
     /// Defaults for a plane: sagittal as [`Default`]; lateral with the sole width (0.11 m) as
-    /// foot extent and the lateral stabilisation gains (`K_p,x = 1500`, `K_d,x = 300`).
+    /// foot extent. The stabilisation gains are those of the `InertialStabilization` block that
+    /// runs ([`StabilizationGains::default`], see [`with_stabilization`](Self::with_stabilization)):
+    /// sagittal `K_p,y = 2000`, `K_d,y = 300`, lateral `K_p,x = 1500`, `K_d,x = 300`.
     pub fn for_plane(plane: Plane) -> Self {
-        match plane {
+        let p = match plane {
             Plane::Sagittal => Self::default(),
-            Plane::Lateral => ModelParams { foot_length_m: 0.11, kp_nm_per_rad: 1500.0, ..Self::default() },
-        }
+            Plane::Lateral => ModelParams { foot_length_m: 0.11, ..Self::default() },
+        };
+        p.with_stabilization(plane, &StabilizationGains::default())
+    }
+
+    /// `K_p`, `K_d` of (4.16)/(4.20) from the gains of the stabilisation (3.1) for `plane`.
+    /// (3.1): `T_y,stab = K_p,y (φx − φx,d) + …` — the inclination `φx` in the x–z plane is
+    /// stabilised by the moment about `y` with `K_p,y`, `K_d,y` (sagittal); `φy` (y–z plane) by
+    /// the moment about `x` with `K_p,x`, `K_d,x` (lateral). The signs of (3.1) are the
+    /// stabilisation's inclination convention; in the model's convention (`φ = −φx`, resp.
+    /// `−φy`, [`Plane::model_angle`]) both read `K_p Δφ + K_d Δφ̇` as in (4.16).
+    pub fn with_stabilization(self, plane: Plane, g: &StabilizationGains) -> Self {
+        let (kp, kd) = match plane {
+            Plane::Sagittal => (g.kp_y_nm_per_rad, g.kd_y_nms_per_rad),
+            Plane::Lateral => (g.kp_x_nm_per_rad, g.kd_x_nms_per_rad),
+        };
+        ModelParams { kp_nm_per_rad: kp, kd_nms_per_rad: kd, ..self }
     }
 
     /// Body mass `m_b = m − 2 m_f`, kg.
