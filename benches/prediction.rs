@@ -13,8 +13,8 @@ mod util;
 use criterion::{Criterion, criterion_group, criterion_main};
 use gaitflow_blocks::prediction::spatial::{SpatialInput, SpatialModel, SpatialState, integrate_euler};
 use gaitflow_blocks::prediction::{
-    FallCriteria, FullModel, Integrator, IntegratorSetup, Lipm, LipmVariant, ModelParams, OdeSystem, Plane, PredictionInput, ReducedModel, Trajectory,
-    init_full, init_reduced, predict,
+    FallCriteria, FullModel, Integrator, IntegratorSetup, Lipm, LipmVariant, ModelParams, OdeSystem, Plane, PredictionInput, ReducedModel,
+    Trajectory, init_full, init_reduced, predict,
 };
 use gaitflow_blocks::signals::Kin3;
 use nalgebra::Vector3;
