@@ -571,7 +571,7 @@ fn spatial_model_matches_the_matrix_reference() {
         let z = model.equilibrium_height(phi[0], phi[1], &u0).expect("a foot touches");
         let z0 = SpatialState { q: Vector3::new(phi[0], phi[1], z), qd: Vector3::new(phid[0], phid[1], 0.0) };
         let mut fast = vec![z0];
-        integrate_euler(&model, 0.0, z0, motion.as_ref(), dt, n, |k, _, z| {
+        integrate_euler(&model, 0.0, z0, &|t: f64| motion(t), dt, n, |k, _, z| {
             if k > 0 {
                 fast.push(*z)
             }
