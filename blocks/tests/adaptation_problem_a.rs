@@ -4,11 +4,15 @@
 #[path = "prediction_support/mod.rs"]
 mod prediction_support;
 
-use gaitflow_blocks::adaptation::footstep::{MotionGrid, PlanarFootstep, ProblemAParams, StepWindows};
+use gaitflow_blocks::adaptation::coupled::to_planning;
+use gaitflow_blocks::adaptation::footstep::{MotionGrid, PlanarFootstep, PredictorModel, ProblemAParams, StepWindows};
 use gaitflow_blocks::adaptation::newton::Iterates;
-use gaitflow_blocks::adaptation::optimizer::{FootstepOptimizerCore, OptimizerParams};
+use gaitflow_blocks::adaptation::optimizer::{FootstepOptimizerCore, OptimizerParams, ProblemAMode};
+use gaitflow_blocks::obstacles::scene::intersects;
+use gaitflow_blocks::obstacles::{ConvexPolygon, SafeFootholdsParams, Ssv, SsvShape, closest_valid, penalty};
 use gaitflow_blocks::prediction::{ModelParams, Plane, PredictionInput};
-use gaitflow_blocks::signals::PlannedMotion;
+use gaitflow_blocks::signals::{Foot, PlannedMotion};
+use nalgebra::Vector2;
 
 /// The state right after a push from behind: a 10 N s push at 1.2 m height gives an angular
 /// momentum of 12 N·m·s about the stance foot, on ≈ 60 kg · (0.9 m)² that is φ̇ ≈ 0.25 rad/s;
@@ -207,4 +211,180 @@ fn the_shared_motion_grid_projects_as_the_prediction_input_does() {
             }
         }
     }
+}
+
+/// Pushed states for the coupled problem: `[φx, φy]`, `[φ̇x, φ̇y]` in the stabilisation's
+/// convention (a push from behind gives φx < 0, from the right φy > 0 — see `Plane`).
+const COUPLED_STATES: [([f64; 2], [f64; 2]); 4] =
+    [([-0.02, 0.0], [-0.3, 0.0]), ([-0.02, 0.01], [-0.3, 0.1]), ([-0.01, -0.01], [-0.4, -0.15]), ([-0.03, 0.0], [-0.35, 0.05])];
+
+fn coupled_core(mode: ProblemAMode) -> FootstepOptimizerCore {
+    FootstepOptimizerCore::new(OptimizerParams { mode, ..Default::default() }).unwrap()
+}
+
+#[test]
+fn coupled_newton_and_bfgs_over_pushed_states() {
+    // Thesis 6.4.2, Fig. 6.6 (Table 6.2 weights): Newton with the Hessian (6.24) — nine
+    // integrations per iteration — "almost" reaches the minimum in three iterations; BFGS is
+    // suggested to save evaluations. Printed: evaluations per solve of both, against the
+    // 2-D landscape sampled at 5 mm. Asserted: both never cost more than the heuristic guess,
+    // stay in P, answer a push from behind with a step forward, BFGS needs fewer evaluations
+    // per iteration, and both come within 3 % of the sampled minimum's cost (the landscape is
+    // "very flat in the region around the minimum", so the distance is printed, not asserted).
+    let (motion, t_start) = motion_and_t0();
+    let mut rows = String::from(
+        "state                        p0               Newton            J      it ev | BFGS              J      it ev | sampled min       J\n",
+    );
+    let (mut ev_n, mut ev_b, mut it_n, mut it_b) = (0, 0, 0, 0);
+    for (incl, rate) in COUPLED_STATES {
+        let mut res = Vec::new();
+        for mode in [ProblemAMode::Coupled, ProblemAMode::CoupledBfgs] {
+            let mut core = coupled_core(mode);
+            let m = core.update(&motion, t_start, incl, rate);
+            assert!(m.valid && !m.fault, "{m:?}");
+            res.push(m);
+        }
+        let (n, b) = (res[0], res[1]);
+        // The landscape of the setup of the last call (BFGS core: identical setup).
+        let mut core = coupled_core(ProblemAMode::Coupled);
+        let _ = core.update(&motion, t_start, incl, rate);
+        let sp = core.spatial();
+        let (mut best, mut bj) = ([0.0; 2], f64::INFINITY);
+        for i in 0..=60 {
+            for k in 0..=40 {
+                let p = [-0.05 + i as f64 * 0.005, -0.1 + k as f64 * 0.005];
+                let j = sp.cost(&p);
+                if j < bj {
+                    (best, bj) = (p, j);
+                }
+            }
+        }
+        rows += &format!(
+            "{incl:+.2?} {rate:+.2?}  [{:+.4}, {:+.4}] {:.5} {} {:>2} | [{:+.4}, {:+.4}] {:.5} {} {:>2} | [{:+.3}, {:+.3}] {bj:.5}\n",
+            n.dl_m[0],
+            n.dl_m[1],
+            n.cost[0],
+            n.iterations[0],
+            n.evaluations[0],
+            b.dl_m[0],
+            b.dl_m[1],
+            b.cost[0],
+            b.iterations[0],
+            b.evaluations[0],
+            best[0],
+            best[1]
+        );
+        for m in [n, b] {
+            assert!(m.cost[0] <= m.cost0[0] + 1e-12, "{m:?}");
+            assert!(m.dl_m[0] >= -0.2 && m.dl_m[0] <= 0.3 && m.dl_m[1].abs() <= 0.2, "{m:?}");
+            assert!(m.dl_m[0] > 0.0, "a push from behind is answered by a step forward: {m:?}");
+            assert!(m.cost[0] <= bj * 1.03, "{} vs sampled {bj}: {m:?}", m.cost[0]);
+        }
+        ev_n += n.evaluations[0];
+        ev_b += b.evaluations[0];
+        it_n += n.iterations[0];
+        it_b += b.iterations[0];
+    }
+    eprintln!("{rows}");
+    eprintln!(
+        "evaluations per solve: Newton {:.1} ({:.1} per iteration), BFGS {:.1} ({:.1} per iteration), over {} states",
+        ev_n as f64 / 4.0,
+        ev_n as f64 / it_n.max(1) as f64,
+        ev_b as f64 / 4.0,
+        ev_b as f64 / it_b.max(1) as f64,
+        COUPLED_STATES.len()
+    );
+    assert!((ev_b as f64 / it_b.max(1) as f64) < (ev_n as f64 / it_n.max(1) as f64));
+}
+
+#[test]
+fn coupled_and_decoupled_agree_on_the_direction_of_a_sideways_push() {
+    // The coupled problem (6.19) and the decoupled ones (6.4.1) model the same robot: for a
+    // push from behind and to the side both step forward and to the same side.
+    let (motion, t0) = motion_and_t0();
+    let (incl, rate) = ([-0.02, 0.02], [-0.3, 0.25]);
+    let d = coupled_core(ProblemAMode::Decoupled).update(&motion, t0, incl, rate);
+    let c = coupled_core(ProblemAMode::Coupled).update(&motion, t0, incl, rate);
+    eprintln!(
+        "decoupled ΔL = {:+.4?} (φ(t1) {:+.4?}), coupled ΔL = {:+.4?} (φ(t1) {:+.4?})",
+        d.dl_m, d.predicted_inclination_t1_rad, c.dl_m, c.predicted_inclination_t1_rad
+    );
+    assert!(d.dl_m[0] > 0.0 && c.dl_m[0] > 0.0, "{d:?} {c:?}");
+    assert!(d.dl_m[1] * c.dl_m[1] > 0.0, "{d:?} {c:?}");
+    for k in 0..2 {
+        assert!(d.predicted_inclination_t1_rad[k] * c.predicted_inclination_t1_rad[k] > 0.0, "{d:?} {c:?}");
+    }
+}
+
+#[test]
+fn lipm_predictors_answer_a_push_with_a_step_forward() {
+    // Ablation predictors (issue 7): Problem A with the LIPM (4.5) and the PD-LIPM (4.35) in
+    // place of the reduced model. Printed beside the reduced model's result; asserted: a step
+    // forward that lowers the cost below the ideal foothold's, no NaN.
+    let (motion, t0) = motion_and_t0();
+    let w = StepWindows::find(&motion, t0).unwrap();
+    for model in [PredictorModel::Reduced, PredictorModel::Lipm, PredictorModel::PdLipm] {
+        let mut pa = PlanarFootstep::new(Plane::Sagittal, ProblemAParams { model, ..Default::default() }).unwrap();
+        let rep = pa.setup(&motion, &w, t0, PHI, PHID).unwrap();
+        let sol = pa.solve(-0.2, 0.3, None);
+        let j0 = pa.cost(0.0);
+        eprintln!(
+            "{model:?}: φ(t1) = {:+.4}, p0 = {:+.4}, ΔL_x = {:+.4} m, J {:.5} (ideal foothold {j0:.5}), {} iterations, {} evaluations, {:?}",
+            rep.z1[1], rep.p0_m, sol.p[0], sol.cost, sol.iterations, sol.evaluations, sol.status
+        );
+        assert!(sol.p[0].is_finite() && sol.cost.is_finite());
+        assert!(sol.p[0] > 0.01, "{model:?}: {sol:?}");
+        assert!(sol.cost < j0, "{model:?}: {sol:?}");
+    }
+}
+
+#[test]
+fn the_penalty_moves_the_optimum_out_of_an_obstacle() {
+    // Thesis 6.6.3, (6.91)-(6.92): with an obstacle on the unconstrained optimum, the penalised
+    // optimum lies (almost: "not necessarily valid ... at least close to A_S") outside the
+    // invalid area, and the validated result (projection, 6.6.3) is valid.
+    let (motion, t0) = motion_and_t0();
+    let (incl, rate) = ([-0.02, 0.0], [-0.3, 0.0]);
+    let free = coupled_core(ProblemAMode::Coupled).update(&motion, t0, incl, rate);
+    // The unconstrained optimum in the planning frame.
+    let w = StepWindows::find(&motion, t0).unwrap();
+    let (s1, _) = motion.sample_at(w.t1_s);
+    let ideal = s1.feet[w.swing_foot].p.xy();
+    let lm = ideal + to_planning(motion.origin.yaw_rad, &Vector2::new(free.dl_m[0], free.dl_m[1]));
+    // A low stone (over-steppable: top 0.02 m < 0.04 m) right there.
+    let stone = Ssv { shape: SsvShape::Point([lm.x, lm.y, 0.01]), radius_m: 0.01 };
+    let obstacles = SafeFootholdsParams { obstacles: vec![stone], ..Default::default() };
+    let mut core =
+        FootstepOptimizerCore::new(OptimizerParams { mode: ProblemAMode::Coupled, obstacles: Some(obstacles), ..Default::default() })
+            .unwrap();
+    let out = core.update(&motion, t0, incl, rate);
+    let (g, regions) = core.step_scene().map(|(g, r)| (*g, r.clone())).expect("a scene");
+    assert!(!g.scene.is_valid(&lm), "the unconstrained optimum must lie in the invalid area");
+    // The penalised optimum itself (before the validation), solved again on the same setup.
+    let beta = core.params.penalty_beta;
+    let yaw = motion.origin.yaw_rad;
+    let sp = core.spatial();
+    let h = |p: &[f64; 2]| penalty(&g.scene, &regions, &(g.ideal + to_planning(yaw, &Vector2::new(p[0], p[1]))), beta);
+    // The optimiser's box P for this swing foot (OptimizerParams defaults).
+    let (lo_y, hi_y) = if Foot::from_index(w.swing_foot).side() > 0.0 { (-0.05, 0.2) } else { (-0.2, 0.05) };
+    let pen = sp.solve([-0.2, lo_y], [0.3, hi_y], false, h, None);
+    let lp = g.ideal + to_planning(yaw, &Vector2::new(pen.p[0], pen.p[1]));
+    let closest = closest_valid(&g.scene, &regions, &lp).unwrap();
+    let lo = g.ideal + to_planning(yaw, &Vector2::new(out.dl_m[0], out.dl_m[1]));
+    eprintln!(
+        "unconstrained ΔL = {:+.4?} (invalid); penalised ΔL = {:+.4?}, {:.2} mm from the valid area, {} evaluations; validated ΔL = {:+.4?}; obstacle (enlarged) {:?}",
+        free.dl_m,
+        pen.p,
+        (closest - lp).norm() * 1e3,
+        pen.evaluations,
+        out.dl_m,
+        g.scene.obstacles()[0].vertices()
+    );
+    assert!((closest - lp).norm() < 2e-3, "penalised optimum {lp:?} is {} m inside", (closest - lp).norm());
+    assert!(g.scene.is_valid(&lo), "validated result {lo:?} invalid");
+    assert!((out.dl_m[0] - free.dl_m[0]).hypot(out.dl_m[1] - free.dl_m[1]) > 0.05, "{out:?} vs {free:?}");
+    // The thesis's other check: the foot outline at the result does not intersect the stone.
+    let foot = ConvexPolygon::rectangle(lo.x - 0.12, lo.x + 0.12, lo.y - 0.055, lo.y + 0.055);
+    let stone_poly = stone.ground_polygon().unwrap();
+    assert!(!intersects(&foot, &stone_poly), "foot at {lo:?} touches the stone");
 }

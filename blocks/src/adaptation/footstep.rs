@@ -39,9 +39,10 @@ use crate::prediction::eom::MassSums;
 use crate::prediction::init::init_reduced;
 use crate::prediction::input::{PlanarKin, PlanarSample, Plane, PredictionInput};
 use crate::prediction::integrate::{FallCause, FallCriteria, Integrator, PredictionReport, Trajectory, predict};
+use crate::prediction::lipm::{Lipm, LipmVariant};
 use crate::prediction::{ModelParams, ReducedModel};
 use crate::signals::{MotionSample, PlannedMotion, WalkingPhase};
-use nalgebra::Vector4;
+use nalgebra::{Vector2, Vector4};
 use serde::{Deserialize, Serialize};
 
 /// Cost weights and solver settings of Problem A for one plane (module doc; Table 6.1).
@@ -65,6 +66,22 @@ pub struct ProblemAParams {
     /// A prediction with `|φ|` beyond this counts as a predicted fall, rad (estimate, as the
     /// predictor's 0.3 rad).
     pub fall_inclination_rad: f64,
+    /// The prediction model inside the shooting (ablation): the reduced model (4.24) or a
+    /// classic pendulum ([`PredictorModel`]).
+    pub model: PredictorModel,
+}
+
+/// The prediction model of Problem A (module doc, "Predictor").
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum PredictorModel {
+    /// The reduced planar model (4.24) (the thesis's choice).
+    #[default]
+    Reduced,
+    /// The linear inverted pendulum with the ideal moment only (4.5).
+    Lipm,
+    /// The PD-controlled, saturated LIPM (4.35) (the local stabilisation's effect as CoG
+    /// feedback).
+    PdLipm,
 }
 
 impl Default for ProblemAParams {
@@ -78,6 +95,7 @@ impl Default for ProblemAParams {
             integrator_dt_s: 0.003,
             model_params: None,
             fall_inclination_rad: 0.3,
+            model: PredictorModel::Reduced,
         }
     }
 }
@@ -199,6 +217,16 @@ impl MotionGrid {
         }
     }
 
+    /// The samples (planning frame of the step, `PlannedMotion::local_sample_at`).
+    pub fn samples(&self) -> &[MotionSample] {
+        &self.samples
+    }
+
+    /// Grid step, s.
+    pub fn dt_s(&self) -> f64 {
+        self.dt_s
+    }
+
     /// Time of sample `k`.
     pub fn time(&self, k: usize) -> f64 {
         self.t0_s + k as f64 * self.dt_s
@@ -285,6 +313,14 @@ pub struct PlanarFootstep {
     setup: Option<SetupReport>,
     last_report: PredictionReport,
     grid: MotionGrid,
+    /// The pendulum of [`PredictorModel::Lipm`] / [`PredictorModel::PdLipm`].
+    lipm: Option<Lipm>,
+    /// Pendulum trajectory and its state `[x_c, ẋ_c]` at `t1`.
+    traj2: Trajectory<2>,
+    lipm_x1: Vector2<f64>,
+    /// `p` of the integration whose trajectory is in the buffers (skips re-integrating the
+    /// result when the solver's last evaluation was the result).
+    last_p: Option<f64>,
 }
 
 impl PlanarFootstep {
@@ -293,7 +329,16 @@ impl PlanarFootstep {
         let mp = params.model_params.clone().unwrap_or_else(|| ModelParams::for_plane(plane));
         let model = ReducedModel::new(mp.clone())?;
         let n = PredictionInput::grid_len(2.5, params.integrator_dt_s);
+        let lipm = match params.model {
+            PredictorModel::Reduced => None,
+            PredictorModel::Lipm => Some(Lipm::new(mp.clone(), LipmVariant::Plain)?),
+            PredictorModel::PdLipm => Some(Lipm::new(mp.clone(), LipmVariant::PdSaturated)?),
+        };
         Ok(PlanarFootstep {
+            lipm,
+            traj2: Trajectory::new(params.integrator_dt_s, n + 1),
+            lipm_x1: Vector2::zeros(),
+            last_p: None,
             plane,
             foot_length_m: mp.foot_length_m,
             model,
@@ -368,21 +413,44 @@ impl PlanarFootstep {
         let h1 = t1 - t0;
         grid.project(k0, n1, plane, self.foot_length_m, &mut self.head);
         grid.project(n1, n2, plane, self.foot_length_m, &mut self.shoot);
+        self.last_p = None;
         let s0 = self.head.samples[0];
-        let (x0, _) = init_reduced(&self.model, &s0, phi, phid);
         let crit = self.fall_criteria();
-        let z1 = if h1 > 1e-9 {
-            let integ = Integrator::Euler { dt_s: dt };
-            self.traj.dt_s = dt;
-            let r = predict(&self.model.system(&self.head), x0, t0, h1, &integ, &crit, &mut self.traj);
-            let last = self.traj.last().copied().unwrap_or(x0);
-            if r.cause == FallCause::Numerical || !last.iter().all(|v| v.is_finite()) {
-                return Err(ProblemAError::InitialIntegration { plane, t0_s: t0, t1_s: t1 });
-            }
-            self.last_report = r;
-            last
+        let integ = Integrator::Euler { dt_s: dt };
+        let z1 = if let Some(lipm) = &self.lipm {
+            // Pendulum (4.5) / (4.35): x_c(t0) from the measured φ, φ̇ (Lipm::initial_state);
+            // z_r(t1) is reported as the equivalent inclination [0, φ, 0, φ̇] (lipm.rs).
+            let x0 = lipm.initial_state(&s0, phi, phid);
+            let x1 = if h1 > 1e-9 {
+                self.traj2.dt_s = dt;
+                let r = predict(&lipm.system(&self.head), x0, t0, h1, &integ, &crit, &mut self.traj2);
+                let last = self.traj2.last().copied().unwrap_or(x0);
+                if r.cause == FallCause::Numerical || !last.iter().all(|v| v.is_finite()) {
+                    return Err(ProblemAError::InitialIntegration { plane, t0_s: t0, t1_s: t1 });
+                }
+                self.last_report = r;
+                last
+            } else {
+                x0
+            };
+            self.lipm_x1 = x1;
+            let s1 = &self.shoot.samples[0];
+            let zc = s1.cog.z.max(0.05);
+            Vector4::new(0.0, (x1[0] - s1.cog.x) / zc, 0.0, (x1[1] - s1.cog.xd) / zc)
         } else {
-            x0
+            let (x0, _) = init_reduced(&self.model, &s0, phi, phid);
+            if h1 > 1e-9 {
+                self.traj.dt_s = dt;
+                let r = predict(&self.model.system(&self.head), x0, t0, h1, &integ, &crit, &mut self.traj);
+                let last = self.traj.last().copied().unwrap_or(x0);
+                if r.cause == FallCause::Numerical || !last.iter().all(|v| v.is_finite()) {
+                    return Err(ProblemAError::InitialIntegration { plane, t0_s: t0, t1_s: t1 });
+                }
+                self.last_report = r;
+                last
+            } else {
+                x0
+            }
         };
         let fell_before_t1 = h1 > 1e-9 && self.last_report.fell;
         // Shooting input: remember the ideal foot positions and vertical forces.
@@ -393,14 +461,21 @@ impl PlanarFootstep {
         // Heuristic (6.16)-(6.18) at t1.
         let s1 = self.shoot.samples[0];
         let p = self.model.params();
-        let ms = MassSums::new(&s1, p.body_mass_kg(), p.foot_mass_kg);
-        let (sn, c) = z1[1].sin_cos();
-        let pd = z1[3];
-        let dx = ((c - 1.0) * ms.mx + sn * ms.mz) / ms.m;
-        let dxd = ((c - 1.0) * ms.mxd - sn * pd * ms.mx + sn * ms.mzd + c * pd * ms.mz) / ms.m;
-        let zc = (ms.mz / ms.m).max(0.1);
-        let omega = (p.gravity_m_per_s2 / zc).sqrt();
-        let p0 = self.params.k_step_a * (dx + dxd / omega);
+        let p0 = if self.lipm.is_some() {
+            // The pendulum's own CoG error and height.
+            let zc = s1.cog.z.max(0.05);
+            let omega = (p.gravity_m_per_s2 / zc).sqrt();
+            self.params.k_step_a * ((self.lipm_x1[0] - s1.cog.x) + (self.lipm_x1[1] - s1.cog.xd) / omega)
+        } else {
+            let ms = MassSums::new(&s1, p.body_mass_kg(), p.foot_mass_kg);
+            let (sn, c) = z1[1].sin_cos();
+            let pd = z1[3];
+            let dx = ((c - 1.0) * ms.mx + sn * ms.mz) / ms.m;
+            let dxd = ((c - 1.0) * ms.mxd - sn * pd * ms.mx + sn * ms.mzd + c * pd * ms.mz) / ms.m;
+            let zc = (ms.mz / ms.m).max(0.1);
+            let omega = (p.gravity_m_per_s2 / zc).sqrt();
+            self.params.k_step_a * (dx + dxd / omega)
+        };
         let rep =
             SetupReport { windows: *w, z1: [z1[0], z1[1], z1[2], z1[3]], p0_m: if p0.is_finite() { p0 } else { 0.0 }, fell_before_t1 };
         self.setup = Some(rep);
@@ -442,26 +517,51 @@ impl PlanarFootstep {
             return f64::INFINITY;
         }
         self.apply(p);
+        self.last_p = Some(p);
         let dt = self.params.integrator_dt_s;
         let t1 = self.shoot.t0_s;
         let horizon = self.shoot.end_s() - t1;
-        let z1 = Vector4::from(rep.z1);
         let crit = self.fall_criteria();
-        self.traj.dt_s = dt;
-        let r = predict(&self.model.system(&self.shoot), z1, t1, horizon, &Integrator::Euler { dt_s: dt }, &crit, &mut self.traj);
-        self.last_report = r;
-        if r.cause == FallCause::Numerical {
-            return f64::INFINITY;
-        }
+        let integ = Integrator::Euler { dt_s: dt };
         let q = &self.params.q;
         let quad = |x: &Vector4<f64>, wgt: &[f64; 4]| 0.5 * (0..4).map(|i| wgt[i] * x[i] * x[i]).sum::<f64>();
-        let n = self.traj.states.len();
         let mut j = 0.0;
-        for x in &self.traj.states[..n.saturating_sub(1)] {
-            j += quad(x, q) * dt;
-        }
-        if let Some(last) = self.traj.states.last() {
-            j += quad(last, &self.params.s_z);
+        if let Some(lipm) = &self.lipm {
+            self.traj2.dt_s = dt;
+            let r = predict(&lipm.system(&self.shoot), self.lipm_x1, t1, horizon, &integ, &crit, &mut self.traj2);
+            self.last_report = r;
+            if r.cause == FallCause::Numerical {
+                return f64::INFINITY;
+            }
+            // The equivalent inclination error and rate (lipm.rs) in place of z_r.
+            let n = self.traj2.states.len();
+            let last_s = self.shoot.samples.len().saturating_sub(1);
+            let zr = |k: usize, x: &Vector2<f64>| {
+                let s = &self.shoot.samples[k.min(last_s)];
+                let zc = s.cog.z.max(0.05);
+                Vector4::new(0.0, (x[0] - s.cog.x) / zc, 0.0, (x[1] - s.cog.xd) / zc)
+            };
+            for (k, x) in self.traj2.states[..n.saturating_sub(1)].iter().enumerate() {
+                j += quad(&zr(k, x), q) * dt;
+            }
+            if let Some(last) = self.traj2.states.last() {
+                j += quad(&zr(n - 1, last), &self.params.s_z);
+            }
+        } else {
+            let z1 = Vector4::from(rep.z1);
+            self.traj.dt_s = dt;
+            let r = predict(&self.model.system(&self.shoot), z1, t1, horizon, &integ, &crit, &mut self.traj);
+            self.last_report = r;
+            if r.cause == FallCause::Numerical {
+                return f64::INFINITY;
+            }
+            let n = self.traj.states.len();
+            for x in &self.traj.states[..n.saturating_sub(1)] {
+                j += quad(x, q) * dt;
+            }
+            if let Some(last) = self.traj.states.last() {
+                j += quad(last, &self.params.s_z);
+            }
         }
         j += 0.5 * self.params.s_p * p * p;
         if j.is_finite() { j } else { f64::INFINITY }
@@ -494,7 +594,11 @@ impl PlanarFootstep {
         let prm = self.params.newton;
         let s_p = self.params.s_p;
         let sol = minimize(|p: &[f64; 1]| self.cost(p[0]), [rep.p0_m], [lo_m], [hi_m], [s_p], &prm, trace);
-        // Leave the result's prediction in the buffers (counted as an evaluation).
+        // Leave the result's prediction in the buffers (counted as an evaluation) unless the
+        // solver's last evaluation was the result.
+        if self.last_p == Some(sol.p[0]) {
+            return sol;
+        }
         let _ = self.cost(sol.p[0]);
         Solution { evaluations: sol.evaluations + 1, ..sol }
     }

@@ -8,6 +8,7 @@
 //! |---|---|---|---|---|
 //! | [`newton`] | Newton with central differences, PD safeguard, Algorithm 2; BFGS variant | (6.11)–(6.15), (6.24), (6.25) | — | — |
 //! | [`footstep`] | Problem A for one plane: initial integration, shooting cost `J_A`, heuristic | (6.1)–(6.4), (6.10), (6.16)–(6.18) | — | — |
+//! | [`coupled`] | Problem A coupled 2-D on the spatial model, Newton or BFGS, heuristic (6.26) | (6.19)–(6.26) | — | — |
 //! | [`inclination`] | predictive inclination compensation, stance-height rule | (6.27)–(6.31) | — | — |
 //! | [`replanning`] | C² quintic replanning of one modified coordinate | (6.32)–(6.33) | — | — |
 //! | [`optimizer`] | estimated state + planned motion → Γ, fall flag, evaluations | Fig. 6.9 | `FootstepOptimizer` | 50 Hz |
@@ -60,6 +61,7 @@
 //!   met on this machine.
 
 pub mod cog;
+pub mod coupled;
 pub mod footstep;
 pub mod inclination;
 pub mod modifier;

@@ -23,11 +23,34 @@
 //! relative to the ideal foothold), `bounds_y_outward_m` (0.2), `bounds_y_inward_m` (0.05:
 //! towards the stance foot; the feet must not collide) — a box standing in for the set `P` of
 //! 6.6 (estimates), `inclination_compensation` (true), `count_threshold_m` (0.01).
+//!
+//! - `mode`: `Decoupled` (default; the two planar problems of 6.4.1), `Coupled` (both
+//!   components in one problem on the spatial model, Newton with the Hessian (6.24), thesis
+//!   6.4.2, [`super::coupled`]) or `CoupledBfgs` (the same with BFGS updates after the first
+//!   iteration). Params of the coupled problem: `coupled` ([`CoupledParams`], Table 6.2). In
+//!   the coupled modes `iterations`, `evaluations`, `cost0`, `cost` of the modification carry
+//!   the coupled solve in the sagittal slot (`[n, 0]`), and `predicted_inclination_t1_rad` is
+//!   the spatial model's `φ(t1)`.
+//! - The prediction model of the planar problems is `sagittal.model` / `lateral.model`
+//!   (`Reduced`, `Lipm`, `PdLipm`; graphs/ablation/lipm_predictor.ron).
+//! - `obstacles` (optional, the params of `SafeFootholds` — `obstacles`, `scene`,
+//!   `grid_step_m` — so that one graph gives both blocks the same scene): per step the scene
+//!   and the safe regions of the step's swing foot (the same construction as `SafeFootholds`:
+//!   stance foot and ideal foothold `L_id` at the touch-down `t1`, planning frame). In the
+//!   coupled modes the penalty `h(ΔL) = β |L_m − L_p|²` of (6.92) is added to the cost (6.91)
+//!   (`penalty_beta`, default 1000 1/m², "higher than all other weighting matrix entries");
+//!   in every mode the result is then validated and, if invalid, projected onto the closest
+//!   valid foothold (6.6.3; the only obstacle handling of the decoupled mode, "restrict
+//!   optimization result").
 
 use super::FootModification;
+use super::coupled::{CoupledParams, SpatialFootstep, to_local, to_planning};
 use super::footstep::{MotionGrid, PlanarFootstep, ProblemAParams, StepWindows};
 use super::inclination::compensation;
 use super::newton::SolveStatus;
+use crate::obstacles::{
+    SafeFootholdsParams, SafeRegions, Scene, SwingSide, closest_valid, closest_valid_exact, find_convex_regions, penalty,
+};
 use crate::prediction::input::{Plane, PredictionInput};
 use crate::signals::{Foot, PlannedMotion};
 use gaitflow_framework::prelude::*;
@@ -49,6 +72,26 @@ pub struct OptimizerParams {
     pub inclination_compensation: bool,
     /// `|ΔL|` beyond which a step counts as modified (output `modifications`), m.
     pub count_threshold_m: f64,
+    /// Decoupled planar problems or the coupled spatial one (module doc).
+    pub mode: ProblemAMode,
+    /// The coupled problem (Table 6.2).
+    pub coupled: CoupledParams,
+    /// Obstacles as `SafeFootholds` takes them (module doc); `None`: no obstacles.
+    pub obstacles: Option<SafeFootholdsParams>,
+    /// Penalty weight `β` of (6.92), 1/m².
+    pub penalty_beta: f64,
+}
+
+/// How Problem A is solved (module doc).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ProblemAMode {
+    /// Two planar problems, reduced model (6.4.1).
+    #[default]
+    Decoupled,
+    /// One 2-D problem on the spatial model, Newton (6.4.2).
+    Coupled,
+    /// One 2-D problem on the spatial model, BFGS after the first iteration (6.4.2).
+    CoupledBfgs,
 }
 
 impl Default for OptimizerParams {
@@ -63,6 +106,10 @@ impl Default for OptimizerParams {
             bounds_y_inward_m: 0.05,
             inclination_compensation: true,
             count_threshold_m: 0.01,
+            mode: ProblemAMode::Decoupled,
+            coupled: CoupledParams::default(),
+            obstacles: None,
+            penalty_beta: 1000.0,
         }
     }
 }
@@ -77,6 +124,22 @@ pub struct FootstepOptimizerCore {
     modifications: u64,
     grid: MotionGrid,
     grid_key: Option<(u64, u64, usize)>,
+    spatial: SpatialFootstep,
+    /// Scene of the current step (obstacles given): built for `(motion key, step index)`.
+    step_scene: Option<StepScene>,
+    scene_key: Option<((u64, u64, usize), u64)>,
+    regions: SafeRegions,
+    projections: u64,
+}
+
+/// The invalid area of the step being modified (module doc, `obstacles`).
+#[derive(Clone, Copy, Debug)]
+pub struct StepScene {
+    pub scene: Scene,
+    /// Ideal foothold `L_id`, planning frame, m.
+    pub ideal: nalgebra::Vector2<f64>,
+    /// Heading of `T` in the planning frame, rad.
+    pub yaw_rad: f64,
 }
 
 impl FootstepOptimizerCore {
@@ -95,7 +158,32 @@ impl FootstepOptimizerCore {
             PlanarFootstep::new(Plane::Lateral, params.lateral.clone()).map_err(|e| format!("lateral: {e}"))?,
         ];
         let grid = MotionGrid::with_capacity(PredictionInput::grid_len(2.5, params.sagittal.integrator_dt_s));
+        if !(params.penalty_beta.is_finite() && params.penalty_beta >= 0.0) {
+            return Err(format!("penalty_beta: expected finite >= 0, found {}", params.penalty_beta));
+        }
+        if let Some(o) = &params.obstacles {
+            if !(o.grid_step_m.is_finite() && o.grid_step_m >= 0.005) {
+                return Err(format!("obstacles.grid_step_m: expected finite >= 0.005 m, found {}", o.grid_step_m));
+            }
+            for (i, s) in o.obstacles.iter().enumerate() {
+                s.validate().map_err(|e| format!("obstacles.obstacles[{i}]: {e}"))?;
+            }
+            Scene::build(&o.scene, nalgebra::Vector2::zeros(), 0.0, SwingSide::Left, 0.0, &[])
+                .map_err(|e| format!("obstacles.scene: {e}"))?;
+        }
+        if params.mode != ProblemAMode::Decoupled && (params.coupled.integrator_dt_s - params.sagittal.integrator_dt_s).abs() > 1e-12 {
+            return Err(format!(
+                "coupled.integrator_dt_s: expected the grid step of sagittal.integrator_dt_s ({} s; the motion grid is shared), found {}",
+                params.sagittal.integrator_dt_s, params.coupled.integrator_dt_s
+            ));
+        }
+        let spatial = SpatialFootstep::new(params.coupled.clone())?;
         Ok(FootstepOptimizerCore {
+            spatial,
+            step_scene: None,
+            scene_key: None,
+            regions: SafeRegions::default(),
+            projections: 0,
             params,
             planes,
             last: FootModification::default(),
@@ -115,6 +203,42 @@ impl FootstepOptimizerCore {
     /// The plane solver (for studies and tests).
     pub fn plane(&mut self, plane: Plane) -> &mut PlanarFootstep {
         &mut self.planes[plane.horizontal_index()]
+    }
+
+    /// The coupled solver (for studies and tests).
+    pub fn spatial(&mut self) -> &mut SpatialFootstep {
+        &mut self.spatial
+    }
+
+    /// The scene of the last call's step (`None` without obstacles).
+    pub fn step_scene(&self) -> Option<(&StepScene, &SafeRegions)> {
+        self.step_scene.as_ref().map(|s| (s, &self.regions))
+    }
+
+    /// Calls whose result had to be projected onto the valid area.
+    pub fn projections(&self) -> u64 {
+        self.projections
+    }
+
+    /// Builds the scene of the step (module doc) once per motion and step.
+    fn update_scene(&mut self, motion: &PlannedMotion, w: &StepWindows, key: (u64, u64, usize)) {
+        let Some(o) = &self.params.obstacles else {
+            self.step_scene = None;
+            return;
+        };
+        if self.scene_key == Some((key, w.step_index)) {
+            return;
+        }
+        self.scene_key = Some((key, w.step_index));
+        let (s, _) = motion.sample_at(w.t1_s);
+        let sw = w.swing_foot.min(1);
+        let side = if Foot::from_index(sw) == Foot::Left { SwingSide::Left } else { SwingSide::Right };
+        let ideal = s.feet[sw].p.xy();
+        self.step_scene =
+            Scene::build(&o.scene, s.feet[1 - sw].p.xy(), s.feet_yaw[1 - sw].p, side, s.feet_yaw[sw].p, &o.obstacles).ok().map(|scene| {
+                find_convex_regions(&scene, &ideal, o.grid_step_m, &mut self.regions);
+                StepScene { scene, ideal, yaw_rad: motion.origin.yaw_rad }
+            });
     }
 
     /// One adaptation call at `t0` with the estimated inclination and rate `[φx, φy]`.
@@ -162,7 +286,12 @@ impl FootstepOptimizerCore {
         let k0 = idx(t0).round().max(0.0) as usize;
         let n1 = (idx(w.t1_s) - 1e-9).ceil().max(0.0) as usize;
         let n2 = ((idx(w.t2_s) + 1e-9).floor().max(0.0) as usize).min(self.grid.len().saturating_sub(1));
+        let coupled = self.params.mode != ProblemAMode::Decoupled;
+        self.update_scene(motion, &w, key);
         for (k, pl) in self.planes.iter_mut().enumerate() {
+            if coupled && shared {
+                break;
+            }
             let plane = pl.plane();
             let phi0 = plane.model_angle(incl);
             let phid0 = plane.model_angle(rate);
@@ -193,6 +322,64 @@ impl FootstepOptimizerCore {
                 Err(_) => {
                     out.fault = true;
                     out.dl_m[k] = if same_step { self.last.dl_m[k] } else { 0.0 };
+                }
+            }
+        }
+        if coupled && !shared {
+            // The coupled problem needs the shared grid (validated in `new` for the coupled
+            // step; the lateral step may differ): report, keep the previous value.
+            out.fault = true;
+            out.dl_m = if same_step { self.last.dl_m } else { [0.0; 2] };
+        } else if coupled {
+            let sp = &mut self.spatial;
+            match sp.setup_on_grid(&self.grid, k0, n1, n2, &w, incl, rate) {
+                Ok(rep) => {
+                    phi_t1 = [-rep.z1.q[0], rep.z1.q[1]];
+                    // Disabled directions are fixed at 0 by a zero-width box.
+                    let lo = [if enabled[0] { bounds[0].0 } else { 0.0 }, if enabled[1] { bounds[1].0 } else { 0.0 }];
+                    let hi = [if enabled[0] { bounds[0].1 } else { 0.0 }, if enabled[1] { bounds[1].1 } else { 0.0 }];
+                    let bfgs = self.params.mode == ProblemAMode::CoupledBfgs;
+                    let beta = self.params.penalty_beta;
+                    let (geo, regions) = (self.step_scene, &self.regions);
+                    let h = |p: &[f64; 2]| match &geo {
+                        Some(g) if beta > 0.0 => {
+                            let lm = g.ideal + to_planning(g.yaw_rad, &nalgebra::Vector2::new(p[0], p[1]));
+                            penalty(&g.scene, regions, &lm, beta)
+                        }
+                        _ => 0.0,
+                    };
+                    let sol = sp.solve(lo, hi, bfgs, h, None);
+                    out.iterations = [sol.iterations, 0];
+                    out.evaluations = [sol.evaluations, 0];
+                    if sol.cost.is_finite() && sol.p.iter().all(|v| v.is_finite()) && sol.status != SolveStatus::NonFinite {
+                        out.dl_m = sol.p;
+                        out.cost0 = [sol.cost0, 0.0];
+                        out.cost = [sol.cost, 0.0];
+                        out.fall_predicted |= sp.last_fell() || rep.fell_before_t1;
+                    } else {
+                        out.fault = true;
+                        out.dl_m = if same_step { self.last.dl_m } else { [0.0; 2] };
+                    }
+                }
+                Err(_) => {
+                    out.fault = true;
+                    out.dl_m = if same_step { self.last.dl_m } else { [0.0; 2] };
+                }
+            }
+        }
+        // Validation against the obstacles (6.6.3): an invalid foothold is projected onto the
+        // closest valid one.
+        if let Some(g) = &self.step_scene {
+            let lm = g.ideal + to_planning(g.yaw_rad, &nalgebra::Vector2::new(out.dl_m[0], out.dl_m[1]));
+            if !g.scene.is_valid(&lm) {
+                if let Some(v) = closest_valid(&g.scene, &self.regions, &lm).or_else(|| closest_valid_exact(&g.scene, &lm)) {
+                    let d = to_local(g.yaw_rad, &(v - g.ideal));
+                    if d.iter().all(|x| x.is_finite()) {
+                        out.dl_m = [d.x, d.y];
+                        self.projections += 1;
+                    }
+                } else {
+                    out.fault = true;
                 }
             }
         }
@@ -283,10 +470,12 @@ impl Block for FootstepOptimizer {
     fn summary(&self) -> Option<String> {
         let avg = if self.calls > 0 { self.total_evals as f64 / self.calls as f64 } else { 0.0 };
         Some(format!(
-            "{} solves, cost evaluations per solve (both planes): avg {avg:.1}, max {}; {} modified steps",
+            "{} solves ({:?}), cost evaluations per solve (both planes): avg {avg:.1}, max {}; {} modified steps, {} projected onto the valid area",
             self.calls,
+            self.core.params.mode,
             self.max_evals,
-            self.core.modifications()
+            self.core.modifications(),
+            self.core.projections()
         ))
     }
 
