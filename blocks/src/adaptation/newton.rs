@@ -45,7 +45,9 @@ pub struct NewtonParams {
     pub max_backtracking: u32,
     /// Cost evaluations per solve, all iterations together.
     pub max_evaluations: u32,
-    /// Stop when a step is shorter than this, m.
+    /// Stop when an accepted step is shorter than this, m (our choice: 1 mm, the accuracy of
+    /// the Fig. 6.3 check; Newton's next step would be far shorter — 1e-4 m cost one more
+    /// iteration, 3 evaluations per plane, for < 0.2 mm on the 6.4.1 example).
     pub tolerance_m: f64,
     /// Quasi-Newton (BFGS) updates after the first iteration instead of finite-difference
     /// Hessians.
@@ -62,7 +64,7 @@ impl Default for NewtonParams {
             max_iterations: 4,
             max_backtracking: 3,
             max_evaluations: 40,
-            tolerance_m: 1e-4,
+            tolerance_m: 1e-3,
             bfgs: false,
         }
     }
