@@ -4,6 +4,8 @@
 //! y (decoupled, reduced model, Euler 3 ms), inclination compensation — on a walking-in-place
 //! motion after a push from behind. Baseline in the same run: one shooting evaluation (one
 //! integration of the reduced model over [t1, t2]), so the ratio is the cost in evaluations.
+//! Also the coupled 2-D problem on the spatial model (6.4.2) with Newton (Hessian (6.24)) and
+//! with BFGS, beside one spatial shooting evaluation.
 
 #[path = "../blocks/tests/prediction_support/mod.rs"]
 mod prediction_support;
@@ -11,7 +13,7 @@ mod util;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use gaitflow_blocks::adaptation::footstep::{PlanarFootstep, ProblemAParams, StepWindows};
-use gaitflow_blocks::adaptation::optimizer::{FootstepOptimizerCore, OptimizerParams};
+use gaitflow_blocks::adaptation::optimizer::{FootstepOptimizerCore, OptimizerParams, ProblemAMode};
 use gaitflow_blocks::prediction::Plane;
 use std::hint::black_box;
 
@@ -26,6 +28,11 @@ fn bench(c: &mut Criterion) {
     one.setup(&motion, &w, t0, 0.02, 0.3).expect("setup");
     let probe = core.update(&motion, t0, incl, rate);
     let evals = probe.evaluations[0] + probe.evaluations[1];
+    let coupled = |mode| FootstepOptimizerCore::new(OptimizerParams { mode, ..Default::default() }).expect("params");
+    let (mut newton, mut bfgs) = (coupled(ProblemAMode::Coupled), coupled(ProblemAMode::CoupledBfgs));
+    let (pn, pb) = (newton.update(&motion, t0, incl, rate), bfgs.update(&motion, t0, incl, rate));
+    let mut spatial_one = coupled(ProblemAMode::Coupled);
+    let _ = spatial_one.update(&motion, t0, incl, rate);
 
     let mut g = c.benchmark_group("adaptation");
     g.bench_function("one_evaluation", |b| {
@@ -42,8 +49,30 @@ fn bench(c: &mut Criterion) {
             })
         })
     });
+    g.bench_function("one_spatial_evaluation", |b| {
+        b.iter_custom(|n| {
+            util::timed("eval_s", n, || {
+                black_box(spatial_one.spatial().cost(black_box(&[0.03, 0.0])));
+            })
+        })
+    });
+    g.bench_function("problem_a_coupled_newton", |b| {
+        b.iter_custom(|n| {
+            util::timed("coupled_n", n, || {
+                black_box(newton.update(&motion, t0, incl, rate));
+            })
+        })
+    });
+    g.bench_function("problem_a_coupled_bfgs", |b| {
+        b.iter_custom(|n| {
+            util::timed("coupled_b", n, || {
+                black_box(bfgs.update(&motion, t0, incl, rate));
+            })
+        })
+    });
     g.finish();
     let (e, a) = (util::mean_ns("eval"), util::mean_ns("adapt"));
+    let (es, cn, cb) = (util::mean_ns("eval_s"), util::mean_ns("coupled_n"), util::mean_ns("coupled_b"));
     println!("Problem A (walking in place, pushed):");
     println!(
         "  one shooting evaluation (reduced model, [t1, t2] = 0.8 s, Euler 3 ms): {:.1} us (baseline; thesis: ~150 us per evaluation, 6.4.2)",
@@ -55,6 +84,17 @@ fn bench(c: &mut Criterion) {
         a / e,
         probe.evaluations[0],
         probe.evaluations[1]
+    );
+    println!("  one spatial shooting evaluation (3-DoF model, 0.8 s, Euler 3 ms): {:.1} us = {:.1}x a reduced one", es / 1e3, es / e);
+    println!(
+        "  coupled 2-D, Newton (6.24): {:.1} us, {} evaluations, {} iterations; BFGS: {:.1} us, {} evaluations, {} iterations (ratio {:.2}); thesis: > 2 ms per Newton iteration",
+        cn / 1e3,
+        pn.evaluations[0],
+        pn.iterations[0],
+        cb / 1e3,
+        pb.evaluations[0],
+        pb.iterations[0],
+        cb / cn
     );
 }
 

@@ -39,9 +39,19 @@
 //!
 //! - Problem A example (`blocks/tests/adaptation_problem_a.rs`, walking in place, φ = 0.02 rad,
 //!   φ̇ = 0.3 rad/s 0.2 s before touch-down): Newton + Algorithm 2 reaches the 1 mm-sampled
-//!   minimum (ΔL_x = 27.0 mm) within 0.3 mm in 3 iterations, 11 evaluations (Fig. 6.3: "almost
-//!   to the minimum" in 4). Over 12 post-push states it gets within 1 mm in 7; the landscape is
+//!   minimum (ΔL_x = 27.0 mm) within 0.2 mm in 2 iterations, 7 evaluations (Fig. 6.3: "almost
+//!   to the minimum" in 4; 1 mm stop tolerance). Over 12 post-push states it gets within 1 mm in 7; the landscape is
 //!   not smooth (contacts) and the line search then stops early (status `NoDecrease`).
+//! - Coupled 2-D problem (6.4.2, same test file, 4 pushed states): Newton with the Hessian
+//!   (6.24) needs 28.5 evaluations per solve (9.5 per iteration, the thesis's "nine solutions"
+//!   + line search), BFGS 21.0 (7.0 per iteration); both end within 0.1 % of the 5 mm-sampled
+//!   minimum cost, 0-5 mm from its location (the landscape is "very flat" there, Fig. 6.6).
+//! - Predictors (same file, the 6.4.1 example): reduced model ΔL_x = 27.1 mm; LIPM (4.5)
+//!   281 mm (without the stabilisation's moment the pendulum diverges: J_A(0) = 0.66 vs 0.005);
+//!   PD-LIPM (4.35) 11.4 mm.
+//! - Obstacle penalty (6.91)-(6.92): with a stone on the unconstrained optimum ΔL = [25.0,
+//!   1.4] mm the penalised optimum is [20.5, −83.5] mm, 0.07 mm inside the enlarged obstacle's
+//!   boundary; the validated (projected) result is valid and the sole misses the stone.
 //! - Closed loop (`tests/adaptation.rs`; release CLI, 14 s, seeds 1–8): a 20 N s push from
 //!   behind topples `ablation/adaptation_off.ron` in 8 of 8 runs at 8.2 s;
 //!   `push_in_place_adapt.ron` stays upright in 2 of 8 and otherwise falls 0.9–3.5 s later:
