@@ -14,3 +14,4 @@ pub fn registry() -> Registry {
     gaitflow_hw::register(&mut r);
     r
 }
+pub mod sweep;

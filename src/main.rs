@@ -1,4 +1,4 @@
-//! The `gaitflow` command line: run, check, dot, blocks, test, replay.
+//! The `gaitflow` command line: run, check, dot, blocks, test, replay, sweep.
 
 use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, Parser, Subcommand};
@@ -60,8 +60,54 @@ struct RunArgs {
     quiet: bool,
 }
 
+#[derive(Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+struct SweepArgs {
+    #[command(subcommand)]
+    sub: Option<SweepCmd>,
+    /// The sweep file (RON; see graphs/sweeps/).
+    #[arg(required = true)]
+    file: Option<PathBuf>,
+    /// The run CSV (default: `<sweep file stem>.csv`); --bisect also writes `<stem>-bisect.csv`.
+    #[arg(short, long)]
+    out: Option<PathBuf>,
+    /// Run only shard K of N (run i belongs to shard i mod N + 1), e.g. `--shard 2/8`.
+    #[arg(long, value_name = "K/N")]
+    shard: Option<String>,
+    /// Worker threads (default: all cores).
+    #[arg(short = 'j', long)]
+    threads: Option<usize>,
+    /// Bisect the largest survivable push impulse (the file's `bisect` section).
+    #[arg(long)]
+    bisect: bool,
+    /// Write plots (SVG and PNG) into this folder.
+    #[arg(long, value_name = "DIR")]
+    plots: Option<PathBuf>,
+    /// Simulated seconds per run (default: the sweep file's `duration_s`).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// List the runs (index and reproducing command) without running them.
+    #[arg(long)]
+    list: bool,
+    /// No progress bar.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+#[derive(Subcommand)]
+enum SweepCmd {
+    /// Merge shard CSVs into one (rows in run order; the same run twice must agree).
+    Merge {
+        csvs: Vec<PathBuf>,
+        #[arg(short, long, required = true)]
+        output: PathBuf,
+    },
+}
+
 #[derive(Subcommand)]
 enum Cmd {
+    /// Run a sweep: variants × scenarios in parallel, to CSV (or `gaitflow sweep merge`).
+    Sweep(SweepArgs),
     /// Run a graph and print a summary.
     Run(RunArgs),
     /// Load and check graphs without running them.
@@ -394,6 +440,26 @@ fn real_main() -> Result<ExitCode> {
             }
         }
         Cmd::Blocks { kind } => cmd_blocks(kind)?,
+        Cmd::Sweep(a) => match a.sub {
+            Some(SweepCmd::Merge { csvs, output }) => {
+                let n = gaitflow::sweep::merge_files(&csvs, &output)?;
+                println!("merged {} files: {n} runs to {}", csvs.len(), output.display());
+            }
+            None => {
+                let opts = gaitflow::sweep::CliOptions {
+                    file: a.file.ok_or_else(|| anyhow!("give a sweep file"))?,
+                    out: a.out,
+                    shard: a.shard.as_deref().map(gaitflow::sweep::Shard::parse).transpose()?,
+                    threads: a.threads.unwrap_or(0),
+                    bisect: a.bisect,
+                    plots: a.plots,
+                    duration_s: a.duration,
+                    list: a.list,
+                    progress: !a.quiet && std::io::stderr().is_terminal(),
+                };
+                print!("{}", gaitflow::sweep::cli(&opts)?);
+            }
+        },
         Cmd::Robot(r) => robot::run(r)?,
         Cmd::Test { g, golden, tolerance, update, duration } => {
             if !(tolerance.is_finite() && tolerance >= 0.0) {
