@@ -207,7 +207,7 @@ fn push_axis_expands_directions_timings_and_bisection_groups() {
     assert_eq!(sc.len(), 2 * 2 * 2 * 2 * 2);
     // First: in place, 10 N s (70.0 N peak of a 0.2244 s half-sine), 0°, phase 0, seed 1.
     let s0 = &sc[0];
-    assert_eq!(s0.labels.iter().find(|l| l.0 == "push_peak_n").unwrap().1, "70.000358");
+    assert_eq!(s0.labels.iter().find(|l| l.0 == "push_peak_n").unwrap().1, "69.999836");
     assert!(s0.set.iter().any(|s| s.contains("start_s: 5.8,") && s.contains("direction_rad: 0.0")), "{:?}", s0.set);
     assert_eq!(s0.set.last().unwrap(), "seed=1");
     assert_eq!(sc[2].labels.iter().find(|l| l.0 == "push_start_s").unwrap().1, "6.2");

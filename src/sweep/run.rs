@@ -304,7 +304,8 @@ fn execute(
                         for c in 0..*components {
                             let (mut s, mut n) = (0.0, 0usize);
                             for ((t, x), (_, y)) in a.iter().zip(&b) {
-                                if *t + 1e-9 < *from_s || to_s.is_some_and(|e| *t >= e) {
+                                // After a fall the rates are those of a toppling body: not counted.
+                                if *t + 1e-9 < *from_s || to_s.is_some_and(|e| *t >= e) || fell_at.is_some_and(|f| f >= 0.0 && *t >= f) {
                                     continue;
                                 }
                                 if let (Some(x), Some(y)) = (x[c].as_f64(), y[c].as_f64()) {

@@ -217,7 +217,8 @@ pub enum Metric {
         wire: String,
     },
     /// `NAME_rmse_x`, `NAME_rmse_y`, ...: RMSE per component between two vector wires over
-    /// `from_s <= t < to_s` (e.g. true vs estimated inclination rate, Fig. 5.12).
+    /// `from_s <= t < to_s`, and before the monitor's fall time if the robot fell (e.g. true
+    /// vs estimated inclination rate, Fig. 5.12).
     Rmse {
         name: String,
         truth: String,
@@ -443,7 +444,11 @@ impl Sweep {
         }
         for m in &spec.metrics {
             if let Metric::Rmse { name, from_s, to_s, components, .. } = m {
-                if name.is_empty() || !(1..=6).contains(components) || !from_s.is_finite() || to_s.is_some_and(|t| !(t > *from_s)) {
+                if name.is_empty()
+                    || !(1..=6).contains(components)
+                    || !from_s.is_finite()
+                    || to_s.is_some_and(|t| t.partial_cmp(from_s) != Some(std::cmp::Ordering::Greater))
+                {
                     bail!(here("metrics", format!("Rmse {name:?}: expected a name, 1-6 components and from_s < to_s")));
                 }
             }
@@ -597,11 +602,11 @@ fn check_set(s: &str) -> Result<(), String> {
 }
 
 fn check_push(p: &PushAxis, bisect: bool) -> Result<(), String> {
-    if p.impulse_ns.is_empty() == p.peak_force_n.is_empty() && !bisect {
-        return Err("a Push axis needs exactly one of impulse_ns and peak_force_n".into());
-    }
     if !p.impulse_ns.is_empty() && !p.peak_force_n.is_empty() {
         return Err("a Push axis needs exactly one of impulse_ns and peak_force_n, found both".into());
+    }
+    if p.impulse_ns.is_empty() && p.peak_force_n.is_empty() && !bisect {
+        return Err("a Push axis needs one of impulse_ns and peak_force_n (or a bisect section), found neither".into());
     }
     if let Some(x) = p.impulse_ns.iter().chain(&p.peak_force_n).find(|x| !(x.is_finite() && **x >= 0.0)) {
         return Err(format!("push impulses/forces must be non-negative numbers, found {x}"));
@@ -623,7 +628,7 @@ fn check_push(p: &PushAxis, bisect: bool) -> Result<(), String> {
         return Err("timing: expected at least one non-negative start time".into());
     }
     if let Timing::Phases { period_s, phases, .. } = &p.timing
-        && (!(*period_s > 0.0) || phases.iter().any(|x| !(0.0..1.0).contains(x)))
+        && (period_s.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) || phases.iter().any(|x| !(0.0..1.0).contains(x)))
     {
         return Err("timing: Phases needs period_s > 0 and phases in [0, 1)".into());
     }
