@@ -158,6 +158,7 @@ fn failed_runs_are_rows_with_a_status_and_the_sweep_goes_on() {
     assert_eq!(st, ["build_error", "build_error", "build_error", "build_error", "ok", "ok"]);
     assert!(t.get(&t.rows[0], "error").contains("no_such_param"), "{}", t.get(&t.rows[0], "error"));
     assert!(t.get(&t.rows[2], "error").contains("WalkingMonitor"), "{}", t.get(&t.rows[2], "error"));
+    assert_eq!(t.get(&t.rows[2], "hash"), "", "no result hash for a failed run");
     assert_eq!(t.get(&t.rows[4], "seed"), "1");
     assert_eq!(t.get(&t.rows[5], "seed"), "2");
     // A seed changes the sensor noise, so the runs differ.

@@ -213,13 +213,13 @@ pub fn summary(t: &Table) -> String {
         let mean = |x: &[f64]| if x.is_empty() { f64::NAN } else { x.iter().sum::<f64>() / x.len() as f64 };
         let _ = write!(
             s,
-            "{:<24} {}{:>5} {:>6} {:>5} {:>8.0}% {:>10.4} {:>10.4}",
+            "{:<24} {}{:>5} {:>6} {:>5} {:>9} {:>10.4} {:>10.4}",
             v,
             if has_imp { format!("{imp:>9} ") } else { String::new() },
             rows.len(),
             rows.len() - ok.len(),
             fell,
-            if ok.is_empty() { f64::NAN } else { 100.0 * (ok.len() - fell) as f64 / ok.len() as f64 },
+            if ok.is_empty() { "-".to_string() } else { format!("{:.0}%", 100.0 * (ok.len() - fell) as f64 / ok.len() as f64) },
             mean(&phi),
             phi.iter().copied().fold(f64::NAN, f64::max)
         );

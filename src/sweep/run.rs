@@ -206,6 +206,7 @@ pub fn run_one(sw: &Sweep, graph: &Path, sets: &[String], duration_s: f64, push_
         Ok(Err((status, e))) => {
             o.status = status.into();
             o.error = e;
+            o.hash.clear();
         }
         Err(p) => {
             o.status = "panic".into();
