@@ -14,6 +14,7 @@ use gaitflow_framework::Registry;
 pub fn register(r: &mut Registry) {
     r.add::<can::CanImu>();
     r.add::<can::CanFootSensors>();
+    r.add::<can::SimCanGateway>();
     r.add::<ethercat::EthercatBus>();
     r.add_signal::<[u8; 24]>();
     r.add_signal::<nalgebra::SVector<f64, 24>>();

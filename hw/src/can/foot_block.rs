@@ -22,6 +22,9 @@
 //! (`[bool; 8]`: right 1..4, left 1..4), `status` (u32: right board's `Err*` flags in bits
 //! 0..15, left in 16..31), `fault` (bool), `stale` (bool), `foot_stale` (`[bool; 2]`),
 //! `errors` (u64, cumulative).
+//! Optional input `after` (u64, value unused): an ordering wire — connect the producer of the
+//! frames (e.g. `SimCanGateway.sent`) so this block runs after it within the tick and
+//! receives its frames in the same tick.
 //! Params: `transport` (`InMemory(name: "can0")` (default), `Udp(bind, peer)` — cannelloni
 //! v2 — or `SocketCan(interface)`), `dbc` (relative to the graph file's folder, default
 //! `"can/foot_sensors.dbc"`), `right` (`"FootR"`), `left` (`"FootL"`), `id_offset` (0), `timeout_s`
@@ -82,6 +85,7 @@ pub struct CanFootSensors {
     o_stale: Out<bool>,
     o_foot_stale: Out<[bool; 2]>,
     o_errors: Out<u64>,
+    _after: In<u64>,
 }
 
 impl BlockKind for CanFootSensors {
@@ -112,6 +116,7 @@ impl BlockKind for CanFootSensors {
             o_stale: b.output("stale", "a foot board timed out or was never received: values are held"),
             o_foot_stale: b.output("foot_stale", "per board [right, left]: stale"),
             o_errors: b.output("errors", "cumulative count of gaps, repeats, bad frames and transport errors"),
+            _after: b.input_or("after", 0u64, "ordering only (value unused): wire SimCanGateway.sent here so this block runs after the gateway in the tick"),
         })
     }
 }

@@ -21,6 +21,9 @@
 //! (Vector2), `angular_velocity_rad_per_s` (Vector3, IMU axes), `acceleration_m_per_s2`
 //! (Vector3, specific force, IMU axes), `rpy_rad` (Vector3), `status` (u32: bit i = i-th
 //! `Err*` flag), `fault` (bool), `stale` (bool), `errors` (u64, cumulative).
+//! Optional input `after` (u64, value unused): an ordering wire — connect the producer of the
+//! frames (e.g. `SimCanGateway.sent`) so this block runs after it within the tick and
+//! receives its frames in the same tick.
 //! Params: `transport` (`InMemory(name: "can0")` (default), `Udp(bind: "0.0.0.0:20000",
 //! peer: "192.168.0.20:20000")` — cannelloni v2 — or `SocketCan(interface: "can0")`), `dbc`
 //! (path relative to the graph file's folder, default `"can/ivru_imu.dbc"`), `id_offset` (0),
@@ -77,6 +80,7 @@ pub struct CanImu {
     o_fault: Out<bool>,
     o_stale: Out<bool>,
     o_errors: Out<u64>,
+    _after: In<u64>,
 }
 
 impl BlockKind for CanImu {
@@ -107,6 +111,7 @@ impl BlockKind for CanImu {
             o_fault: b.output("fault", "stale, an Err* flag set, or a counter gap / bad frame / transport error in this step"),
             o_stale: b.output("stale", "a message timed out or was never received: values are held"),
             o_errors: b.output("errors", "cumulative count of gaps, repeats, bad frames and transport errors"),
+            _after: b.input_or("after", 0u64, "ordering only (value unused): wire SimCanGateway.sent here so this block runs after the gateway in the tick"),
         })
     }
 }

@@ -12,7 +12,8 @@
 //!   decoders/encoders;
 //! - [`MessageMonitor`]: per-message timeout and sample-counter gap detection;
 //! - the plain decoders [`ImuDecoder`] and [`FootDecoder`] and their blocks [`CanImu`] and
-//!   [`CanFootSensors`]. The DBC layouts they expect are in `graphs/can/*.dbc`.
+//!   [`CanFootSensors`], and their simulated counterpart [`SimCanGateway`] (encodes the
+//!   simulated robot's sensors onto a bus for hardware-in-the-loop runs). The DBC layouts they expect are in `graphs/can/*.dbc`.
 
 pub mod dbc;
 pub mod foot;
@@ -22,6 +23,7 @@ pub mod imu;
 pub mod imu_block;
 pub mod memory;
 pub mod monitor;
+pub mod sim_gateway;
 pub mod socketcan;
 pub mod transport;
 pub mod udp;
@@ -33,6 +35,7 @@ pub use frame::{CanFrame, CanId};
 pub use imu::{ErrorCounts, ImuDecoder, ImuReading, inclination_rates, inclinations_from_rpy};
 pub use imu_block::CanImu;
 pub use memory::{InMemoryBus, InMemoryEndpoint};
+pub use sim_gateway::{FootEncoder, ImuEncoder, ImuSample, SimCanGateway, roll_pitch_from_inclinations};
 pub use monitor::{Accepted, CounterCheck, Freshness, MessageMonitor, TrackedMessage};
 pub use socketcan::SocketCanTransport;
 pub use transport::{CanError, CanTransport, Drained, TransportParams, drain};
