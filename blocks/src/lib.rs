@@ -25,4 +25,5 @@ pub fn register(r: &mut Registry) {
     viz::register(r);
     r.add::<sim::robot::SimulatedRobot>().add::<sim::monitor::WalkingMonitor>();
     r.add::<local::wrench_array::FootWrenchesFromArray>();
+    r.add::<local::wrench_to_array::FootWrenchesToArray>();
 }

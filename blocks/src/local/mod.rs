@@ -24,6 +24,7 @@ pub mod force_control;
 pub mod ik;
 pub mod stabilization;
 pub mod wrench_array;
+pub mod wrench_to_array;
 
 pub use feedforward::{FeedforwardLearner, JointVelocityFeedforward, LOLA_JOINTS, VelocityFeedforward, table_a1_gain};
 pub use force_control::{ForceControlParams, HybridForceControl, HybridForceController};

@@ -3,13 +3,14 @@
 //! | area | blocks |
 //! |---|---|
 //! | sources | [`Constant`], [`Step`], [`Ramp`], [`Sine`], [`Chirp`], [`Sequence`], [`CsvSource`] |
-//! | math | [`Gain`], [`Sum`], [`Product`], [`Switch`] |
+//! | math | [`Gain`], [`Sum`], [`Product`], [`Switch`], [`Any`] |
 //! | nonlinear | [`Saturation`], [`DeadZone`], [`RateLimiter`] |
 //! | discrete / dynamic | [`UnitDelay`], [`ZeroOrderHold`], [`LowPass`], [`Pid`], [`MassSpringDamper`] |
 //! | events and sinks | [`EventCounter`], [`CsvSink`] |
 
 use crate::registry::Registry;
 
+pub mod any;
 pub mod chirp;
 pub mod constant;
 pub mod csv_sink;
@@ -49,6 +50,7 @@ pub use saturation::Saturation;
 pub use sequence::Sequence;
 pub use sine::Sine;
 pub use step::Step;
+pub use any::Any;
 pub use sum::Sum;
 pub use switch::Switch;
 pub use unit_delay::UnitDelay;
@@ -63,7 +65,7 @@ pub fn register(r: &mut Registry) {
     r.add_signal::<crate::port::EventCell<()>>().add_signal::<crate::port::EventCell<f64>>();
     r.add::<Gain>();
     r.add::<Constant>().add::<Step>().add::<Ramp>().add::<Sine>().add::<Chirp>().add::<Sequence>().add::<CsvSource>();
-    r.add::<Sum>().add::<Product>().add::<Switch>();
+    r.add::<Sum>().add::<Product>().add::<Switch>().add::<Any>();
     r.add::<Saturation>().add::<DeadZone>().add::<RateLimiter>();
     r.add::<UnitDelay>().add::<ZeroOrderHold>().add::<LowPass>().add::<Pid>().add::<MassSpringDamper>();
     r.add::<EventCounter>().add::<CsvSink>();
@@ -93,6 +95,7 @@ mod tests {
         let r = Registry::with_generic_blocks();
         let names: Vec<&str> = r.kind_names().collect();
         for k in [
+            "Any",
             "Chirp",
             "Constant",
             "CsvSink",
@@ -142,6 +145,7 @@ mod tests {
         check::<Sequence>();
         check::<CsvSource>();
         check::<Sum>();
+        check::<Any>();
         check::<Product>();
         check::<Switch>();
         check::<Saturation>();
