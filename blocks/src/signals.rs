@@ -348,7 +348,8 @@ pub struct WalkingState {
     pub late_contact: bool,
     /// Number of touch-downs so far.
     pub touch_downs: u64,
-    /// The plan lacked the next step and the machine stopped instead (see the block doc).
+    /// The machine stopped on a fault: the plan lacked the next step, or the `fault` input
+    /// was raised while walking (latched until `reset`; see the state machine's doc).
     pub fault: bool,
 }
 gaitflow_framework::impl_signal!(WalkingState, "gaitflow::WalkingState");

@@ -5,7 +5,8 @@
 //!
 //! Ports: input `plan` (`gaitflow::StepPlan`, required), optional inputs `foot_force_z_n`
 //! (`[f64; 2]`, measured vertical foot forces `[right, left]`, N) and `contact_switch`
-//! (`[bool; 2]`, contact switches of the soles); output `state` (`gaitflow::WalkingState`);
+//! (`[bool; 2]`, contact switches of the soles), `fault` (bool) and pulse `reset` (see
+//! Faults below); outputs `state` (`gaitflow::WalkingState`), `halted` (bool, fault latched);
 //! event outputs `step_start` and `touch_down` (payload `gaitflow::StepEvent`) and
 //! `phase_change` (payload `gaitflow::WalkingPhase`, the new phase). Runs at the local rate
 //! (1 kHz) so that a contact is seen in the millisecond it happens.
@@ -34,6 +35,27 @@
 //! A late contact does not hold the machine: the SS phase ends at its planned time, and
 //! `state.late_contact` reports that the swing foot had no sensed contact then (only once any
 //! contact was ever sensed, i.e. when sensors are wired).
+//!
+//! Faults (optional input `fault`, bool, level; optional pulse input `reset`). The hardware
+//! blocks raise fault outputs (EtherCAT bus watchdog / drive fault / SubDevice left OP; a
+//! stale, flagged or gapped CAN IMU or foot board); wired here (through an `Any` block when
+//! there are several), they stop walking. The thesis leaves the reaction open ("a state
+//! machine that triggers an appropriate recovery or if necessary safe shutdown behavior",
+//! chapter 7); the choice made here is the conservative one for a biped:
+//! - a fault while walking (any phase but `Standing`) LATCHES (`halted` output,
+//!   `state.fault = true`); the machine then takes no further step of the plan: a swing in
+//!   progress is finished (a biped cannot stop in single support; the foot lands where it was
+//!   planned, early contact still counts), and at that touch-down — or at the touch-down of
+//!   the step whose double support was running, whose CoG motion the pattern generator has
+//!   already committed to — the machine starts the fallback stop (`fallback_stop_ds_s` of
+//!   double support into the standing pose, the same as for a plan that runs out) and ends in
+//!   `Standing`. It never starts walking again while latched, whatever the plan says; only a
+//!   pulse on `reset` clears the latch (a reset while the fault input is still raised and the
+//!   robot not yet standing latches again in the next tick).
+//! - a fault while `Standing` (and not latched) only blocks the start while it is raised:
+//!   the robot does not start walking on a stale or faulty sensor, and a sensor that was not
+//!   yet fresh at power-up does not need a reset once it is.
+//! With `fault` unwired the machine behaves exactly as without this feature.
 //!
 //! At its first step the machine fires `step_start` for the standing pose (kind `Stand`, index
 //! 0) so that the pattern generator produces the initial standing pattern.
@@ -113,12 +135,24 @@ pub struct WalkingStateMachine {
     started: bool,
     /// Some contact was ever sensed (the sensors are wired).
     sensed_any: bool,
+    /// A fault arrived while walking: no further planned step, no restart until reset.
+    halted: bool,
+    /// The fault input of the current control period.
+    fault_now: bool,
 }
 
 impl WalkingStateMachine {
     pub fn new(p: StateMachineParams) -> Result<Self, String> {
         p.validate()?;
-        Ok(WalkingStateMachine { p, state: Self::initial_state(), current: Step::default(), started: false, sensed_any: false })
+        Ok(WalkingStateMachine {
+            p,
+            state: Self::initial_state(),
+            current: Step::default(),
+            started: false,
+            sensed_any: false,
+            halted: false,
+            fault_now: false,
+        })
     }
 
     fn initial_state() -> WalkingState {
@@ -139,6 +173,29 @@ impl WalkingStateMachine {
         self.current = Step::default();
         self.started = false;
         self.sensed_any = false;
+        self.halted = false;
+        self.fault_now = false;
+    }
+
+    /// The fault input for the next [`step`](Self::step) (level; see the module doc). A fault
+    /// while not standing latches.
+    pub fn set_fault(&mut self, fault: bool) {
+        self.fault_now = fault;
+        if fault && self.state.phase != WalkingPhase::Standing {
+            self.halted = true;
+            self.state.fault = true;
+        }
+    }
+
+    /// Clears a latched fault (explicit operator reset) and the `state.fault` flag.
+    pub fn clear_fault(&mut self) {
+        self.halted = false;
+        self.state.fault = false;
+    }
+
+    /// True while a fault is latched (no step of the plan is taken).
+    pub fn halted(&self) -> bool {
+        self.halted
     }
 
     fn contact(&self, foot: Foot, s: &ContactSense) -> bool {
@@ -186,7 +243,8 @@ impl WalkingStateMachine {
         self.state.touch_downs += 1;
         ev.touch_down =
             Some(StepEvent { index: done.index, kind: done.kind, swing_foot: done.swing_foot, time_s: t, early_contact: early });
-        match plan.get(done.index + 1).copied() {
+        let next = if self.halted { None } else { plan.get(done.index + 1).copied() };
+        match next {
             Some(mut next) if next.is_valid() && next.kind != StepKind::Stand => {
                 if next.kind == StepKind::Start {
                     next.kind = StepKind::Walk;
@@ -232,7 +290,9 @@ impl WalkingStateMachine {
         let due = t >= self.state.phase_end_s - eps;
         match self.state.phase {
             WalkingPhase::Standing => {
-                if let Some(s) = plan.get(self.state.step_index + 1).copied()
+                if !self.halted
+                    && !self.fault_now
+                    && let Some(s) = plan.get(self.state.step_index + 1).copied()
                     && s.kind == StepKind::Start
                     && s.is_valid()
                 {
@@ -273,7 +333,10 @@ pub struct WalkingStateMachineBlock {
     plan: In<StepPlan>,
     force: In<[f64; 2]>,
     switch: In<[bool; 2]>,
+    fault: In<bool>,
+    reset: PulseIn,
     state: Out<WalkingState>,
+    o_halted: Out<bool>,
     step_start: EventOut<StepEvent>,
     touch_down: EventOut<StepEvent>,
     phase_change: EventOut<WalkingPhase>,
@@ -291,10 +354,13 @@ impl BlockKind for WalkingStateMachineBlock {
             plan: b.input("plan", "step plan (current and future steps)"),
             force: b.input_or("foot_force_z_n", [0.0, 0.0], "measured vertical foot forces [right, left], N"),
             switch: b.input_or("contact_switch", [false, false], "sole contact switches [right, left]"),
+            fault: b.input_or("fault", false, "hardware fault (bus, sensors): stop walking safely, latched while walking"),
+            reset: b.pulse_in("reset", "clears a latched fault (explicit operator reset)"),
             state: b.output("state", "walking state: phase, step, timing, contact flags"),
             step_start: b.event_out("step_start", "a step (DS) starts; also once at start-up for the standing pose"),
             touch_down: b.event_out("touch_down", "the swing foot touched down (planned or early contact)"),
             phase_change: b.event_out("phase_change", "the walking phase changed (payload: new phase)"),
+            o_halted: b.output("halted", "a fault latched: the plan is not followed, no restart until reset"),
         })
     }
 }
@@ -303,6 +369,10 @@ impl Block for WalkingStateMachineBlock {
     fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
         let sense = ContactSense { force_z_n: *cx.get(&self.force), switch_closed: *cx.get(&self.switch) };
         let (t, dt) = (cx.time_s(), cx.dt_s());
+        if cx.pulses(&self.reset) > 0 {
+            self.fsm.clear_fault();
+        }
+        self.fsm.set_fault(*cx.get(&self.fault));
         let ev = self.fsm.step(t, dt, cx.get(&self.plan), &sense);
         // Order of the pulses within the tick: touch-down, then the new step.
         if let Some(e) = ev.touch_down {
@@ -316,6 +386,7 @@ impl Block for WalkingStateMachineBlock {
         }
         let s = *self.fsm.state();
         cx.set(&self.state, s);
+        cx.set(&self.o_halted, self.fsm.halted());
         Ok(())
     }
 
@@ -457,6 +528,69 @@ mod tests {
         let (ev, end) = run(&plan_from(7), 500, |_| ContactSense::default());
         assert_eq!(end.phase, WalkingPhase::Standing);
         assert_eq!(ev.len(), 1, "only the initial standing event");
+    }
+
+    /// Like `run`, with the fault input `fault(t)` and a `clear_fault` at the ticks in `resets`;
+    /// `plan(t)` may change over time.
+    fn run_faulty(
+        plan: impl Fn(f64) -> StepPlan,
+        n: u64,
+        fault: impl Fn(f64) -> bool,
+        resets: &[u64],
+    ) -> (Vec<(u64, FsmEvents)>, Vec<WalkingPhase>, WalkingStateMachine) {
+        let mut m = WalkingStateMachine::new(StateMachineParams::default()).unwrap_or_else(|e| panic!("{e}"));
+        let (mut out, mut trace) = (Vec::new(), Vec::new());
+        for k in 0..n {
+            let t = k as f64 * 1e-3;
+            if resets.contains(&k) {
+                m.clear_fault();
+            }
+            m.set_fault(fault(t));
+            let ev = m.step(t, 1e-3, &plan(t), &ContactSense::default());
+            if ev != FsmEvents::default() {
+                out.push((k, ev));
+            }
+            trace.push(m.state().phase);
+        }
+        (out, trace, m)
+    }
+
+    #[test]
+    fn a_fault_in_single_support_finishes_the_step_stops_and_stays_standing() {
+        // Plan of `scripted_walk…`: step 1 SS [0.801, 1.441). A 5 ms fault pulse at 1.0 s
+        // (a counter gap, say) latches: touch-down at 1.441 s as planned, then the fallback stop
+        // (0.8 s DS) instead of step 2, Standing from 2.241 s — and no restart although the plan
+        // still offers steps and the fault is long gone.
+        let (ev, trace, m) = run_faulty(|_| plan_from(1), 6000, |t| (1.0..1.005).contains(&t), &[]);
+        use WalkingPhase::*;
+        assert_eq!(phases(&ev), vec![(1, StartWalking), (801, SingleSupport), (1441, StopWalking), (2241, Standing)]);
+        let starts: Vec<(u64, u64, StepKind)> = ev.iter().filter_map(|(k, e)| e.step_start.map(|s| (*k, s.index, s.kind))).collect();
+        assert_eq!(starts[2], (1441, 2, StepKind::Stop), "{starts:?}");
+        assert!(trace[2241..].iter().all(|p| *p == Standing), "stays out of walking");
+        assert!(m.halted() && m.state().fault);
+    }
+
+    #[test]
+    fn only_an_explicit_reset_allows_walking_again() {
+        // Fault in the start DS (0.5 s): the committed first step is finished (SS from 0.801 s,
+        // touch-down 1.441 s), then stop and stand. From 3.0 s the planner offers a new start
+        // step (index 3); the machine ignores it until the reset at 4.0 s, then starts at once.
+        let plan = |t: f64| if t < 3.0 { plan_from(1) } else { plan_from(3) };
+        let (ev, trace, m) = run_faulty(plan, 4500, |t| (0.5..0.6).contains(&t), &[4000]);
+        use WalkingPhase::*;
+        let ph = phases(&ev);
+        assert_eq!(ph[..4], [(1, StartWalking), (801, SingleSupport), (1441, StopWalking), (2241, Standing)], "{ph:?}");
+        assert!(trace[2241..4000].iter().all(|p| *p == Standing));
+        assert_eq!(ph[4], (4000, StartWalking), "{ph:?}");
+        assert!(!m.halted() && !m.state().fault);
+    }
+
+    #[test]
+    fn a_fault_while_standing_only_blocks_the_start() {
+        // Sensors stale until 0.3 s (power-up): the start waits, then happens without a reset.
+        let (ev, _, m) = run_faulty(|_| plan_from(1), 1000, |t| t < 0.2995, &[]);
+        assert_eq!(phases(&ev)[0], (300, WalkingPhase::StartWalking));
+        assert!(!m.halted());
     }
 
     #[test]
