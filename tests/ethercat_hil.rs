@@ -1,8 +1,14 @@
 //! graphs/hil_virtual.ron (the walking controller → EtherCAT bus through ethercrab → virtual
-//! drives coupled to the simulated robot) against graphs/walk_in_place.ron (controller →
+//! drives coupled to the simulated robot; the robot's sensors → SimCanGateway → in-memory CAN
+//! bus → CanImu / CanFootSensors → controller) against graphs/walk_in_place.ron (controller ↔
 //! simulated robot directly): both walk in place, and the ground-truth CoG and inclination
-//! agree within the stated tolerance. The difference comes from the bus: one tick of
-//! transport each way and the interpolated, rate-limited targets.
+//! agree within the stated tolerance. The difference comes from the buses: one EtherCAT tick
+//! of transport each way with interpolated targets, and the CAN quantisation of every sensor
+//! value (no CAN delay: the gateway and decoders run in the robot's tick).
+//!
+//! Second test: a cut IMU cable (the gateway stops sending the IMU at 2 s) makes CanImu stale,
+//! its fault reaches the walking state machine, which finishes the step, stops and stays
+//! standing to the end.
 
 use gaitflow_framework::golden::Recording;
 use gaitflow_framework::{RunOptions, build, load_file};
@@ -15,39 +21,47 @@ fn graph(name: &str) -> std::path::PathBuf {
 }
 
 struct Run {
+    rec: Recording,
     cog: Vec<(f64, [f64; 3])>,
     incl: Vec<(f64, [f64; 2])>,
     fell_at_s: f64,
     summary: String,
 }
 
-fn run(name: &str) -> Run {
-    let sets = vec![
-        format!("duration_s={SECONDS}"),
-        "record=Only([\"robot.true_cog_m\", \"robot.true_inclination_rad\", \"monitor.*\"])".to_string(),
-    ];
+fn run(name: &str, extra: &[&str], record: &str) -> Run {
+    let mut sets = vec![format!("duration_s={SECONDS}"), format!("record=Only([\"robot.true_cog_m\", \"robot.true_inclination_rad\", \"monitor.*\"{record}])")];
+    sets.extend(extra.iter().map(|s| s.to_string()));
     let spec = load_file(&graph(name), &sets).unwrap_or_else(|e| panic!("{e}"));
     let mut p = build(spec, &gaitflow::registry()).unwrap_or_else(|e| panic!("{e}"));
     let ticks = p.default_ticks(SECONDS);
     let (report, bytes) = p.run_to_mcap(ticks, None, &RunOptions::default()).unwrap_or_else(|e| panic!("{name}: {e}"));
     let rec = Recording::from_mcap(&bytes).unwrap();
-    let series = |t: &str| rec.series(t).unwrap_or_else(|| panic!("no {t}"));
     let f = |v: &serde_json::Value, i: usize| v[i].as_f64().unwrap();
-    Run {
-        cog: series("/robot/true_cog_m").iter().map(|(t, v)| (*t, [f(v, 0), f(v, 1), f(v, 2)])).collect(),
-        incl: series("/robot/true_inclination_rad").iter().map(|(t, v)| (*t, [f(v, 0), f(v, 1)])).collect(),
-        fell_at_s: series("/monitor/fell_at_s").last().map(|(_, v)| v.as_f64().unwrap()).unwrap(),
-        summary: report.summaries.iter().map(|(b, s)| format!("{b}: {s}")).collect::<Vec<_>>().join("\n"),
-    }
+    let series = |t: &str| rec.series(t).unwrap_or_else(|| panic!("no {t}"));
+    let cog = series("/robot/true_cog_m").iter().map(|(t, v)| (*t, [f(v, 0), f(v, 1), f(v, 2)])).collect();
+    let incl = series("/robot/true_inclination_rad").iter().map(|(t, v)| (*t, [f(v, 0), f(v, 1)])).collect();
+    let fell_at_s = series("/monitor/fell_at_s").last().map(|(_, v)| v.as_f64().unwrap()).unwrap();
+    let summary = report.summaries.iter().map(|(b, s)| format!("{b}: {s}")).collect::<Vec<_>>().join("\n");
+    Run { rec, cog, incl, fell_at_s, summary }
 }
 
 #[test]
 fn hil_walks_in_place_like_the_direct_simulation() {
-    let direct = run("walk_in_place.ron");
-    let hil = run("hil_virtual.ron");
+    let direct = run("walk_in_place.ron", &[], "");
+    // A bus name of its own: the in-memory bus is process-wide.
+    let bus = "transport=InMemory(name: \"hil_can_match\")";
+    let sets: Vec<String> = ["gateway", "imu", "feet"].iter().map(|b| format!("blocks.{b}.params.{bus}")).collect();
+    let sets: Vec<&str> = sets.iter().map(|s| s.as_str()).collect();
+    let hil = run("hil_virtual.ron", &sets, ", \"fsm.halted\", \"imu.errors\", \"feet.errors\", \"gateway.saturated\"");
     println!("HIL summary:\n{}", hil.summary);
     assert!(direct.fell_at_s < 0.0 && hil.fell_at_s < 0.0, "a fall: direct {} / hil {}", direct.fell_at_s, hil.fell_at_s);
     assert_eq!(direct.cog.len(), hil.cog.len());
+    // The CAN path was clean: no decode error, no saturation, the state machine never halted.
+    let last = |t: &str| hil.rec.series(t).unwrap_or_else(|| panic!("no {t}")).last().map(|(_, v)| (*v).clone()).unwrap();
+    assert_eq!(last("/imu/errors"), 0);
+    assert_eq!(last("/feet/errors"), 0);
+    assert_eq!(last("/gateway/saturated"), 0);
+    assert!(hil.rec.series("/fsm/halted").unwrap().iter().all(|(_, v)| v.as_bool() == Some(false)), "a fault stopped the HIL walk");
     // Differences over the whole run and after the release transient (the robot is set down
     // at release_s = 0.1 s into the commanded pose the drives hold at that moment).
     let settle_s = 1.0;
@@ -74,7 +88,7 @@ fn hil_walks_in_place_like_the_direct_simulation() {
         }
     }
     println!(
-        "{SECONDS} s walking in place: max |CoG_hil − CoG_direct| = {:.2} mm (at {t_cog:.3} s), after 1 s {:.2} mm; \
+        "{SECONDS} s walking in place (EtherCAT + CAN in the loop): max |CoG_hil − CoG_direct| = {:.2} mm (at {t_cog:.3} s), after 1 s {:.2} mm; \
          max |φ_hil − φ_direct| = {d_incl:.4} rad, after 1 s {d_incl_late:.4} rad; max |φ| after 1 s: direct {:.4}, hil {:.4} rad",
         d_cog * 1e3,
         d_cog_late * 1e3,
@@ -82,8 +96,46 @@ fn hil_walks_in_place_like_the_direct_simulation() {
         max_incl[1]
     );
     // Tolerance (after the release transient): 2 cm of CoG and 0.01 rad of inclination — the
-    // bus adds a tick of transport each way, which the controller sees as a slower servo.
+    // EtherCAT bus adds a tick of transport each way, which the controller sees as a slower
+    // servo; CAN quantisation (1e-4 rad, 0.1 N per LSB) is far below the sensor noise.
     assert!(d_cog_late < 0.02, "CoG differs by {d_cog_late} m");
     assert!(d_incl_late < 0.01, "inclination differs by {d_incl_late} rad");
     assert!(hil.summary.contains("0 lost"), "{}", hil.summary);
+}
+
+#[test]
+fn a_cut_imu_cable_stops_the_walk_and_the_robot_stays_standing() {
+    let cut_s = 2.0;
+    let bus = "transport=InMemory(name: \"hil_can_cut\")";
+    let mut sets: Vec<String> = ["gateway", "imu", "feet"].iter().map(|b| format!("blocks.{b}.params.{bus}")).collect();
+    sets.push(format!("blocks.gateway.params.imu_silent_from_s=Some({cut_s})"));
+    let sets: Vec<&str> = sets.iter().map(|s| s.as_str()).collect();
+    let r = run("hil_virtual.ron", &sets, ", \"fsm.state\", \"fsm.halted\", \"imu.stale\"");
+    println!("summary:\n{}", r.summary);
+    let series = |t: &str| r.rec.series(t).unwrap_or_else(|| panic!("no {t}"));
+    let stale_at = series("/imu/stale").iter().find(|(_, v)| v.as_bool() == Some(true)).map(|(t, _)| *t).expect("the IMU goes stale");
+    let halted_at = series("/fsm/halted").iter().find(|(_, v)| v.as_bool() == Some(true)).map(|(t, _)| *t).expect("the FSM halts");
+    let state = series("/fsm/state");
+    let phase = |v: &serde_json::Value| v["phase"].as_str().unwrap_or("?").to_string();
+    let touch_downs = |v: &serde_json::Value| v["touch_downs"].as_u64().unwrap();
+    // The last time the state machine was not Standing, and the touch-downs at the halt / end.
+    let last_walking = state.iter().filter(|(_, v)| phase(v) != "Standing").map(|(t, _)| *t).fold(f64::NAN, f64::max);
+    let td_at_halt = state.iter().find(|(t, _)| *t >= halted_at).map(|(_, v)| touch_downs(v)).unwrap();
+    let (t_end, end) = state.last().unwrap();
+    println!(
+        "IMU cut at {cut_s} s: stale at {stale_at:.3} s, FSM halted at {halted_at:.3} s, last non-standing tick {last_walking:.3} s, \
+         touch-downs at halt {td_at_halt}, at the end {}; robot fell at {} s (−1: upright)",
+        touch_downs(end),
+        r.fell_at_s
+    );
+    // CanImu's timeout is 11 ms: stale 12 ticks after the last frame (at 1.999 s).
+    assert!((stale_at - (cut_s + 0.011)).abs() < 1.5e-3, "stale at {stale_at}");
+    assert!((halted_at - stale_at).abs() < 1.5e-3, "the fault reaches the FSM in the same tick: {halted_at}");
+    // Walking in place with 0.8 s steps: at most the running step (≤ 0.8 s) and the fallback
+    // stop (0.8 s DS) after the halt, then Standing to the end.
+    assert!(last_walking < halted_at + 1.6 + 0.01, "still walking at {last_walking} s");
+    assert_eq!(phase(end), "Standing", "at {t_end} s");
+    assert!(end["fault"].as_bool() == Some(true));
+    assert!(touch_downs(end) <= td_at_halt + 1, "at most the running step lands after the halt");
+    assert!(r.fell_at_s < 0.0, "the robot fell at {} s after the stop", r.fell_at_s);
 }
