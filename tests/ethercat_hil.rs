@@ -32,7 +32,10 @@ struct Run {
 }
 
 fn run(name: &str, extra: &[&str], record: &str) -> Run {
-    let mut sets = vec![format!("duration_s={SECONDS}"), format!("record=Only([\"robot.true_cog_m\", \"robot.true_inclination_rad\", \"monitor.*\"{record}])")];
+    let mut sets = vec![
+        format!("duration_s={SECONDS}"),
+        format!("record=Only([\"robot.true_cog_m\", \"robot.true_inclination_rad\", \"monitor.*\"{record}])"),
+    ];
     sets.extend(extra.iter().map(|s| s.to_string()));
     let spec = load_file(&graph(name), &sets).unwrap_or_else(|e| panic!("{e}"));
     let mut p = build(spec, &gaitflow::registry()).unwrap_or_else(|e| panic!("{e}"));
@@ -66,7 +69,8 @@ fn hil_walks_in_place_like_the_direct_simulation() {
     let last = |t: &str| hil.rec.series(t).unwrap_or_else(|| panic!("no {t}")).last().map(|(_, v)| (*v).clone()).unwrap();
     assert_eq!(last("/imu/errors"), 0);
     assert_eq!(last("/feet/errors"), 0);
-    let sat: Vec<f64> = hil.rec.series("/gateway/fault").unwrap().iter().filter(|(_, v)| v.as_bool() == Some(true)).map(|(t, _)| *t).collect();
+    let sat: Vec<f64> =
+        hil.rec.series("/gateway/fault").unwrap().iter().filter(|(_, v)| v.as_bool() == Some(true)).map(|(t, _)| *t).collect();
     println!("gateway: {} values saturated, in the ticks at {sat:?} s", last("/gateway/saturated"));
     assert!(sat.iter().all(|t| *t < 1.0), "saturation after the release transient: {sat:?}");
     assert!(hil.rec.series("/fsm/halted").unwrap().iter().all(|(_, v)| v.as_bool() == Some(false)), "a fault stopped the HIL walk");

@@ -33,6 +33,7 @@ pub mod switch;
 pub mod unit_delay;
 pub mod zero_order_hold;
 
+pub use any::Any;
 pub use chirp::Chirp;
 pub use constant::Constant;
 pub use csv_sink::CsvSink;
@@ -50,7 +51,6 @@ pub use saturation::Saturation;
 pub use sequence::Sequence;
 pub use sine::Sine;
 pub use step::Step;
-pub use any::Any;
 pub use sum::Sum;
 pub use switch::Switch;
 pub use unit_delay::UnitDelay;

@@ -116,7 +116,11 @@ impl BlockKind for CanFootSensors {
             o_stale: b.output("stale", "a foot board timed out or was never received: values are held"),
             o_foot_stale: b.output("foot_stale", "per board [right, left]: stale"),
             o_errors: b.output("errors", "cumulative count of gaps, repeats, bad frames and transport errors"),
-            _after: b.input_or("after", 0u64, "ordering only (value unused): wire SimCanGateway.sent here so this block runs after the gateway in the tick"),
+            _after: b.input_or(
+                "after",
+                0u64,
+                "ordering only (value unused): wire SimCanGateway.sent here so this block runs after the gateway in the tick",
+            ),
         })
     }
 }

@@ -111,7 +111,11 @@ impl BlockKind for CanImu {
             o_fault: b.output("fault", "stale, an Err* flag set, or a counter gap / bad frame / transport error in this step"),
             o_stale: b.output("stale", "a message timed out or was never received: values are held"),
             o_errors: b.output("errors", "cumulative count of gaps, repeats, bad frames and transport errors"),
-            _after: b.input_or("after", 0u64, "ordering only (value unused): wire SimCanGateway.sent here so this block runs after the gateway in the tick"),
+            _after: b.input_or(
+                "after",
+                0u64,
+                "ordering only (value unused): wire SimCanGateway.sent here so this block runs after the gateway in the tick",
+            ),
         })
     }
 }

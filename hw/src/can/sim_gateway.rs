@@ -214,7 +214,8 @@ impl ImuEncoder {
         let three = |k: usize, n: [&str; 3]| -> Result<[usize; 3], DbcError> {
             Ok([msgs[k].signal(n[0])?, msgs[k].signal(n[1])?, msgs[k].signal(n[2])?])
         };
-        let idx = [[0; 3], three(1, ["AccX", "AccY", "AccZ"])?, three(2, ["RateX", "RateY", "RateZ"])?, three(3, ["Roll", "Pitch", "Yaw"])?];
+        let idx =
+            [[0; 3], three(1, ["AccX", "AccY", "AccZ"])?, three(2, ["RateX", "RateY", "RateZ"])?, three(3, ["Roll", "Pitch", "Yaw"])?];
         let err_flags = msgs[0].signals_with_prefix("Err");
         if err_flags.len() > 32 {
             return Err(DbcError(format!("IMU_Info has {} Err* flags, at most 32 are supported", err_flags.len())));
@@ -299,7 +300,11 @@ impl FootEncoder {
                 return Err(DbcError(format!("{}_Status has no Contact* signal", prefixes[foot])));
             }
             if err_flags[foot].len() > 16 {
-                return Err(DbcError(format!("{}_Status has {} Err* flags, at most 16 are supported", prefixes[foot], err_flags[foot].len())));
+                return Err(DbcError(format!(
+                    "{}_Status has {} Err* flags, at most 16 are supported",
+                    prefixes[foot],
+                    err_flags[foot].len()
+                )));
             }
         }
         Ok(FootEncoder { msgs, idx, contacts, err_flags, counter: [0; 2] })
@@ -307,7 +312,14 @@ impl FootEncoder {
 
     /// Encodes both boards' readings into up to six frames (board order right, left; per board
     /// force, torque, status); returns how many were written.
-    pub fn encode(&mut self, wrench: &[f64; 12], switch: [bool; 2], status: u32, out: &mut [CanFrame; 6], counts: &mut EncodeCounts) -> usize {
+    pub fn encode(
+        &mut self,
+        wrench: &[f64; 12],
+        switch: [bool; 2],
+        status: u32,
+        out: &mut [CanFrame; 6],
+        counts: &mut EncodeCounts,
+    ) -> usize {
         let mut n = 0;
         for foot in 0..2 {
             let counter = self.counter[foot];
