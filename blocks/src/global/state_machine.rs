@@ -55,6 +55,7 @@
 //! - a fault while `Standing` (and not latched) only blocks the start while it is raised:
 //!   the robot does not start walking on a stale or faulty sensor, and a sensor that was not
 //!   yet fresh at power-up does not need a reset once it is.
+//!
 //! With `fault` unwired the machine behaves exactly as without this feature.
 //!
 //! At its first step the machine fires `step_start` for the standing pose (kind `Stand`, index

@@ -321,14 +321,14 @@ impl FootEncoder {
         counts: &mut EncodeCounts,
     ) -> usize {
         let mut n = 0;
-        for foot in 0..2 {
+        for (foot, &closed) in switch.iter().enumerate() {
             let counter = self.counter[foot];
             self.counter[foot] = counter.wrapping_add(1);
             for part in 0..3 {
                 let k = 3 * foot + part;
                 let ok = if part == 2 {
                     for (j, &i) in self.contacts[foot].iter().enumerate() {
-                        self.msgs[k].values[i] = if j == 0 && switch[foot] { 1.0 } else { 0.0 };
+                        self.msgs[k].values[i] = if j == 0 && closed { 1.0 } else { 0.0 };
                     }
                     let bits = status >> (16 * foot);
                     for (bit, &i) in self.err_flags[foot].iter().enumerate() {
@@ -572,9 +572,9 @@ mod tests {
             dec.handle(f, 0);
         }
         let r = dec.reading();
-        for i in 0..12 {
+        for (i, (got, want)) in r.wrench.iter().zip(&w).enumerate() {
             let step = if i % 6 < 3 { 0.1 } else { 0.01 };
-            assert!((r.wrench[i] - w[i]).abs() <= 0.5 * step + 1e-9, "{i}: {} vs {}", r.wrench[i], w[i]);
+            assert!((got - want).abs() <= 0.5 * step + 1e-9, "{i}: {got} vs {want}");
         }
         assert_eq!(r.contact_switch(), [true, false]);
         assert_eq!(r.status, 1 << 17, "left ErrOverload");
