@@ -39,6 +39,22 @@ use serde::{Deserialize, Serialize};
 /// Extended state `[z, φ, ż, φ̇, Δx_b, Δẋ_b]` of (6.35).
 pub type ExtState = SVector<f64, 6>;
 
+/// How the footstep parameter `p` is treated.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ParamUpdate {
+    /// `p` fixed (given, or the heuristic (6.47)): section 6.5.1, the thesis's final
+    /// implementation.
+    #[default]
+    Fixed,
+    /// Algorithm 3 (section 6.5.2): `p` joins `u` in the search, direction from the residual
+    /// `g_p = ψ_p(t_a)` (6.63), (6.65), Fletcher–Reeves (6.68) when `conjugate`, one step length
+    /// for both (6.66).
+    Gradient,
+    /// Algorithm 3 with the Newton parameter update (6.80) of section 6.5.3 after each input
+    /// update, `∂ψ_p/∂p` by central finite differences.
+    Newton,
+}
+
 /// Weights and settings of Problem B (defaults: Table 6.3 and section 6.5.1).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -66,6 +82,12 @@ pub struct CogParams {
     pub shrink: f64,
     pub armijo_c: f64,
     pub max_backtracks: usize,
+    /// Footstep parameter treatment (Algorithm 3 or fixed).
+    pub parameter: ParamUpdate,
+    /// The set `P` for `p`, m (`[min, max]`; the block narrows it to its kinematic box).
+    pub p_bounds_m: [f64; 2],
+    /// Central-difference step for `∂ψ_p/∂p` of (6.80), m.
+    pub p_fd_step_m: f64,
 }
 
 impl Default for CogParams {
@@ -83,6 +105,9 @@ impl Default for CogParams {
             shrink: 0.5,
             armijo_c: 1e-4,
             max_backtracks: 30,
+            parameter: ParamUpdate::Fixed,
+            p_bounds_m: [-0.3, 0.3],
+            p_fd_step_m: 1e-4,
         }
     }
 }
@@ -98,6 +123,10 @@ pub struct CogReport {
     pub p_m: f64,
     /// The last line search found no decrease (converged or stuck).
     pub stalled: bool,
+    /// Residual `ψ_p(t_a) = ∂J_B/∂p` (6.63) at the result (0 at the optimum over `p`).
+    pub psi_p: f64,
+    /// Initial `p⁰` (heuristic (6.47) or given), m.
+    pub p0_m: f64,
 }
 
 /// The optimiser with its buffers (module doc).
@@ -117,6 +146,8 @@ pub struct CogOptimizer {
     b: Vec<ExtState>,
     /// Cost after each iteration (index 0: the initial input).
     pub costs: Vec<f64>,
+    /// `p` after each iteration (index 0: `p⁰`).
+    pub ps: Vec<f64>,
 }
 
 fn modified(s: &PlanarSample, z: &ExtState, u: f64) -> PlanarSample {
@@ -145,6 +176,7 @@ impl CogOptimizer {
             a: vec![SMatrix::zeros(); n],
             b: vec![ExtState::zeros(); n],
             costs: Vec::with_capacity(cap),
+            ps: Vec::with_capacity(cap),
         }
     }
 
@@ -248,19 +280,37 @@ impl CogOptimizer {
     /// Forward pass with Jacobians and cost, then the backward costate pass and the
     /// gradient `g_k` (module doc). Returns the cost.
     fn cost_and_gradient(&mut self, model: &ReducedModel, input: &PredictionInput, z0: &ExtState, p: f64) -> f64 {
+        self.forward(model, input, z0);
+        self.backward(p);
+        self.cost_of_states(p)
+    }
+
+    /// Forward integration of the current `u` from `z0`, storing states and Jacobians.
+    fn forward(&mut self, model: &ReducedModel, input: &PredictionInput, z0: &ExtState) {
         let dt = self.dt;
         self.states[0] = *z0;
-        let mut j = 0.0;
         for k in 0..self.n {
             let z = self.states[k];
-            j += dt * self.running(&z, self.u[k], p);
             let (a, b) = (&mut self.a[k], &mut self.b[k]);
             self.states[k + 1] = Self::step(model, &input.samples[k], &z, self.u[k], dt, Some((a, b)));
         }
-        let zn = self.states[self.n];
-        j += self.terminal(&zn, p);
-        // Costate (6.38)–(6.40), discrete adjoint.
-        let en = Self::error(&zn, p);
+    }
+
+    /// Cost (6.36) of the stored states and the current `u` for parameter `p` (the dynamics
+    /// do not depend on `p`, so no integration is needed).
+    fn cost_of_states(&self, p: f64) -> f64 {
+        let mut j = 0.0;
+        for k in 0..self.n {
+            j += self.dt * self.running(&self.states[k], self.u[k], p);
+        }
+        let j = j + self.terminal(&self.states[self.n], p);
+        if j.is_finite() { j } else { f64::INFINITY }
+    }
+
+    /// Backward costate pass (6.38)–(6.40) on the stored trajectory and the gradient (6.43).
+    fn backward(&mut self, p: f64) {
+        let dt = self.dt;
+        let en = Self::error(&self.states[self.n], p);
         let mut psi = ExtState::from_fn(|i, _| self.params.s_z[i] * en[i]);
         for k in (0..self.n).rev() {
             // g_k = R u_k + B_kᵀ ψ_{k+1} (6.43).
@@ -269,7 +319,19 @@ impl CogOptimizer {
             let qe = ExtState::from_fn(|i, _| self.params.q[i] * e[i]);
             psi += (qe + self.a[k].transpose() * psi) * dt;
         }
-        j
+    }
+
+    /// The parameter costate at `t_a`, `ψ_p(t_a) = ∂s/∂p|_{t_e} + ∫ ∂H/∂p dt` (6.62), (6.63), on
+    /// the stored trajectory: with the augmented weights (6.78), (6.79) only the entries
+    /// coupling `Δx_b` and `p` contribute, `∂h/∂p = −Q₅₅ (Δx_b − p)`, `∂s/∂p = −S₅₅ (Δx_b(t_e) − p)`
+    /// (the reduced model does not move its feet with `p` within the horizon, so `∂f/∂p = 0`).
+    /// Exactly `∂J_B/∂p` of the discrete cost.
+    pub fn psi_p(&self, p: f64) -> f64 {
+        let mut r = 0.0;
+        for k in 0..self.n {
+            r -= self.dt * self.params.q[4] * (self.states[k][4] - p);
+        }
+        r - self.params.s_z[4] * (self.states[self.n][4] - p)
     }
 
     /// The heuristic footstep parameter (6.47) from the uncontrolled prediction: the absolute
@@ -292,17 +354,36 @@ impl CogOptimizer {
     /// Runs the iteration (6.44)–(6.46) from the current `u` (zero, or a warm start) for the
     /// initial reduced-model state `x0` (e.g. from Algorithm 1) with no initial CoG
     /// modification, footstep parameter `p` (`None`: the heuristic (6.47)). `costs` holds
-    /// the cost series.
+    /// the cost series. With `params.parameter` other than `Fixed`, `p` is the initial value
+    /// `p⁰` of Algorithm 3.
     pub fn solve(&mut self, model: &ReducedModel, input: &PredictionInput, x0: &Vector4<f64>, p: Option<f64>) -> CogReport {
-        let z0 = ExtState::new(x0[0], x0[1], x0[2], x0[3], 0.0, 0.0);
+        self.solve_from(model, input, &ExtState::new(x0[0], x0[1], x0[2], x0[3], 0.0, 0.0), p)
+    }
+
+    /// [`solve`](Self::solve) from an extended initial state `z0` (a CoG modification
+    /// `Δx_b`, `Δẋ_b` already applied, MPC operation (6.81)).
+    ///
+    /// Algorithm 3 (`params.parameter`): `Gradient` searches along `(s_u, s_p)` with
+    /// `s_p = −g_p + β_p s_p⁻` (6.65), (6.67), (6.68) and one backtracked step length for both
+    /// (6.66); `Newton` updates `u` as in 6.5.1 and then `p` by (6.80),
+    /// `Δp = −ψ_p(t_a) / (∂ψ_p/∂p)`, the derivative by central differences of (6.63). `p` stays
+    /// in `p_bounds_m`.
+    pub fn solve_from(&mut self, model: &ReducedModel, input: &PredictionInput, z0: &ExtState, p: Option<f64>) -> CogReport {
+        let z0 = *z0;
         let mut rep = CogReport::default();
-        if input.samples.len() <= self.n {
+        self.costs.clear();
+        self.ps.clear();
+        if input.samples.len() <= self.n || !z0.iter().all(|v| v.is_finite()) {
             rep.stalled = true;
             return rep;
         }
-        let p = p.unwrap_or_else(|| self.heuristic_p(model, input, &z0));
-        rep.p_m = p;
-        self.costs.clear();
+        let (plo, phi) =
+            (self.params.p_bounds_m[0].min(self.params.p_bounds_m[1]), self.params.p_bounds_m[1].max(self.params.p_bounds_m[0]));
+        let mut p = p.unwrap_or_else(|| self.heuristic_p(model, input, &z0));
+        if self.params.parameter != ParamUpdate::Fixed {
+            p = p.clamp(plo, phi);
+        }
+        rep.p0_m = p;
         let (lo, hi) = (self.params.u_min, self.params.u_max);
         for v in self.u.iter_mut() {
             *v = v.clamp(lo, hi);
@@ -310,7 +391,9 @@ impl CogOptimizer {
         let mut cost = self.cost_and_gradient(model, input, &z0, p);
         rep.evaluations += 1;
         self.costs.push(cost);
-        let mut gg_prev = 0.0;
+        self.ps.push(p);
+        let joint = self.params.parameter == ParamUpdate::Gradient;
+        let (mut gg_prev, mut gp_prev, mut dir_p) = (0.0, 0.0, 0.0);
         for it in 0..self.params.max_iterations {
             let gg: f64 = self.g.iter().map(|g| g * g).sum::<f64>() * self.dt;
             let beta = if self.params.conjugate && it > 0 && gg_prev > 0.0 { gg / gg_prev } else { 0.0 };
@@ -318,40 +401,66 @@ impl CogOptimizer {
                 self.dir[k] = -self.g[k] + beta * self.dir[k];
             }
             let mut slope: f64 = self.g.iter().zip(&self.dir).map(|(g, d)| g * d).sum::<f64>() * self.dt;
+            let gp = if joint { self.psi_p(p) } else { 0.0 };
+            if joint {
+                // (6.68): Fletcher–Reeves for the parameter.
+                let beta_p = if self.params.conjugate && it > 0 && gp_prev > 0.0 { gp * gp / gp_prev } else { 0.0 };
+                dir_p = -gp + beta_p * dir_p;
+                slope += gp * dir_p;
+            }
             if slope >= 0.0 {
                 // Not a descent direction: restart with steepest descent.
                 for k in 0..self.n {
                     self.dir[k] = -self.g[k];
                 }
-                slope = -gg;
+                dir_p = -gp;
+                slope = -gg - gp * gp;
             }
             gg_prev = gg;
+            gp_prev = gp * gp;
             self.g_prev.copy_from_slice(&self.g);
-            // Backtracking (6.46), Algorithm 2's sufficient decrease.
+            // Backtracking (6.46) / (6.66), Algorithm 2's sufficient decrease.
             let mut alpha = self.params.alpha0;
             let mut accepted = None;
             for _ in 0..self.params.max_backtracks {
                 for k in 0..self.n {
                     self.trial[k] = (self.u[k] + alpha * self.dir[k]).clamp(lo, hi);
                 }
-                let c = self.cost_of(model, input, &z0, &self.trial, p);
+                let pt = if joint { (p + alpha * dir_p).clamp(plo, phi) } else { p };
+                let c = self.cost_of(model, input, &z0, &self.trial, pt);
                 rep.evaluations += 1;
                 if c <= cost + self.params.armijo_c * alpha * slope {
-                    accepted = Some(c);
+                    accepted = Some(pt);
                     break;
                 }
                 alpha *= self.params.shrink;
             }
-            let Some(_) = accepted else {
+            let Some(pt) = accepted else {
                 rep.stalled = true;
                 break;
             };
             self.u.copy_from_slice(&self.trial);
-            cost = self.cost_and_gradient(model, input, &z0, p);
+            p = pt;
+            self.forward(model, input, &z0);
             rep.evaluations += 1;
+            if self.params.parameter == ParamUpdate::Newton {
+                // (6.80): Newton step on the residual ψ_p(t_a), derivative by central
+                // differences (no integration: the states do not depend on p).
+                let h = self.params.p_fd_step_m.max(1e-9);
+                let d = (self.psi_p(p + h) - self.psi_p(p - h)) / (2.0 * h);
+                let r = self.psi_p(p);
+                if d > 0.0 && r.is_finite() {
+                    p = (p - r / d).clamp(plo, phi);
+                }
+            }
+            self.backward(p);
+            cost = self.cost_of_states(p);
             self.costs.push(cost);
+            self.ps.push(p);
             rep.iterations = it + 1;
         }
+        rep.p_m = p;
+        rep.psi_p = self.psi_p(p);
         rep
     }
 

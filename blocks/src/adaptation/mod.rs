@@ -13,7 +13,10 @@
 //! | [`optimizer`] | estimated state + planned motion → Γ, fall flag, evaluations | Fig. 6.9 | `FootstepOptimizer` | 50 Hz |
 //! | [`modifier`] | Γ → `Δw_legs(t)`, `w_d + Δw` (6.34), early-contact stop, foothold hand-over | (6.33), (6.34) | `FootTrajectoryModifier` | 1 kHz |
 //! | [`offset_delay`] | one-tick delay of the foothold hand-over to the pattern generator | — | `FootholdOffsetDelay` | 1 kHz |
-//! | [`cog`] | Problem B: CoG trajectory optimisation, costates + conjugate gradient (no block yet) | (6.35)–(6.47) | — | — |
+//! | [`cog`] | Problem B: CoG trajectory optimisation, costates + conjugate gradient; Algorithm 3 with the parameter `p` (gradient or Newton update) | (6.35)–(6.47), (6.48)–(6.68), (6.77)–(6.80) | — | — |
+//! | [`cog_param`] | Algorithm 3 on the scalar example, closed form, Table 6.4 | (6.64)–(6.76) | — | — |
+//! | [`cog_mpc`] | Problem B as MPC in both planes: warm start, 3 iterations, `u` and `p` out | (6.81), Fig. 6.19 | `CogOptimizerMpc` | 50 Hz |
+//! | [`cog_modifier`] | integrates `u` to `Δx_b`, `Δẋ_b`, adds them to the CoG target | (6.82)–(6.84) | `CogTrajectoryModifier` | 1 kHz |
 //!
 //! Data flow (graphs/push_in_place_adapt.ron): `pattern.motion` and the estimated inclination
 //! (`robot.inclination_*` or an estimator's `estimated_*`) → `FootstepOptimizer` (50 Hz) →
@@ -60,6 +63,9 @@
 //!   met on this machine.
 
 pub mod cog;
+pub mod cog_modifier;
+pub mod cog_mpc;
+pub mod cog_param;
 pub mod footstep;
 pub mod inclination;
 pub mod modifier;
@@ -68,7 +74,10 @@ pub mod offset_delay;
 pub mod optimizer;
 pub mod replanning;
 
-pub use cog::{CogOptimizer, CogParams, CogReport};
+pub use cog::{CogOptimizer, CogParams, CogReport, ParamUpdate};
+pub use cog_modifier::{CogModifierParams, CogTrajectoryModifier};
+pub use cog_mpc::{CogMpcCore, CogMpcParams, CogOptimizerMpc};
+pub use cog_param::{ScalarExample, ScalarIterate, ScalarOptimum};
 pub use footstep::{PlanarFootstep, ProblemAParams, StepWindows};
 pub use modifier::{FootTrajectoryModifier, ModifierParams};
 pub use newton::{NewtonParams, Solution, SolveStatus, minimize};
@@ -126,8 +135,42 @@ pub struct FootholdOffset {
 }
 gaitflow_framework::impl_signal!(FootholdOffset, "gaitflow::FootholdOffset");
 
+/// Samples of the input trajectory `u` carried by a [`CogModification`] (at the optimiser's
+/// grid step; 16 × 4 ms = 64 ms, enough for the 20 ms the 1 kHz side applies one solution plus
+/// the 20 ms logical delay and a missed call).
+pub const COG_U_LEN: usize = 16;
+
+/// The 50 Hz Problem B result for the 1 kHz [`CogTrajectoryModifier`]: the beginning of the
+/// optimised CoG acceleration input `u(τ)`, `τ = t − t_a` (6.82), per direction in the step
+/// frame `T`, and the footstep parameter. No field is ever NaN.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct CogModification {
+    /// False: nothing to apply (the 1 kHz side then integrates `u = 0`).
+    pub valid: bool,
+    /// Counts solves.
+    pub sequence: u64,
+    /// Start of the horizon `t_a` (logical time of the solve), s.
+    pub time_s: f64,
+    /// Grid step of `u`, s.
+    pub dt_s: f64,
+    /// Heading of `T` in the planning frame, rad.
+    pub origin_yaw_rad: f64,
+    /// `[u_x, u_y]` (in `T`), `u[d][i]` on `[t_a + i Δt, t_a + (i + 1) Δt)`, m/s².
+    pub u: [[f64; COG_U_LEN]; 2],
+    /// Footstep parameter `[p_x, p_y]` = `ΔL` (section 6.5.4), m.
+    pub p_m: [f64; 2],
+    /// `J_B` after the iterations, iterations and cost evaluations, `[x, y]`.
+    pub cost: [f64; 2],
+    pub iterations: [u32; 2],
+    pub evaluations: [u32; 2],
+    /// A direction's solve failed; its previous solution (shifted) was kept.
+    pub fault: bool,
+}
+gaitflow_framework::impl_signal!(CogModification, "gaitflow::CogModification");
+
 /// Registers the adaptation block kinds and signal types.
 pub fn register(r: &mut gaitflow_framework::Registry) {
-    r.add_signal::<FootModification>().add_signal::<FootholdOffset>();
+    r.add_signal::<FootModification>().add_signal::<FootholdOffset>().add_signal::<CogModification>();
     r.add::<FootstepOptimizer>().add::<FootTrajectoryModifier>().add::<FootholdOffsetDelay>();
+    r.add::<CogOptimizerMpc>().add::<CogTrajectoryModifier>();
 }
