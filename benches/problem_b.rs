@@ -4,13 +4,18 @@
 //! reduced model, Table 6.3), from a cold start each time. Baseline in the same run: one plain
 //! forward prediction of the same model over the same grid (`predict`, Euler 4 ms), so the
 //! ratio says how many predictions one solve costs.
+//!
+//! Also Algorithm 3 (section 6.5.2/6.5.3): the same three iterations with the footstep
+//! parameter updated by Newton's method (6.80), and one call of the 50 Hz MPC core
+//! (`CogMpcCore::update`, 6.81): both directions, sampling the planned motion onto the
+//! horizon, Algorithm 1, warm start shifted by 20 ms, three iterations each.
 
 #[path = "../blocks/tests/prediction_support/mod.rs"]
 mod prediction_support;
 mod util;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use gaitflow_blocks::adaptation::{CogOptimizer, CogParams};
+use gaitflow_blocks::adaptation::{CogMpcCore, CogMpcParams, CogOptimizer, CogParams, ParamUpdate};
 use gaitflow_blocks::prediction::params::Saturation;
 use gaitflow_blocks::prediction::{
     FallCriteria, Integrator, ModelParams, Plane, PredictionInput, ReducedModel, Trajectory, init_reduced, predict,
@@ -47,14 +52,52 @@ fn bench(c: &mut Criterion) {
             })
         })
     });
+    let mut opt_n = CogOptimizer::new(CogParams { max_iterations: 3, parameter: ParamUpdate::Newton, ..CogParams::default() }, dt, n);
+    let mut evals_n = 0;
+    g.bench_function("alg3_newton_3_iterations", |b| {
+        b.iter_custom(|k| {
+            util::timed("alg3", k, || {
+                opt_n.u.iter_mut().for_each(|u| *u = 0.0);
+                evals_n = black_box(opt_n.solve(&model, &input, &x0, None)).evaluations;
+            })
+        })
+    });
+    let mut mpc = CogMpcCore::new(CogMpcParams::default()).expect("params");
+    let mut call = 0u64;
+    let t_start = motion.t0_s;
+    let mut evals_mpc = 0;
+    g.bench_function("mpc_call_both_directions", |b| {
+        b.iter_custom(|k| {
+            util::timed("mpc", k, || {
+                // 10 consecutive 50 Hz calls (warm started), then from the start again (cold).
+                let t0 = t_start + 0.02 * (call % 10) as f64;
+                call += 1;
+                let (c, _) = mpc.update(&motion, t0, [-0.15, 0.0], [-0.35, 0.0], [0.0; 4]);
+                evals_mpc = black_box(c).evaluations[0] + c.evaluations[1];
+            })
+        })
+    });
     g.finish();
     let (base, cg) = (util::mean_ns("predict"), util::mean_ns("cg3"));
+    let (alg3, mpc_ns) = (util::mean_ns("alg3"), util::mean_ns("mpc"));
     println!("Problem B, 0.8 s horizon at 4 ms ({n} steps), one direction:");
     println!("  forward prediction (baseline): {:8.2} us", base / 1e3);
     println!(
         "  3 CG iterations ({evals} evaluations): {:8.2} us = {:.1}x the prediction; per direction, thesis max 3500 us, target <= 350 us",
         cg / 1e3,
         cg / base
+    );
+    println!(
+        "  Algorithm 3, Newton p (6.80), 3 iterations ({evals_n} evaluations): {:8.2} us = {:.1}x the prediction, {:.2}x the p-fixed solve",
+        alg3 / 1e3,
+        alg3 / base,
+        alg3 / cg
+    );
+    println!(
+        "  MPC call, both directions (sampling + Alg. 1 + warm start + 3 iterations each, {evals_mpc} evaluations): {:8.2} us = {:.1}x the prediction; per direction {:.2} us (thesis max 3500 us, target <= 350 us)",
+        mpc_ns / 1e3,
+        mpc_ns / base,
+        mpc_ns / 2e3
     );
 }
 
