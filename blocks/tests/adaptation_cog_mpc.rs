@@ -13,8 +13,9 @@ use gaitflow_blocks::prediction::Plane;
 #[global_allocator]
 static A: common::Counting = common::Counting;
 
-/// Consecutive 50 Hz calls after a push-like state (φx = 0.15 rad, φ̇x = 0.35 rad/s, the
-/// section 6.5.1 example state): every output finite, `|u| ≤ 3` (U), `p` within the box P, a
+/// Consecutive 50 Hz calls after a push-like state (model φ = 0.15 rad, φ̇ = 0.35 rad/s, the
+/// section 6.5.1 example state; the block's inputs are in the stabilisation convention,
+/// `φ = −φx`, so a push from behind reads `φx = −0.15`): every output finite, `|u| ≤ 3` (U), `p` within the box P, a
 /// forward footstep (push from behind), no fault, no allocation after the first call; the warm
 /// start (6.81) makes the 3-iteration solve of the second call reach a lower cost than a cold
 /// start on the same state.
@@ -22,7 +23,7 @@ static A: common::Counting = common::Counting;
 fn mpc_calls_are_bounded_finite_warm_started_and_do_not_allocate() {
     let motion = prediction_support::walking_in_place();
     let t0 = motion.t0_s;
-    let (incl, rate) = ([0.15, 0.0], [0.35, 0.0]);
+    let (incl, rate) = ([-0.15, 0.0], [-0.35, 0.0]);
     let mut warm = CogMpcCore::new(CogMpcParams::default()).unwrap();
     let (c0, f0) = warm.update(&motion, t0, incl, rate, [0.0; 4]);
     let before = allocations();
@@ -74,7 +75,7 @@ fn mpc_never_emits_nan() {
         ..CogMpcParams::default()
     })
     .unwrap();
-    let (f, _) = fixed.update(&motion, t0, [0.15, 0.0], [0.35, 0.0], [0.0; 4]);
+    let (f, _) = fixed.update(&motion, t0, [-0.15, 0.0], [-0.35, 0.0], [0.0; 4]);
     println!("p-free variant: p {:?} (heuristic (6.47), clamped to P)", f.p_m);
     assert!(f.p_m.iter().all(|v| v.is_finite()) && !f.fault);
 }
