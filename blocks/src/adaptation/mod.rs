@@ -12,6 +12,7 @@
 //! | [`replanning`] | C² quintic replanning of one modified coordinate | (6.32)–(6.33) | — | — |
 //! | [`optimizer`] | estimated state + planned motion → Γ, fall flag, evaluations | Fig. 6.9 | `FootstepOptimizer` | 50 Hz |
 //! | [`modifier`] | Γ → `Δw_legs(t)`, `w_d + Δw` (6.34), early-contact stop, foothold hand-over | (6.33), (6.34) | `FootTrajectoryModifier` | 1 kHz |
+//! | [`capture_point`] | peer method: capture-point footstep heuristic → the same Γ | (2.19) | `CapturePointStepper` | 50 Hz |
 //! | [`offset_delay`] | one-tick delay of the foothold hand-over to the pattern generator | — | `FootholdOffsetDelay` | 1 kHz |
 //! | [`cog`] | Problem B: CoG trajectory optimisation, costates + conjugate gradient (no block yet) | (6.35)–(6.47) | — | — |
 //!
@@ -59,6 +60,7 @@
 //!   the adaptation, 18.7–19.9× without (load average ≈ 5.5 on 2 cores): the 20× target is not
 //!   met on this machine.
 
+pub mod capture_point;
 pub mod cog;
 pub mod footstep;
 pub mod inclination;
@@ -68,6 +70,7 @@ pub mod offset_delay;
 pub mod optimizer;
 pub mod replanning;
 
+pub use capture_point::{CapturePointCore, CapturePointParams, CapturePointStepper, capture_point_offset};
 pub use cog::{CogOptimizer, CogParams, CogReport};
 pub use footstep::{PlanarFootstep, ProblemAParams, StepWindows};
 pub use modifier::{FootTrajectoryModifier, ModifierParams};
@@ -129,5 +132,5 @@ gaitflow_framework::impl_signal!(FootholdOffset, "gaitflow::FootholdOffset");
 /// Registers the adaptation block kinds and signal types.
 pub fn register(r: &mut gaitflow_framework::Registry) {
     r.add_signal::<FootModification>().add_signal::<FootholdOffset>();
-    r.add::<FootstepOptimizer>().add::<FootTrajectoryModifier>().add::<FootholdOffsetDelay>();
+    r.add::<FootstepOptimizer>().add::<FootTrajectoryModifier>().add::<FootholdOffsetDelay>().add::<CapturePointStepper>();
 }
