@@ -71,8 +71,17 @@ fn bench(c: &mut Criterion) {
     let per = |k: &str| util::mean_ns(k) / 1e3;
     println!("obstacle constraints (4 obstacles, {} safe regions, {} seeds tried):", regions.regions().len(), regions.seeds_tried);
     println!("  scene (invalid area):            {:8.2} us", per("scene"));
-    println!("  Comp. A_S (scene + regions):     {:8.2} us   thesis avg 600 us, target <= 60 us", per("scene") + per("regions"));
-    println!("  find closest point (regions):    {:8.3} us   thesis avg 4 us, target <= 0.5 us", per("closest") / 16.0);
+    let (a_s, closest) = (per("scene") + per("regions"), per("closest") / 16.0);
+    println!(
+        "  Comp. A_S (scene + regions):     {a_s:8.2} us   thesis avg 600 us (ratio thesis/ours {:.1}x), target <= 60 us: {}",
+        600.0 / a_s,
+        if a_s <= 60.0 { "met" } else { "NOT met" }
+    );
+    println!(
+        "  find closest point (regions):    {closest:8.3} us   thesis avg 4 us (ratio thesis/ours {:.1}x), target <= 0.5 us: {}",
+        4.0 / closest,
+        if closest <= 0.5 { "met" } else { "NOT met" }
+    );
     println!(
         "  find closest point (exact, baseline): {:8.3} us   regions are {:.1}x faster",
         per("exact") / 16.0,
