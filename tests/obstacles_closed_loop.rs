@@ -150,11 +150,7 @@ fn run(sets: &[&str]) -> Run {
 fn depth_in_obstacle(td: &TouchDown, params: &SceneParams) -> f64 {
     let side = if td.foot == 1 { SwingSide::Left } else { SwingSide::Right };
     let scene = Scene::build(params, td.stance_xy, td.stance_yaw, side, td.yaw, &[obstacle()]).unwrap_or_else(|e| panic!("{e}"));
-    scene
-        .obstacles()
-        .iter()
-        .map(|o| -o.excess(&td.xy))
-        .fold(f64::NEG_INFINITY, f64::max)
+    scene.obstacles().iter().map(|o| -o.excess(&td.xy)).fold(f64::NEG_INFINITY, f64::max)
 }
 
 fn report(label: &str, r: &Run) -> (f64, f64) {

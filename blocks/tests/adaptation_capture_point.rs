@@ -75,8 +75,11 @@ fn gamma_follows_the_capture_point_and_is_bounded() {
 fn block_holds_on_bad_input_and_reports_no_swing() {
     let (motion, _) = motion_and_t0();
     let mut h = Harness::new::<CapturePointStepper>("()", 50);
-    let (m, incl, rate) =
-        (h.input::<PlannedMotion>("motion"), h.input::<Vector2<f64>>("inclination_rad"), h.input::<Vector2<f64>>("inclination_rate_rad_per_s"));
+    let (m, incl, rate) = (
+        h.input::<PlannedMotion>("motion"),
+        h.input::<Vector2<f64>>("inclination_rad"),
+        h.input::<Vector2<f64>>("inclination_rate_rad_per_s"),
+    );
     let (out, fault, count) = (h.output::<FootModification>("modification"), h.output::<bool>("fault"), h.output::<u64>("modifications"));
     // No motion: Γ invalid, not a fault.
     h.step();
@@ -99,7 +102,6 @@ fn block_holds_on_bad_input_and_reports_no_swing() {
     let e = CapturePointCore::new(CapturePointParams { com_height_m: Some(f64::NAN), ..Default::default() }).err().unwrap();
     assert!(e.contains("com_height_m"), "{e}");
 }
-
 
 #[test]
 fn capture_point_is_position_plus_velocity_over_omega() {
