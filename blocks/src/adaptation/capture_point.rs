@@ -49,7 +49,8 @@
 //! profile): graphs/ablation/capture_point.ron stays upright with 8 of 8 seeds (median max
 //! |φx| 0.043 rad), push_in_place_adapt.ron (Problem A) with 3 of 8 (falls sideways at
 //! 10.5 s on average), adaptation_off falls in 8 of 8 at 8.2 s. Undisturbed walking in place
-//! it modifies most steps by less than 1.5 cm (max |φ| 0.0017 / 0.0070 rad).
+//! (10 s) it moves every foothold by at most 0.8 cm in x and 1.5 cm in y (10 steps exceed the
+//! 1 cm count threshold; max |φx|, |φy| 0.0017, 0.0070 rad).
 
 use super::FootModification;
 use super::footstep::StepWindows;
