@@ -13,6 +13,7 @@
 //! | [`replanning`] | C² quintic replanning of one modified coordinate | (6.32)–(6.33) | — | — |
 //! | [`optimizer`] | estimated state + planned motion → Γ, fall flag, evaluations | Fig. 6.9 | `FootstepOptimizer` | 50 Hz |
 //! | [`modifier`] | Γ → `Δw_legs(t)`, `w_d + Δw` (6.34), early-contact stop, foothold hand-over | (6.33), (6.34) | `FootTrajectoryModifier` | 1 kHz |
+//! | [`capture_point`] | peer method: capture-point footstep heuristic → the same Γ | (2.19) | `CapturePointStepper` | 50 Hz |
 //! | [`offset_delay`] | one-tick delay of the foothold hand-over to the pattern generator | — | `FootholdOffsetDelay` | 1 kHz |
 //! | [`cog`] | Problem B: CoG trajectory optimisation, costates + conjugate gradient; Algorithm 3 with the parameter `p` (gradient or Newton update) | (6.35)–(6.47), (6.48)–(6.68), (6.77)–(6.80) | — | — |
 //! | [`cog_param`] | Algorithm 3 on the scalar example, closed form, Table 6.4 | (6.64)–(6.76) | — | — |
@@ -73,6 +74,7 @@
 //!   the adaptation, 18.7–19.9× without (load average ≈ 5.5 on 2 cores): the 20× target is not
 //!   met on this machine.
 
+pub mod capture_point;
 pub mod cog;
 pub mod cog_modifier;
 pub mod cog_mpc;
@@ -86,6 +88,7 @@ pub mod offset_delay;
 pub mod optimizer;
 pub mod replanning;
 
+pub use capture_point::{CapturePointCore, CapturePointParams, CapturePointStepper, capture_point_offset};
 pub use cog::{CogOptimizer, CogParams, CogReport, ParamUpdate};
 pub use cog_modifier::{CogModifierParams, CogTrajectoryModifier};
 pub use cog_mpc::{CogMpcCore, CogMpcParams, CogOptimizerMpc};
@@ -183,6 +186,6 @@ gaitflow_framework::impl_signal!(CogModification, "gaitflow::CogModification");
 /// Registers the adaptation block kinds and signal types.
 pub fn register(r: &mut gaitflow_framework::Registry) {
     r.add_signal::<FootModification>().add_signal::<FootholdOffset>().add_signal::<CogModification>();
-    r.add::<FootstepOptimizer>().add::<FootTrajectoryModifier>().add::<FootholdOffsetDelay>();
+    r.add::<FootstepOptimizer>().add::<FootTrajectoryModifier>().add::<FootholdOffsetDelay>().add::<CapturePointStepper>();
     r.add::<CogOptimizerMpc>().add::<CogTrajectoryModifier>();
 }
