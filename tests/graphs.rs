@@ -1,4 +1,5 @@
-//! Every shipped graph loads and passes the checks (what `gaitflow check` does).
+//! Every shipped graph loads and passes the checks (what `gaitflow check` does), and every
+//! shipped sweep file (`graphs/sweeps/`) loads with every variant's graph and scenario.
 
 use std::path::{Path, PathBuf};
 
@@ -8,6 +9,10 @@ fn ron_files(dir: &Path, out: &mut Vec<PathBuf>) {
     entries.sort();
     for p in entries {
         if p.is_dir() {
+            // Sweep files are not graphs: `every_shipped_sweep_loads` checks them.
+            if p.file_name().is_some_and(|n| n == "sweeps") {
+                continue;
+            }
             ron_files(&p, out);
         } else if p.extension().is_some_and(|e| e == "ron") {
             out.push(p);
@@ -30,6 +35,46 @@ fn every_shipped_graph_checks() {
             .and_then(|s| gaitflow_framework::build(s, &reg).map_err(|e| e.to_string()));
         if let Err(e) = r {
             failures.push(format!("{}:\n{e}", f.display()));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n\n"));
+}
+
+#[test]
+fn every_shipped_sweep_loads() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut files: Vec<PathBuf> = std::fs::read_dir(root.join("graphs/sweeps"))
+        .expect("graphs/sweeps exists")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "ron"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 3, "found {files:?}");
+    let reg = gaitflow::registry();
+    let mut failures = Vec::new();
+    for f in &files {
+        let sweep = match gaitflow::sweep::Sweep::load(f) {
+            Ok(s) => s,
+            Err(e) => {
+                failures.push(format!("{}: {e:#}", f.display()));
+                continue;
+            }
+        };
+        // Every variant with the first scenario's overrides, and every scenario on the first
+        // variant: each override path must exist in the graph it is applied to.
+        let scenarios = sweep.scenarios();
+        let first = scenarios.first().map(|s| s.set.clone()).unwrap_or_default();
+        let mut cases: Vec<(usize, Vec<String>)> = (0..sweep.graphs.len()).map(|v| (v, first.clone())).collect();
+        cases.extend(scenarios.iter().map(|s| (0, s.set.clone())));
+        for (v, scen) in cases {
+            let mut set = sweep.spec.variants[v].set.clone();
+            set.extend(scen);
+            let r = gaitflow_framework::load_file(&sweep.graphs[v], &set)
+                .map_err(|e| e.to_string())
+                .and_then(|s| gaitflow_framework::build(s, &reg).map_err(|e| e.to_string()));
+            if let Err(e) = r {
+                failures.push(format!("{} (variant {}): {e}", f.display(), sweep.spec.variants[v].name));
+            }
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n\n"));

@@ -38,9 +38,10 @@
 //!
 //! The input of one plane, [`AxisInput`], is built from a `w_mod` sample by
 //! [`AxisInput::from_task_space`]: feet `r_fi = r_CoG + r_CoG,Fi`, body mass
-//! `r_b = (m r_CoG − m_f (r_f1 + r_f2)) / m_b` (footnote 1 of 4.3.1), all relative to the
-//! midpoint between the feet (the frame `T` "does not translate in the horizontal plane";
-//! its horizontal origin is the feet's midpoint, so the frame follows the stance feet), foot
+//! `r_b = (m r_CoG − m_f (r_f1 + r_f2)) / m_b` (footnote 1 of 4.3.1), positions relative to
+//! the midpoint between the feet of the current tick (the frame `T` "does not translate in the
+//! horizontal plane": its horizontal origin is re-anchored every tick, velocities and
+//! accelerations are the inertial ones, so no inertial force is missing), foot
 //! angles relative to `T`: `α = pitch_foot − φx,d` (sagittal), `α = −(roll_foot + φy,d)`
 //! (lateral) (foot orientation relative to the upper body plus the body's planned
 //! inclination, small-angle sum, model sign convention).
@@ -276,12 +277,15 @@ impl AxisInput {
             xdd: lin(cog.xdd, feet[0].xdd, feet[1].xdd),
             zdd: lin(cog.zdd, feet[0].zdd, feet[1].zdd),
         };
-        // Horizontal origin of T: the feet's midpoint (module doc).
-        let (ox, oxd, oxdd) = (0.5 * (feet[0].x + feet[1].x), 0.5 * (feet[0].xd + feet[1].xd), 0.5 * (feet[0].xdd + feet[1].xdd));
+        // Horizontal origin of T: the feet's midpoint of this tick (module doc). Only the
+        // positions are shifted: T does not translate, so velocities and accelerations stay
+        // the inertial ones. (Subtracting the midpoint's velocity and acceleration too made T
+        // an accelerating frame without its inertial force — the swing foot drags the
+        // midpoint: walking forward with 0.4 m steps, graphs/sweeps/estimators.ron `std`, the
+        // EKF's φ̇x RMSE was 0.066 rad/s with it and is 0.0081 rad/s without it.)
+        let ox = 0.5 * (feet[0].x + feet[1].x);
         for k in feet.iter_mut().chain(std::iter::once(&mut body)) {
             k.x -= ox;
-            k.xd -= oxd;
-            k.xdd -= oxdd;
         }
         let (alpha_rad, alpha_rate_rad_per_s) = match plane {
             Plane::Sagittal => (
