@@ -82,11 +82,15 @@ pub struct BisectResult {
 }
 
 /// Runs the bisection for every (variant × group) task in `shard` (all when `None`).
+/// The labels of a bisection group (push direction and the non-seed axes).
+type GroupKey = Vec<(String, String)>;
+
 pub fn run_bisection(sw: &Sweep, threads: usize, progress: bool, shard: Option<Shard>, duration_s: Option<f64>) -> Vec<BisectResult> {
     let Some(b) = sw.spec.bisect.clone() else { return Vec::new() };
     let dur = duration_s.unwrap_or(sw.spec.duration_s);
     let keys = sw.bisect_keys();
-    let tasks: Vec<(usize, usize, Vec<(String, String)>)> = (0..sw.spec.variants.len())
+    // (task index, variant, group key)
+    let tasks: Vec<(usize, usize, GroupKey)> = (0..sw.spec.variants.len())
         .flat_map(|v| keys.iter().cloned().map(move |k| (v, k)))
         .enumerate()
         .filter(|(i, _)| shard.is_none_or(|s| s.contains(*i)))

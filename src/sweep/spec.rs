@@ -443,14 +443,13 @@ impl Sweep {
             }
         }
         for m in &spec.metrics {
-            if let Metric::Rmse { name, from_s, to_s, components, .. } = m {
-                if name.is_empty()
+            if let Metric::Rmse { name, from_s, to_s, components, .. } = m
+                && (name.is_empty()
                     || !(1..=6).contains(components)
                     || !from_s.is_finite()
-                    || to_s.is_some_and(|t| t.partial_cmp(from_s) != Some(std::cmp::Ordering::Greater))
-                {
-                    bail!(here("metrics", format!("Rmse {name:?}: expected a name, 1-6 components and from_s < to_s")));
-                }
+                    || to_s.is_some_and(|t| t.partial_cmp(from_s) != Some(std::cmp::Ordering::Greater)))
+            {
+                bail!(here("metrics", format!("Rmse {name:?}: expected a name, 1-6 components and from_s < to_s")));
             }
         }
         Ok(Sweep { file: path.to_path_buf(), spec, graphs })

@@ -55,7 +55,7 @@ pub struct CogIntegrator {
 impl CogIntegrator {
     /// The input `u(t − t_a)` of `m` in the planning frame.
     pub fn input_at(m: &CogModification, t: f64) -> [f64; 2] {
-        if !m.valid || !(m.dt_s > 0.0) || !m.time_s.is_finite() {
+        if !m.valid || m.dt_s.is_nan() || m.dt_s <= 0.0 || !m.time_s.is_finite() {
             return [0.0; 2];
         }
         let i = ((t - m.time_s) / m.dt_s + 1e-9).floor();

@@ -48,7 +48,7 @@
 //!   not smooth (contacts) and the line search then stops early (status `NoDecrease`).
 //! - Coupled 2-D problem (6.4.2, same test file, 4 pushed states): Newton with the Hessian
 //!   (6.24) needs 28.5 evaluations per solve (9.5 per iteration, the thesis's "nine solutions"
-//!   + line search), BFGS 21.0 (7.0 per iteration); both end within 0.1 % of the 5 mm-sampled
+//!   plus the line search), BFGS 21.0 (7.0 per iteration); both end within 0.1 % of the 5 mm-sampled
 //!   minimum cost, 0-5 mm from its location (the landscape is "very flat" there, Fig. 6.6).
 //! - Predictors (same file, the 6.4.1 example): reduced model ΔL_x = 27.1 mm; LIPM (4.5)
 //!   281 mm (without the stabilisation's moment the pendulum diverges: J_A(0) = 0.66 vs 0.005);

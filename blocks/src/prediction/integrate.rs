@@ -62,7 +62,7 @@ impl InputGrid {
     /// step (the general lookup treats anything within 1e-9 of a step as the grid point, which
     /// leaves 9·10⁻¹⁰ steps for the rounding of `t0_s + k h`). `None` otherwise.
     pub fn euler_offset(&self, t0_s: f64, h: f64) -> Option<i64> {
-        if self.len == 0 || !(self.dt_s > 0.0) || h != self.dt_s {
+        if self.len == 0 || self.dt_s.is_nan() || self.dt_s <= 0.0 || h != self.dt_s {
             return None;
         }
         let x = (t0_s - self.t0_s) / self.dt_s;
@@ -255,13 +255,13 @@ impl Monitor {
     }
 }
 
-/// All entries finite, without a branch per entry: `v − v` is 0 for a finite `v` and NaN for
+/// All entries finite, without a branch per entry: `0 · v` is ±0 for a finite `v` and NaN for
 /// ±∞ and NaN, so the sum is 0 exactly when every entry is finite.
 #[inline]
 fn finite<const N: usize>(y: &SVector<f64, N>) -> bool {
     let mut s = 0.0;
     for v in y.iter() {
-        s += *v - *v;
+        s += 0.0 * *v;
     }
     s == 0.0
 }
