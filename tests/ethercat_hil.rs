@@ -8,10 +8,13 @@
 //!
 //! Second test: a cut IMU cable (the gateway stops sending the IMU at 2 s) makes CanImu stale,
 //! its fault reaches the walking state machine, which finishes the step, stops and stays
-//! standing to the end. KNOWN PROBLEM (printed, not asserted): the robot then falls while
-//! standing (at ≈ 4.05 s in this run), because the inertial stabilisation keeps acting on the
-//! held, stale IMU values — a stale IMU must also switch the stabilisation off or fade it
-//! out; not done yet.
+//! standing to the end, and the inertial stabilisation's `imu_fault`, which fades the
+//! inclination moments out within 0.1 s, so the held, stale IMU values no longer drive them.
+//! KNOWN LIMITATION (printed, not asserted): without inclination feedback the lateral sway of
+//! the remaining step and the stop grows (φy 0.06 rad at 3.0 s) and the robot falls sideways
+//! at ≈ 4.0 s, standing; it fell at the same time when the stabilisation kept acting on the
+//! held values. Standing through an IMU loss needs an inclination source that does not use
+//! the IMU (e.g. the stance foot's kinematics); there is none yet.
 
 use gaitflow_framework::golden::Recording;
 use gaitflow_framework::{RunOptions, build, load_file};
@@ -122,7 +125,7 @@ fn a_cut_imu_cable_stops_the_walk_and_the_robot_stays_standing() {
     let mut sets: Vec<String> = ["gateway", "imu", "feet"].iter().map(|b| format!("blocks.{b}.params.{bus}")).collect();
     sets.push(format!("blocks.gateway.params.imu_silent_from_s=Some({cut_s})"));
     let sets: Vec<&str> = sets.iter().map(|s| s.as_str()).collect();
-    let r = run("hil_virtual.ron", &sets, ", \"fsm.state\", \"fsm.halted\", \"imu.stale\"");
+    let r = run("hil_virtual.ron", &sets, ", \"fsm.state\", \"fsm.halted\", \"imu.stale\", \"stab.imu_weight\", \"stab.stab\"");
     println!("summary:\n{}", r.summary);
     let series = |t: &str| r.rec.series(t).unwrap_or_else(|| panic!("no {t}"));
     let stale_at = series("/imu/stale").iter().find(|(_, v)| v.as_bool() == Some(true)).map(|(t, _)| *t).expect("the IMU goes stale");
@@ -149,9 +152,21 @@ fn a_cut_imu_cable_stops_the_walk_and_the_robot_stays_standing() {
     assert_eq!(phase(end), "Standing", "at {t_end} s");
     assert!(end["fault"].as_bool() == Some(true));
     assert!(touch_downs(end) <= td_at_halt + 1, "at most the running step lands after the halt");
+    // The stabilisation fades the inclination moments out over 0.1 s from the stale tick and
+    // never uses the held values again.
+    let weight = series("/stab/imu_weight");
+    let faded_at = weight.iter().find(|(_, v)| v.as_f64() == Some(0.0)).map(|(t, _)| *t).expect("the moments fade out");
+    println!("stabilisation: inclination moments faded out at {faded_at:.3} s");
+    assert!((faded_at - (stale_at + 0.1)).abs() < 1.5e-3, "faded out at {faded_at}");
+    assert!(weight.iter().all(|(t, v)| *t < faded_at || v.as_f64() == Some(0.0)), "the weight rose again while stale");
+    for (t, v) in series("/stab/stab") {
+        if t >= faded_at {
+            assert!(v[0].as_f64() == Some(0.0) && v[1].as_f64() == Some(0.0), "moments at {t}: {v}");
+        }
+    }
     if r.fell_at_s >= 0.0 {
         println!(
-            "KNOWN PROBLEM: the robot fell at {:.3} s, {:.3} s after the stop, standing on a stale IMU (the stabilisation uses the held values)",
+            "KNOWN LIMITATION: the robot fell at {:.3} s, {:.3} s after the stop, standing without inclination feedback",
             r.fell_at_s,
             r.fell_at_s - last_walking
         );

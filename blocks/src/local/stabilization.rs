@@ -37,8 +37,21 @@
 //! Outputs `lambda_mod` (`ContactWrench`), `feet` (`gaitflow::FootWrenches`, Λ_mod),
 //! `stab` (Vector3 `[T_x, T_y, F_z]` of λ_stab) and `fault` (bool: a measurement was not
 //! finite; λ_stab is then zero).
+//!
+//! Inclination sensor fault: the optional input `imu_fault` (bool, default false; wire it from
+//! the IMU block's `fault`, e.g. `CanImu.fault`, which is true while the IMU's messages are
+//! stale, have counter gaps or report a bad status) says that `inclination_rad` and
+//! `inclination_rate_rad_per_s` are not current measurements — a stale sensor's decoder holds
+//! its last values, which must not keep driving the moments. While it is true, the weight `s`
+//! of the inclination moments falls linearly from 1 to 0 over `imu_fault_fade_s` (default
+//! 0.1 s), `T_x,y = s · T_x,y(3.1)`, so the local control fades to pure position/force control
+//! without a torque step; when the fault clears, the weight rises back over the same time.
+//! `F_z,stab` (CoG height from the IK, no IMU) is not faded. The weight is on the output
+//! `imu_weight` (f64, 1 = full stabilisation).
+//!
 //! Params: `kp_x_nm_per_rad`, `kd_x_nms_per_rad`, `kp_y_nm_per_rad`, `kd_y_nms_per_rad`,
-//! `kp_z_n_per_m`, `kd_z_ns_per_m`, `max_torque_nm`, `max_force_n`, `cog_feedback` (true).
+//! `kp_z_n_per_m`, `kd_z_ns_per_m`, `max_torque_nm`, `max_force_n`, `cog_feedback` (true),
+//! `imu_fault_fade_s` (0.1).
 
 use super::FootWrenches;
 use crate::signals::{ContactWrench, ForceDistribution, TaskSpaceSample};
@@ -73,6 +86,9 @@ pub struct StabilizationGains {
     pub max_force_n: f64,
     /// Use the CoG height error from the IK output (block inputs `cog_ik_*`).
     pub cog_feedback: bool,
+    /// Time over which the inclination moments fade out while `imu_fault` is true (and back in
+    /// when it clears), s; 0 switches at once.
+    pub imu_fault_fade_s: f64,
 }
 
 impl Default for StabilizationGains {
@@ -87,6 +103,7 @@ impl Default for StabilizationGains {
             max_torque_nm: 150.0,
             max_force_n: 200.0,
             cog_feedback: true,
+            imu_fault_fade_s: 0.1,
         }
     }
 }
@@ -103,6 +120,7 @@ impl StabilizationGains {
             ("kd_z_ns_per_m", self.kd_z_ns_per_m),
             ("max_torque_nm", self.max_torque_nm),
             ("max_force_n", self.max_force_n),
+            ("imu_fault_fade_s", self.imu_fault_fade_s),
         ];
         for (n, v) in g {
             if !v.is_finite() || v < 0.0 {
@@ -113,8 +131,9 @@ impl StabilizationGains {
     }
 }
 
-/// Measured and desired quantities entering eq. (3.1).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+/// Measured and desired quantities entering eq. (3.1). The default is upright, at rest, with
+/// full inclination feedback (`imu_weight = 1`).
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StabilizationInput {
     /// Measured `[φx, φy]`, rad.
     pub inclination: Vector2<f64>,
@@ -128,6 +147,48 @@ pub struct StabilizationInput {
     pub dz_cog: f64,
     /// `Δż_CoG`, m/s.
     pub dz_cog_rate: f64,
+    /// Weight `s ∈ [0, 1]` of the inclination moments `T_x`, `T_y` (1: eq. (3.1) as it is; less
+    /// while the inclination measurement is faulty, see the module doc).
+    pub imu_weight: f64,
+}
+
+impl Default for StabilizationInput {
+    fn default() -> Self {
+        StabilizationInput {
+            inclination: Vector2::zeros(),
+            inclination_rate: Vector2::zeros(),
+            inclination_d: Vector2::zeros(),
+            inclination_rate_d: Vector2::zeros(),
+            dz_cog: 0.0,
+            dz_cog_rate: 0.0,
+            imu_weight: 1.0,
+        }
+    }
+}
+
+/// Ramp of the inclination-moment weight while the IMU is faulty (module doc): falls from 1 to
+/// 0 over `fade_s` while `fault`, rises back over the same time when it clears.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FaultFade {
+    fade_s: f64,
+    weight: f64,
+}
+
+impl FaultFade {
+    pub fn new(fade_s: f64) -> Self {
+        FaultFade { fade_s, weight: 1.0 }
+    }
+
+    /// Advances the ramp by `dt_s` and returns the new weight.
+    pub fn update(&mut self, fault: bool, dt_s: f64) -> f64 {
+        let step = if self.fade_s > 0.0 { dt_s / self.fade_s } else { 1.0 };
+        self.weight = if fault { (self.weight - step).max(0.0) } else { (self.weight + step).min(1.0) };
+        self.weight
+    }
+
+    pub fn weight(&self) -> f64 {
+        self.weight
+    }
 }
 
 /// Result of one stabilisation step.
@@ -158,15 +219,24 @@ impl InertialStabilizer {
     /// not finite.
     pub fn stabilizing_wrench(&self, s: &StabilizationInput) -> (Vector3<f64>, bool) {
         let g = &self.gains;
+        let fz = g.kp_z_n_per_m * s.dz_cog + g.kd_z_ns_per_m * s.dz_cog_rate;
+        let w = s.imu_weight.clamp(0.0, 1.0);
+        if w == 0.0 {
+            // Pure position/force control: the (possibly held, stale) inclination is not read.
+            if !fz.is_finite() {
+                return (Vector3::zeros(), false);
+            }
+            return (Vector3::new(0.0, 0.0, fz.clamp(-g.max_force_n, g.max_force_n)), true);
+        }
         let ty = g.kp_y_nm_per_rad * (s.inclination[0] - s.inclination_d[0])
             + g.kd_y_nms_per_rad * (s.inclination_rate[0] - s.inclination_rate_d[0]);
         let tx = g.kp_x_nm_per_rad * (s.inclination_d[1] - s.inclination[1])
             + g.kd_x_nms_per_rad * (s.inclination_rate_d[1] - s.inclination_rate[1]);
-        let fz = g.kp_z_n_per_m * s.dz_cog + g.kd_z_ns_per_m * s.dz_cog_rate;
         let v = Vector3::new(tx, ty, fz);
-        if !v.iter().all(|x| x.is_finite()) {
+        if !(v.iter().all(|x| x.is_finite()) && s.imu_weight.is_finite()) {
             return (Vector3::zeros(), false);
         }
+        let (tx, ty) = (w * tx, w * ty);
         let t = g.max_torque_nm;
         (Vector3::new(tx.clamp(-t, t), ty.clamp(-t, t), fz.clamp(-g.max_force_n, g.max_force_n)), true)
     }
@@ -207,11 +277,14 @@ pub struct InertialStabilization {
     w_d: In<TaskSpaceSample>,
     incl: In<Vector2<f64>>,
     incl_rate: In<Vector2<f64>>,
+    imu_fault: In<bool>,
+    fade: FaultFade,
     cog: Option<CogInputs>,
     lambda_mod: Out<ContactWrench>,
     feet: Out<FootWrenches>,
     stab: Out<Vector3<f64>>,
     fault: Out<bool>,
+    imu_weight: Out<f64>,
 }
 
 impl BlockKind for InertialStabilization {
@@ -231,17 +304,24 @@ impl BlockKind for InertialStabilization {
             None
         };
         Ok(InertialStabilization {
+            fade: FaultFade::new(p.imu_fault_fade_s),
             alg: InertialStabilizer::new(p),
             lambda_d: b.input("lambda_d", "ideal total contact wrench λ_d"),
             rho: b.input("rho", "force distribution ρ"),
             w_d: b.input("w_d", "ideal task-space target (desired inclination, CoG height)"),
             incl: b.input_or("inclination_rad", Vector2::zeros(), "measured inclination [φx, φy] (3.9)-(3.10), rad (default upright)"),
             incl_rate: b.input_or("inclination_rate_rad_per_s", Vector2::zeros(), "measured inclination rate, rad/s (default 0)"),
+            imu_fault: b.input_or(
+                "imu_fault",
+                false,
+                "the inclination inputs are not current (stale, gap, bad status): fade the inclination moments out (default false)",
+            ),
             cog,
             lambda_mod: b.output("lambda_mod", "λ_mod = λ_d + λ_stab"),
             feet: b.output("feet", "Λ_mod = [ρ_f1 λ_mod, ρ_f2 λ_mod]"),
             stab: b.output("stab", "λ_stab = [T_x, T_y, F_z]"),
             fault: b.output("fault", "a measurement was not finite"),
+            imu_weight: b.output("imu_weight", "weight of the inclination moments, 1 = full (3.1), 0 = faded out"),
         })
     }
 }
@@ -256,6 +336,7 @@ impl Block for InertialStabilization {
             inclination_rate_d: Vector2::new(w.vel.body_orient_rad.x, w.vel.body_orient_rad.y),
             dz_cog: 0.0,
             dz_cog_rate: 0.0,
+            imu_weight: self.fade.update(*cx.get(&self.imu_fault), cx.dt_s()),
         };
         if let Some((c, cv)) = &self.cog {
             s.dz_cog = w.pos.cog_m.z - cx.get(c).z;
@@ -266,7 +347,12 @@ impl Block for InertialStabilization {
         cx.set(&self.feet, out.feet);
         cx.set(&self.stab, out.stab);
         cx.set(&self.fault, out.fault);
+        cx.set(&self.imu_weight, s.imu_weight);
         Ok(())
+    }
+
+    fn reset(&mut self) {
+        self.fade = FaultFade::new(self.alg.gains.imu_fault_fade_s);
     }
 }
 
@@ -284,5 +370,47 @@ mod tests {
         let r = Rotation3::from_euler_angles(th, 0.0, 0.7);
         let phi = inclinations_from_rotation(r.matrix());
         assert!((phi.y - th).abs() < 1e-12 && phi.x.abs() < 1e-12, "{phi}");
+    }
+
+    #[test]
+    fn imu_fault_fades_the_inclination_moments_linearly_and_back() {
+        let alg = InertialStabilizer::new(StabilizationGains::default());
+        let mut s =
+            StabilizationInput { inclination: Vector2::new(0.02, -0.01), inclination_rate: Vector2::new(0.1, 0.02), ..Default::default() };
+        s.dz_cog = 0.01;
+        let (full, ok) = alg.stabilizing_wrench(&s);
+        assert!(ok && full.x != 0.0 && full.y != 0.0);
+        let mut fade = FaultFade::new(0.1);
+        // 50 ticks of 1 ms into a fault: half way down.
+        for _ in 0..50 {
+            s.imu_weight = fade.update(true, 1e-3);
+        }
+        assert!((s.imu_weight - 0.5).abs() < 1e-9, "{}", s.imu_weight);
+        let (half, _) = alg.stabilizing_wrench(&s);
+        assert!((half.x - 0.5 * full.x).abs() < 1e-9 && (half.y - 0.5 * full.y).abs() < 1e-9);
+        assert_eq!(half.z, full.z, "F_z does not use the IMU");
+        for _ in 0..60 {
+            s.imu_weight = fade.update(true, 1e-3);
+        }
+        assert_eq!(s.imu_weight, 0.0);
+        // Faded out: the held inclination is not read at all, even a NaN one.
+        s.inclination = Vector2::new(f64::NAN, 0.3);
+        let (off, ok) = alg.stabilizing_wrench(&s);
+        assert!(ok && off.x == 0.0 && off.y == 0.0 && off.z == full.z, "{off}");
+        // Recovery: back to full over the same time.
+        s.inclination = Vector2::new(0.02, -0.01);
+        for _ in 0..100 {
+            s.imu_weight = fade.update(false, 1e-3);
+        }
+        assert!((s.imu_weight - 1.0).abs() < 1e-9);
+        let (back, _) = alg.stabilizing_wrench(&s);
+        assert!((back - full).norm() < 1e-6);
+    }
+
+    #[test]
+    fn zero_fade_time_switches_at_once() {
+        let mut fade = FaultFade::new(0.0);
+        assert_eq!(fade.update(true, 1e-3), 0.0);
+        assert_eq!(fade.update(false, 1e-3), 1.0);
     }
 }
