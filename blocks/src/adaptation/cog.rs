@@ -29,6 +29,25 @@
 //!
 //! Everything works on buffers sized at construction; [`CogOptimizer::solve`] does not
 //! allocate.
+//!
+//! Work saved without changing a bit of the result (checked against a plain implementation of
+//! the same iteration in `blocks/tests/adaptation_problem_b.rs`, bitwise; section 6.5.4 /
+//! Table 6.5 give the thesis's budget for this solve):
+//! - the line search keeps the states and partial costs of its last trial: the next trial
+//!   starts integrating at the first step whose input differs (early in a search most inputs
+//!   sit at the bound `U` for both step lengths, so long prefixes are shared);
+//! - a trial stops as soon as its partial running cost exceeds the sufficient-decrease
+//!   threshold (every term of (6.36) is non-negative for non-negative weights, and
+//!   floating-point addition of non-negative terms never decreases a sum, so such a trial
+//!   would be rejected anyway);
+//! - the accepted trial's states are the next iterate's states (the Jacobian's right-hand side
+//!   is the model's, bit for bit), so only the Jacobians `A_k`, `B_k` are evaluated at them —
+//!   without the step-to-step dependency of a forward integration;
+//! - from a cold start (`u = 0`) the uncontrolled prediction of the heuristic (6.47) is the
+//!   first forward pass.
+//!
+//! `evaluations` counts cost evaluations as the plain iteration does (one per trial step
+//! length, however much of it was reused or cut short).
 
 use crate::prediction::gradient::{Differentiable, input_col};
 use crate::prediction::input::{PlanarSample, PredictionInput};
@@ -138,8 +157,14 @@ pub struct CogOptimizer {
     pub u: Vec<f64>,
     trial: Vec<f64>,
     g: Vec<f64>,
-    g_prev: Vec<f64>,
     dir: Vec<f64>,
+    /// The line search's last trial (module doc): its inputs, states `0..trial_valid`, partial
+    /// running costs (`trial_cost[k]` = sum over steps `< k`) and parameter.
+    trial_u: Vec<f64>,
+    trial_states: Vec<ExtState>,
+    trial_cost: Vec<f64>,
+    trial_valid: usize,
+    trial_p: f64,
     /// States `z_e,k`, `k = 0..=n`, of the current input.
     pub states: Vec<ExtState>,
     a: Vec<SMatrix<f64, 6, 6>>,
@@ -170,8 +195,12 @@ impl CogOptimizer {
             u: vec![0.0; n],
             trial: vec![0.0; n],
             g: vec![0.0; n],
-            g_prev: vec![0.0; n],
             dir: vec![0.0; n],
+            trial_u: vec![0.0; n],
+            trial_states: vec![ExtState::zeros(); n + 1],
+            trial_cost: vec![0.0; n + 1],
+            trial_valid: 0,
+            trial_p: 0.0,
             states: vec![ExtState::zeros(); n + 1],
             a: vec![SMatrix::zeros(); n],
             b: vec![ExtState::zeros(); n],
@@ -263,6 +292,24 @@ impl CogOptimizer {
         self.n
     }
 
+    /// [`cost`](Self::cost) from an extended initial state `z0` (a CoG modification already
+    /// applied).
+    pub fn cost_from(&self, model: &ReducedModel, input: &PredictionInput, z0: &ExtState, u: &[f64], p: f64) -> f64 {
+        if u.len() < self.n || input.samples.len() <= self.n {
+            return f64::INFINITY;
+        }
+        self.cost_of(model, input, z0, u, p)
+    }
+
+    /// [`evaluate`](Self::evaluate) from an extended initial state `z0`; the states of the
+    /// current `u` are then [`states`](Self::states).
+    pub fn evaluate_from(&mut self, model: &ReducedModel, input: &PredictionInput, z0: &ExtState, p: f64) -> f64 {
+        if input.samples.len() <= self.n {
+            return f64::INFINITY;
+        }
+        self.cost_and_gradient(model, input, z0, p)
+    }
+
     /// Cost (6.36) of input `u` from `z0` (no Jacobians, states not stored).
     fn cost_of(&self, model: &ReducedModel, input: &PredictionInput, z0: &ExtState, u: &[f64], p: f64) -> f64 {
         let mut z = *z0;
@@ -275,6 +322,66 @@ impl CogOptimizer {
             }
         }
         j + self.terminal(&z, p)
+    }
+
+    /// The line search's cost of `self.trial` for parameter `p` from `z0` (module doc): the
+    /// value of [`cost_of`](Self::cost_of) bit for bit, except that with non-negative weights a
+    /// trial whose partial cost exceeds `threshold` returns that partial cost (a lower bound,
+    /// also above `threshold`). Records the trial for the next call; `trial_valid == 0` means
+    /// nothing is recorded for this `z0` and input.
+    fn trial_cost_of(&mut self, model: &ReducedModel, input: &PredictionInput, z0: &ExtState, p: f64, threshold: f64) -> f64 {
+        let n = self.n;
+        let dt = self.dt;
+        let mut m = 0;
+        if self.trial_valid == 0 {
+            self.trial_states[0] = *z0;
+            self.trial_cost[0] = 0.0;
+            self.trial_p = p;
+        } else {
+            // State k depends on the inputs before k only.
+            let lim = (self.trial_valid - 1).min(n);
+            while m < lim && self.trial[m].to_bits() == self.trial_u[m].to_bits() {
+                m += 1;
+            }
+            if p.to_bits() != self.trial_p.to_bits() {
+                // Another p (Algorithm 3's joint step): the same states, the prefix's cost anew.
+                for k in 0..m {
+                    self.trial_cost[k + 1] = self.trial_cost[k] + dt * self.running(&self.trial_states[k], self.trial[k], p);
+                }
+                self.trial_p = p;
+            }
+        }
+        let w = &self.params;
+        let early = w.q.iter().chain(&w.s_z).all(|v| *v >= 0.0) && w.r >= 0.0 && dt > 0.0;
+        let mut z = self.trial_states[m];
+        let mut j = self.trial_cost[m];
+        self.trial_valid = m + 1;
+        for k in m..n {
+            let uk = self.trial[k];
+            j += dt * self.running(&z, uk, p);
+            z = Self::step(model, &input.samples[k], &z, uk, dt, None);
+            self.trial_u[k] = uk;
+            if !z.iter().all(|v| v.is_finite()) {
+                return f64::INFINITY;
+            }
+            self.trial_states[k + 1] = z;
+            self.trial_cost[k + 1] = j;
+            self.trial_valid = k + 2;
+            if early && j > threshold {
+                return j;
+            }
+        }
+        j + self.terminal(&z, p)
+    }
+
+    /// `A_k`, `B_k` at the stored states and the current `u` (the states already known: no
+    /// integration, so the steps do not wait for each other).
+    fn jacobians(&mut self, model: &ReducedModel, input: &PredictionInput) {
+        let dt = self.dt;
+        for k in 0..self.n {
+            let (a, b) = (&mut self.a[k], &mut self.b[k]);
+            let _ = Self::step(model, &input.samples[k], &self.states[k], self.u[k], dt, Some((a, b)));
+        }
     }
 
     /// Forward pass with Jacobians and cost, then the backward costate pass and the
@@ -342,6 +449,11 @@ impl CogOptimizer {
         for k in 0..self.n {
             z = Self::step(model, &input.samples[k], &z, 0.0, self.dt, None);
         }
+        self.heuristic_at_end(model, input, &z)
+    }
+
+    /// (6.47) from the end state `z` of the uncontrolled prediction.
+    fn heuristic_at_end(&self, model: &ReducedModel, input: &PredictionInput, z: &ExtState) -> f64 {
         let c = &input.samples[self.n.min(input.samples.len() - 1)].cog;
         let (s, co) = z[1].sin_cos();
         let dx = c.x * co + c.z * s - c.x;
@@ -379,16 +491,31 @@ impl CogOptimizer {
         }
         let (plo, phi) =
             (self.params.p_bounds_m[0].min(self.params.p_bounds_m[1]), self.params.p_bounds_m[1].max(self.params.p_bounds_m[0]));
-        let mut p = p.unwrap_or_else(|| self.heuristic_p(model, input, &z0));
-        if self.params.parameter != ParamUpdate::Fixed {
-            p = p.clamp(plo, phi);
-        }
-        rep.p0_m = p;
+        self.trial_valid = 0;
         let (lo, hi) = (self.params.u_min, self.params.u_max);
         for v in self.u.iter_mut() {
             *v = v.clamp(lo, hi);
         }
-        let mut cost = self.cost_and_gradient(model, input, &z0, p);
+        // From a cold start the first forward pass is the heuristic's uncontrolled prediction.
+        let cold = p.is_none() && self.u.iter().all(|v| v.to_bits() == 0);
+        let mut p = match p {
+            _ if cold => {
+                self.forward(model, input, &z0);
+                self.heuristic_at_end(model, input, &self.states[self.n])
+            }
+            Some(p) => p,
+            None => self.heuristic_p(model, input, &z0),
+        };
+        if self.params.parameter != ParamUpdate::Fixed {
+            p = p.clamp(plo, phi);
+        }
+        rep.p0_m = p;
+        let mut cost = if cold {
+            self.backward(p);
+            self.cost_of_states(p)
+        } else {
+            self.cost_and_gradient(model, input, &z0, p)
+        };
         rep.evaluations += 1;
         self.costs.push(cost);
         self.ps.push(p);
@@ -418,7 +545,6 @@ impl CogOptimizer {
             }
             gg_prev = gg;
             gp_prev = gp * gp;
-            self.g_prev.copy_from_slice(&self.g);
             // Backtracking (6.46) / (6.66), Algorithm 2's sufficient decrease.
             let mut alpha = self.params.alpha0;
             let mut accepted = None;
@@ -427,9 +553,10 @@ impl CogOptimizer {
                     self.trial[k] = (self.u[k] + alpha * self.dir[k]).clamp(lo, hi);
                 }
                 let pt = if joint { (p + alpha * dir_p).clamp(plo, phi) } else { p };
-                let c = self.cost_of(model, input, &z0, &self.trial, pt);
+                let threshold = cost + self.params.armijo_c * alpha * slope;
+                let c = self.trial_cost_of(model, input, &z0, pt, threshold);
                 rep.evaluations += 1;
-                if c <= cost + self.params.armijo_c * alpha * slope {
+                if c <= threshold {
                     accepted = Some(pt);
                     break;
                 }
@@ -441,7 +568,13 @@ impl CogOptimizer {
             };
             self.u.copy_from_slice(&self.trial);
             p = pt;
-            self.forward(model, input, &z0);
+            if self.trial_valid == self.n + 1 {
+                // The accepted trial ran to the end (no cut below the threshold): its states.
+                self.states.copy_from_slice(&self.trial_states);
+                self.jacobians(model, input);
+            } else {
+                self.forward(model, input, &z0);
+            }
             rep.evaluations += 1;
             if self.params.parameter == ParamUpdate::Newton {
                 // (6.80): Newton step on the residual ψ_p(t_a), derivative by central
