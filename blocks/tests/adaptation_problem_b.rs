@@ -97,8 +97,8 @@ fn conjugate_gradient_beats_steepest_descent_on_the_thesis_example() {
 }
 
 /// The iteration (6.44)–(6.46) / Algorithm 3 written plainly, as `CogOptimizer::solve_from`
-/// was before its line search ran several step lengths side by side, reused trial prefixes,
-/// cut trials short and took the accepted trial's states (module doc of `cog`): every trial integrated in full by `cost_from`, every
+/// was before its line search reused trial prefixes, cut trials short and took the accepted
+/// trial's states (module doc of `cog`): every trial integrated in full by `cost_from`, every
 /// iterate by `evaluate_from` (forward pass with Jacobians, costates), the heuristic (6.47) by
 /// its own integration. `ev` supplies the evaluations; `u0` is the initial input.
 fn reference_solve(
@@ -197,9 +197,9 @@ fn bits(v: &[f64]) -> Vec<u64> {
     v.iter().map(|x| x.to_bits()).collect()
 }
 
-/// The optimised solve (four step lengths per line-search round side by side, trial prefixes
-/// reused, trials cut at the sufficient-decrease threshold, the accepted trial's states taken,
-/// the cold start's forward pass shared with the heuristic) returns bit for bit what the plain iteration returns: input, cost and `p`
+/// The optimised solve (trial prefixes reused, trials cut at the sufficient-decrease
+/// threshold, the accepted trial's states taken, the cold start's forward pass shared with the
+/// heuristic) returns bit for bit what the plain iteration returns: input, cost and `p`
 /// series, states, report. Sagittal (large terminal cost: long shared prefixes at the bound)
 /// and lateral (small cost: trials cut early), cold and warm starts, an initial CoG
 /// modification, p fixed / Newton / gradient, up to the stalled line search, and one

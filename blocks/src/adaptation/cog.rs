@@ -33,13 +33,9 @@
 //! Work saved without changing a bit of the result (checked against a plain implementation of
 //! the same iteration in `blocks/tests/adaptation_problem_b.rs`, bitwise; section 6.5.4 /
 //! Table 6.5 give the thesis's budget for this solve):
-//! - the line search evaluates [`LANES`] consecutive step lengths `α, α·shrink, …` side by
-//!   side, step by step, and takes the first that satisfies the sufficient decrease, as the
-//!   one-at-a-time search does; the independent integrations overlap in the processor (one
-//!   Euler step waits for the previous one; four independent ones need not);
-//! - a trial takes its states from the previous trial (the previous lane, or the last trial of
-//!   the previous round) as long as its inputs are the same — early in a search most inputs
-//!   sit at the bound `U` for both step lengths, so long prefixes are shared;
+//! - the line search keeps the states and partial costs of its last trial: the next trial
+//!   starts integrating at the first step whose input differs (early in a search most inputs
+//!   sit at the bound `U` for both step lengths, so long prefixes are shared);
 //! - a trial stops as soon as its partial running cost exceeds the sufficient-decrease
 //!   threshold (every term of (6.36) is non-negative for non-negative weights, and
 //!   floating-point addition of non-negative terms never decreases a sum, so such a trial
@@ -51,8 +47,7 @@
 //!   first forward pass.
 //!
 //! `evaluations` counts cost evaluations as the plain iteration does (one per trial step
-//! length up to the accepted one, however much of it was reused or cut short; the lanes after
-//! the accepted one are speculative work and not counted).
+//! length, however much of it was reused or cut short).
 
 use crate::prediction::gradient::{Differentiable, input_col};
 use crate::prediction::input::{PlanarSample, PredictionInput};
@@ -62,9 +57,6 @@ use serde::{Deserialize, Serialize};
 
 /// Extended state `[z, φ, ż, φ̇, Δx_b, Δẋ_b]` of (6.35).
 pub type ExtState = SVector<f64, 6>;
-
-/// Step lengths the line search evaluates side by side (module doc).
-pub const LANES: usize = 4;
 
 /// How the footstep parameter `p` is treated.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -163,14 +155,16 @@ pub struct CogOptimizer {
     n: usize,
     /// Input trajectory `u_k`, `k = 0..n`.
     pub u: Vec<f64>,
+    trial: Vec<f64>,
     g: Vec<f64>,
     dir: Vec<f64>,
-    /// The line search's lanes (module doc): inputs (`n` per lane), states (`n + 1` per lane,
-    /// the first `lane_valid` of them valid); `rec` is the lane buffer of the last trial.
-    lane_u: Vec<f64>,
-    lane_z: Vec<ExtState>,
-    lane_valid: [usize; LANES],
-    rec: usize,
+    /// The line search's last trial (module doc): its inputs, states `0..trial_valid`, partial
+    /// running costs (`trial_cost[k]` = sum over steps `< k`) and parameter.
+    trial_u: Vec<f64>,
+    trial_states: Vec<ExtState>,
+    trial_cost: Vec<f64>,
+    trial_valid: usize,
+    trial_p: f64,
     /// States `z_e,k`, `k = 0..=n`, of the current input.
     pub states: Vec<ExtState>,
     a: Vec<SMatrix<f64, 6, 6>>,
@@ -199,12 +193,14 @@ impl CogOptimizer {
             dt: dt_s,
             n,
             u: vec![0.0; n],
+            trial: vec![0.0; n],
             g: vec![0.0; n],
             dir: vec![0.0; n],
-            lane_u: vec![0.0; LANES * n],
-            lane_z: vec![ExtState::zeros(); LANES * (n + 1)],
-            lane_valid: [0; LANES],
-            rec: 0,
+            trial_u: vec![0.0; n],
+            trial_states: vec![ExtState::zeros(); n + 1],
+            trial_cost: vec![0.0; n + 1],
+            trial_valid: 0,
+            trial_p: 0.0,
             states: vec![ExtState::zeros(); n + 1],
             a: vec![SMatrix::zeros(); n],
             b: vec![ExtState::zeros(); n],
@@ -328,75 +324,54 @@ impl CogOptimizer {
         j + self.terminal(&z, p)
     }
 
-    /// One round of the line search (module doc): the trials `clamp(u + α_l s)` with parameter
-    /// `p_l` for the first `lanes` lanes, integrated side by side from `z0`. Returns each
-    /// lane's cost (6.36) — bit for bit [`cost_of`](Self::cost_of) of its input — except that,
-    /// with non-negative weights, a lane whose partial cost exceeds its `threshold` stops with
-    /// that partial cost (a lower bound, also above the threshold). Lane `l` keeps its input and
-    /// states in lane buffer `(rec + l) % LANES`; lane 0 works in place on the last trial's.
-    fn trial_round(
-        &mut self,
-        model: &ReducedModel,
-        input: &PredictionInput,
-        z0: &ExtState,
-        lanes: usize,
-        (alpha, p, threshold): (&[f64; LANES], &[f64; LANES], &[f64; LANES]),
-    ) -> [f64; LANES] {
-        let (n, dt) = (self.n, self.dt);
-        let (lo, hi) = (self.params.u_min, self.params.u_max);
+    /// The line search's cost of `self.trial` for parameter `p` from `z0` (module doc): the
+    /// value of [`cost_of`](Self::cost_of) bit for bit, except that with non-negative weights a
+    /// trial whose partial cost exceeds `threshold` returns that partial cost (a lower bound,
+    /// also above `threshold`). Records the trial for the next call; `trial_valid == 0` means
+    /// nothing is recorded for this `z0` and input.
+    fn trial_cost_of(&mut self, model: &ReducedModel, input: &PredictionInput, z0: &ExtState, p: f64, threshold: f64) -> f64 {
+        let n = self.n;
+        let dt = self.dt;
+        let mut m = 0;
+        if self.trial_valid == 0 {
+            self.trial_states[0] = *z0;
+            self.trial_cost[0] = 0.0;
+            self.trial_p = p;
+        } else {
+            // State k depends on the inputs before k only.
+            let lim = (self.trial_valid - 1).min(n);
+            while m < lim && self.trial[m].to_bits() == self.trial_u[m].to_bits() {
+                m += 1;
+            }
+            if p.to_bits() != self.trial_p.to_bits() {
+                // Another p (Algorithm 3's joint step): the same states, the prefix's cost anew.
+                for k in 0..m {
+                    self.trial_cost[k + 1] = self.trial_cost[k] + dt * self.running(&self.trial_states[k], self.trial[k], p);
+                }
+                self.trial_p = p;
+            }
+        }
         let w = &self.params;
         let early = w.q.iter().chain(&w.s_z).all(|v| *v >= 0.0) && w.r >= 0.0 && dt > 0.0;
-        let buf: [usize; LANES] = std::array::from_fn(|l| (self.rec + l) % LANES);
-        let rec_valid = self.lane_valid[self.rec];
-        let mut cost = [f64::INFINITY; LANES];
-        let mut alive = [false; LANES];
-        // Lane l's current state equals its source's (the previous lane; lane 0: the last trial).
-        let mut shared = [true; LANES];
-        let mut z = [*z0; LANES];
-        let mut j = [0.0; LANES];
-        for l in 0..lanes {
-            alive[l] = true;
-            self.lane_z[buf[l] * (n + 1)] = *z0;
-            self.lane_valid[buf[l]] = 1;
-        }
-        for k in 0..n {
-            if !alive.iter().any(|a| *a) {
-                break;
+        let mut z = self.trial_states[m];
+        let mut j = self.trial_cost[m];
+        self.trial_valid = m + 1;
+        for k in m..n {
+            let uk = self.trial[k];
+            j += dt * self.running(&z, uk, p);
+            z = Self::step(model, &input.samples[k], &z, uk, dt, None);
+            self.trial_u[k] = uk;
+            if !z.iter().all(|v| v.is_finite()) {
+                return f64::INFINITY;
             }
-            for l in 0..lanes {
-                if !alive[l] {
-                    continue;
-                }
-                let (b, src) = (buf[l], if l == 0 { buf[0] } else { buf[l - 1] });
-                let ul = (self.u[k] + alpha[l] * self.dir[k]).clamp(lo, hi);
-                let src_has = if l == 0 { k + 2 <= rec_valid } else { k + 2 <= self.lane_valid[src] };
-                shared[l] = shared[l] && src_has && self.lane_u[src * n + k].to_bits() == ul.to_bits();
-                j[l] += dt * self.running(&z[l], ul, p[l]);
-                let zn = if shared[l] {
-                    self.lane_z[src * (n + 1) + k + 1]
-                } else {
-                    Self::step(model, &input.samples[k], &z[l], ul, dt, None)
-                };
-                self.lane_u[b * n + k] = ul;
-                if !zn.iter().all(|v| v.is_finite()) {
-                    alive[l] = false;
-                    continue;
-                }
-                self.lane_z[b * (n + 1) + k + 1] = zn;
-                self.lane_valid[b] = k + 2;
-                z[l] = zn;
-                if early && j[l] > threshold[l] {
-                    alive[l] = false;
-                    cost[l] = j[l];
-                }
+            self.trial_states[k + 1] = z;
+            self.trial_cost[k + 1] = j;
+            self.trial_valid = k + 2;
+            if early && j > threshold {
+                return j;
             }
         }
-        for l in 0..lanes {
-            if alive[l] {
-                cost[l] = j[l] + self.terminal(&z[l], p[l]);
-            }
-        }
-        cost
+        j + self.terminal(&z, p)
     }
 
     /// `A_k`, `B_k` at the stored states and the current `u` (the states already known: no
@@ -516,7 +491,7 @@ impl CogOptimizer {
         }
         let (plo, phi) =
             (self.params.p_bounds_m[0].min(self.params.p_bounds_m[1]), self.params.p_bounds_m[1].max(self.params.p_bounds_m[0]));
-        self.lane_valid = [0; LANES];
+        self.trial_valid = 0;
         let (lo, hi) = (self.params.u_min, self.params.u_max);
         for v in self.u.iter_mut() {
             *v = v.clamp(lo, hi);
@@ -570,44 +545,32 @@ impl CogOptimizer {
             }
             gg_prev = gg;
             gp_prev = gp * gp;
-            // Backtracking (6.46) / (6.66), Algorithm 2's sufficient decrease, LANES step
-            // lengths per round (module doc).
+            // Backtracking (6.46) / (6.66), Algorithm 2's sufficient decrease.
             let mut alpha = self.params.alpha0;
             let mut accepted = None;
-            let mut tried = 0;
-            while tried < self.params.max_backtracks && accepted.is_none() {
-                let lanes = LANES.min(self.params.max_backtracks - tried);
-                let (mut al, mut pl, mut thr) = ([0.0; LANES], [p; LANES], [0.0; LANES]);
-                for l in 0..lanes {
-                    al[l] = alpha;
-                    pl[l] = if joint { (p + alpha * dir_p).clamp(plo, phi) } else { p };
-                    thr[l] = cost + self.params.armijo_c * alpha * slope;
-                    alpha *= self.params.shrink;
+            for _ in 0..self.params.max_backtracks {
+                for k in 0..self.n {
+                    self.trial[k] = (self.u[k] + alpha * self.dir[k]).clamp(lo, hi);
                 }
-                let c = self.trial_round(model, input, &z0, lanes, (&al, &pl, &thr));
-                match (0..lanes).find(|&l| c[l] <= thr[l]) {
-                    Some(l) => {
-                        rep.evaluations += l + 1;
-                        self.rec = (self.rec + l) % LANES;
-                        accepted = Some(pl[l]);
-                    }
-                    None => {
-                        rep.evaluations += lanes;
-                        self.rec = (self.rec + lanes - 1) % LANES;
-                    }
+                let pt = if joint { (p + alpha * dir_p).clamp(plo, phi) } else { p };
+                let threshold = cost + self.params.armijo_c * alpha * slope;
+                let c = self.trial_cost_of(model, input, &z0, pt, threshold);
+                rep.evaluations += 1;
+                if c <= threshold {
+                    accepted = Some(pt);
+                    break;
                 }
-                tried += lanes;
+                alpha *= self.params.shrink;
             }
             let Some(pt) = accepted else {
                 rep.stalled = true;
                 break;
             };
-            let (n, r) = (self.n, self.rec);
-            self.u.copy_from_slice(&self.lane_u[r * n..(r + 1) * n]);
+            self.u.copy_from_slice(&self.trial);
             p = pt;
-            if self.lane_valid[r] == n + 1 {
+            if self.trial_valid == self.n + 1 {
                 // The accepted trial ran to the end (no cut below the threshold): its states.
-                self.states.copy_from_slice(&self.lane_z[r * (n + 1)..(r + 1) * (n + 1)]);
+                self.states.copy_from_slice(&self.trial_states);
                 self.jacobians(model, input);
             } else {
                 self.forward(model, input, &z0);
