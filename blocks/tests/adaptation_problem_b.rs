@@ -220,7 +220,9 @@ fn optimised_solve_equals_the_plain_iteration_bitwise() {
         for (phi0, phid0, dx, dxd) in [(0.15, 0.35, 0.0, 0.0), (0.02, -0.05, 0.01, -0.03)] {
             let (x0, _) = init_reduced(&model, &input.samples[0], phi0, phid0);
             let z0 = ExtState::new(x0[0], x0[1], x0[2], x0[3], dx, dxd);
-            for (parameter, iterations) in [(ParamUpdate::Fixed, 3), (ParamUpdate::Newton, 3), (ParamUpdate::Gradient, 8), (ParamUpdate::Fixed, 30)] {
+            for (parameter, iterations) in
+                [(ParamUpdate::Fixed, 3), (ParamUpdate::Newton, 3), (ParamUpdate::Gradient, 8), (ParamUpdate::Fixed, 30)]
+            {
                 for (u0, p_in) in [(vec![0.0; n], None), (warm.clone(), None), (warm.clone(), Some(0.05))] {
                     let params = CogParams { parameter, max_iterations: iterations, ..CogParams::default() };
                     opt.params = params.clone();
@@ -232,18 +234,19 @@ fn optimised_solve_equals_the_plain_iteration_bitwise() {
                     assert_eq!(rep.iterations, r_rep.iterations, "{what}: iterations");
                     assert_eq!(rep.evaluations, r_rep.evaluations, "{what}: evaluations");
                     assert_eq!(rep.stalled, r_rep.stalled, "{what}: stalled");
-                    assert_eq!(
-                        bits(&[rep.p_m, rep.p0_m, rep.psi_p]),
-                        bits(&[r_rep.p_m, r_rep.p0_m, r_rep.psi_p]),
-                        "{what}: p, p0, psi_p"
-                    );
+                    assert_eq!(bits(&[rep.p_m, rep.p0_m, rep.psi_p]), bits(&[r_rep.p_m, r_rep.p0_m, r_rep.psi_p]), "{what}: p, p0, psi_p");
                     assert_eq!(bits(&opt.u), bits(&r_u), "{what}: u");
                     assert_eq!(bits(&opt.costs), bits(&r_costs), "{what}: costs {:?} vs {r_costs:?}", opt.costs);
                     assert_eq!(bits(&opt.ps), bits(&r_ps), "{what}: p series");
                     let flat = |s: &[ExtState]| s.iter().flat_map(|z| z.iter().map(|v| v.to_bits())).collect::<Vec<_>>();
                     assert_eq!(flat(&opt.states), flat(&ev.states), "{what}: states");
                     assert_eq!(bits(opt.gradient()), bits(ev.gradient()), "{what}: gradient");
-                    println!("{what}: {} iterations, {} evaluations, J_B {:.6}", rep.iterations, rep.evaluations, opt.costs.last().unwrap());
+                    println!(
+                        "{what}: {} iterations, {} evaluations, J_B {:.6}",
+                        rep.iterations,
+                        rep.evaluations,
+                        opt.costs.last().unwrap()
+                    );
                     cases += 1;
                 }
             }

@@ -8,7 +8,8 @@
 //! the proposed foothold than the returned one (up to the grid's half-diagonal, 0.71 mm).
 
 use gaitflow_blocks::obstacles::{
-    SafeRegions, Scene, SceneParams, Ssv, SsvShape, SwingSide, closest_valid, closest_valid_exact, find_convex_regions, penalty,
+    SafeRegions, Scene, SceneParams, Ssv, SsvShape, SwingSide, closest_valid, closest_valid_exact, closest_valid_plain,
+    find_convex_regions, penalty,
 };
 use nalgebra::Vector2;
 use rand::{Rng, SeedableRng};
@@ -185,4 +186,27 @@ fn a_small_obstacle_can_be_over_stepped() {
     assert!(!scene.is_valid(&beyond));
     let got = closest_valid(&scene, &regions, &Vector2::new(0.50, 0.1)).unwrap();
     assert!(got.x < 0.3, "stays in front of a high obstacle: {got:?}");
+}
+
+/// The pruned `closest_valid` (regions nearest box first, farther boxes skipped) returns bit
+/// for bit what projecting onto every region in order returns, on random scenes and targets
+/// (infeasible ones inside obstacles or beyond the reach, and valid ones).
+#[test]
+fn pruned_closest_valid_equals_projecting_onto_every_region_bitwise() {
+    let mut rng = ChaCha8Rng::seed_from_u64(77);
+    let (mut scenes, mut targets) = (0, 0);
+    while scenes < 150 {
+        let Some(sc) = scenario(&mut rng) else { continue };
+        let mut regions = SafeRegions::default();
+        find_convex_regions(&sc.scene, &sc.ideal, 0.05, &mut regions);
+        scenes += 1;
+        for _ in 0..60 {
+            let t = sc.ideal + Vector2::new(rng.random_range(-0.6..0.6), rng.random_range(-0.6..0.6));
+            let got = closest_valid(&sc.scene, &regions, &t).map(|c| (c.x.to_bits(), c.y.to_bits()));
+            let want = closest_valid_plain(&sc.scene, &regions, &t).map(|c| (c.x.to_bits(), c.y.to_bits()));
+            assert_eq!(got, want, "target {t:?}");
+            targets += 1;
+        }
+    }
+    assert_eq!(targets, 150 * 60);
 }

@@ -14,14 +14,55 @@
 //!   arrangement (a polygon vertex or an intersection of two edges). Slower; the reference the
 //!   tests compare the region method with, and a fallback when no region was found.
 
-use super::polygon::{ConvexPolygon, closest_on_segment, cross};
-use super::regions::SafeRegions;
+use super::polygon::{ConvexPolygon, closest_on_segment, cross, farther_than};
+use super::regions::{MAX_REGIONS, SafeRegions};
 use super::scene::Scene;
 use nalgebra::Vector2;
 
 /// The closest point to `target` in the union of `regions` (`target` itself if the scene
-/// says it is valid). `None` if there is no region.
+/// says it is valid): the first region's projection at the smallest distance. `None` if there
+/// is no region.
+///
+/// The regions are visited nearest bounding box first, and a region whose box is farther than
+/// the best projection so far (by more than [`SKIP_MARGIN_M`](super::polygon::SKIP_MARGIN_M)) is not projected onto; ties
+/// go to the lower region index, so the result is that of projecting onto every region in
+/// order ([`closest_valid_plain`], compared in `blocks/tests/obstacles_footholds.rs`).
 pub fn closest_valid(scene: &Scene, regions: &SafeRegions, target: &Vector2<f64>) -> Option<Vector2<f64>> {
+    if scene.is_valid(target) {
+        return Some(*target);
+    }
+    let rs = regions.regions();
+    let mut order = [(0.0, 0usize); MAX_REGIONS];
+    let order = &mut order[..rs.len()];
+    for (i, (o, r)) in order.iter_mut().zip(rs).enumerate() {
+        *o = (r.box_distance(target), i);
+    }
+    // Insertion sort: a handful of regions, nearly sorted by construction.
+    for i in 1..order.len() {
+        let mut j = i;
+        while j > 0 && order[j - 1].0.total_cmp(&order[j].0).then(order[j - 1].1.cmp(&order[j].1)).is_gt() {
+            order.swap(j - 1, j);
+            j -= 1;
+        }
+    }
+    let mut best: Option<(f64, usize, Vector2<f64>)> = None;
+    for &(lb, i) in order.iter() {
+        if let Some((bd, _, _)) = best
+            && farther_than(lb, bd)
+        {
+            break;
+        }
+        let Some(c) = rs[i].closest_point(target) else { continue };
+        let d = (c - target).norm_squared();
+        if best.is_none_or(|(bd, bi, _)| d < bd || (d == bd && i < bi)) {
+            best = Some((d, i, c));
+        }
+    }
+    best.map(|(_, _, c)| c)
+}
+
+/// [`closest_valid`] by projecting onto every region in order (the reference).
+pub fn closest_valid_plain(scene: &Scene, regions: &SafeRegions, target: &Vector2<f64>) -> Option<Vector2<f64>> {
     if scene.is_valid(target) {
         return Some(*target);
     }

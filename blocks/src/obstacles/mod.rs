@@ -17,7 +17,7 @@ pub mod safe_footholds;
 pub mod scene;
 pub mod ssv;
 
-pub use foothold::{closest_valid, closest_valid_exact, penalty};
+pub use foothold::{closest_valid, closest_valid_exact, closest_valid_plain, penalty};
 pub use polygon::{ConvexPolygon, HalfPlane};
 pub use regions::{SafeRegions, find_convex_regions};
 pub use safe_footholds::{SafeFootholds, SafeFootholdsParams};

@@ -61,6 +61,18 @@ impl Default for ConvexPolygon {
     }
 }
 
+/// Margin of the pruning tests (distance lower bounds), m: far above the rounding of distances
+/// at the scale of a step (1e-16 m), so a pruned candidate is farther for certain.
+pub const SKIP_MARGIN_M: f64 = 1e-9;
+
+/// A candidate whose distance is at least `lower_bound` is farther than the squared distance
+/// `best_sq` by more than [`SKIP_MARGIN_M`].
+#[inline]
+pub fn farther_than(lower_bound: f64, best_sq: f64) -> bool {
+    let l = lower_bound - SKIP_MARGIN_M;
+    l > 0.0 && l * l > best_sq
+}
+
 /// Cross product `a × b` of two plane vectors.
 pub fn cross(a: &Vector2<f64>, b: &Vector2<f64>) -> f64 {
     a.x * b.y - a.y * b.x
@@ -94,21 +106,24 @@ impl ConvexPolygon {
         if points.iter().any(|p| !(p.x.is_finite() && p.y.is_finite())) {
             return None;
         }
-        // Sort a fixed-size copy (insertion sort: the inputs are a few dozen points).
-        let mut buf = [Vector2::zeros(); 4 * MAX_VERTICES];
-        if points.len() > buf.len() {
+        // Sort a fixed-size copy by (x, y), in place (no allocation), ties by input position:
+        // the order of a stable sort (the insertion sort used before, quadratic in the up to
+        // 80 points of a shadow).
+        let mut keyed = [(Vector2::zeros(), 0usize); 4 * MAX_VERTICES];
+        if points.len() > keyed.len() {
             return None;
         }
         let n = points.len();
-        buf[..n].copy_from_slice(points);
-        let pts = &mut buf[..n];
-        for i in 1..n {
-            let mut j = i;
-            while j > 0 && (pts[j - 1].x, pts[j - 1].y) > (pts[j].x, pts[j].y) {
-                pts.swap(j - 1, j);
-                j -= 1;
-            }
+        for (i, (k, p)) in keyed.iter_mut().zip(points).enumerate() {
+            *k = (*p, i);
         }
+        let sorted = &mut keyed[..n];
+        sorted.sort_unstable_by(|(a, i), (b, j)| (a.x, a.y).partial_cmp(&(b.x, b.y)).unwrap_or(std::cmp::Ordering::Equal).then(i.cmp(j)));
+        let mut buf = [Vector2::zeros(); 4 * MAX_VERTICES];
+        for (b, (p, _)) in buf.iter_mut().zip(sorted.iter()) {
+            *b = *p;
+        }
+        let pts = &buf[..n];
         let mut out = ConvexPolygon::default();
         if n == 0 {
             return Some(out);
@@ -181,19 +196,32 @@ impl ConvexPolygon {
         self.h[..self.len].iter().flatten().map(|h| h.excess(x)).fold(f64::NEG_INFINITY, f64::max)
     }
 
+    /// Distance from `x` to the bounding box (0 inside): a lower bound of the distance to the
+    /// polygon. `+∞` for an empty polygon.
+    pub fn box_distance(&self, x: &Vector2<f64>) -> f64 {
+        if self.len == 0 {
+            return f64::INFINITY;
+        }
+        let dx = (self.bb[0].x - x.x).max(x.x - self.bb[1].x).max(0.0);
+        let dy = (self.bb[0].y - x.y).max(x.y - self.bb[1].y).max(0.0);
+        dx.hypot(dy)
+    }
+
     /// `x` is more than `margin` outside the bounding box (a cheap rejection test).
     fn outside_box(&self, x: &Vector2<f64>, margin: f64) -> bool {
         x.x < self.bb[0].x - margin || x.y < self.bb[0].y - margin || x.x > self.bb[1].x + margin || x.y > self.bb[1].y + margin
     }
 
-    /// `x` lies strictly inside (more than [`EPS_M`] from every edge).
+    /// `x` lies strictly inside (more than [`EPS_M`] from every edge): `excess(x) < −EPS_M`,
+    /// stopping at the first edge that fails (a NaN excess is skipped, as `f64::max` does).
     pub fn contains_strictly(&self, x: &Vector2<f64>) -> bool {
-        !self.outside_box(x, 0.0) && self.excess(x) < -EPS_M
+        self.len >= 3 && !self.outside_box(x, 0.0) && !self.h[..self.len].iter().flatten().any(|h| h.excess(x) >= -EPS_M)
     }
 
-    /// `x` lies inside or on the boundary (within [`EPS_M`]).
+    /// `x` lies inside or on the boundary (within [`EPS_M`]): `excess(x) <= EPS_M`, stopping at
+    /// the first edge that fails.
     pub fn contains(&self, x: &Vector2<f64>) -> bool {
-        !self.outside_box(x, 2.0 * EPS_M) && self.excess(x) <= EPS_M
+        self.len >= 3 && !self.outside_box(x, 2.0 * EPS_M) && !self.h[..self.len].iter().flatten().any(|h| h.excess(x) > EPS_M)
     }
 
     /// The point of the polygon closest to `x` (`x` itself inside). `None` if empty.
@@ -207,10 +235,18 @@ impl ConvexPolygon {
         }
     }
 
-    /// The point of the boundary closest to `x` (also for `x` inside).
+    /// The point of the boundary closest to `x` (also for `x` inside): the first edge's
+    /// closest point at the smallest distance. An edge farther than the best so far by more
+    /// than [`SKIP_MARGIN_M`] already along its normal (the distance to its line bounds the
+    /// distance to it from below) is not projected onto: the same result.
     pub fn closest_boundary_point(&self, x: &Vector2<f64>) -> Option<Vector2<f64>> {
         let mut best: Option<(f64, Vector2<f64>)> = None;
         for j in 0..self.len {
+            if let (Some((bd, _)), Some(h)) = (best, self.h[j])
+                && farther_than(h.excess(x).abs(), bd)
+            {
+                continue;
+            }
             let (a, b) = self.edge(j);
             let c = closest_on_segment(x, &a, &b);
             let d = (c - x).norm_squared();
@@ -396,5 +432,93 @@ mod tests {
         assert!((r.area() - 0.08).abs() < 1e-12);
         let (lo, hi) = r.bounds().unwrap();
         assert!((lo - v(0.8, -0.1)).norm() < 1e-12 && (hi - v(1.2, 0.1)).norm() < 1e-12);
+    }
+
+    /// A small deterministic generator (no dependency in unit tests).
+    fn lcg(state: &mut u64) -> f64 {
+        *state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (*state >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// The hull as computed before the in-place sort: insertion sort, then the same chain.
+    fn hull_insertion_sorted(points: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
+        let mut pts = points.to_vec();
+        for i in 1..pts.len() {
+            let mut j = i;
+            while j > 0 && (pts[j - 1].x, pts[j - 1].y) > (pts[j].x, pts[j].y) {
+                pts.swap(j - 1, j);
+                j -= 1;
+            }
+        }
+        let mut hull: Vec<Vector2<f64>> = Vec::new();
+        for p in &pts {
+            while hull.len() >= 2 && cross(&(hull[hull.len() - 1] - hull[hull.len() - 2]), &(p - hull[hull.len() - 2])) <= 0.0 {
+                hull.pop();
+            }
+            hull.push(*p);
+        }
+        let lower = hull.len() + 1;
+        for p in pts.iter().rev().skip(1) {
+            while hull.len() >= lower && cross(&(hull[hull.len() - 1] - hull[hull.len() - 2]), &(p - hull[hull.len() - 2])) <= 0.0 {
+                hull.pop();
+            }
+            hull.push(*p);
+        }
+        if pts.len() > 1 {
+            hull.pop();
+        }
+        hull
+    }
+
+    /// The pruned/early-out routines return bit for bit what their plain definitions return:
+    /// the hull (sorted in place vs insertion sort, duplicates and ±0 included), `contains`
+    /// and `contains_strictly` (vs `excess`), `closest_boundary_point` (vs projecting onto
+    /// every edge), on random polygons (hulls, clipped, Minkowski sums) and query points.
+    #[test]
+    fn pruned_routines_equal_their_plain_definitions_bitwise() {
+        let mut st = 7u64;
+        let mut checked = 0;
+        for case in 0..400 {
+            let n = 1 + (lcg(&mut st) * 60.0) as usize;
+            let mut pts: Vec<Vector2<f64>> = (0..n).map(|_| v(lcg(&mut st) - 0.5, lcg(&mut st) - 0.5)).collect();
+            if case % 3 == 0 {
+                // duplicates, ±0 and collinear points
+                pts.push(pts[0]);
+                pts.push(v(0.0, 0.1));
+                pts.push(v(-0.0, 0.1));
+                pts.push(v(0.2, 0.0));
+                pts.push(v(0.2, -0.0));
+            }
+            let h = ConvexPolygon::hull(&pts).unwrap();
+            let r = hull_insertion_sorted(&pts);
+            let b = |w: &[Vector2<f64>]| w.iter().map(|p| (p.x.to_bits(), p.y.to_bits())).collect::<Vec<_>>();
+            assert_eq!(b(h.vertices()), b(&r), "hull of case {case}");
+            let cut = HalfPlane::through(&v(lcg(&mut st) - 0.5, lcg(&mut st) - 0.5), &v(lcg(&mut st) - 0.5, lcg(&mut st) - 0.5)).unwrap();
+            let foot = ConvexPolygon::rectangle(-0.14, 0.14, -0.075, 0.075).transformed(lcg(&mut st), &v(0.0, 0.0));
+            let polys = [h, h.clip(&cut), h.minkowski_sum(&foot).unwrap_or(h)];
+            for p in &polys {
+                for _ in 0..50 {
+                    let x = v(1.6 * lcg(&mut st) - 0.8, 1.6 * lcg(&mut st) - 0.8);
+                    let plain_in = !p.outside_box(&x, 2.0 * EPS_M) && p.excess(&x) <= EPS_M;
+                    let plain_strict = !p.outside_box(&x, 0.0) && p.excess(&x) < -EPS_M;
+                    assert_eq!(p.contains(&x), plain_in);
+                    assert_eq!(p.contains_strictly(&x), plain_strict);
+                    let mut best: Option<(f64, Vector2<f64>)> = None;
+                    for j in 0..p.len {
+                        let (a, e) = p.edge(j);
+                        let c = closest_on_segment(&x, &a, &e);
+                        let d = (c - x).norm_squared();
+                        if best.is_none_or(|(bd, _)| d < bd) {
+                            best = Some((d, c));
+                        }
+                    }
+                    let got = p.closest_boundary_point(&x).map(|c| (c.x.to_bits(), c.y.to_bits()));
+                    assert_eq!(got, best.map(|(_, c)| (c.x.to_bits(), c.y.to_bits())));
+                    assert!(p.box_distance(&x) <= p.closest_point(&x).map_or(f64::INFINITY, |c| (c - x).norm()) + 1e-15);
+                    checked += 1;
+                }
+            }
+        }
+        assert_eq!(checked, 400 * 3 * 50);
     }
 }

@@ -23,7 +23,7 @@
 //! and reuses its storage.
 
 use super::foothold::segment_intersection;
-use super::polygon::{ConvexPolygon, EPS_M, HalfPlane};
+use super::polygon::{ConvexPolygon, EPS_M, HalfPlane, farther_than};
 use super::scene::{MAX_OBSTACLES, Scene, intersects};
 use nalgebra::Vector2;
 
@@ -149,6 +149,13 @@ fn grow_from(scene: &Scene, seed: &Vector2<f64>, out: &mut SafeRegions) {
         let mut best: Option<(f64, usize, Vector2<f64>)> = None;
         for (k, o) in obstacles.iter().enumerate() {
             if !active[k] {
+                continue;
+            }
+            // The box distance bounds the boundary distance from below (0 inside the box):
+            // an obstacle farther than the best by the margin cannot be the closest.
+            if let Some((bd, _, _)) = best
+                && farther_than(o.box_distance(seed), bd * bd)
+            {
                 continue;
             }
             let Some(c) = o.closest_boundary_point(seed) else { continue };

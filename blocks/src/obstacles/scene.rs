@@ -223,6 +223,15 @@ pub fn intersects(a: &ConvexPolygon, b: &ConvexPolygon) -> bool {
     if a.vertices().len() < 3 || b.vertices().len() < 3 {
         return false;
     }
+    // Bounding boxes apart by more than the margin: the polygons are disjoint, and for two
+    // disjoint convex polygons one of their edges separates them (the test below would find
+    // it) — the same answer without the edge loop.
+    if let (Some((alo, ahi)), Some((blo, bhi))) = (a.bounds(), b.bounds()) {
+        let m = super::polygon::SKIP_MARGIN_M;
+        if alo.x > bhi.x + m || blo.x > ahi.x + m || alo.y > bhi.y + m || blo.y > ahi.y + m {
+            return false;
+        }
+    }
     for (p, q) in [(a, b), (b, a)] {
         for j in 0..p.vertices().len() {
             let Some(h) = p.half_plane(j) else { continue };
@@ -269,5 +278,44 @@ mod tests {
         let bad = Ssv { shape: SsvShape::Point([0.3, 0.2, 0.0]), radius_m: -1.0 };
         let e = Scene::build(&SceneParams::default(), Vector2::zeros(), 0.0, SwingSide::Left, 0.0, &[bad]).unwrap_err();
         assert!(e.to_string().contains("obstacle 0") && e.to_string().contains("radius_m"), "{e}");
+    }
+
+    /// The bounding-box rejection in `intersects` gives the separating-axis test's answer:
+    /// random convex polygons (hulls of random points) at random offsets, near and far.
+    #[test]
+    fn box_rejection_equals_the_separating_axis_test() {
+        let plain = |a: &ConvexPolygon, b: &ConvexPolygon| {
+            if a.vertices().len() < 3 || b.vertices().len() < 3 {
+                return false;
+            }
+            for (p, q) in [(a, b), (b, a)] {
+                for j in 0..p.vertices().len() {
+                    let Some(h) = p.half_plane(j) else { continue };
+                    if q.vertices().iter().all(|v| h.excess(v) >= -crate::obstacles::polygon::EPS_M) {
+                        return false;
+                    }
+                }
+            }
+            true
+        };
+        let mut st = 11u64;
+        let r = &mut || {
+            st = st.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (st >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut apart, mut overlapping) = (0, 0);
+        fn poly(r: &mut impl FnMut() -> f64, c: Vector2<f64>, s: f64) -> ConvexPolygon {
+            let pts: Vec<Vector2<f64>> = (0..3 + (r() * 8.0) as usize).map(|_| c + Vector2::new(r() - 0.5, r() - 0.5) * s).collect();
+            ConvexPolygon::hull(&pts).unwrap()
+        }
+        for _ in 0..20000 {
+            let a = poly(r, Vector2::zeros(), 0.4);
+            let off = Vector2::new(r() - 0.5, r() - 0.5) * 0.9;
+            let b = poly(r, off, 0.3);
+            let want = plain(&a, &b);
+            assert_eq!(intersects(&a, &b), want);
+            if want { overlapping += 1 } else { apart += 1 }
+        }
+        assert!(apart > 1000 && overlapping > 1000, "{apart} apart, {overlapping} overlapping");
     }
 }
