@@ -64,7 +64,8 @@ pub fn find_convex_regions(scene: &Scene, ideal: &Vector2<f64>, grid_step_m: f64
     out.count = 0;
     out.seeds_tried = 0;
     out.truncated = false;
-    grow_from(scene, ideal, out);
+    let mut hint = 0;
+    grow_from(scene, ideal, out, &mut hint);
     if !(grid_step_m.is_finite() && grid_step_m > 0.0) {
         return;
     }
@@ -82,7 +83,7 @@ pub fn find_convex_regions(scene: &Scene, ideal: &Vector2<f64>, grid_step_m: f64
                     return;
                 }
                 let p = a + (b - a) * (k as f64 / n as f64) + h.n * (outward * offset);
-                grow_from(scene, &p, out);
+                grow_from(scene, &p, out, &mut hint);
             }
         }
     }
@@ -112,7 +113,7 @@ pub fn find_convex_regions(scene: &Scene, ideal: &Vector2<f64>, grid_step_m: f64
                         out.truncated = true;
                         return;
                     }
-                    grow_from(scene, &(x + dir.normalize() * offset), out);
+                    grow_from(scene, &(x + dir.normalize() * offset), out, &mut hint);
                 }
             }
         }
@@ -127,15 +128,32 @@ pub fn find_convex_regions(scene: &Scene, ideal: &Vector2<f64>, grid_step_m: f64
                 return;
             }
             let seed = Vector2::new(lo.x + (i as f64 + 0.5) * grid_step_m, lo.y + (j as f64 + 0.5) * grid_step_m);
-            grow_from(scene, &seed, out);
+            grow_from(scene, &seed, out, &mut hint);
         }
     }
 }
 
-/// Lines 5–14 for one seed.
-fn grow_from(scene: &Scene, seed: &Vector2<f64>, out: &mut SafeRegions) {
+/// [`SafeRegions::covers`] testing region `hint` first (consecutive seeds are neighbours, so
+/// mostly in the same region) and leaving the covering region's index there: the same answer
+/// (an `any` over the regions in another order).
+fn covers_hinted(out: &SafeRegions, x: &Vector2<f64>, hint: &mut usize) -> bool {
+    let rs = out.regions();
+    if *hint < rs.len() && rs[*hint].contains(x) {
+        return true;
+    }
+    match rs.iter().enumerate().position(|(i, r)| i != *hint && r.contains(x)) {
+        Some(i) => {
+            *hint = i;
+            true
+        }
+        None => false,
+    }
+}
+
+/// Lines 5–14 for one seed (`hint`: [`covers_hinted`]).
+fn grow_from(scene: &Scene, seed: &Vector2<f64>, out: &mut SafeRegions, hint: &mut usize) {
     out.seeds_tried += 1;
-    if out.count == MAX_REGIONS || !scene.is_valid(seed) || out.covers(seed) {
+    if out.count == MAX_REGIONS || !scene.is_valid(seed) || covers_hinted(out, seed, hint) {
         return;
     }
     let obstacles = scene.obstacles();
@@ -180,6 +198,7 @@ fn grow_from(scene: &Scene, seed: &Vector2<f64>, out: &mut SafeRegions) {
     }
     if region.vertices().len() >= 3 && region.area() > 1e-6 {
         out.regions[out.count] = region;
+        *hint = out.count;
         out.count += 1;
     }
 }
