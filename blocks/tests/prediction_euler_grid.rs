@@ -1,7 +1,8 @@
 //! The index-based explicit-Euler path of `predict` (issue 5, performance): when the Euler
 //! step equals the step of the grid the input was sampled on in advance (thesis 6.4.1) and the
 //! prediction starts on that grid, `predict` looks the input up by index instead of by time.
-//! Compared here with the general path (the same system behind a wrapper that hides its grid,
+//! With precomputed [`ReducedRows`] for the reduced model the grid path reads the rows instead
+//! of evaluating the mass sums per step; compared as well. Compared here with the general path (the same system behind a wrapper that hides its grid,
 //! so `predict` evaluates `eval(t, x)` with the interpolating time lookup): the full (4.19),
 //! reduced (4.24), LIPM (4.5) and PD-LIPM (4.35) models on walking in place, both planes,
 //! Euler 3 ms and 1 ms, output on and off the integration grid, starts on, after and before
@@ -15,7 +16,7 @@ mod prediction_support;
 
 use gaitflow_blocks::prediction::{
     FallCriteria, FullModel, Integrator, Lipm, LipmVariant, ModelParams, OdeSystem, Plane, PredictionInput, PredictionReport, ReducedModel,
-    Trajectory, init_full, init_reduced, predict,
+    ReducedRows, Trajectory, init_full, init_reduced, predict,
 };
 use nalgebra::SVector;
 
@@ -90,6 +91,8 @@ fn grid_euler_equals_the_general_path() {
             let mut input = PredictionInput::default();
             input.fill_from(&m, plane, m.t0_s, 1.2, dt, p.foot_length_m);
             let s0 = input.samples[0];
+            let mut rows = ReducedRows::default();
+            rows.fill(&reduced, &input);
             let t_in = input.t0_s;
             // (start, horizon, output step, label): on the grid's start, 10 points later, 5
             // points before it (held first sample), to the grid's end and beyond (held last
@@ -109,6 +112,17 @@ fn grid_euler_equals_the_general_path() {
                         let label = format!("{plane:?} dt {dt} {what} phi0 {phi0} phid0 {phid0} {fname}");
                         let (xr, _) = init_reduced(&reduced, &s0, phi0, phid0);
                         tally.compare(&format!("reduced {label}"), &reduced.system(&input), xr, t0, horizon, dt, dt_out, fall);
+                        // Precomputed rows (`ReducedRows`) against the time lookup on the samples.
+                        tally.compare(
+                            &format!("reduced rows {label}"),
+                            &reduced.system_with_rows(&input, &rows),
+                            xr,
+                            t0,
+                            horizon,
+                            dt,
+                            dt_out,
+                            fall,
+                        );
                         let (xf, _) = init_full(&full, &s0, phi0, phid0);
                         tally.compare(&format!("full {label}"), &full.system(&input), xf, t0, horizon, dt, dt_out, fall);
                         for (name, l) in [("LIPM", &lipm), ("PD-LIPM", &pd)] {

@@ -72,22 +72,69 @@ impl MassSums {
     /// evaluation than mass by mass, the same sums up to rounding).
     #[inline]
     pub fn new(s: &PlanarSample, mb: f64, mf: f64) -> Self {
-        let (b, f1, f2) = (&s.body, &s.feet[0], &s.feet[1]);
-        let q = |k: &super::input::PlanarKin| (k.x * k.x + k.z * k.z, k.x * k.xd + k.z * k.zd, k.z * k.xdd - k.x * k.zdd);
-        let (b2, bd, bx) = q(b);
-        let (f12, f1d, f1x) = q(f1);
-        let (f22, f2d, f2x) = q(f2);
+        Self::with_body(&BodySums::new(&s.body, mb), &s.feet, mf)
+    }
+
+    /// The sums from the body's terms `b` ([`BodySums::new`]) and the feet: bitwise what
+    /// [`new`](Self::new) gives (it is this function), so that a caller that moves only the
+    /// feet (Problem A's footstep modification) computes the body's terms once.
+    #[inline]
+    pub fn with_body(b: &BodySums, feet: &[super::input::PlanarKin; 2], mf: f64) -> Self {
+        let (f1, f2) = (&feet[0], &feet[1]);
+        let (f12, f1d, f1x) = quadratic_terms(f1);
+        let (f22, f2d, f2x) = quadratic_terms(f2);
         MassSums {
-            m: mb + 2.0 * mf,
-            mx: mb * b.x + mf * (f1.x + f2.x),
-            mz: mb * b.z + mf * (f1.z + f2.z),
-            mxd: mb * b.xd + mf * (f1.xd + f2.xd),
-            mzd: mb * b.zd + mf * (f1.zd + f2.zd),
-            mxdd: mb * b.xdd + mf * (f1.xdd + f2.xdd),
-            mzdd: mb * b.zdd + mf * (f1.zdd + f2.zdd),
-            mr2: mb * b2 + mf * (f12 + f22),
-            mrrd: mb * bd + mf * (f1d + f2d),
-            mzx_xz: mb * bx + mf * (f1x + f2x),
+            m: b.m + 2.0 * mf,
+            mx: b.mx + mf * (f1.x + f2.x),
+            mz: b.mz + mf * (f1.z + f2.z),
+            mxd: b.mxd + mf * (f1.xd + f2.xd),
+            mzd: b.mzd + mf * (f1.zd + f2.zd),
+            mxdd: b.mxdd + mf * (f1.xdd + f2.xdd),
+            mzdd: b.mzdd + mf * (f1.zdd + f2.zdd),
+            mr2: b.mr2 + mf * (f12 + f22),
+            mrrd: b.mrrd + mf * (f1d + f2d),
+            mzx_xz: b.mzx_xz + mf * (f1x + f2x),
+        }
+    }
+}
+
+/// `(x² + z², x ẋ + z ż, z ẍ − x z̈)` of one mass.
+#[inline(always)]
+fn quadratic_terms(k: &super::input::PlanarKin) -> (f64, f64, f64) {
+    (k.x * k.x + k.z * k.z, k.x * k.xd + k.z * k.zd, k.z * k.xdd - k.x * k.zdd)
+}
+
+/// The body mass's terms of [`MassSums`] (`m_b`, `m_b x_b`, …, `m_b (z_b ẍ_b − x_b z̈_b)`).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct BodySums {
+    pub m: f64,
+    pub mx: f64,
+    pub mz: f64,
+    pub mxd: f64,
+    pub mzd: f64,
+    pub mxdd: f64,
+    pub mzdd: f64,
+    pub mr2: f64,
+    pub mrrd: f64,
+    pub mzx_xz: f64,
+}
+
+impl BodySums {
+    /// The terms of body mass `mb` at `b`.
+    #[inline]
+    pub fn new(b: &super::input::PlanarKin, mb: f64) -> Self {
+        let (b2, bd, bx) = quadratic_terms(b);
+        BodySums {
+            m: mb,
+            mx: mb * b.x,
+            mz: mb * b.z,
+            mxd: mb * b.xd,
+            mzd: mb * b.zd,
+            mxdd: mb * b.xdd,
+            mzdd: mb * b.zdd,
+            mr2: mb * b2,
+            mrrd: mb * bd,
+            mzx_xz: mb * bx,
         }
     }
 }

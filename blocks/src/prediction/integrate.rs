@@ -300,6 +300,11 @@ impl<const N: usize> Euler<N> {
         let (h, t0_s, t_end) = (self.h, self.t0_s, self.t_end);
         let (mut t, mut y, mut f0) = (self.t, self.y, self.f0);
         let mut next = self.next;
+        let (out_t0, out_dt) = (out.t0_s, out.dt_s);
+        // `k + 1` and `next` as f64, counted in f64 (exact below 2⁵³): the same values as
+        // `as f64` of the integers, without the multi-instruction u64 → f64 conversion.
+        let mut k1f = 1.0f64;
+        let mut next_f = next as f64;
         for k in 0..self.n {
             if k > 0 {
                 let (f, mask, phi) = eval(k, t, &y);
@@ -310,15 +315,18 @@ impl<const N: usize> Euler<N> {
                     break;
                 }
             }
-            let t1 = (t0_s + (k + 1) as f64 * h).min(t_end);
+            let t1 = (t0_s + k1f * h).min(t_end);
+            k1f += 1.0;
             let hk = t1 - t;
             let y1 = y + f0 * hk;
-            while next <= self.n_out && out.time(next) <= t1 + 1e-12 {
-                let tn = out.time(next);
+            // `out.time(next)`, as there.
+            while next <= self.n_out && out_t0 + next_f * out_dt <= t1 + 1e-12 {
+                let tn = out_t0 + next_f * out_dt;
                 // Output grid = integration grid: no interpolation.
                 let yn = if (tn - t1).abs() < 1e-12 { y1 } else { y + (y1 - y) * ((tn - t) / hk).clamp(0.0, 1.0) };
                 out.states.push(yn);
                 next += 1;
+                next_f += 1.0;
             }
             r.steps += 1;
             r.min_step_s = r.min_step_s.min(hk);

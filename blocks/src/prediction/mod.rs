@@ -51,7 +51,7 @@ pub use integrate::{FallCause, FallCriteria, InputGrid, Integrator, IntegratorSe
 pub use lipm::{Lipm, LipmVariant};
 pub use params::{ModelParams, Saturation};
 pub use predictor::{PredictionSummary, Predictor, PredictorModel, PredictorParams};
-pub use reduced::ReducedModel;
+pub use reduced::{ReducedModel, ReducedRow, ReducedRows};
 
 /// Registers the prediction block kinds and their signal types.
 pub fn register(r: &mut gaitflow_framework::Registry) {

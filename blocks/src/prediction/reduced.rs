@@ -102,15 +102,87 @@ impl ReducedModel {
     }
 
     /// `ż_r = f_r(z_r, t)` of (4.24) for the input sample `s`, and the closed-contact mask.
+    /// Evaluated as [`derivative_row`](Self::derivative_row) of [`row`](Self::row)`(s)`: the
+    /// same operations in the same order as with a precomputed row.
     #[inline]
     pub fn derivative(&self, s: &PlanarSample, x: &Vector4<f64>) -> (Vector4<f64>, u32) {
+        self.derivative_row(&self.row(s), x)
+    }
+
+    /// The state-independent terms of (4.23)/(4.24) at one input sample: the mass sums of
+    /// (4.14) ([`MassSums`], in the same order of operations), `m g`, `m̄(x² + z²) + Θ`, the
+    /// feet's positions and velocities that enter (4.21)/(4.22) and the inputs of (4.20).
+    #[inline]
+    pub fn row(&self, s: &PlanarSample) -> ReducedRow {
+        self.row_from(&MassSums::new(s, self.mb, self.p.foot_mass_kg), s)
+    }
+
+    /// [`row`](Self::row) with the mass sums of `s` given (e.g. by
+    /// [`MassSums::with_body`] with the body's terms computed once).
+    #[inline]
+    pub fn row_from(&self, ms: &MassSums, s: &PlanarSample) -> ReducedRow {
+        let foot = |k: &super::input::PlanarKin| [k.x, k.z, k.xd, k.zd];
+        ReducedRow {
+            feet: [foot(&s.feet[0]), foot(&s.feet[1])],
+            m: ms.m,
+            mg: ms.m * self.p.gravity_m_per_s2,
+            mx: ms.mx,
+            mz: ms.mz,
+            mxd: ms.mxd,
+            mzd: ms.mzd,
+            mxdd: ms.mxdd,
+            mzdd: ms.mzdd,
+            m22: ms.mr2 + self.p.inertia_kg_m2,
+            mrrd: ms.mrrd,
+            mzx_xz: ms.mzx_xz,
+            t_id_nm: s.t_id_nm,
+            phi_d_rad: s.phi_d_rad,
+            t_min_nm: s.t_min_nm,
+            t_max_nm: s.t_max_nm,
+        }
+    }
+
+    /// Updates `r`, the [`row`](Self::row) of a sample, to the row of `s`, a copy of that
+    /// sample with only the feet's horizontal positions `x` and the moment range
+    /// `[T_min, T_max]` changed (Problem A's footstep modification): rewrites the feet's `x`,
+    /// the range and the four mass sums `x` enters (`m̄x`, `m̄(x² + z²)` and `M₂₂`, `m̄(xẋ + zż)`,
+    /// `m̄(zẍ − xz̈)`) with the operations of [`MassSums::with_body`] from the body's terms `b`;
+    /// the result is bitwise [`row`](Self::row)`(s)` (`blocks/tests/adaptation_problem_a.rs`).
+    #[inline]
+    pub fn update_row_feet_x(&self, r: &mut ReducedRow, b: &super::eom::BodySums, s: &PlanarSample) {
+        let mf = self.p.foot_mass_kg;
+        let (f1, f2) = (&s.feet[0], &s.feet[1]);
+        let q = |k: &super::input::PlanarKin| (k.x * k.x + k.z * k.z, k.x * k.xd + k.z * k.zd, k.z * k.xdd - k.x * k.zdd);
+        let (f12, f1d, f1x) = q(f1);
+        let (f22, f2d, f2x) = q(f2);
+        r.feet[0][0] = f1.x;
+        r.feet[1][0] = f2.x;
+        r.mx = b.mx + mf * (f1.x + f2.x);
+        r.m22 = (b.mr2 + mf * (f12 + f22)) + self.p.inertia_kg_m2;
+        r.mrrd = b.mrrd + mf * (f1d + f2d);
+        r.mzx_xz = b.mzx_xz + mf * (f1x + f2x);
+        r.t_min_nm = s.t_min_nm;
+        r.t_max_nm = s.t_max_nm;
+    }
+
+    /// `ż_r = f_r(z_r, t)` of (4.24) from a precomputed [`row`](Self::row) and the
+    /// closed-contact mask. The operations are those of (4.21)–(4.23) with `M`, `h` of (4.14)
+    /// written out as in [`Eom::with_sin_cos`](super::eom::Eom::with_sin_cos) and
+    /// [`Eom::accelerations`](super::eom::Eom::accelerations), in the same order (bitwise the
+    /// same results; `blocks/tests/prediction_euler_grid.rs`).
+    #[inline(always)]
+    pub fn derivative_row(&self, r: &ReducedRow, x: &Vector4<f64>) -> (Vector4<f64>, u32) {
         let (z, phi, zd, phid) = (x[0], x[1], x[2], x[3]);
         let (sn, c) = sin_cos(phi);
         let (mut lz, mut lphi) = (0.0, 0.0);
         let mut mask = 0;
-        for (i, ft) in s.feet.iter().enumerate() {
-            let (dz, dzd, lever) = self.deformation(ft, z, zd, phid, sn, c);
+        let z0 = self.p.ground_height_m;
+        for (i, &[fx, fz, fxd, fzd]) in r.feet.iter().enumerate() {
+            // (4.21), (4.22) and the lever of `deformation`.
+            let lever = -fx * c - fz * sn;
+            let dz = z + (fz * c - fx * sn - z0);
             if dz < 0.0 {
+                let dzd = zd + (phid * lever + (fzd * c - fxd * sn));
                 let fi = -self.k * dz - self.d * dzd;
                 if fi > 0.0 {
                     lz += fi;
@@ -120,11 +192,19 @@ impl ReducedModel {
             }
         }
         if mask != 0 {
-            lphi += self.stabilization_torque(s, phi, phid);
+            // (4.20), as `stabilization_torque`.
+            let t = r.t_id_nm + self.p.kp_nm_per_rad * (r.phi_d_rad - phi) - self.p.kd_nms_per_rad * phid;
+            lphi += self.p.saturation.apply(t, r.t_min_nm, r.t_max_nm);
         }
-        let ms = MassSums::new(s, self.mb, self.p.foot_mass_kg);
-        let eom = Eom::with_sin_cos(&ms, self.p.inertia_kg_m2, self.p.gravity_m_per_s2, sn, c, phid);
-        let (zdd, phidd) = eom.accelerations(lz, lphi);
+        // (4.14) as `Eom::with_sin_cos`, then `Eom::accelerations`.
+        let g = self.p.gravity_m_per_s2;
+        let a = r.mx * c + r.mz * sn;
+        let inv_det = 1.0 / (r.m * r.m22 - a * a);
+        let h1 = r.mg + r.mzdd * c - r.mxdd * sn - phid * phid * (r.mz * c - r.mx * sn) - 2.0 * phid * (r.mxd * c + r.mzd * sn);
+        let h2 = r.mzx_xz + 2.0 * phid * r.mrrd - g * a;
+        let m12 = -a;
+        let (r1, r2) = (lz - h1, lphi - h2);
+        let (zdd, phidd) = ((r.m22 * r1 - m12 * r2) * inv_det, (r.m * r2 - m12 * r1) * inv_det);
         (Vector4::new(zd, phid, zdd, phidd), mask)
     }
 
@@ -144,7 +224,61 @@ impl ReducedModel {
 
     /// The model driven by `input`, for [`predict`](super::integrate::predict).
     pub fn system<'a>(&'a self, input: &'a PredictionInput) -> ReducedSystem<'a> {
-        ReducedSystem { model: self, input }
+        ReducedSystem { model: self, input, rows: &[] }
+    }
+
+    /// [`system`](Self::system) with the rows of `input` precomputed in `rows`
+    /// ([`ReducedRows::fill`]): the Euler loop on the input grid then reads them instead of
+    /// recomputing the mass sums at every step. Rows that do not match the input (another
+    /// length) are ignored.
+    pub fn system_with_rows<'a>(&'a self, input: &'a PredictionInput, rows: &'a ReducedRows) -> ReducedSystem<'a> {
+        let rows = if rows.rows.len() == input.samples.len() { &rows.rows[..] } else { &[] };
+        ReducedSystem { model: self, input, rows }
+    }
+}
+
+/// The state-independent terms of the reduced model at one input sample
+/// ([`ReducedModel::row`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ReducedRow {
+    /// `[x, z, ẋ, ż]` of each foot.
+    pub feet: [[f64; 4]; 2],
+    /// `m`, `m g` and the sums `m̄a` of (4.14) ([`MassSums`]).
+    pub m: f64,
+    pub mg: f64,
+    pub mx: f64,
+    pub mz: f64,
+    pub mxd: f64,
+    pub mzd: f64,
+    pub mxdd: f64,
+    pub mzdd: f64,
+    /// `M₂₂ = m̄(x² + z²) + Θ`.
+    pub m22: f64,
+    pub mrrd: f64,
+    pub mzx_xz: f64,
+    /// Inputs of (4.20).
+    pub t_id_nm: f64,
+    pub phi_d_rad: f64,
+    pub t_min_nm: f64,
+    pub t_max_nm: f64,
+}
+
+/// [`ReducedRow`]s of every sample of a [`PredictionInput`], a reused buffer (thesis 6.4.1:
+/// what does not depend on the state is evaluated for the horizon in advance).
+#[derive(Clone, Debug, Default)]
+pub struct ReducedRows {
+    pub rows: Vec<ReducedRow>,
+}
+
+impl ReducedRows {
+    pub fn with_capacity(n: usize) -> Self {
+        ReducedRows { rows: Vec::with_capacity(n) }
+    }
+
+    /// The rows of `input`'s samples for `model` (no allocation once the capacity suffices).
+    pub fn fill(&mut self, model: &ReducedModel, input: &PredictionInput) {
+        self.rows.clear();
+        self.rows.extend(input.samples.iter().map(|s| model.row(s)));
     }
 }
 
@@ -152,6 +286,8 @@ impl ReducedModel {
 pub struct ReducedSystem<'a> {
     pub model: &'a ReducedModel,
     pub input: &'a PredictionInput,
+    /// Precomputed rows of `input` (empty: computed per step).
+    pub rows: &'a [ReducedRow],
 }
 
 impl OdeSystem<4> for ReducedSystem<'_> {
@@ -169,6 +305,9 @@ impl OdeSystem<4> for ReducedSystem<'_> {
     }
     #[inline]
     fn eval_on_grid(&self, i: usize, _t_s: f64, x: &Vector4<f64>) -> (Vector4<f64>, u32) {
-        self.model.derivative(&self.input.samples[i], x)
+        match self.rows.get(i) {
+            Some(r) => self.model.derivative_row(r, x),
+            None => self.model.derivative_row(&self.model.row(&self.input.samples[i]), x),
+        }
     }
 }
