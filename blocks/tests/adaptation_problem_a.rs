@@ -388,3 +388,96 @@ fn the_penalty_moves_the_optimum_out_of_an_obstacle() {
     let stone_poly = stone.ground_polygon().unwrap();
     assert!(!intersects(&foot, &stone_poly), "foot at {lo:?} touches the stone");
 }
+
+#[test]
+fn shooting_cost_with_precomputed_rows_equals_the_sample_path_bitwise() {
+    // `PlanarFootstep::cost` integrates the reduced model on rows (`ReducedRows`: mass sums,
+    // m g, M₂₂ per grid point) that it updates for the modification `p` with the body's
+    // terms computed once per setup (issue 5/7 speed). Reference: the same shooting problem
+    // built by hand from the public pieces — the motion grid projected onto the plane, the
+    // landed foot moved by `p` with the ρ-weighted point and moment range recomputed as
+    // `prediction::input` does, integrated by `predict` on `ReducedModel::system` (each step
+    // evaluates the model from the sample) and (6.1) summed on the grid. Must be bitwise equal.
+    use gaitflow_blocks::prediction::integrate::{FallCriteria, Integrator, Trajectory, predict};
+    use gaitflow_blocks::prediction::{ReducedModel, ReducedRows};
+    use nalgebra::Vector4;
+    let (motion, t0) = motion_and_t0();
+    let w = StepWindows::find(&motion, t0).expect("a swing is planned");
+    let prm = ProblemAParams::default();
+    let dt = prm.integrator_dt_s;
+    let mut checked = 0;
+    for plane in [Plane::Sagittal, Plane::Lateral] {
+        let mp = ModelParams::for_plane(plane);
+        let model = ReducedModel::new(mp.clone()).unwrap();
+        let mut pa = PlanarFootstep::new(plane, prm.clone()).unwrap();
+        let rep = pa.setup(&motion, &w, t0, PHI, PHID).unwrap();
+        let mut grid = MotionGrid::default();
+        let n1 = PlanarFootstep::sample_grid(&mut grid, &motion, &w, t0, dt);
+        let n2 = grid.len() - 1;
+        let mut ideal = PredictionInput::default();
+        grid.project(n1, n2, plane, mp.foot_length_m, &mut ideal);
+        let landed = w.swing_foot.min(1);
+        let half = 0.5 * mp.foot_length_m;
+        let crit = FallCriteria { max_abs_inclination_rad: prm.fall_inclination_rad, max_flight_s: 0.1, stop_on_fall: false };
+        let quad = |x: &Vector4<f64>, wgt: &[f64; 4]| 0.5 * (0..4).map(|i| wgt[i] * x[i] * x[i]).sum::<f64>();
+        for p in [0.0, 0.031, -0.045, 0.12, 0.031] {
+            let mut input = ideal.clone();
+            for (s, m) in input.samples.iter_mut().zip(&grid.samples()[n1..=n2]) {
+                s.feet[landed].x += p;
+                let cbar = s.rho[0] * s.feet[0].x + s.rho[1] * s.feet[1].x;
+                let (mut lo, mut up) = (f64::INFINITY, f64::NEG_INFINITY);
+                for (f, c) in s.feet.iter().zip(s.contact) {
+                    if c {
+                        lo = lo.min(f.x - half);
+                        up = up.max(f.x + half);
+                    }
+                }
+                if !lo.is_finite() {
+                    (lo, up) = (cbar, cbar);
+                }
+                let fz = m.force_n[2].max(0.0);
+                s.cbar_m = cbar;
+                s.t_min_nm = -(up - cbar) * fz;
+                s.t_max_nm = -(lo - cbar) * fz;
+            }
+            let mut traj = Trajectory::<4>::new(dt, 1000);
+            let t1 = input.t0_s;
+            predict(
+                &model.system(&input),
+                Vector4::from(rep.z1),
+                t1,
+                input.end_s() - t1,
+                &Integrator::Euler { dt_s: dt },
+                &crit,
+                &mut traj,
+            );
+            let n = traj.states.len();
+            let mut j = 0.0;
+            for x in &traj.states[..n - 1] {
+                j += quad(x, &prm.q) * dt;
+            }
+            j += quad(&traj.states[n - 1], &prm.s_z);
+            j += 0.5 * prm.s_p * p * p;
+            let got = pa.cost(p);
+            assert_eq!(got.to_bits(), j.to_bits(), "{plane:?} p = {p}: {got:e} vs reference {j:e}");
+            // The rows of the modified input, filled from its samples, integrate bitwise as
+            // the samples do.
+            let mut rows = ReducedRows::default();
+            rows.fill(&model, &input);
+            let mut tr2 = Trajectory::<4>::new(dt, 1000);
+            predict(
+                &model.system_with_rows(&input, &rows),
+                Vector4::from(rep.z1),
+                t1,
+                input.end_s() - t1,
+                &Integrator::Euler { dt_s: dt },
+                &crit,
+                &mut tr2,
+            );
+            assert_eq!(tr2.report, traj.report);
+            assert!(tr2.states.iter().zip(&traj.states).all(|(a, b)| a.iter().zip(b.iter()).all(|(u, v)| u.to_bits() == v.to_bits())));
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 10);
+}

@@ -35,11 +35,12 @@
 
 use super::newton::{Iterates, NewtonParams, Solution, SolveStatus, minimize};
 use crate::global::motion::Lookup;
-use crate::prediction::eom::MassSums;
+use crate::prediction::eom::{BodySums, MassSums};
 use crate::prediction::init::init_reduced;
 use crate::prediction::input::{PlanarKin, PlanarSample, Plane, PredictionInput};
 use crate::prediction::integrate::{FallCause, FallCriteria, Integrator, PredictionReport, Trajectory, predict};
 use crate::prediction::lipm::{Lipm, LipmVariant};
+use crate::prediction::reduced::ReducedRows;
 use crate::prediction::{ModelParams, ReducedModel};
 use crate::signals::{MotionSample, PlannedMotion, WalkingPhase};
 use nalgebra::{Vector2, Vector4};
@@ -184,6 +185,8 @@ struct Base {
     x: [f64; 2],
     /// Planned vertical contact force (from the ideal moment range), N.
     fz: f64,
+    /// The body's terms of the mass sums (4.14), unchanged by the modification.
+    body: BodySums,
 }
 
 /// The planned motion sampled once on the grid `t0 + k dt` in the frame of its step
@@ -309,6 +312,8 @@ pub struct PlanarFootstep {
     head: PredictionInput,
     shoot: PredictionInput,
     base: Vec<Base>,
+    /// The reduced model's rows of `shoot` for the current modification (reduced model only).
+    rows: ReducedRows,
     traj: Trajectory<4>,
     setup: Option<SetupReport>,
     last_report: PredictionReport,
@@ -345,6 +350,7 @@ impl PlanarFootstep {
             head: PredictionInput::with_capacity(n),
             shoot: PredictionInput::with_capacity(n),
             base: Vec::with_capacity(n),
+            rows: ReducedRows::with_capacity(n),
             traj: Trajectory::new(params.integrator_dt_s, n + 1),
             setup: None,
             last_report: PredictionReport::default(),
@@ -455,8 +461,15 @@ impl PlanarFootstep {
         let fell_before_t1 = h1 > 1e-9 && self.last_report.fell;
         // Shooting input: remember the ideal foot positions and vertical forces.
         self.base.clear();
+        let mb = self.model.params().body_mass_kg();
         for (s, m) in self.shoot.samples.iter().zip(&grid.samples[n1..=n2]) {
-            self.base.push(Base { x: [s.feet[0].x, s.feet[1].x], fz: m.force_n[2].max(0.0) });
+            self.base.push(Base { x: [s.feet[0].x, s.feet[1].x], fz: m.force_n[2].max(0.0), body: BodySums::new(&s.body, mb) });
+        }
+        // The rows of the ideal shooting input; `apply` rewrites what the modification touches.
+        if self.lipm.is_none() {
+            self.rows.fill(&self.model, &self.shoot);
+        } else {
+            self.rows.rows.clear();
         }
         // Heuristic (6.16)-(6.18) at t1.
         let s1 = self.shoot.samples[0];
@@ -482,12 +495,16 @@ impl PlanarFootstep {
         Ok(rep)
     }
 
-    /// Writes the landed foot's modification `p` into the shooting input.
+    /// Writes the landed foot's modification `p` into the shooting input (and, for the reduced
+    /// model, into its rows: `ReducedModel::update_row_feet_x` rewrites only the terms the
+    /// feet's `x` enters, from the body's terms computed once per setup; bitwise
+    /// `ReducedModel::row` of the modified sample).
     fn apply(&mut self, p: f64) {
         let Some(rep) = self.setup else { return };
         let landed = rep.windows.swing_foot.min(1);
         let half = 0.5 * self.foot_length_m;
-        for (s, b) in self.shoot.samples.iter_mut().zip(&self.base) {
+        let rows = self.lipm.is_none() && self.rows.rows.len() == self.shoot.samples.len();
+        for (k, (s, b)) in self.shoot.samples.iter_mut().zip(&self.base).enumerate() {
             let mut x = b.x;
             x[landed] += p;
             s.feet[0].x = x[0];
@@ -506,6 +523,9 @@ impl PlanarFootstep {
             s.cbar_m = cbar;
             s.t_min_nm = -(up - cbar) * b.fz;
             s.t_max_nm = -(lo - cbar) * b.fz;
+            if rows {
+                self.model.update_row_feet_x(&mut self.rows.rows[k], &b.body, s);
+            }
         }
     }
 
@@ -550,7 +570,7 @@ impl PlanarFootstep {
         } else {
             let z1 = Vector4::from(rep.z1);
             self.traj.dt_s = dt;
-            let r = predict(&self.model.system(&self.shoot), z1, t1, horizon, &integ, &crit, &mut self.traj);
+            let r = predict(&self.model.system_with_rows(&self.shoot, &self.rows), z1, t1, horizon, &integ, &crit, &mut self.traj);
             self.last_report = r;
             if r.cause == FallCause::Numerical {
                 return f64::INFINITY;
