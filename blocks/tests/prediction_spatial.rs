@@ -596,3 +596,49 @@ fn spatial_model_matches_the_matrix_reference() {
     }
     assert!(worst <= 1e-12, "{worst}");
 }
+
+/// `SpatialModel::derivative` (the Euler hot path: no by-products) against `eval`, bitwise, on
+/// the states of a swaying and a wall-leaning integration; and a constant input read by
+/// reference (`SpatialMotion for SpatialInput`) against the same input returned by a closure
+/// (copied per step), bitwise over 267 Euler steps.
+#[test]
+fn derivative_equals_eval_and_a_constant_input_equals_its_closure() {
+    let wall = WallContact {
+        normal: Vector3::new(-1.0, 0.0, 0.0),
+        neutral_point_m: Vector3::new(0.5, 0.0, 0.0),
+        stiffness_n_per_m: 5000.0,
+        damping_n_s_per_m: 500.0,
+    };
+    let with_wall = SpatialParams { wall: Some(wall), ..Default::default() };
+    let mut on_wall = standing(&with_wall);
+    on_wall.hand = Some(point(0.2, 0.0, 1.2));
+    let sway = swaying(&SpatialParams::default());
+    let bits = |s: &SpatialState| [s.q.x, s.q.y, s.q.z, s.qd.x, s.qd.y, s.qd.z].map(f64::to_bits);
+    let mut compared = 0;
+    for (params, phi, phid) in [(SpatialParams::default(), [0.02, 0.01], [0.1, 0.1]), (with_wall, [0.3, 0.0], [0.0, 0.0])] {
+        let model = SpatialModel::new(params);
+        let motion = |t: f64| if params.wall.is_some() { on_wall } else { sway(t) };
+        let u0 = motion(0.0);
+        let z = model.equilibrium_height(phi[0], phi[1], &u0).expect("a foot touches");
+        let z0 = SpatialState { q: Vector3::new(phi[0], phi[1], z), qd: Vector3::new(phid[0], phid[1], 0.0) };
+        integrate_euler(&model, 0.0, z0, &motion, 3e-3, 267, |_, t, z| {
+            let u = motion(t);
+            let e = model.eval(z, &u);
+            let (d, singular) = model.derivative(z, &u);
+            assert_eq!(bits(&d), bits(&e.derivative), "t = {t}");
+            assert_eq!(singular, e.singular);
+            compared += 1;
+        });
+    }
+    assert_eq!(compared, 2 * 268);
+    for params in [SpatialParams::default(), with_wall] {
+        let model = SpatialModel::new(params);
+        let u = if params.wall.is_some() { on_wall } else { standing(&params) };
+        let z0 = start(&model, 0.05, -0.03, &u);
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        integrate_euler(&model, 0.0, z0, &u, 3e-3, 267, |_, _, z| a.push(bits(z)));
+        integrate_euler(&model, 0.0, z0, &move |_t: f64| u, 3e-3, 267, |_, _, z| b.push(bits(z)));
+        assert_eq!(a.len(), 268);
+        assert_eq!(a, b);
+    }
+}

@@ -259,9 +259,9 @@ impl SpatialFootstep {
         for u in &self.shoot[..n - 1] {
             j += quad(&z, u, q) * dt;
             max_phi = max_phi.max(z.q[0].abs()).max(z.q[1].abs());
-            let e = self.model.eval(&z, u);
-            z = z.add_scaled(&e.derivative, dt);
-            if !z.is_finite() || e.singular {
+            let (d, singular) = self.model.derivative(&z, u);
+            z = z.add_scaled(&d, dt);
+            if !z.is_finite() || singular {
                 self.last_max_phi = f64::INFINITY;
                 return f64::INFINITY;
             }

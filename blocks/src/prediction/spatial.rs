@@ -135,13 +135,16 @@ pub struct SpatialState {
 
 impl SpatialState {
     /// `self + h · d`.
+    #[inline]
     pub fn add_scaled(&self, d: &SpatialState, h: f64) -> SpatialState {
         SpatialState { q: self.q + d.q * h, qd: self.qd + d.qd * h }
     }
 
-    /// All entries finite.
+    /// All entries finite (branch-free: `0 · v` is ±0 for a finite `v`, NaN otherwise).
+    #[inline]
     pub fn is_finite(&self) -> bool {
-        self.q.iter().chain(self.qd.iter()).all(|v| v.is_finite())
+        let s = 0.0 * self.q.x + 0.0 * self.q.y + 0.0 * self.q.z + 0.0 * self.qd.x + 0.0 * self.qd.y + 0.0 * self.qd.z;
+        s == 0.0
     }
 }
 
@@ -188,6 +191,25 @@ impl SpatialInput {
 /// a time (closures included).
 pub trait SpatialMotion {
     fn input_at(&self, t: f64) -> SpatialInput;
+
+    /// The input at `t` by reference, when the motion stores it (no copy of the ~0.4 kB
+    /// input per Euler step); `None` (the default): [`input_at`](Self::input_at).
+    #[inline]
+    fn input_ref(&self, _t: f64) -> Option<&SpatialInput> {
+        None
+    }
+}
+
+/// A constant input (e.g. standing): the same [`SpatialInput`] at every time.
+impl SpatialMotion for SpatialInput {
+    #[inline]
+    fn input_at(&self, _t: f64) -> SpatialInput {
+        *self
+    }
+    #[inline]
+    fn input_ref(&self, _t: f64) -> Option<&SpatialInput> {
+        Some(self)
+    }
 }
 
 impl<F: Fn(f64) -> SpatialInput> SpatialMotion for F {
@@ -221,7 +243,7 @@ struct Rot {
 impl Rot {
     /// With the fast [`sin_cos`](super::eom::sin_cos) of the planar models (≤ 1 ulp from
     /// `f64::sin_cos`, a polynomial for `|φ| ≤ 0.5` instead of two libm calls per evaluation).
-    #[inline]
+    #[inline(always)]
     fn new(phi_x: f64, phi_y: f64) -> Rot {
         let (sx, cx) = super::eom::sin_cos(phi_x);
         let (sy, cy) = super::eom::sin_cos(phi_y);
@@ -229,18 +251,21 @@ impl Rot {
     }
 
     /// `A_IT p`.
+    #[inline(always)]
     fn a(&self, p: &Vector3<f64>) -> Vector3<f64> {
         let r = self;
         Vector3::new(r.cx * p.x + r.sxcy * p.z, r.cy * p.y - r.cxsy * p.z, -r.sx * p.x + r.sy * p.y + r.cxcy * p.z)
     }
 
     /// `(∂A_IT/∂φx) p`.
+    #[inline(always)]
     fn ax(&self, p: &Vector3<f64>) -> Vector3<f64> {
         let r = self;
         Vector3::new(-r.sx * p.x + r.cxcy * p.z, r.sxsy * p.z, -r.cx * p.x - r.sxcy * p.z)
     }
 
     /// `(∂A_IT/∂φy) p`.
+    #[inline(always)]
     fn ay(&self, p: &Vector3<f64>) -> Vector3<f64> {
         let r = self;
         Vector3::new(-r.sxsy * p.z, -r.sy * p.y - r.cxcy * p.z, r.cy * p.y - r.cxsy * p.z)
@@ -249,6 +274,7 @@ impl Rot {
     /// `(∂²A_IT/∂φx²) p wx² + 2 (∂²A_IT/∂φx∂φy) p wx wy + (∂²A_IT/∂φy²) p wy²`, given
     /// `ap = A_IT p`. Uses `∂²A_IT/∂φx² p = −A_IT p + [0, cy py, sy py]` and
     /// `∂²A_IT/∂φy² p = −A_IT p + [cx px, 0, −sx px]` (differentiate (4.61) twice).
+    #[inline(always)]
     fn second(&self, p: &Vector3<f64>, ap: &Vector3<f64>, wx: f64, wy: f64) -> Vector3<f64> {
         let r = self;
         let (xx, xy, yy) = (wx * wx, 2.0 * wx * wy, wy * wy);
@@ -265,11 +291,13 @@ impl Rot {
     /// The rotational inertia `N(φ)` of `½ φ̇ᵀ N φ̇ = ½ Tωᵀ TΘ Tω` (4.63)–(4.64). With
     /// `Tω = A_ITᵀ [φ̇y, φ̇x, 0]ᵀ`, whose first two entries are `cx φ̇y` and `cy φ̇x`, and
     /// `TΘ = diag(Θxx, Θyy, 0)`, `N = diag(Θyy cy², Θxx cx²)`.
+    #[inline(always)]
     fn rotational_inertia(&self, p: &SpatialParams) -> [f64; 2] {
         [p.theta_yy_kg_m2 * self.cy * self.cy, p.theta_xx_kg_m2 * self.cx * self.cx]
     }
 
     /// The rotational part of `h_s`: `Ṅ φ̇ − ½ ∂(φ̇ᵀ N φ̇)/∂φ` for the diagonal `N` above.
+    #[inline(always)]
     fn rotational_bias(&self, p: &SpatialParams, wx: f64, wy: f64) -> [f64; 2] {
         let gx = p.theta_xx_kg_m2 * self.cx * self.sx; // −½ ∂N₁₁/∂φx
         let gy = p.theta_yy_kg_m2 * self.cy * self.sy; // −½ ∂N₀₀/∂φy
@@ -343,7 +371,7 @@ impl SpatialModel {
     /// Also returns, per foot, the third rows `[(A_IT p)_z, (∂A_IT/∂φx p)_z, (∂A_IT/∂φy p)_z]`
     /// that the contact distance (4.65) and its gradient consist of (the same products as in
     /// [`distance`](Self::distance), computed once).
-    #[inline]
+    #[inline(always)]
     fn mass_and_bias(&self, rot: &Rot, z: &SpatialState, u: &SpatialInput) -> (Matrix3<f64>, Vector3<f64>, [[f64; 3]; 2]) {
         let p = &self.params;
         let (wx, wy) = (z.qd[0], z.qd[1]);
@@ -351,7 +379,11 @@ impl SpatialModel {
         let mut h = Vector3::zeros();
         let mut feet = [[0.0; 3]; 2];
         for (j, (mass, k)) in self.masses(u).into_iter().enumerate() {
-            let (jx, jy, ap) = (rot.ax(&k.p), rot.ay(&k.p), rot.a(&k.p));
+            let ap = rot.a(&k.p);
+            // `(∂A/∂φx p)_z = −(A p)_x` and `(∂A/∂φy p)_z = (A p)_y` exactly (negation is exact
+            // and the products and sums are the same), shared instead of recomputed.
+            let jx = Vector3::new(-rot.sx * k.p.x + rot.cxcy * k.p.z, rot.sxsy * k.p.z, -ap.x);
+            let jy = Vector3::new(-rot.sxsy * k.p.z, -rot.sy * k.p.y - rot.cxcy * k.p.z, ap.y);
             if j > 0 {
                 feet[j - 1] = [ap.z, jx.z, jy.z];
             }
@@ -376,10 +408,27 @@ impl SpatialModel {
 
     /// The right-hand side (4.67) and its by-products for state `z` and input `u`.
     pub fn eval(&self, z: &SpatialState, u: &SpatialInput) -> SpatialEval {
+        let mut out = SpatialEval::default();
+        self.eval_into(z, u, &mut out);
+        out
+    }
+
+    /// `ż_s = f_s(z_s, t)` (4.67) for input `u` and whether `M_s` was singular (then `q̈ = 0`):
+    /// [`eval`](Self::eval) without its by-products (the same code, inlined, so the unused
+    /// by-products are not computed or stored; bitwise the same derivative). The hot path
+    /// of the Euler integrations.
+    #[inline]
+    pub fn derivative(&self, z: &SpatialState, u: &SpatialInput) -> (SpatialState, bool) {
+        let mut out = SpatialEval::default();
+        self.eval_into(z, u, &mut out);
+        (out.derivative, out.singular)
+    }
+
+    #[inline(always)]
+    fn eval_into(&self, z: &SpatialState, u: &SpatialInput, out: &mut SpatialEval) {
         let p = &self.params;
         let rot = Rot::new(z.q[0], z.q[1]);
         let (m, h, feet) = self.mass_and_bias(&rot, z, u);
-        let mut out = SpatialEval::default();
         let mut rhs = -h;
         // Point-foot contacts (4.65), forces as in (4.14) with the reduced-model parameters;
         // distance, gradient and rate as `distance` from the rows computed with the masses.
@@ -437,12 +486,15 @@ impl SpatialModel {
             }
         };
         out.derivative = SpatialState { q: z.qd, qd: qdd };
-        out
     }
 
     /// `ż_s = f_s(z_s, t)` (4.67) with the planned motion evaluated at `t`.
+    #[inline]
     pub fn rhs<M: SpatialMotion + ?Sized>(&self, t: f64, z: &SpatialState, motion: &M) -> SpatialState {
-        self.eval(z, &motion.input_at(t)).derivative
+        match motion.input_ref(t) {
+            Some(u) => self.derivative(z, u).0,
+            None => self.derivative(z, &motion.input_at(t)).0,
+        }
     }
 
     /// Mass matrix `M_s(q_s, t)` of (4.66).
@@ -507,6 +559,7 @@ impl SpatialModel {
 /// every prediction step). `None` if `m` is singular relative to its scale or not finite.
 /// `M_s` is a well-conditioned positive definite mass matrix (its eigenvalues are the total
 /// mass and the inertias about the feet), for which the adjugate is as accurate as Cholesky.
+#[inline(always)]
 fn solve_symmetric3(m: &Matrix3<f64>, r: &Vector3<f64>) -> Option<Vector3<f64>> {
     let (a, b, c, d, e, f) = (m[(0, 0)], m[(0, 1)], m[(0, 2)], m[(1, 1)], m[(1, 2)], m[(2, 2)]);
     // Cofactors of the symmetric matrix [[a, b, c], [b, d, e], [c, e, f]].
@@ -526,6 +579,7 @@ fn solve_symmetric3(m: &Matrix3<f64>, r: &Vector3<f64>) -> Option<Vector3<f64>> 
 }
 
 /// One forward Euler step of (4.67): `z(t + dt) = z(t) + dt f_s(z, t)`.
+#[inline]
 pub fn euler_step<M: SpatialMotion + ?Sized>(model: &SpatialModel, t: f64, z: &SpatialState, motion: &M, dt: f64) -> SpatialState {
     z.add_scaled(&model.rhs(t, z, motion), dt)
 }
