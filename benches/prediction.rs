@@ -11,6 +11,7 @@ mod prediction_support;
 mod util;
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use gaitflow_blocks::prediction::reduced::ReducedRows;
 use gaitflow_blocks::prediction::spatial::{SpatialInput, SpatialModel, SpatialState, integrate_euler};
 use gaitflow_blocks::prediction::{
     FallCriteria, FullModel, Integrator, IntegratorSetup, Lipm, LipmVariant, ModelParams, OdeSystem, Plane, PredictionInput, ReducedModel,
@@ -74,6 +75,27 @@ fn bench(c: &mut Criterion) {
         })
     });
     steps.insert("red3", t4.report.steps);
+    // With the state-independent rows of the input precomputed (once per sampled input, as
+    // Problem A and the predictor reuse them), and with the rows filled in every iteration.
+    let mut rows = ReducedRows::with_capacity(400);
+    rows.fill(&reduced, &in3);
+    g.bench_function("reduced_euler_3ms_rows", |b| {
+        b.iter_custom(|n| {
+            util::timed("red3r", n, || {
+                black_box(predict(&reduced.system_with_rows(&in3, &rows), xr, t0, HORIZON, &e3, &fall, &mut t4));
+            })
+        })
+    });
+    steps.insert("red3r", t4.report.steps);
+    g.bench_function("reduced_euler_3ms_rows_filled", |b| {
+        b.iter_custom(|n| {
+            util::timed("red3rf", n, || {
+                rows.fill(&reduced, black_box(&in3));
+                black_box(predict(&reduced.system_with_rows(&in3, &rows), xr, t0, HORIZON, &e3, &fall, &mut t4));
+            })
+        })
+    });
+    steps.insert("red3rf", t4.report.steps);
     // The same prediction through the general Euler path (input looked up by time), as before
     // the index-based path: the speed-up of that path in the same run.
     g.bench_function("reduced_euler_3ms_time_lookup", |b| {
@@ -132,11 +154,21 @@ fn bench(c: &mut Criterion) {
     };
     let z = sp.equilibrium_height(0.05, -0.03, &u).expect("equilibrium");
     let z0 = SpatialState { q: Vector3::new(0.05, -0.03, z), qd: Vector3::zeros() };
+    // The constant input is read by reference (`SpatialMotion for SpatialInput`); a closure
+    // returning it copies the input at every step.
     let smotion = move |_t: f64| u;
     steps.insert("spatial3", 267);
+    steps.insert("spatial3c", 267);
     g.bench_function("spatial_euler_3ms", |b| {
         b.iter_custom(|n| {
             util::timed("spatial3", n, || {
+                black_box(integrate_euler(&sp, 0.0, z0, black_box(&u), 3e-3, 267, |_, _, _| {}).q[0]);
+            })
+        })
+    });
+    g.bench_function("spatial_euler_3ms_closure", |b| {
+        b.iter_custom(|n| {
+            util::timed("spatial3c", n, || {
                 black_box(integrate_euler(&sp, 0.0, z0, &smotion, 3e-3, 267, |_, _, _| {}).q[0]);
             })
         })
@@ -147,11 +179,14 @@ fn bench(c: &mut Criterion) {
     for (key, label) in [
         ("lipm3", "LIPM (4.5), Euler 3 ms (baseline)"),
         ("red3", "reduced (4.24), Euler 3 ms"),
+        ("red3r", "reduced (4.24), Euler 3 ms, rows precomputed"),
+        ("red3rf", "reduced (4.24), Euler 3 ms, rows filled + prediction"),
         ("red3g", "reduced (4.24), Euler 3 ms, general path (time lookup)"),
         ("red1", "reduced (4.24), Euler 1 ms"),
         ("full3", "full (4.19), Euler 3 ms"),
         ("red23", "reduced (4.24), ode23-c"),
         ("spatial3", "spatial (4.67), Euler 3 ms, standing"),
+        ("spatial3c", "spatial (4.67), Euler 3 ms, standing, input copied by a closure"),
     ] {
         let ns = util::mean_ns(key);
         let n = steps.get(key).copied().unwrap_or(1).max(1);
