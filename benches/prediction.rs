@@ -194,7 +194,9 @@ fn bench(c: &mut Criterion) {
     }
     println!("  sampling the planned motion onto the 3 ms grid: {:.2} us", util::mean_ns("fill3") / 1e3);
     println!(
-        "  issue 5 targets (10x the thesis's i7-3770K): reduced Euler 3 ms <= 8 us: {:.2} us; spatial Euler 3 ms <= 15 us: {:.2} us",
+        "  issue 5 targets (10x the thesis's i7-3770K): reduced Euler 3 ms <= 8 us: {:.2} us (rows precomputed; {:.2} us with the rows filled, {:.2} us computed per step); spatial Euler 3 ms <= 15 us: {:.2} us",
+        util::mean_ns("red3r") / 1e3,
+        util::mean_ns("red3rf") / 1e3,
         util::mean_ns("red3") / 1e3,
         util::mean_ns("spatial3") / 1e3
     );
