@@ -120,6 +120,9 @@ pub struct Kinematics {
     /// First mass moment of each subtree about the world origin (Σ m c).
     subtree_moment: Vec<Vector3<f64>>,
     n_joints: usize,
+    /// `body_pose` and `frame_pose` belong to the last update (false after
+    /// [`Kinematics::update_bodies`]).
+    poses_current: bool,
 }
 
 impl Kinematics {
@@ -137,13 +140,34 @@ impl Kinematics {
             subtree_mass: vec![0.0; nb],
             subtree_moment: vec![Vector3::zeros(); nb],
             n_joints: model.joints.len(),
+            poses_current: true,
         };
-        k.compute(model, &Configuration::zero(model));
+        k.compute(model, &Configuration::zero(model), true);
         k
     }
 
     /// Forward kinematics of every body and frame for `q` (no allocation).
     pub fn update(&mut self, model: &Model, q: &Configuration) -> Result<(), ModelError> {
+        self.check_update(model, q)?;
+        self.compute(model, q, true);
+        Ok(())
+    }
+
+    /// The part of [`Kinematics::update`] that the Jacobians and the CoG need: body rotations
+    /// and positions, world joint axes, subtree masses and moments — without the world poses
+    /// (unit quaternions) of all bodies and frames, which cost about half of a full update.
+    /// Afterwards [`Kinematics::body_pose`], [`Kinematics::frame_pose`],
+    /// [`Kinematics::frame_position`] and [`Kinematics::frame_poses`] are stale (they panic in
+    /// debug builds); [`Kinematics::compute_frame_pose`] gives a frame's pose on demand, bit
+    /// for bit what `update` would have stored. Everything else (including
+    /// [`Kinematics::frame_jacobian`]) is as after `update`.
+    pub fn update_bodies(&mut self, model: &Model, q: &Configuration) -> Result<(), ModelError> {
+        self.check_update(model, q)?;
+        self.compute(model, q, false);
+        Ok(())
+    }
+
+    fn check_update(&self, model: &Model, q: &Configuration) -> Result<(), ModelError> {
         q.check(model)?;
         if self.n_joints != model.n_joints() || self.frame_pose.len() != model.frames.len() {
             return Err(ModelError::Dimension {
@@ -152,11 +176,18 @@ impl Kinematics {
                 found: format!("{} joints", self.n_joints),
             });
         }
-        self.compute(model, q);
         Ok(())
     }
 
-    fn compute(&mut self, model: &Model, q: &Configuration) {
+    /// World pose of body `i` from its rotation matrix and position (the one formula behind
+    /// `body_pose`, `frame_pose` and `compute_frame_pose`, so that they agree bit for bit).
+    #[inline]
+    fn pose_of_body(&self, i: usize) -> Isometry3<f64> {
+        let rot = nalgebra::Rotation3::from_matrix_unchecked(self.body_rot[i]);
+        Isometry3::from_parts(Translation3::from(self.body_pos[i]), UnitQuaternion::from_rotation_matrix(&rot))
+    }
+
+    fn compute(&mut self, model: &Model, q: &Configuration, poses: bool) {
         self.base_rot = q.base_orientation.to_rotation_matrix().into_inner();
         self.base_pos = q.base_position;
         self.body_rot[0] = self.base_rot;
@@ -168,13 +199,15 @@ impl Kinematics {
             self.body_rot[i] = self.body_rot[p] * r;
             self.axis_world[i - 1] = self.body_rot[i] * model.joints[i - 1].axis.into_inner();
         }
-        for i in 0..model.bodies.len() {
-            let rot = nalgebra::Rotation3::from_matrix_unchecked(self.body_rot[i]);
-            self.body_pose[i] = Isometry3::from_parts(Translation3::from(self.body_pos[i]), UnitQuaternion::from_rotation_matrix(&rot));
+        if poses {
+            for i in 0..model.bodies.len() {
+                self.body_pose[i] = self.pose_of_body(i);
+            }
+            for (fp, fr) in self.frame_pose.iter_mut().zip(model.frames.iter()) {
+                *fp = self.body_pose[fr.body.0] * fr.placement;
+            }
         }
-        for (fp, fr) in self.frame_pose.iter_mut().zip(model.frames.iter()) {
-            *fp = self.body_pose[fr.body.0] * fr.placement;
-        }
+        self.poses_current = poses;
         for i in 0..model.bodies.len() {
             let inertia = &model.bodies[i].inertia;
             self.subtree_mass[i] = inertia.mass;
@@ -188,8 +221,9 @@ impl Kinematics {
         }
     }
 
-    /// World pose of a body frame.
+    /// World pose of a body frame (after [`Kinematics::update`]).
     pub fn body_pose(&self, b: BodyId) -> &Isometry3<f64> {
+        self.debug_check_poses();
         &self.body_pose[b.0]
     }
 
@@ -203,19 +237,51 @@ impl Kinematics {
         &self.body_pos[b.0]
     }
 
-    /// World pose of a frame.
+    /// World pose of a frame (after [`Kinematics::update`]).
     pub fn frame_pose(&self, f: FrameId) -> &Isometry3<f64> {
+        self.debug_check_poses();
         &self.frame_pose[f.0]
     }
 
-    /// World position of a frame origin.
+    /// World position of a frame origin (after [`Kinematics::update`]).
     pub fn frame_position(&self, f: FrameId) -> Vector3<f64> {
+        self.debug_check_poses();
         self.frame_pose[f.0].translation.vector
     }
 
-    /// World poses of all frames, in [`Model::frames`] order.
+    /// World poses of all frames, in [`Model::frames`] order (after [`Kinematics::update`]).
     pub fn frame_poses(&self) -> &[Isometry3<f64>] {
+        self.debug_check_poses();
         &self.frame_pose
+    }
+
+    /// Whether the stored body and frame poses belong to the last update (false after
+    /// [`Kinematics::update_bodies`]).
+    pub fn poses_current(&self) -> bool {
+        self.poses_current
+    }
+
+    #[inline]
+    fn debug_check_poses(&self) {
+        debug_assert!(self.poses_current, "Kinematics: body/frame poses read after update_bodies (use update or compute_frame_pose)");
+    }
+
+    /// World pose of frame `f` computed now from the body state of the last update (either
+    /// kind); equal bit for bit to [`Kinematics::frame_pose`] after [`Kinematics::update`].
+    pub fn compute_frame_pose(&self, model: &Model, f: FrameId) -> Result<Isometry3<f64>, ModelError> {
+        let frame = self.frame_of(model, f)?;
+        Ok(self.pose_of_body(frame.body.0) * frame.placement)
+    }
+
+    fn frame_of<'m>(&self, model: &'m Model, f: FrameId) -> Result<&'m super::tree::Frame, ModelError> {
+        match model.frames.get(f.0) {
+            Some(frame) if f.0 < self.frame_pose.len() && frame.body.0 < self.body_pos.len() => Ok(frame),
+            _ => Err(ModelError::Dimension {
+                what: "frame id (from another model?)",
+                expected: format!("< {}", self.frame_pose.len()),
+                found: f.0.to_string(),
+            }),
+        }
     }
 
     /// World unit axis of joint `k` (index into [`Model::joints`]).
@@ -288,14 +354,12 @@ impl Kinematics {
 
     /// World-aligned 6 × (6+n) Jacobian of frame `f` (module doc): `[ω_f; ṗ_f] = J ν`.
     pub fn frame_jacobian(&self, model: &Model, f: FrameId, jac: &mut Matrix6xX<f64>) -> Result<(), ModelError> {
-        let (Some(pose), Some(frame)) = (self.frame_pose.get(f.0), model.frames.get(f.0)) else {
-            return Err(ModelError::Dimension {
-                what: "frame id (from another model?)",
-                expected: format!("< {}", self.frame_pose.len()),
-                found: f.0.to_string(),
-            });
+        let frame = self.frame_of(model, f)?;
+        let p = if self.poses_current {
+            self.frame_pose[f.0].translation.vector
+        } else {
+            self.compute_frame_pose(model, f)?.translation.vector
         };
-        let p = pose.translation.vector;
         self.point_jacobian(model, frame.body, &p, jac)
     }
 
