@@ -36,6 +36,13 @@
 //! clamped to the URDF limits. A non-finite input or result holds the last good `q_d`
 //! (velocities zero) and raises `fault`. All buffers are allocated at construction.
 //!
+//! Cost (one 1 kHz tick, two iterations): three forward kinematics without the frame poses
+//! (`Kinematics::update_bodies`), two Jacobians, two factorisations of `J W⁻¹ Jᵀ` and ten
+//! triangular solve pairs. `J` is stored row by row with its fixed sparsity (`TaskRows`), and
+//! `J W⁻¹ Jᵀ`, its Cholesky factor and the products with `J` skip the structural zeros; the
+//! result equals the dense formulation up to round-off (≤ 3e-12 over the scenarios of
+//! `blocks/tests/local_ik_reference.rs`, which keeps the dense first implementation).
+//!
 //! Joint → motor: `θ = i q`, `θ̇ = i q̇` with Table 3.1 gear ratios (URDF comments): hip
 //! flexion 50, knee 72 and ankle 70 (the maxima of their nonlinear kinematics, used as
 //! constants here), all other joints 100.
@@ -51,10 +58,10 @@
 //! `max_iterations` (2), `init_iterations` (200), `tolerance` (1e-10), `max_step_rad` (0.2).
 
 use super::JointVector;
-use crate::model::{BodyId, Configuration, FrameId, Kinematics, Model};
+use crate::model::{BodyId, Configuration, FrameId, JointId, Kinematics, Model};
 use crate::signals::{TaskSpace, TaskSpaceSample};
 use gaitflow_framework::prelude::*;
-use nalgebra::{Cholesky, DVector, Matrix3, Matrix3xX, Matrix6xX, Rotation3, SMatrix, SVector, Vector3};
+use nalgebra::{DVector, Isometry3, Matrix3, Matrix3xX, Matrix6xX, Rotation3, SVector, Vector3};
 use std::collections::BTreeMap;
 
 /// Task-space dimension (thesis 3.2.3).
@@ -64,7 +71,6 @@ pub const NV: usize = 30;
 /// Joints.
 pub const NJ: usize = 24;
 
-type Jac = SMatrix<f64, NT, NV>;
 type VT = SVector<f64, NT>;
 type VV = SVector<f64, NV>;
 
@@ -206,18 +212,245 @@ pub struct IkStatus {
     pub reason: Option<&'static str>,
 }
 
+/// Row length of [`TaskRows`]: the 30 coordinates padded with zeros to a multiple of 4.
+const NP: usize = 32;
+/// Rows 0–14 of the task Jacobian are stored and multiplied as full rows (module doc of
+/// [`TaskRows`]); rows 15–17 have the base rotation columns only, rows 18–21 one joint each.
+const NG: usize = 15;
+
+/// The task Jacobian `J` (22 × 30) stored row by row, `J W⁻¹`, and the lower triangles of
+/// `A = J W⁻¹ Jᵀ` and of its Cholesky factor. The structure of `J` is fixed by the model:
+/// rows 0–5 and 12–14 (feet relative to the CoG, CoG) are dense because `J_G` is; rows 6–11
+/// (foot orientation relative to the upper body) only have the columns of the joints between
+/// the base and the foot (the base columns cancel exactly); rows 15–17 only the three base
+/// rotation columns; rows 18–21 a single 1 in the column of their joint. Rows 0–14 are
+/// multiplied as full (zero-padded) rows with four partial sums, which the compiler
+/// vectorises; rows 15–21 by their three or one entries. The results equal the dense
+/// 22 × 30 products up to summation order (`blocks/tests/local_ik_reference.rs`).
+#[derive(Debug, Clone)]
+struct TaskRows {
+    /// `J`, row-major, zero-padded; entries outside the structure above stay zero.
+    j: [[f64; NP]; NT],
+    /// `J W⁻¹`.
+    jw: [[f64; NP]; NT],
+    /// Column of the joint of rows 18–21.
+    unit: [usize; 4],
+    /// The leg-joint columns (the non-zero ones of rows 6–8 and 9–11): `leg[f][..leg_len[f]]`.
+    leg: [[usize; NP]; 2],
+    leg_len: [usize; 2],
+    /// Lower triangle of `A = J W⁻¹ Jᵀ` (`a[i][k]`, `k <= i`).
+    a: [[f64; NT]; NT],
+    /// Lower triangle of the Cholesky factor `L` of `A + λ² E` (`L Lᵀ`).
+    l: [[f64; NT]; NT],
+}
+
+/// `Σ a_k b_k` over whole padded rows, four partial sums.
+#[inline]
+fn dot_row(a: &[f64; NP], b: &[f64; NP]) -> f64 {
+    let mut s = [0.0; 4];
+    for (x, y) in a.chunks_exact(4).zip(b.chunks_exact(4)) {
+        for r in 0..4 {
+            s[r] += x[r] * y[r];
+        }
+    }
+    (s[0] + s[1]) + (s[2] + s[3])
+}
+
+/// `Σ a_k b_k` (equal lengths), four partial sums.
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut s = [0.0; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for r in 0..4 {
+            s[r] += x[r] * y[r];
+        }
+    }
+    let mut t = (s[0] + s[1]) + (s[2] + s[3]);
+    for (x, y) in ra.iter().zip(rb) {
+        t += x * y;
+    }
+    t
+}
+
+impl TaskRows {
+    /// `unit`: the joint columns of rows 18–21 (their 1s are set here); `leg`: the columns of
+    /// the joints between the base and each foot.
+    fn new(unit: [usize; 4], leg: &[Vec<usize>; 2]) -> TaskRows {
+        let mut rows = TaskRows {
+            j: [[0.0; NP]; NT],
+            jw: [[0.0; NP]; NT],
+            unit,
+            leg: [[0; NP]; 2],
+            leg_len: [leg[0].len(), leg[1].len()],
+            a: [[0.0; NT]; NT],
+            l: [[0.0; NT]; NT],
+        };
+        for (u, &c) in unit.iter().enumerate() {
+            rows.j[18 + u][c] = 1.0;
+        }
+        for f in 0..2 {
+            rows.leg[f][..leg[f].len()].copy_from_slice(&leg[f]);
+        }
+        rows
+    }
+
+    /// The leg columns if row `i` is a foot orientation row (6–11).
+    #[inline]
+    fn leg_of_row(&self, i: usize) -> Option<&[usize]> {
+        match i {
+            6..=8 => Some(&self.leg[0][..self.leg_len[0]]),
+            9..=11 => Some(&self.leg[1][..self.leg_len[1]]),
+            _ => None,
+        }
+    }
+
+    /// `jw = J W⁻¹` (`winv` zero-padded).
+    fn weight(&mut self, winv: &[f64; NP]) {
+        for i in 0..NG {
+            for (w, (j, d)) in self.jw[i].iter_mut().zip(self.j[i].iter().zip(winv)) {
+                *w = j * d;
+            }
+        }
+        for i in 15..18 {
+            for c in 0..3 {
+                self.jw[i][c] = self.j[i][c] * winv[c];
+            }
+        }
+        for (u, &c) in self.unit.iter().enumerate() {
+            self.jw[18 + u][c] = self.j[18 + u][c] * winv[c];
+        }
+    }
+
+    /// Lower triangle of `A = J W⁻¹ Jᵀ`, `A_ik = Σ_c (J W⁻¹)_ic J_kc` (`k <= i`), over the
+    /// non-zero columns of row `i`.
+    fn gram(&mut self) {
+        for i in 0..NG {
+            for k in 0..=i {
+                self.a[i][k] = match self.leg_of_row(i).or(self.leg_of_row(k)) {
+                    // A foot orientation row: only its leg columns (a superset of the
+                    // columns where both rows are non-zero; `& (NP - 1)` keeps the index
+                    // provably in range, all columns are < NV).
+                    Some(cols) => {
+                        let (w, j) = (&self.jw[i], &self.j[k]);
+                        cols.iter().fold(0.0, |s, &c| s + w[c & (NP - 1)] * j[c & (NP - 1)])
+                    }
+                    None => dot_row(&self.jw[i], &self.j[k]),
+                };
+            }
+        }
+        for i in 15..18 {
+            for k in 0..=i {
+                let (w, j) = (&self.jw[i], &self.j[k]);
+                self.a[i][k] = w[0] * j[0] + w[1] * j[1] + w[2] * j[2];
+            }
+        }
+        for (u, &c) in self.unit.iter().enumerate() {
+            let i = 18 + u;
+            for k in 0..=i {
+                self.a[i][k] = self.jw[i][c] * self.j[k][c];
+            }
+        }
+    }
+
+    /// `L Lᵀ = A + shift E` (Cholesky–Banachiewicz on the lower triangle). False if a pivot
+    /// is not positive (or NaN): not positive definite.
+    fn cholesky(&mut self, shift: f64) -> bool {
+        for i in 0..NT {
+            for k in 0..i {
+                let s = self.a[i][k] - dot(&self.l[i][..k], &self.l[k][..k]);
+                self.l[i][k] = s / self.l[k][k];
+            }
+            let d = self.a[i][i] + shift - dot(&self.l[i][..i], &self.l[i][..i]);
+            if !(d > 0.0) {
+                return false;
+            }
+            self.l[i][i] = d.sqrt();
+        }
+        true
+    }
+
+    /// `(L Lᵀ)⁻¹ b` by forward and back substitution.
+    fn solve(&self, b: &VT) -> VT {
+        let mut y = [0.0; NT];
+        for i in 0..NT {
+            y[i] = (b[i] - dot(&self.l[i][..i], &y[..i])) / self.l[i][i];
+        }
+        // Lᵀ x = y, row by row of L from the bottom (contiguous reads).
+        for i in (0..NT).rev() {
+            let x = y[i] / self.l[i][i];
+            y[i] = x;
+            for (ym, lm) in y[..i].iter_mut().zip(&self.l[i][..i]) {
+                *ym -= lm * x;
+            }
+        }
+        VT::from(y)
+    }
+
+    /// `W⁻¹ Jᵀ y = (J W⁻¹)ᵀ y`.
+    fn jw_t(&self, y: &VT) -> VV {
+        let mut out = [0.0; NP];
+        for i in 0..NG {
+            let yi = y[i];
+            for (o, w) in out.iter_mut().zip(&self.jw[i]) {
+                *o += w * yi;
+            }
+        }
+        for i in 15..18 {
+            for c in 0..3 {
+                out[c] += self.jw[i][c] * y[i];
+            }
+        }
+        for (u, &c) in self.unit.iter().enumerate() {
+            out[c] += self.jw[18 + u][c] * y[18 + u];
+        }
+        VV::from_fn(|c, _| out[c])
+    }
+
+    /// `J x`.
+    fn j_mul(&self, x: &VV) -> VT {
+        let mut xp = [0.0; NP];
+        xp[..NV].copy_from_slice(x.as_slice());
+        let mut out = [0.0; NT];
+        for i in 0..NG {
+            out[i] = dot_row(&self.j[i], &xp);
+        }
+        for i in 15..18 {
+            out[i] = self.j[i][0] * xp[0] + self.j[i][1] * xp[1] + self.j[i][2] * xp[2];
+        }
+        for (u, &c) in self.unit.iter().enumerate() {
+            out[18 + u] = self.j[18 + u][c] * xp[c];
+        }
+        VT::from(out)
+    }
+
+    /// Rows 12–14 of `J x` (the CoG velocity).
+    fn cog_rows(&self, x: &VV) -> Vector3<f64> {
+        let mut xp = [0.0; NP];
+        xp[..NV].copy_from_slice(x.as_slice());
+        Vector3::new(dot_row(&self.j[12], &xp), dot_row(&self.j[13], &xp), dot_row(&self.j[14], &xp))
+    }
+}
+
 /// The inverse kinematics of eq. (3.5) on a floating-base model with 24 joints.
 #[derive(Debug, Clone)]
 pub struct InverseKinematics {
     model: Model,
     kin: Kinematics,
     feet: [FrameId; 2],
+    foot_body: [BodyId; 2],
+    /// World poses of the two foot frames for the current forward kinematics.
+    foot_pose: [Isometry3<f64>; 2],
     toe: [usize; 2],
     pan_tilt: [usize; 2],
     jac6: Matrix6xX<f64>,
     jac_g: Matrix3xX<f64>,
-    jac: Jac,
-    jw: Jac,
+    rows: Box<TaskRows>,
+    /// Columns of the joints between the base and each foot.
+    leg_cols: [Vec<usize>; 2],
+    /// `winv` zero-padded to [`NP`].
+    winv_p: [f64; NP],
     q: Configuration,
     good: Configuration,
     dnu: DVector<f64>,
@@ -310,15 +543,25 @@ impl InverseKinematics {
         let mut q = Configuration::zero(&model);
         q.joints.copy_from_slice(comfort.as_slice());
         let nv = model.nv();
+        let foot_body = [model.frame(feet[0]).body, model.frame(feet[1]).body];
+        // The leg joints (the non-zero columns of the foot orientation rows, see `TaskRows`).
+        let chain = |b: BodyId| -> Vec<usize> { (0..NJ).filter(|&k| model.joint_moves_body(JointId(k), b)).map(|k| 6 + k).collect() };
+        let leg_cols = [chain(foot_body[0]), chain(foot_body[1])];
+        let rows = Box::new(TaskRows::new([6 + toe[0], 6 + toe[1], 6 + pan_tilt[0], 6 + pan_tilt[1]], &leg_cols));
+        let mut winv_p = [0.0; NP];
+        winv_p[..NV].copy_from_slice(winv.as_slice());
         Ok(InverseKinematics {
             kin: Kinematics::new(&model),
             feet,
+            foot_body,
+            foot_pose: [Isometry3::identity(); 2],
             toe,
             pan_tilt,
             jac6: Matrix6xX::zeros(nv),
             jac_g: Matrix3xX::zeros(nv),
-            jac: Jac::zeros(),
-            jw: Jac::zeros(),
+            rows,
+            leg_cols,
+            winv_p,
             good: q.clone(),
             q,
             dnu: DVector::zeros(nv),
@@ -447,13 +690,22 @@ impl InverseKinematics {
         self.k_c * (qk - self.comfort[k]) / (half * half) + 8.0 * self.k_l * s.powi(7) / half
     }
 
+    /// Forward kinematics of `self.q` (bodies, CoG, and the two foot frames).
+    fn forward_kinematics(&mut self) -> Result<(), &'static str> {
+        const E: &str = "forward kinematics failed";
+        self.kin.update_bodies(&self.model, &self.q).map_err(|_| E)?;
+        for i in 0..2 {
+            self.foot_pose[i] = self.kin.compute_frame_pose(&self.model, self.feet[i]).map_err(|_| E)?;
+        }
+        Ok(())
+    }
+
     /// Task error `w − w(q)` (orientation parts as rotation vectors) for the forward
     /// kinematics in `self.kin`.
     fn task_error(&self, t: &TaskSpace, rd: &[Rotation3<f64>; 3], e: &mut VT) {
         let c = self.kin.com();
         let rb = *self.kin.body_rotation(BodyId::BASE);
-        for (i, (foot, rdi)) in self.feet.iter().zip(rd).enumerate() {
-            let pose = self.kin.frame_pose(*foot);
+        for (i, (pose, rdi)) in self.foot_pose.iter().zip(rd).enumerate() {
             let p = pose.translation.vector - c;
             e.fixed_rows_mut::<3>(3 * i).copy_from(&(t.foot_rel_cog_m[i] - p));
             let rrel = rb.transpose() * pose.rotation.to_rotation_matrix().into_inner();
@@ -484,88 +736,80 @@ impl InverseKinematics {
         v
     }
 
-    /// Fills `self.jac` (rows in the order of the task vector) at `self.kin`.
+    /// Fills the non-zero entries of `J` (rows in the order of the task vector) and `J W⁻¹`
+    /// at `self.kin`. Rows 18–21 are constant (set at construction).
     fn jacobian(&mut self) -> Result<(), String> {
         let m = &self.model;
+        let rows = &mut *self.rows;
         self.kin.com_jacobian(m, &mut self.jac_g).map_err(|e| e.to_string())?;
-        self.jac.fill(0.0);
         let rb = *self.kin.body_rotation(BodyId::BASE);
         let rbt = rb.transpose();
         for i in 0..2 {
-            self.kin.frame_jacobian(m, self.feet[i], &mut self.jac6).map_err(|e| e.to_string())?;
+            let p = self.foot_pose[i].translation.vector;
+            self.kin.point_jacobian(m, self.foot_body[i], &p, &mut self.jac6).map_err(|e| e.to_string())?;
+            // Feet relative to the CoG: J_sole,lin − J_G (dense).
             for c in 0..NV {
-                let lin = Vector3::new(self.jac6[(3, c)], self.jac6[(4, c)], self.jac6[(5, c)])
-                    - Vector3::new(self.jac_g[(0, c)], self.jac_g[(1, c)], self.jac_g[(2, c)]);
-                let mut ang = Vector3::new(self.jac6[(0, c)], self.jac6[(1, c)], self.jac6[(2, c)]);
-                if c < 3 {
-                    ang -= rb.column(c);
-                }
-                let ang = rbt * ang;
                 for r in 0..3 {
-                    self.jac[(3 * i + r, c)] = lin[r];
-                    self.jac[(6 + 3 * i + r, c)] = ang[r];
+                    rows.j[3 * i + r][c] = self.jac6[(3 + r, c)] - self.jac_g[(r, c)];
+                }
+            }
+            // Foot orientation relative to the upper body: R_Tᵀ (J_foot,ang − J_T,ang). The
+            // base columns of J_foot,ang and J_T,ang are both R_T (angular) and 0 (linear), so
+            // only the leg's joint columns are non-zero.
+            for &c in &self.leg_cols[i] {
+                let ang = rbt * Vector3::new(self.jac6[(0, c)], self.jac6[(1, c)], self.jac6[(2, c)]);
+                for r in 0..3 {
+                    rows.j[6 + 3 * i + r][c] = ang[r];
                 }
             }
         }
         for c in 0..NV {
             for r in 0..3 {
-                self.jac[(12 + r, c)] = self.jac_g[(r, c)];
+                rows.j[12 + r][c] = self.jac_g[(r, c)];
             }
         }
         for c in 0..3 {
             for r in 0..3 {
-                self.jac[(15 + r, c)] = rb[(r, c)];
+                rows.j[15 + r][c] = rb[(r, c)];
             }
         }
-        self.jac[(18, 6 + self.toe[0])] = 1.0;
-        self.jac[(19, 6 + self.toe[1])] = 1.0;
-        self.jac[(20, 6 + self.pan_tilt[0])] = 1.0;
-        self.jac[(21, 6 + self.pan_tilt[1])] = 1.0;
+        rows.weight(&self.winv_p);
         Ok(())
     }
 
-    /// The W-weighted (damped) pseudo-inverse factor: fills `self.jw = J W⁻¹` and returns the
-    /// Cholesky factor of `J W⁻¹ Jᵀ + λ² E`, the σ_min estimate and whether damping is on.
-    fn factor(&mut self) -> Option<(Cholesky<f64, nalgebra::Const<NT>>, f64, bool)> {
-        self.jw.copy_from(&self.jac);
-        for c in 0..NV {
-            let w = self.winv[c];
-            self.jw.column_mut(c).scale_mut(w);
-        }
-        let a: SMatrix<f64, NT, NT> = self.jw * self.jac.transpose();
-        let undamped = Cholesky::new(a);
-        let sigma = match &undamped {
-            Some(ch) => {
-                let mut v = self.eig;
-                let mut lam = 0.0;
-                for _ in 0..3 {
-                    let x = ch.solve(&v);
-                    let n = x.norm();
-                    if !(n.is_finite() && n > 0.0) {
-                        lam = 0.0;
-                        break;
-                    }
-                    v = x / n;
-                    lam = 1.0 / n;
+    /// The W-weighted (damped) pseudo-inverse factor: with `J W⁻¹` filled by
+    /// [`Self::jacobian`], factors `J W⁻¹ Jᵀ + λ² E` into `self.rows.l` and returns the σ_min
+    /// estimate and whether damping is on (`None`: not positive definite even damped).
+    fn factor(&mut self) -> Option<(f64, bool)> {
+        let rows = &mut *self.rows;
+        rows.gram();
+        let sigma = if rows.cholesky(0.0) {
+            // Inverse iteration on `J W⁻¹ Jᵀ` (warm-started): its smallest eigenvalue is σ_min².
+            let mut v = self.eig;
+            let mut lam = 0.0;
+            for _ in 0..3 {
+                let x = rows.solve(&v);
+                let n = x.norm();
+                if !(n.is_finite() && n > 0.0) {
+                    lam = 0.0;
+                    break;
                 }
-                if v.iter().all(|x| x.is_finite()) {
-                    self.eig = v;
-                }
-                if lam.is_finite() { lam.max(0.0).sqrt() } else { 0.0 }
+                v = x / n;
+                lam = 1.0 / n;
             }
-            None => 0.0,
+            if v.iter().all(|x| x.is_finite()) {
+                self.eig = v;
+            }
+            if lam.is_finite() { lam.max(0.0).sqrt() } else { 0.0 }
+        } else {
+            0.0
         };
-        let damped = sigma < self.eps;
-        if !damped {
+        if sigma >= self.eps {
             // No damping: the factor of `J W⁻¹ Jᵀ` just computed is the one to use.
-            return undamped.map(|ch| (ch, sigma, false));
+            return Some((sigma, false));
         }
-        let l2 = if damped { (self.lambda_max * self.lambda_max * (1.0 - (sigma / self.eps).powi(2))).max(1e-12) } else { 0.0 };
-        let mut ad = a;
-        for i in 0..NT {
-            ad[(i, i)] += l2;
-        }
-        Cholesky::new(ad).map(|ch| (ch, sigma, damped))
+        let l2 = (self.lambda_max * self.lambda_max * (1.0 - (sigma / self.eps).powi(2))).max(1e-12);
+        rows.cholesky(l2).then_some((sigma, true))
     }
 
     fn apply(&mut self, dnu: &VV) -> bool {
@@ -628,7 +872,7 @@ impl InverseKinematics {
         let first = !self.initialized;
         if first {
             // Place the base so that the CoG of the comfort pose is at the target.
-            self.kin.update(&self.model, &self.q).map_err(|_| "forward kinematics failed")?;
+            self.kin.update_bodies(&self.model, &self.q).map_err(|_| "forward kinematics failed")?;
             self.q.base_position += t.cog_m - self.kin.com();
             self.q.base_orientation = nalgebra::UnitQuaternion::from_rotation_matrix(&rd[2]);
         }
@@ -636,7 +880,7 @@ impl InverseKinematics {
         let mut e = VT::zeros();
         let mut it = 0;
         loop {
-            self.kin.update(&self.model, &self.q).map_err(|_| "forward kinematics failed")?;
+            self.forward_kinematics()?;
             self.task_error(t, &rd, &mut e);
             let en = e.norm();
             if !en.is_finite() {
@@ -647,10 +891,11 @@ impl InverseKinematics {
                 break;
             }
             self.jacobian().map_err(|_| "Jacobian failed")?;
-            let (ch, sigma, damped) = self.factor().ok_or("singular task Jacobian")?;
+            let (sigma, damped) = self.factor().ok_or("singular task Jacobian")?;
             self.status.sigma_min = sigma;
             self.status.damped |= damped;
-            let mut dnu: VV = self.jw.transpose() * ch.solve(&e);
+            let rows = &*self.rows;
+            let mut dnu: VV = rows.jw_t(&rows.solve(&e));
             if it == 0 {
                 // Null-space term of (3.5): −α t_c W⁻¹ ∂H/∂qᵀ, projected by (E − J# J).
                 let mut z = VV::zeros();
@@ -658,13 +903,13 @@ impl InverseKinematics {
                     for k in 0..NJ {
                         z[6 + k] = -self.alpha * dt_s * self.winv[6 + k] * self.grad_h(k, self.q.joints[k]);
                     }
-                    let jz: VT = self.jac * z;
-                    z -= self.jw.transpose() * ch.solve(&jz);
+                    let jz: VT = rows.j_mul(&z);
+                    z -= rows.jw_t(&rows.solve(&jz));
                 }
                 dnu += z;
                 let wd = Self::task_rate(w);
-                self.qdot = self.jw.transpose() * ch.solve(&wd) + z / dt_s;
-                self.cog_vel = self.jac.fixed_rows::<3>(12) * self.qdot;
+                self.qdot = rows.jw_t(&rows.solve(&wd)) + z / dt_s;
+                self.cog_vel = rows.cog_rows(&self.qdot);
             }
             if !self.apply(&dnu) {
                 return Err("integration failed");
