@@ -63,7 +63,7 @@ use crate::local::ik::gear_ratio;
 use crate::local::stabilization::inclinations_from_rotation;
 use crate::model::{Configuration, FrameId, Kinematics, Model};
 use gaitflow_framework::prelude::*;
-use nalgebra::{DVector, Matrix3, Matrix3xX, Vector2, Vector3, Vector4};
+use nalgebra::{DVector, Isometry3, Matrix3, Matrix3xX, Vector2, Vector3, Vector4};
 
 use crate::local::FootWrenches;
 
@@ -310,6 +310,9 @@ pub struct SimulatedRobot {
     com_jac: Matrix3xX<f64>,
     gear: JointVector,
     soles: [FrameId; 2],
+    /// World poses of the sole frames for `kin` (the forward kinematics of each tick skips
+    /// the poses of all other frames: `Kinematics::update_bodies`).
+    sole_pose: [Isometry3<f64>; 2],
     imu: FrameId,
     /// Foot of each contact point (0 right, 1 left), `None` for body points.
     contact_foot: Vec<Option<usize>>,
@@ -428,7 +431,7 @@ impl SimulatedRobot {
 
     fn foot_wrenches(&self) -> FootWrenches {
         let mut f = FootWrenches::default();
-        let sole = [self.kin.frame_position(self.soles[0]), self.kin.frame_position(self.soles[1])];
+        let sole = [self.sole_pose[0].translation.vector, self.sole_pose[1].translation.vector];
         for (c, foot) in self.sim.contacts().iter().zip(&self.contact_foot) {
             if let (Some(i), true) = (foot, c.active) {
                 f.force_n[*i] += c.force;
@@ -542,6 +545,7 @@ impl BlockKind for SimulatedRobot {
         let initial = sim.configuration().clone();
         let n = sim.model().n_joints();
         kin.update(sim.model(), &initial).map_err(|e| e.to_string())?;
+        let sole_pose = [*kin.frame_pose(soles[0]), *kin.frame_pose(soles[1])];
         b.no_direct_feedthrough();
         Ok(SimulatedRobot {
             sim0: sim.clone(),
@@ -550,6 +554,7 @@ impl BlockKind for SimulatedRobot {
             com_jac,
             gear,
             soles,
+            sole_pose,
             imu,
             contact_foot,
             sole_elements,
@@ -618,7 +623,10 @@ impl Block for SimulatedRobot {
             self.sim.step().map_err(|e| Fault::new(format!("simulation: {e}")))?;
         }
         let q = self.sim.configuration();
-        self.kin.update(self.sim.model(), q).map_err(|e| Fault::new(e.to_string()))?;
+        self.kin.update_bodies(self.sim.model(), q).map_err(|e| Fault::new(e.to_string()))?;
+        for i in 0..2 {
+            self.sole_pose[i] = self.kin.compute_frame_pose(self.sim.model(), self.soles[i]).map_err(|e| Fault::new(e.to_string()))?;
+        }
         let body = self.body_truth();
         let feet = self.foot_wrenches();
         let cog = self.kin.com();
@@ -661,7 +669,7 @@ impl Block for SimulatedRobot {
         for i in 0..2 {
             // The FTS measures in its own (sole) frame; its reading is rotated back with the
             // foot orientation.
-            let r = self.kin.frame_pose(self.soles[i]).rotation.to_rotation_matrix().into_inner();
+            let r = self.sole_pose[i].rotation.to_rotation_matrix().into_inner();
             let m = self.sensors.fts[i].update(rng, &Wrench::new(r.transpose() * feet.force_n[i], r.transpose() * feet.torque_nm[i]));
             measured.force_n[i] = r * m.wrench.force_n;
             measured.torque_nm[i] = r * m.wrench.torque_nm;
