@@ -28,6 +28,9 @@ pub struct Aba {
     pub mass_scale: f64,
     s: Vec<Vector6<f64>>,
     x_up: Vec<Matrix6<f64>>,
+    /// `E` and `r` of `x_up` (`[E 0; −E r× E]`), for [`congruence`].
+    x_rot: Vec<Matrix3<f64>>,
+    x_trans: Vec<Vector3<f64>>,
     rot: Vec<Matrix3<f64>>,
     pos: Vec<Vector3<f64>>,
     vel: Vec<Vector6<f64>>,
@@ -44,6 +47,36 @@ pub struct Aba {
     acc: Vec<Vector6<f64>>,
     zero_extra: Vec<f64>,
     n_joints: usize,
+}
+
+/// `Xᵀ I X` for the motion transform `X = [E 0; −E r× E]` (RBDA eq. 2.24) and a symmetric
+/// 6 × 6 (articulated) inertia `I = [A B; Bᵀ C]`: with `A' = Eᵀ A E`, `B' = Eᵀ B E`,
+/// `C' = Eᵀ C E`,
+///
+/// ```text
+/// Xᵀ I X = [A' + r× B'ᵀ − T r×   T ;  Tᵀ   C'],   T = B' + r× C'
+/// ```
+///
+/// (expand `[Eᵀ −(r×)ᵀEᵀ; 0 Eᵀ] I X` with `(r×)ᵀ = −r×`). The ABA's pass 2 (RBDA Table 7.1,
+/// `I^A_λ += Xᵀ I^a X`) needs it once per body; about 270 multiplications instead of the 432
+/// of two dense 6 × 6 products, equal up to round-off (test below).
+fn congruence(e: &Matrix3<f64>, r: &Vector3<f64>, i: &Matrix6<f64>) -> Matrix6<f64> {
+    let a = i.fixed_view::<3, 3>(0, 0).into_owned();
+    let b = i.fixed_view::<3, 3>(0, 3).into_owned();
+    let c = i.fixed_view::<3, 3>(3, 3).into_owned();
+    let et = e.transpose();
+    let a1 = et * a * e;
+    let b1 = et * b * e;
+    let c1 = et * c * e;
+    let rx = skew(r);
+    let t = b1 + rx * c1;
+    let tl = a1 + rx * b1.transpose() - t * rx;
+    let mut out = Matrix6::zeros();
+    out.fixed_view_mut::<3, 3>(0, 0).copy_from(&tl);
+    out.fixed_view_mut::<3, 3>(0, 3).copy_from(&t);
+    out.fixed_view_mut::<3, 3>(3, 0).copy_from(&t.transpose());
+    out.fixed_view_mut::<3, 3>(3, 3).copy_from(&c1);
+    out
 }
 
 fn mv(v: &Vector6<f64>) -> MotionVector {
@@ -72,6 +105,8 @@ impl Aba {
             mass_scale: 1.0,
             s,
             x_up: vec![Matrix6::identity(); nb],
+            x_rot: vec![Matrix3::identity(); nb],
+            x_trans: vec![Vector3::zeros(); nb],
             rot: vec![Matrix3::identity(); nb],
             pos: vec![Vector3::zeros(); nb],
             vel: vec![Vector6::zeros(); nb],
@@ -121,7 +156,9 @@ impl Aba {
             if i > 0 {
                 let p = bodies[i].parent.map_or(0, |b| b.index());
                 let (r, t) = joint_relative(model, i, q.joints[i - 1]);
-                self.x_up[i] = SpatialTransform::new(r.transpose(), t).to_matrix();
+                self.x_rot[i] = r.transpose();
+                self.x_trans[i] = t;
+                self.x_up[i] = SpatialTransform::new(self.x_rot[i], t).to_matrix();
                 self.pos[i] = self.pos[p] + self.rot[p] * t;
                 self.rot[i] = self.rot[p] * r;
                 let vj = self.s[i] * nu[6 + i - 1];
@@ -265,7 +302,7 @@ impl Aba {
             let pa = self.pa[i] + ia * self.c[i] + uu * (u / d);
             let x = &self.x_up[i];
             let p = bodies[i].parent.map_or(0, |b| b.index());
-            self.ia[p] += x.transpose() * ia * x;
+            self.ia[p] += congruence(&self.x_rot[i], &self.x_trans[i], &ia);
             self.pa[p] += x.transpose() * pa;
             self.uu[i] = uu;
             self.d[i] = d;
@@ -354,6 +391,24 @@ mod tests {
 
     fn rel_err(a: &DVector<f64>, b: &DVector<f64>) -> f64 {
         (a - b).norm() / b.norm().max(1.0)
+    }
+
+    #[test]
+    fn congruence_equals_the_dense_product() {
+        let mut rng = Rng::new(20);
+        let mut worst: f64 = 0.0;
+        for _ in 0..200 {
+            let e = nalgebra::Rotation3::from_scaled_axis(rng.vec3(3.0)).into_inner();
+            let r = rng.vec3(0.5);
+            let m = Matrix6::from_fn(|_, _| rng.uniform(-10.0, 10.0));
+            let i = m * m.transpose();
+            let x = SpatialTransform::new(e, r).to_matrix();
+            let dense = x.transpose() * i * x;
+            let fast = congruence(&e, &r, &i);
+            worst = worst.max((fast - dense).amax() / dense.amax());
+        }
+        println!("congruence vs dense Xᵀ I X: worst relative difference {worst:.3e}");
+        assert!(worst <= 1e-12, "{worst:e}");
     }
 
     #[test]
