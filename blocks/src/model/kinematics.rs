@@ -553,6 +553,34 @@ mod tests {
     }
 
     #[test]
+    fn update_bodies_matches_update_bit_for_bit() {
+        let model = lola();
+        let mut rng = Rng::new(7);
+        let (mut full, mut light) = (Kinematics::new(&model), Kinematics::new(&model));
+        let (mut jf, mut jl) = (Matrix6xX::zeros(model.nv()), Matrix6xX::zeros(model.nv()));
+        let (mut gf, mut gl) = (Matrix3xX::zeros(model.nv()), Matrix3xX::zeros(model.nv()));
+        for _ in 0..5 {
+            let q = random_configuration(&model, &mut rng);
+            full.update(&model, &q).unwrap();
+            light.update_bodies(&model, &q).unwrap();
+            assert!(full.poses_current() && !light.poses_current());
+            assert_eq!(full.com(), light.com());
+            full.com_jacobian(&model, &mut gf).unwrap();
+            light.com_jacobian(&model, &mut gl).unwrap();
+            assert_eq!(gf, gl);
+            for (k, frame) in model.frames().iter().enumerate() {
+                let f = FrameId(k);
+                assert_eq!(light.compute_frame_pose(&model, f).unwrap(), *full.frame_pose(f), "{}", frame.name);
+                assert_eq!(full.compute_frame_pose(&model, f).unwrap(), *full.frame_pose(f), "{}", frame.name);
+                full.frame_jacobian(&model, f, &mut jf).unwrap();
+                light.frame_jacobian(&model, f, &mut jl).unwrap();
+                assert_eq!(jf, jl, "{}", frame.name);
+            }
+        }
+        assert!(light.compute_frame_pose(&model, FrameId(model.frames().len())).is_err());
+    }
+
+    #[test]
     fn wrong_sizes_are_errors_not_panics() {
         let model = testbot();
         let mut kin = Kinematics::new(&model);
