@@ -608,7 +608,7 @@ fn reach(w0: TaskSpace) -> impl Fn(f64) -> TaskSpace {
         let mut w = w0;
         let s = (t / 1.5).min(1.0);
         w.foot_rel_cog_m[0] += Vector3::new(0.45 * s, -0.4 * s, 0.3 * s);
-        w.foot_orient_rad[0] += Vector3::new(-0.6 * s, 0.0, -1.0 * s);
+        w.foot_orient_rad[0] += Vector3::new(-0.6 * s, 0.0, -s);
         w
     }
 }

@@ -274,6 +274,7 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     t
 }
 
+#[allow(clippy::needless_range_loop)] // row/column indices mirror J, J W⁻¹ Jᵀ and L
 impl TaskRows {
     /// `unit`: the joint columns of rows 18–21 (their 1s are set here); `leg`: the columns of
     /// the joints between the base and each foot.
@@ -363,7 +364,7 @@ impl TaskRows {
                 self.l[i][k] = s / self.l[k][k];
             }
             let d = self.a[i][i] + shift - dot(&self.l[i][..i], &self.l[i][..i]);
-            if !(d > 0.0) {
+            if d.is_nan() || d <= 0.0 {
                 return false;
             }
             self.l[i][i] = d.sqrt();
