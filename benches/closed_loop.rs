@@ -1,7 +1,7 @@
 //! Real-time factors of the closed loop, lockstep, no recording (release):
 //!
 //! - **full stack** (issue 7: "simulator + 1 kHz control + EKF + 50 Hz adaptation ≥ 20× real
-//!   time"): `graphs/push_in_place_adapt.ron` (the main job with the footstep adaptation of
+//!   time"): `graphs/push_in_place_full.ron`, i.e. `push_in_place_adapt.ron` (the main job with the footstep adaptation of
 //!   thesis ch. 6, pushed at 5.8 s) with the EKF of (5.8)–(5.19) as the adaptation's state
 //!   source `est`, wired with its own inputs as in `graphs/ablation/estimator_ekf.ron` (the
 //!   previous tick's `w_mod` through a `TaskSpaceDelay`, the IMU specific force); without
@@ -26,20 +26,6 @@ const FULL_TICKS: u64 = 14000;
 /// Issue 7: the full closed loop runs at least this many times faster than real time.
 const TARGET_RT: f64 = 20.0;
 
-/// The full stack of issue 7 (module doc), relative to `graphs/`.
-const FULL_STACK: &str = r#"(
-    include: "push_in_place_adapt.ron",
-    blocks: [
-        (name: "est", kind: "Ekf", rate: "local"),
-        (name: "wdelay", kind: "TaskSpaceDelay", rate: "local"),
-    ],
-    wires: [
-        "force.w_mod -> wdelay.u",
-        "wdelay.y -> est.w_mod",
-        "robot.acceleration_m_per_s2 -> est.acceleration_m_per_s2",
-    ],
-)"#;
-
 fn graphs() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("graphs")
 }
@@ -49,14 +35,8 @@ fn program(graph: &str) -> gaitflow_framework::Program {
     gaitflow_framework::build(spec, &gaitflow::registry()).unwrap_or_else(|e| panic!("{e}"))
 }
 
-fn full_stack() -> gaitflow_framework::Program {
-    let spec = gaitflow_framework::load_str(FULL_STACK, "full_stack_ekf_adapt.ron", &graphs(), &["record=Off".to_string()])
-        .unwrap_or_else(|e| panic!("{e}"));
-    gaitflow_framework::build(spec, &gaitflow::registry()).unwrap_or_else(|e| panic!("{e}"))
-}
-
 fn bench(c: &mut Criterion) {
-    let mut full = full_stack();
+    let mut full = program("push_in_place_full.ron");
     let mut closed = program("walk_in_place.ron");
     let mut open = program("walking_controller_open_loop.ron");
     let opts = RunOptions { profile: false, ..RunOptions::default() };
