@@ -4,51 +4,9 @@
 //! 20 N s push and seeds. The table (fell, time of the fall, max |φ|) is printed
 //! (`--nocapture`).
 
-use gaitflow_framework::golden::Recording;
-use gaitflow_framework::{RunOptions, build, load_file};
-use std::path::Path;
-use std::time::Instant;
+mod common;
 
-struct Verdict {
-    fell_at_s: f64,
-    max_inclination_rad: [f64; 2],
-    summary: String,
-    real_time_factor: f64,
-}
-
-fn graph(name: &str) -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("graphs").join(name)
-}
-
-/// A push from behind at t = 5.8 s at 1.2 m height, half-sine of 0.2244 s (as in
-/// push_in_place.ron), with the given impulse (20 N s: 140 N peak).
-fn push(impulse_ns: f64) -> String {
-    let peak = impulse_ns * std::f64::consts::PI / (2.0 * 0.2244);
-    format!(
-        "blocks.robot.params.pushes=[(start_s: 5.8, duration_s: 0.2244, peak_force_n: {peak}, direction_rad: 0.0, height_m: 1.2, profile: HalfSine)]"
-    )
-}
-
-fn run(name: &str, sets: &[String], seconds: f64) -> Verdict {
-    let mut sets: Vec<String> = sets.to_vec();
-    sets.push("record=Only([\"monitor.*\"])".into());
-    sets.push(format!("duration_s={seconds}"));
-    let spec = load_file(&graph(name), &sets).unwrap_or_else(|e| panic!("{e}"));
-    let mut p = build(spec, &gaitflow::registry()).unwrap_or_else(|e| panic!("{e}"));
-    let ticks = p.default_ticks(seconds);
-    let t = Instant::now();
-    let (report, bytes) = p.run_to_mcap(ticks, None, &RunOptions::default()).unwrap_or_else(|e| panic!("{name}: {e}"));
-    let wall = t.elapsed().as_secs_f64();
-    let rec = Recording::from_mcap(&bytes).unwrap();
-    let last = |topic: &str| rec.series(topic).and_then(|s| s.last().map(|(_, v)| (*v).clone())).unwrap_or_else(|| panic!("no {topic}"));
-    let pair = |v: serde_json::Value| [v[0].as_f64().unwrap(), v[1].as_f64().unwrap()];
-    Verdict {
-        fell_at_s: last("/monitor/fell_at_s").as_f64().unwrap(),
-        max_inclination_rad: pair(last("/monitor/max_inclination_rad")),
-        summary: report.summaries.iter().map(|(b, s)| format!("{b}:\n{s}")).collect::<Vec<_>>().join("\n"),
-        real_time_factor: seconds / wall,
-    }
-}
+use common::{Verdict, push, run};
 
 fn row(variant: &str, seed: u64, v: &Verdict) -> String {
     let fell = if v.fell_at_s >= 0.0 { format!("yes  {:6.2}", v.fell_at_s) } else { "no        ".to_string() };

@@ -7,43 +7,15 @@
 //! holds: the capture-point graph runs, modifies steps after the push, is deterministic, and
 //! without a push walks in place as the plain stack does.
 
-use gaitflow_framework::golden::Recording;
-use gaitflow_framework::{RunOptions, build, load_file};
-use std::path::Path;
+mod common;
 
-struct Verdict {
-    fell_at_s: f64,
-    max_inclination_rad: [f64; 2],
-    modifications: u64,
-    summary: String,
-    bytes: Vec<u8>,
-}
-
-fn graph(name: &str) -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("graphs").join(name)
-}
+use common::{Verdict, run_recording};
 
 /// 20 N s = 140 N peak of the 0.2244 s half-sine (push_in_place_adapt.ron header).
 const PUSH_20NS: &str = "blocks.robot.params.pushes=[(start_s: 5.8, duration_s: 0.2244, peak_force_n: 140.0, direction_rad: 0.0, height_m: 1.2, profile: HalfSine)]";
 
 fn run(name: &str, sets: &[String], seconds: f64) -> Verdict {
-    let mut sets: Vec<String> = sets.to_vec();
-    sets.push("record=Only([\"monitor.*\", \"adapt.modification\", \"adapt.modifications\"])".into());
-    sets.push(format!("duration_s={seconds}"));
-    let spec = load_file(&graph(name), &sets).unwrap_or_else(|e| panic!("{e}"));
-    let mut p = build(spec, &gaitflow::registry()).unwrap_or_else(|e| panic!("{e}"));
-    let ticks = p.default_ticks(seconds);
-    let (report, bytes) = p.run_to_mcap(ticks, None, &RunOptions::default()).unwrap_or_else(|e| panic!("{name}: {e}"));
-    let rec = Recording::from_mcap(&bytes).unwrap();
-    let last = |topic: &str| rec.series(topic).and_then(|s| s.last().map(|(_, v)| (*v).clone()));
-    let pair = |v: serde_json::Value| [v[0].as_f64().unwrap(), v[1].as_f64().unwrap()];
-    Verdict {
-        fell_at_s: last("/monitor/fell_at_s").and_then(|v| v.as_f64()).expect("/monitor/fell_at_s"),
-        max_inclination_rad: pair(last("/monitor/max_inclination_rad").expect("/monitor/max_inclination_rad")),
-        modifications: last("/adapt/modifications").and_then(|v| v.as_u64()).unwrap_or(0),
-        summary: report.summaries.iter().map(|(b, s)| format!("{b}: {s}")).collect::<Vec<_>>().join("\n"),
-        bytes,
-    }
+    run_recording(name, sets, seconds, &["adapt.modification", "adapt.modifications"])
 }
 
 #[test]

@@ -53,8 +53,8 @@
 //! 1 cm count threshold; max |φx|, |φy| 0.0017, 0.0070 rad).
 
 use super::FootModification;
+use super::ModifiedStepCounter;
 use super::footstep::StepWindows;
-use super::inclination::compensation;
 use crate::prediction::input::Plane;
 use crate::signals::{Foot, PlannedMotion};
 use gaitflow_framework::prelude::*;
@@ -148,8 +148,7 @@ pub struct CapturePointCore {
     pub params: CapturePointParams,
     last: FootModification,
     sequence: u64,
-    counted_step: Option<u64>,
-    modifications: u64,
+    modified_steps: ModifiedStepCounter,
     /// The unbounded `gain · Δp + offset` of the last call, `T`, m.
     pub unbounded_m: [f64; 2],
 }
@@ -161,15 +160,14 @@ impl CapturePointCore {
             params,
             last: FootModification::default(),
             sequence: 0,
-            counted_step: None,
-            modifications: 0,
+            modified_steps: ModifiedStepCounter::default(),
             unbounded_m: [0.0; 2],
         })
     }
 
     /// Running count of modified steps.
     pub fn modifications(&self) -> u64 {
-        self.modifications
+        self.modified_steps.count()
     }
 
     /// The box `P` for a swing foot (`[(lo, hi)]` for `x`, `y`).
@@ -228,22 +226,10 @@ impl CapturePointCore {
         let incl_ok = incl.iter().all(|v| v.is_finite());
         out.predicted_inclination_t1_rad = if incl_ok { incl } else { [0.0; 2] };
         if self.params.inclination_compensation && incl_ok {
-            let (s1, _) = motion.local_sample_at(w.t1_s);
-            let sw = w.swing_foot.min(1);
-            let l = s1.feet[sw].p - s1.feet[1 - sw].p;
-            let c = compensation(incl, [0.0, 0.0], [l[0], l[1]], out.dl_m);
-            if [c.dc_phi_x, c.dc_phi_y, c.dz_sw_geometric_m].iter().all(|v| v.is_finite()) {
-                out.dc_phi = [c.dc_phi_x, c.dc_phi_y];
-                out.dz_sw_geometric_m = c.dz_sw_geometric_m;
-            } else {
-                out.fault = true;
-            }
+            // The current inclination stands in for the predicted one (module doc).
+            out.compensate_inclination(motion, &w);
         }
-        let big = out.dl_m[0].hypot(out.dl_m[1]) > self.params.count_threshold_m;
-        if big && self.counted_step != Some(w.step_index) {
-            self.counted_step = Some(w.step_index);
-            self.modifications += 1;
-        }
+        self.modified_steps.observe(w.step_index, out.dl_m, self.params.count_threshold_m);
         self.last = out;
         out
     }

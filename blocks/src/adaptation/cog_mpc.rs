@@ -39,9 +39,9 @@
 //! gradient is exact), `count_threshold_m` (0.01). No allocation in `step` after the first
 //! call.
 
+use super::ModifiedStepCounter;
 use super::cog::{CogOptimizer, CogParams, ExtState, ParamUpdate};
 use super::footstep::StepWindows;
-use super::inclination::compensation;
 use super::{CogModification, FootModification};
 use crate::prediction::init::init_reduced;
 use crate::prediction::input::{Plane, PredictionInput};
@@ -137,8 +137,7 @@ pub struct CogMpcCore {
     planes: [PlaneMpc; 2],
     sequence: u64,
     last_mod: FootModification,
-    counted_step: Option<u64>,
-    modifications: u64,
+    modified_steps: ModifiedStepCounter,
 }
 
 impl CogMpcCore {
@@ -164,14 +163,13 @@ impl CogMpcCore {
             params,
             sequence: 0,
             last_mod: FootModification::default(),
-            counted_step: None,
-            modifications: 0,
+            modified_steps: ModifiedStepCounter::default(),
         })
     }
 
     /// Running count of modified steps.
     pub fn modifications(&self) -> u64 {
-        self.modifications
+        self.modified_steps.count()
     }
 
     /// The optimised input trajectory of a plane (for studies and tests).
@@ -292,22 +290,9 @@ impl CogMpcCore {
                 };
                 m.predicted_inclination_t1_rad = if phi_t1.iter().all(|v| v.is_finite()) { phi_t1 } else { [0.0; 2] };
                 if self.params.inclination_compensation {
-                    let (s1, _) = motion.local_sample_at(w.t1_s);
-                    let sw = w.swing_foot.min(1);
-                    let l = s1.feet[sw].p - s1.feet[1 - sw].p;
-                    let c = compensation(m.predicted_inclination_t1_rad, [0.0, 0.0], [l[0], l[1]], m.dl_m);
-                    if [c.dc_phi_x, c.dc_phi_y, c.dz_sw_geometric_m].iter().all(|v| v.is_finite()) {
-                        m.dc_phi = [c.dc_phi_x, c.dc_phi_y];
-                        m.dz_sw_geometric_m = c.dz_sw_geometric_m;
-                    } else {
-                        m.fault = true;
-                    }
+                    m.compensate_inclination(motion, &w);
                 }
-                let big = m.dl_m[0].hypot(m.dl_m[1]) > self.params.count_threshold_m;
-                if big && self.counted_step != Some(w.step_index) {
-                    self.counted_step = Some(w.step_index);
-                    self.modifications += 1;
-                }
+                self.modified_steps.observe(w.step_index, m.dl_m, self.params.count_threshold_m);
                 m
             }
             _ => FootModification { valid: false, sequence: self.sequence, time_s: t0, ..Default::default() },

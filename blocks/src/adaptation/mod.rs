@@ -142,6 +142,49 @@ pub struct FootModification {
 }
 gaitflow_framework::impl_signal!(FootModification, "gaitflow::FootModification");
 
+impl FootModification {
+    /// Sets the geometric part of Γ, `Δc_φ` (6.28), (6.29) and the first term of (6.31), from
+    /// `predicted_inclination_t1_rad` and the current `dl_m`, for the step of `w`: the ideal
+    /// step `L_id` is the swing foot's landing point relative to the stance foot in `T` at
+    /// `t1`. A non-finite result leaves both unchanged and sets `fault`.
+    pub fn compensate_inclination(&mut self, motion: &crate::signals::PlannedMotion, w: &footstep::StepWindows) {
+        let (s1, _) = motion.local_sample_at(w.t1_s);
+        let sw = w.swing_foot.min(1);
+        let l = s1.feet[sw].p - s1.feet[1 - sw].p;
+        let c = inclination::compensation(self.predicted_inclination_t1_rad, [0.0, 0.0], [l[0], l[1]], self.dl_m);
+        if [c.dc_phi_x, c.dc_phi_y, c.dz_sw_geometric_m].iter().all(|v| v.is_finite()) {
+            self.dc_phi = [c.dc_phi_x, c.dc_phi_y];
+            self.dz_sw_geometric_m = c.dz_sw_geometric_m;
+        } else {
+            self.fault = true;
+        }
+    }
+}
+
+/// Running count of modified steps (the adapters' `modifications` output, read by
+/// `WalkingMonitor.footstep_modifications`): a step counts once, the first time its `|ΔL|`
+/// exceeds the threshold.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ModifiedStepCounter {
+    counted_step: Option<u64>,
+    count: u64,
+}
+
+impl ModifiedStepCounter {
+    /// Observes one result for `step_index`.
+    pub fn observe(&mut self, step_index: u64, dl_m: [f64; 2], threshold_m: f64) {
+        if dl_m[0].hypot(dl_m[1]) > threshold_m && self.counted_step != Some(step_index) {
+            self.counted_step = Some(step_index);
+            self.count += 1;
+        }
+    }
+
+    /// Steps counted so far.
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+}
+
 /// Horizontal foot position offsets handed to the pattern generator (module doc), planning
 /// frame, m (`z` is always 0).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]

@@ -44,9 +44,9 @@
 //!   optimization result").
 
 use super::FootModification;
+use super::ModifiedStepCounter;
 use super::coupled::{CoupledParams, SpatialFootstep, to_local, to_planning};
 use super::footstep::{MotionGrid, PlanarFootstep, ProblemAParams, StepWindows};
-use super::inclination::compensation;
 use super::newton::SolveStatus;
 use crate::obstacles::{
     SafeFootholdsParams, SafeRegions, Scene, SwingSide, closest_valid, closest_valid_exact, find_convex_regions, penalty,
@@ -120,8 +120,7 @@ pub struct FootstepOptimizerCore {
     planes: [PlanarFootstep; 2],
     last: FootModification,
     sequence: u64,
-    counted_step: Option<u64>,
-    modifications: u64,
+    modified_steps: ModifiedStepCounter,
     grid: MotionGrid,
     grid_key: Option<(u64, u64, usize)>,
     spatial: SpatialFootstep,
@@ -188,8 +187,7 @@ impl FootstepOptimizerCore {
             planes,
             last: FootModification::default(),
             sequence: 0,
-            counted_step: None,
-            modifications: 0,
+            modified_steps: ModifiedStepCounter::default(),
             grid,
             grid_key: None,
         })
@@ -197,7 +195,7 @@ impl FootstepOptimizerCore {
 
     /// Running count of modified steps.
     pub fn modifications(&self) -> u64 {
-        self.modifications
+        self.modified_steps.count()
     }
 
     /// The plane solver (for studies and tests).
@@ -385,23 +383,9 @@ impl FootstepOptimizerCore {
         }
         out.predicted_inclination_t1_rad = if phi_t1.iter().all(|v| v.is_finite()) { phi_t1 } else { [0.0; 2] };
         if self.params.inclination_compensation {
-            // Ideal step L_id: landing point of the swing foot relative to the stance foot in T.
-            let (s1, _) = motion.local_sample_at(w.t1_s);
-            let sw = w.swing_foot.min(1);
-            let l = s1.feet[sw].p - s1.feet[1 - sw].p;
-            let c = compensation(out.predicted_inclination_t1_rad, [0.0, 0.0], [l[0], l[1]], out.dl_m);
-            if [c.dc_phi_x, c.dc_phi_y, c.dz_sw_geometric_m].iter().all(|v| v.is_finite()) {
-                out.dc_phi = [c.dc_phi_x, c.dc_phi_y];
-                out.dz_sw_geometric_m = c.dz_sw_geometric_m;
-            } else {
-                out.fault = true;
-            }
+            out.compensate_inclination(motion, &w);
         }
-        let big = out.dl_m[0].hypot(out.dl_m[1]) > self.params.count_threshold_m;
-        if big && self.counted_step != Some(w.step_index) {
-            self.counted_step = Some(w.step_index);
-            self.modifications += 1;
-        }
+        self.modified_steps.observe(w.step_index, out.dl_m, self.params.count_threshold_m);
         self.last = out;
         out
     }
