@@ -6,7 +6,7 @@
 //! and vertical trajectories when their breakpoints lie on the grid). ZMP, load factors,
 //! moments and force are interpolated linearly; contact flags come from the phase table.
 
-use super::quintic::hermite5;
+use super::quintic::{eval_coefficients, hermite5, quintic_coefficients};
 use crate::signals::{Kin1, Kin3, MotionSample, PhaseInterval, PlannedMotion, Pose2};
 use nalgebra::{Vector2, Vector3};
 
@@ -61,6 +61,55 @@ pub fn interpolate(a: &MotionSample, b: &MotionSample, h: f64, tau: f64) -> Moti
     }
 }
 
+/// Number of coordinates [`interpolate`] evaluates with [`hermite5`]: `cog`, `body` and both
+/// feet (three each) and the three headings.
+const HERMITE_COORDS: usize = 15;
+
+/// The quintic coefficients ([`quintic_coefficients`], as [`hermite5`] computes them) of every
+/// Hermite-interpolated coordinate of the segment from `a` to `b`, `h` apart, in the order of
+/// [`eval_segment`].
+fn segment_coefficients(a: &MotionSample, b: &MotionSample, h: f64, out: &mut [[f64; 6]; HERMITE_COORDS]) {
+    let mut k = 0;
+    for (x, y) in [(&a.cog, &b.cog), (&a.body, &b.body), (&a.feet[0], &b.feet[0]), (&a.feet[1], &b.feet[1])] {
+        for i in 0..3 {
+            out[k] = quintic_coefficients(h, x.p[i], x.v[i], x.a[i], y.p[i], y.v[i], y.a[i]);
+            k += 1;
+        }
+    }
+    for (x, y) in [(&a.feet_yaw[0], &b.feet_yaw[0]), (&a.feet_yaw[1], &b.feet_yaw[1]), (&a.body_yaw, &b.body_yaw)] {
+        out[k] = quintic_coefficients(h, x.p, x.v, x.a, y.p, y.v, y.a);
+        k += 1;
+    }
+}
+
+/// [`interpolate`]`(a, b, h, tau)` into `out` from the segment's coefficients `c`
+/// ([`segment_coefficients`]): the same operations ([`eval_coefficients`] of the same
+/// coefficients, the same linear interpolations), so bitwise the same sample.
+#[inline]
+fn eval_segment(c: &[[f64; 6]; HERMITE_COORDS], a: &MotionSample, b: &MotionSample, h: f64, tau: f64, out: &mut MotionSample) {
+    let mut k = 0;
+    let [f1, f2] = &mut out.feet;
+    for kin in [&mut out.cog, &mut out.body, f1, f2] {
+        for i in 0..3 {
+            (kin.p[i], kin.v[i], kin.a[i]) = eval_coefficients(&c[k], tau);
+            k += 1;
+        }
+    }
+    let [y1, y2] = &mut out.feet_yaw;
+    for kin in [y1, y2, &mut out.body_yaw] {
+        (kin.p, kin.v, kin.a) = eval_coefficients(&c[k], tau);
+        k += 1;
+    }
+    let s = if h > 0.0 { (tau / h).clamp(0.0, 1.0) } else { 0.0 };
+    let l2 = |x: &Vector2<f64>, y: &Vector2<f64>| Vector2::new(lerp(x[0], y[0], s), lerp(x[1], y[1], s));
+    out.zmp_m = l2(&a.zmp_m, &b.zmp_m);
+    out.rho = [lerp(a.rho[0], b.rho[0], s), lerp(a.rho[1], b.rho[1], s)];
+    out.force_n = a.force_n + (b.force_n - a.force_n) * s;
+    out.t_id_nm = l2(&a.t_id_nm, &b.t_id_nm);
+    out.inclination_d_rad = l2(&a.inclination_d_rad, &b.inclination_d_rad);
+    out.contact = a.contact;
+}
+
 /// Outcome of evaluating a motion at a time.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Lookup {
@@ -106,6 +155,62 @@ impl PlannedMotion {
         (s, Lookup::Inside)
     }
 
+    /// [`local_sample_at`](Self::local_sample_at)`(t0_s + i·dt_s)` for `i` in `0..n`, passed to
+    /// `f(i, sample, lookup)`: the sampling of a motion onto a prediction grid (thesis 6.4.1).
+    /// Bitwise the same samples and cases as `local_sample_at` (the same operations,
+    /// `blocks/tests/prediction_sampling.rs`), cheaper: the rotation into the planning frame is
+    /// computed once, the quintic coefficients of a segment of the motion's grid (three
+    /// divisions per coordinate) once for all grid points on it (the prediction grid of 1–3 ms
+    /// puts one to five points on a 5 ms segment), and the sample is built in place.
+    pub fn local_samples(&self, t0_s: f64, dt_s: f64, n: usize, mut f: impl FnMut(usize, &MotionSample, Lookup)) {
+        let h = self.dt_s;
+        let (Some(last), true) = (self.samples.last(), h > 0.0) else {
+            for i in 0..n {
+                let (s, l) = self.local_sample_at(t0_s + i as f64 * dt_s);
+                f(i, &s, l);
+            }
+            return;
+        };
+        let ns = self.samples.len();
+        let (sn, cs) = self.origin.yaw_rad.sin_cos();
+        let mut s = MotionSample::default();
+        // The coefficients of the segment `seg` (grid points on one segment share them).
+        let (mut seg, mut coef) = (usize::MAX, [[0.0; 6]; HERMITE_COORDS]);
+        for i in 0..n {
+            let t = t0_s + i as f64 * dt_s;
+            // The cases of `sample_at`, in its order and with its arithmetic.
+            let x = (t - self.t0_s) / h;
+            let lookup = if !(x.is_finite()) || x < 0.0 {
+                s = self.samples[0];
+                Lookup::Before
+            } else {
+                let j = x as usize; // `floor` for a finite `x ≥ 0` (saturating)
+                if j >= ns - 1 {
+                    if j == ns - 1 && x - (j as f64) < 1e-9 {
+                        s = *last;
+                        Lookup::Inside
+                    } else {
+                        s = at_rest(*last);
+                        if self.at_rest_after_end { Lookup::AfterAtRest } else { Lookup::AfterMoving }
+                    }
+                } else {
+                    let tau = (x - j as f64) * h;
+                    if seg != j {
+                        segment_coefficients(&self.samples[j], &self.samples[j + 1], h, &mut coef);
+                        seg = j;
+                    }
+                    eval_segment(&coef, &self.samples[j], &self.samples[j + 1], h, tau, &mut s);
+                    if let Some(ph) = self.phase_at(t) {
+                        s.contact = ph.contact;
+                    }
+                    Lookup::Inside
+                }
+            };
+            to_local_sc(&mut s, &self.origin, sn, cs);
+            f(i, &s, lookup);
+        }
+    }
+
     /// The phase interval containing `t_s` (`start ≤ t < end`; the last one is open-ended).
     pub fn phase_at(&self, t_s: f64) -> Option<&PhaseInterval> {
         let ph = self.phases();
@@ -126,6 +231,12 @@ impl PlannedMotion {
 /// frame into the frame `o` (rotation about z by `o.yaw_rad`, origin at `(o.x_m, o.y_m, 0)`).
 pub fn to_local(s: &mut MotionSample, o: &Pose2) {
     let (sn, cs) = o.yaw_rad.sin_cos();
+    to_local_sc(s, o, sn, cs);
+}
+
+/// [`to_local`] with `(sin, cos)` of `o.yaw_rad` given (computed once per motion).
+#[inline]
+fn to_local_sc(s: &mut MotionSample, o: &Pose2, sn: f64, cs: f64) {
     let rot = |v: &Vector3<f64>| Vector3::new(cs * v[0] + sn * v[1], -sn * v[0] + cs * v[1], v[2]);
     let rot2 = |v: &Vector2<f64>| Vector2::new(cs * v[0] + sn * v[1], -sn * v[0] + cs * v[1]);
     let shift = Vector3::new(o.x_m, o.y_m, 0.0);

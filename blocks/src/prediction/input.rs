@@ -21,7 +21,7 @@
 
 use crate::global::motion::Lookup;
 use crate::global::quintic::hermite5;
-use crate::signals::{Kin3, PlannedMotion};
+use crate::signals::{Kin3, MotionSample, PlannedMotion};
 use serde::{Deserialize, Serialize};
 
 /// Which plane a planar model describes ("can be formulated similarly for the y–z plane",
@@ -156,43 +156,64 @@ impl PredictionInput {
     /// width lateral); it bounds the feasible moments `[T_min, T_max]`: the centre of pressure
     /// stays within `[min h_fi − l/2, max h_fi + l/2]` over the feet planned on the ground, so
     /// `T = −(h_cop − c̄) F_z` with the planned vertical force `F_z`.
+    ///
+    /// Samples with [`PlannedMotion::local_samples`] (one pass, the motion's segment
+    /// coefficients shared by the grid points on a segment: issue 5, the sampling cost more
+    /// than a prediction); bitwise equal to [`fill_from_reference`](Self::fill_from_reference)
+    /// (`blocks/tests/prediction_sampling.rs`).
     pub fn fill_from(&mut self, motion: &PlannedMotion, plane: Plane, t0_s: f64, horizon_s: f64, dt_s: f64, foot_length_m: f64) {
         let n = Self::grid_len(horizon_s, dt_s);
         self.t0_s = t0_s;
         self.dt_s = dt_s;
         self.samples.clear();
         self.beyond_motion = false;
-        let hi = plane.horizontal_index();
+        motion.local_samples(t0_s, dt_s, n, |_, s, lookup| self.push_sample(s, lookup, plane, foot_length_m));
+    }
+
+    /// [`fill_from`](Self::fill_from) with one `PlannedMotion::local_sample_at` per grid point
+    /// (the reference the tests compare the one-pass sampling with).
+    pub fn fill_from_reference(&mut self, motion: &PlannedMotion, plane: Plane, t0_s: f64, horizon_s: f64, dt_s: f64, foot_length_m: f64) {
+        let n = Self::grid_len(horizon_s, dt_s);
+        self.t0_s = t0_s;
+        self.dt_s = dt_s;
+        self.samples.clear();
+        self.beyond_motion = false;
         for i in 0..n {
-            let t = t0_s + i as f64 * dt_s;
-            let (s, lookup) = motion.local_sample_at(t);
-            self.beyond_motion |= matches!(lookup, Lookup::AfterMoving | Lookup::Empty);
-            let feet = [PlanarKin::from_kin3(&s.feet[0], plane), PlanarKin::from_kin3(&s.feet[1], plane)];
-            let cbar = s.rho[0] * feet[0].x + s.rho[1] * feet[1].x;
-            let (mut lo, mut up) = (f64::INFINITY, f64::NEG_INFINITY);
-            for (f, c) in feet.iter().zip(s.contact) {
-                if c {
-                    lo = lo.min(f.x - 0.5 * foot_length_m);
-                    up = up.max(f.x + 0.5 * foot_length_m);
-                }
-            }
-            if !lo.is_finite() {
-                (lo, up) = (cbar, cbar);
-            }
-            let fz = s.force_n[2].max(0.0);
-            self.samples.push(PlanarSample {
-                body: PlanarKin::from_kin3(&s.body, plane),
-                feet,
-                cog: PlanarKin::from_kin3(&s.cog, plane),
-                rho: s.rho,
-                t_id_nm: plane.model_torque([s.t_id_nm[0], s.t_id_nm[1]]),
-                t_min_nm: -(up - cbar) * fz,
-                t_max_nm: -(lo - cbar) * fz,
-                phi_d_rad: -s.inclination_d_rad[hi],
-                cbar_m: cbar,
-                contact: s.contact,
-            });
+            let (s, lookup) = motion.local_sample_at(t0_s + i as f64 * dt_s);
+            self.push_sample(&s, lookup, plane, foot_length_m);
         }
+    }
+
+    /// Projects one sample in `T` onto `plane` and appends it.
+    #[inline]
+    fn push_sample(&mut self, s: &MotionSample, lookup: Lookup, plane: Plane, foot_length_m: f64) {
+        let hi = plane.horizontal_index();
+        self.beyond_motion |= matches!(lookup, Lookup::AfterMoving | Lookup::Empty);
+        let feet = [PlanarKin::from_kin3(&s.feet[0], plane), PlanarKin::from_kin3(&s.feet[1], plane)];
+        let cbar = s.rho[0] * feet[0].x + s.rho[1] * feet[1].x;
+        let (mut lo, mut up) = (f64::INFINITY, f64::NEG_INFINITY);
+        for (f, c) in feet.iter().zip(s.contact) {
+            if c {
+                lo = lo.min(f.x - 0.5 * foot_length_m);
+                up = up.max(f.x + 0.5 * foot_length_m);
+            }
+        }
+        if !lo.is_finite() {
+            (lo, up) = (cbar, cbar);
+        }
+        let fz = s.force_n[2].max(0.0);
+        self.samples.push(PlanarSample {
+            body: PlanarKin::from_kin3(&s.body, plane),
+            feet,
+            cog: PlanarKin::from_kin3(&s.cog, plane),
+            rho: s.rho,
+            t_id_nm: plane.model_torque([s.t_id_nm[0], s.t_id_nm[1]]),
+            t_min_nm: -(up - cbar) * fz,
+            t_max_nm: -(lo - cbar) * fz,
+            phi_d_rad: -s.inclination_d_rad[hi],
+            cbar_m: cbar,
+            contact: s.contact,
+        });
     }
 
     /// Fills the grid from a function of time (hand-made motions in tests and studies).
