@@ -22,15 +22,25 @@
 //! - `input_from_a_planned_sample`: the mapping of `MotionSample` to the model input.
 //! - `wall_contact_catches_a_fall`: (4.56)–(4.58): the generalised force equals `J_aᵀ F_a`
 //!   and a hand on a wall keeps the 0.3 rad case from falling.
+//! - `spatial_model_matches_the_matrix_reference` and
+//!   `closed_form_matches_the_matrix_reference_at_random_states`: the closed-form `M_s`, `h_s`
+//!   from precomputed mass moments (issue 5's speed work) against the point-mass form with full
+//!   3×3 matrices and an LU solve written out in this file: ≤ 1e-12 relative (rounding only),
+//!   along 267-step trajectories and at 4000 random states and 3-D inputs.
+//! - `grid_rows_equal_the_row_per_step`: the index-based Euler path on a `SpatialGrid`'s
+//!   precomputed rows against the row computed from the input at every step: bitwise.
+//! - `grid_from_a_planned_motion`: `SpatialGrid::fill_from` against `SpatialInput::from_sample`
+//!   of `local_sample_at` (equal) and its interpolation between grid points.
 //!
 //! Run: `cargo test -p gaitflow-blocks --test prediction_spatial -- --nocapture`.
 
 use gaitflow_blocks::prediction::spatial::{
-    SpatialInput, SpatialModel, SpatialParams, SpatialState, WallContact, a_it, euler_step, integrate_euler,
+    SpatialGrid, SpatialInput, SpatialModel, SpatialMotion, SpatialParams, SpatialState, WallContact, a_it, euler_step, integrate_euler,
 };
 use gaitflow_blocks::signals::{Kin3, MotionSample};
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 mod common;
+mod prediction_support;
 use common::allocations;
 
 #[global_allocator]
@@ -641,4 +651,157 @@ fn derivative_equals_eval_and_a_constant_input_equals_its_closure() {
         assert_eq!(a.len(), 268);
         assert_eq!(a, b);
     }
+}
+
+/// The closed-form mass matrix and bias (4.66) from precomputed mass moments against
+/// [`reference_rhs`] (point masses, full matrices, LU) at random states and random 3-D inputs:
+/// inclinations up to ±0.6 rad (both branches of the fast `sin_cos`), rates up to ±3 rad/s,
+/// every mass moving in `x`, `y` and `z` with independent velocities and accelerations, feet
+/// in and out of contact, planned moments and inclinations non-zero. The accelerations agree
+/// to 1e-12 relative to the largest reference acceleration of the state (rounding only).
+#[test]
+fn closed_form_matches_the_matrix_reference_at_random_states() {
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    let mut rnd = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    };
+    let wall = WallContact {
+        normal: Vector3::new(-1.0, 0.2, 0.0),
+        neutral_point_m: Vector3::new(0.4, 0.0, 0.0),
+        stiffness_n_per_m: 5000.0,
+        damping_n_s_per_m: 500.0,
+    };
+    let (mut worst, mut contacts, mut n) = (0.0f64, 0, 0);
+    for k in 0..4000 {
+        let params = if k % 4 == 3 { SpatialParams { wall: Some(wall), ..Default::default() } } else { SpatialParams::default() };
+        let model = SpatialModel::new(params);
+        let mut kin = |x: f64, y: f64, z: f64| Kin3 {
+            p: Vector3::new(x + 0.1 * rnd(), y + 0.05 * rnd(), z + 0.05 * rnd()),
+            v: Vector3::new(rnd(), 0.5 * rnd(), 0.5 * rnd()),
+            a: Vector3::new(5.0 * rnd(), 3.0 * rnd(), 4.0 * rnd()),
+        };
+        let mut u = standing(&params);
+        u.body = kin(0.02, 0.0, 0.9);
+        u.feet = [kin(0.1, -0.1, 0.02), kin(-0.1, 0.1, 0.02)];
+        u.hand = (k % 4 == 3).then(|| kin(0.35, 0.0, 1.1));
+        let mut r2 = || [rnd(), rnd()];
+        let [t0, t1] = r2();
+        u.t_id_nm = [30.0 * t0, 20.0 * t1];
+        let [d0, d1] = r2();
+        u.inclination_d_rad = [0.02 * d0, 0.02 * d1];
+        let q = Vector3::new(0.6 * rnd(), 0.6 * rnd(), 0.0);
+        let z_eq = model.equilibrium_height(q[0], q[1], &u).unwrap_or(0.0);
+        let st = SpatialState {
+            q: Vector3::new(q[0], q[1], z_eq + 0.002 * rnd() - 0.001),
+            qd: Vector3::new(3.0 * rnd(), 3.0 * rnd(), 0.3 * rnd()),
+        };
+        let e = model.eval(&st, &u);
+        assert!(!e.singular);
+        contacts += e.contact_force_n.iter().filter(|f| **f > 0.0).count();
+        let want = reference_rhs(&params, &st, &u);
+        let scale = want.qd.amax();
+        let rel = (e.derivative.qd - want.qd).amax() / scale;
+        assert!(rel <= 1e-12, "state {k}: {:?} vs {:?} ({rel:.2e})", e.derivative.qd, want.qd);
+        assert_eq!(e.derivative.q, st.qd);
+        worst = worst.max(rel);
+        n += 1;
+    }
+    println!("closed form vs matrix reference: {n} random states ({contacts} closed contacts), worst relative difference {worst:.2e}");
+    assert!(contacts > 1000, "too few closed contacts: {contacts}");
+}
+
+/// `SpatialGrid` with precomputed rows (the index-based Euler path of `integrate_euler`)
+/// against the same inputs returned by a closure at the grid times (the row computed from the
+/// input at every step): bitwise equal states, standing, swaying and on a wall, starting on
+/// the grid's first point and later, running past its end (held last input); started between
+/// grid points, with another Euler step or with rows of other masses the general path is taken
+/// (then trivially equal, checked too).
+#[test]
+fn grid_rows_equal_the_row_per_step() {
+    let wall = WallContact {
+        normal: Vector3::new(-1.0, 0.0, 0.0),
+        neutral_point_m: Vector3::new(0.5, 0.0, 0.0),
+        stiffness_n_per_m: 5000.0,
+        damping_n_s_per_m: 500.0,
+    };
+    let with_wall = SpatialParams { wall: Some(wall), ..Default::default() };
+    let mut on_wall = standing(&with_wall);
+    on_wall.hand = Some(point(0.2, 0.0, 1.2));
+    let sway = swaying(&SpatialParams::default());
+    let stand = standing(&SpatialParams::default());
+    let bits = |s: &SpatialState| [s.q.x, s.q.y, s.q.z, s.qd.x, s.qd.y, s.qd.z].map(f64::to_bits);
+    let (dt, n) = (3e-3, 267);
+    let mut compared = 0;
+    let mut grid = SpatialGrid::with_capacity(300);
+    type Case<'a> = (SpatialParams, Box<dyn Fn(f64) -> SpatialInput + 'a>, [f64; 2], [f64; 2]);
+    let cases: Vec<Case> = vec![
+        (SpatialParams::default(), Box::new(move |_| stand), [0.05, -0.03], [0.0, 0.0]),
+        (SpatialParams::default(), Box::new(|t| sway(t)), [0.02, 0.01], [0.1, 0.1]),
+        (with_wall, Box::new(move |_| on_wall), [0.3, 0.0], [0.0, 0.0]),
+    ];
+    for (params, motion, phi, phid) in &cases {
+        let model = SpatialModel::new(*params);
+        let t_grid = 0.25;
+        grid.fill_with(&model, t_grid, dt, 200, motion);
+        // The closure the general path reads: the grid's input at the nearest grid point, held
+        // outside the grid (what `SpatialGrid::input_ref` returns at the grid times).
+        let held = |t: f64| motion(t_grid + ((t - t_grid) / dt).round().clamp(0.0, 199.0) * dt);
+        let u0 = motion(t_grid);
+        let z = model.equilibrium_height(phi[0], phi[1], &u0).expect("a foot touches");
+        let z0 = SpatialState { q: Vector3::new(phi[0], phi[1], z), qd: Vector3::new(phid[0], phid[1], 0.0) };
+        let starts = [
+            (t_grid, dt, false, true),
+            (t_grid + 17.0 * dt, dt, false, true),
+            (t_grid + 1e-3, dt, false, false),
+            (t_grid, 1e-3, false, false),
+            (t_grid, dt, true, true),
+        ];
+        for (t0, step, other_masses, on_grid) in starts {
+            let m2 = if other_masses { SpatialModel::new(SpatialParams { foot_mass_kg: 2.5, ..*params }) } else { model };
+            let (mut a, mut b, mut c) = (Vec::new(), Vec::new(), Vec::new());
+            integrate_euler(&m2, t0, z0, &grid, step, n, |_, _, z| a.push(bits(z)));
+            integrate_euler(&m2, t0, z0, &|t: f64| grid.input_at(t), step, n, |_, _, z| b.push(bits(z)));
+            assert_eq!(a.len(), n + 1);
+            assert_eq!(a, b, "t0 {t0} step {step} other masses {other_masses}");
+            if on_grid {
+                integrate_euler(&m2, t0, z0, &held, step, n, |_, _, z| c.push(bits(z)));
+                assert_eq!(a, c, "t0 {t0}: grid vs closure");
+            }
+            compared += a.len();
+        }
+    }
+    // A constant input as a one-point grid equals the input read by reference.
+    let model = SpatialModel::default();
+    let u = standing(&model.params);
+    let z0 = start(&model, 0.05, -0.03, &u);
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    integrate_euler(&model, 0.0, z0, &SpatialGrid::constant(&model, &u), dt, n, |_, _, z| a.push(bits(z)));
+    integrate_euler(&model, 0.0, z0, &u, dt, n, |_, _, z| b.push(bits(z)));
+    assert_eq!(a, b);
+    println!("grid rows vs row per step: {compared} states bitwise equal");
+}
+
+/// `SpatialGrid::fill_from` on a planned walking motion: its inputs are
+/// `SpatialInput::from_sample` of `local_sample_at` at the grid times (equal), and
+/// between grid points `input_at` interpolates (exact on the grid points).
+#[test]
+fn grid_from_a_planned_motion() {
+    let m = prediction_support::walking_in_place();
+    let model = SpatialModel::default();
+    let mut grid = SpatialGrid::with_capacity(300);
+    let (t0, dt) = (m.t0_s + 0.01, 3e-3);
+    grid.fill_from(&model, &m, t0, 0.8, dt);
+    assert!(!grid.beyond_motion);
+    assert_eq!(grid.inputs().len(), 268);
+    for (i, u) in grid.inputs().iter().enumerate() {
+        let want = SpatialInput::from_sample(&m.local_sample_at(t0 + i as f64 * dt).0, &model.params);
+        assert_eq!(*u, want, "grid point {i}");
+    }
+    let mid = grid.input_at(t0 + 10.5 * dt);
+    let (a, b) = (&grid.inputs()[10], &grid.inputs()[11]);
+    assert!(mid.body.p.z > a.body.p.z.min(b.body.p.z) - 1e-9 && mid.body.p.z < a.body.p.z.max(b.body.p.z) + 1e-9);
+    assert_eq!(grid.input_at(t0 + 10.0 * dt), *a);
 }

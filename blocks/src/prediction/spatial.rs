@@ -20,6 +20,14 @@
 //! forces are `λ_s = Σ_active (∂Δz_i/∂q_s)ᵀ F_zi`, `F_zi = −k Δz_i − d Δż_i` (clamped at zero:
 //! a pulling contact opens, 4.3.1).
 //!
+//! The sums over the masses are taken first: `M_s` and `h_s` are closed-form expressions in the
+//! sines and cosines of the inclinations, the rates and the mass moments `Σ m p`, `Σ m p pᵀ`,
+//! `Σ m p ṗᵀ`, … of the planned motion in `T`, which do not depend on the state
+//! ([`SpatialRow`], formulas at the private `mass_and_bias_row`). As the thesis does for the
+//! planned trajectories (6.4.1), they can be evaluated for the whole horizon in advance
+//! ([`SpatialGrid`]): a step then costs the trigonometry, a few dozen products, the contacts
+//! and a 3×3 solve.
+//!
 //! Ambiguities of the thesis text and how they are resolved here:
 //!
 //! - (4.61) is not a rotation matrix: its first two columns are unit vectors but
@@ -47,8 +55,10 @@
 //!
 //! Everything is plain Rust with fixed-size nalgebra types: [`SpatialModel::rhs`] does not
 //! allocate. [`euler_step`] / [`integrate_euler`] are the fixed-step forward Euler scheme the
-//! thesis uses for this model (4.5: `Δt = 3 ms`).
+//! thesis uses for this model (4.5: `Δt = 3 ms`); on a [`SpatialGrid`] with the Euler step as
+//! its grid step `integrate_euler` reads the precomputed rows by index.
 
+use super::integrate::InputGrid;
 use crate::signals::{Kin3, MotionSample};
 use nalgebra::{Matrix3, Vector3};
 
@@ -198,6 +208,214 @@ pub trait SpatialMotion {
     fn input_ref(&self, _t: f64) -> Option<&SpatialInput> {
         None
     }
+
+    /// The motion's inputs as precomputed [`SpatialRow`]s on a grid, when it has them
+    /// ([`SpatialGrid`]): [`integrate_euler`] then reads the rows by index when its step is
+    /// the grid step and it starts on the grid. `None` (the default): the row is computed
+    /// from the input at every step.
+    #[inline]
+    fn rows(&self) -> Option<RowGrid<'_>> {
+        None
+    }
+}
+
+/// Precomputed rows on a grid ([`SpatialMotion::rows`]): `rows[i]` at `t0_s + i·dt_s`, held
+/// before the first and after the last; computed for a model with masses
+/// `[body_mass_kg, foot_mass_kg]` (rows of other masses are ignored).
+#[derive(Clone, Copy, Debug)]
+pub struct RowGrid<'a> {
+    pub grid: InputGrid,
+    pub rows: &'a [SpatialRow],
+    pub masses_kg: [f64; 2],
+}
+
+/// The state-independent terms of the spatial model at one instant (thesis 6.4.1: what does
+/// not depend on the state is evaluated for the horizon in advance): the mass moments of the
+/// three point masses `j` in `T` that `M_s` and `h_s` of (4.66) consist of
+/// ([`SpatialModel::row`]; the closed form is in the doc of the private `mass_and_bias_row`), the feet for (4.65),
+/// the inputs of (4.20) and the hand for (4.56).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SpatialRow {
+    /// `Σ m_j p_j`, `Σ m_j ṗ_j`, `Σ m_j p̈_j` (`p_j = T r_j`).
+    pub p: [f64; 3],
+    pub v: [f64; 3],
+    pub a: [f64; 3],
+    /// `Σ m_j p_j p_jᵀ` as `[xx, yy, zz, xy, xz, yz]`.
+    pub s: [f64; 6],
+    /// `c[i][k] = Σ m_j p_j,i ṗ_j,k`.
+    pub c: [[f64; 3]; 3],
+    /// `Σ m_j (z_j ẍ_j − x_j z̈_j)`.
+    pub d_zx_xz: f64,
+    /// `Σ m_j (y_j z̈_j − z_j ÿ_j)`.
+    pub d_yz_zy: f64,
+    /// `Σ m_j x_j ÿ_j`, `Σ m_j y_j ẍ_j`, `Σ m_j z_j z̈_j`.
+    pub d_xy: f64,
+    pub d_yx: f64,
+    pub d_zz: f64,
+    /// Feet `[x, y, z, ẋ, ẏ, ż]` in `T`.
+    pub feet: [[f64; 6]; 2],
+    /// As [`SpatialInput`].
+    pub t_id_nm: [f64; 2],
+    pub inclination_d_rad: [f64; 2],
+    pub torque_limits_nm: [[f64; 2]; 2],
+    pub hand: Option<Kin3>,
+}
+
+/// A planned motion sampled on a grid (thesis 6.4.1) with its [`SpatialRow`]s precomputed for
+/// one model: `inputs()[i]` at `t0_s + i·dt_s`. Between grid points [`input_at`]
+/// (SpatialMotion::input_at) interpolates positions, velocities and accelerations with the
+/// quintic Hermite polynomial and the scalars linearly (as `PredictionInput::at`); before the
+/// first and after the last grid point it holds the first resp. last input. A reused buffer:
+/// no allocation once the capacity covers the horizon.
+#[derive(Clone, Debug, Default)]
+pub struct SpatialGrid {
+    t0_s: f64,
+    dt_s: f64,
+    inputs: Vec<SpatialInput>,
+    rows: Vec<SpatialRow>,
+    masses_kg: [f64; 2],
+    /// Some grid point lay beyond the end of a planned motion that does not end at rest (see
+    /// [`fill_from`](Self::fill_from)).
+    pub beyond_motion: bool,
+}
+
+impl SpatialGrid {
+    /// An empty grid with room for `capacity` points.
+    pub fn with_capacity(capacity: usize) -> Self {
+        SpatialGrid { inputs: Vec::with_capacity(capacity), rows: Vec::with_capacity(capacity), ..Default::default() }
+    }
+
+    /// A constant input as a one-point grid (held at all times).
+    pub fn constant(model: &SpatialModel, u: &SpatialInput) -> Self {
+        let mut g = SpatialGrid::with_capacity(1);
+        g.fill_with(model, 0.0, 1.0, 1, |_| *u);
+        g
+    }
+
+    /// Fills `n` points from `t0_s` at `dt_s` with `f(t)` and their rows for `model`.
+    pub fn fill_with(&mut self, model: &SpatialModel, t0_s: f64, dt_s: f64, n: usize, mut f: impl FnMut(f64) -> SpatialInput) {
+        self.t0_s = t0_s;
+        self.dt_s = dt_s;
+        self.beyond_motion = false;
+        self.inputs.clear();
+        self.inputs.extend((0..n).map(|i| f(t0_s + i as f64 * dt_s)));
+        self.refresh_rows(model);
+    }
+
+    /// Samples a planned motion in the frame of its current step (`PlannedMotion::
+    /// local_samples`, bitwise what `local_sample_at` gives at the same times) on `[t0_s, t0_s + horizon_s]` at `dt_s`, maps each sample with
+    /// [`SpatialInput::from_sample`] and computes the rows for `model`.
+    pub fn fill_from(&mut self, model: &SpatialModel, motion: &crate::signals::PlannedMotion, t0_s: f64, horizon_s: f64, dt_s: f64) {
+        let n = super::input::PredictionInput::grid_len(horizon_s, dt_s);
+        self.t0_s = t0_s;
+        self.dt_s = dt_s;
+        self.beyond_motion = false;
+        self.inputs.clear();
+        let mut beyond = false;
+        motion.local_samples(t0_s, dt_s, n, |_, s, lookup| {
+            beyond |= matches!(lookup, crate::global::motion::Lookup::AfterMoving | crate::global::motion::Lookup::Empty);
+            self.inputs.push(SpatialInput::from_sample(s, &model.params));
+        });
+        self.beyond_motion = beyond;
+        self.refresh_rows(model);
+    }
+
+    /// Recomputes the rows of the inputs for `model` (after [`inputs_mut`](Self::inputs_mut)).
+    pub fn refresh_rows(&mut self, model: &SpatialModel) {
+        self.rows.clear();
+        self.rows.extend(self.inputs.iter().map(|u| model.row(u)));
+        self.masses_kg = [model.params.body_mass_kg, model.params.foot_mass_kg];
+    }
+
+    /// The inputs on the grid.
+    pub fn inputs(&self) -> &[SpatialInput] {
+        &self.inputs
+    }
+
+    /// The inputs, to modify (then call [`refresh_rows`](Self::refresh_rows)); the rows are
+    /// dropped until then.
+    pub fn inputs_mut(&mut self) -> &mut [SpatialInput] {
+        self.rows.clear();
+        &mut self.inputs
+    }
+
+    /// The grid (`None` when empty).
+    pub fn grid(&self) -> Option<InputGrid> {
+        (!self.inputs.is_empty()).then_some(InputGrid { t0_s: self.t0_s, dt_s: self.dt_s, len: self.inputs.len() })
+    }
+
+    /// Where `t` lies: `Ok(i)` on grid point `i` (or held outside the grid), `Err((i, s))`
+    /// between `i` and `i + 1` at the fraction `s`. The grid must not be empty.
+    #[inline]
+    fn locate(&self, t: f64) -> Result<usize, (usize, f64)> {
+        let n = self.inputs.len();
+        let x = if self.dt_s > 0.0 { (t - self.t0_s) / self.dt_s } else { 0.0 };
+        if x.is_nan() || x <= 0.0 {
+            return Ok(0);
+        }
+        let i = x as usize;
+        if i >= n - 1 {
+            return Ok(n - 1);
+        }
+        let frac = x - i as f64;
+        if frac < 1e-9 {
+            Ok(i)
+        } else if frac > 1.0 - 1e-9 {
+            Ok(i + 1)
+        } else {
+            Err((i, frac))
+        }
+    }
+}
+
+fn hermite_kin3(a: &Kin3, b: &Kin3, h: f64, tau: f64) -> Kin3 {
+    let mut k = Kin3::default();
+    for i in 0..3 {
+        (k.p[i], k.v[i], k.a[i]) = crate::global::quintic::hermite5(a.p[i], a.v[i], a.a[i], b.p[i], b.v[i], b.a[i], h, tau);
+    }
+    k
+}
+
+impl SpatialMotion for SpatialGrid {
+    fn input_at(&self, t: f64) -> SpatialInput {
+        if self.inputs.is_empty() {
+            return SpatialInput::default();
+        }
+        match self.locate(t) {
+            Ok(i) => self.inputs[i],
+            Err((i, s)) => {
+                let (a, b) = (&self.inputs[i], &self.inputs[i + 1]);
+                let (h, tau) = (self.dt_s, s * self.dt_s);
+                let l = |x: f64, y: f64| x + (y - x) * s;
+                let l2 = |x: [f64; 2], y: [f64; 2]| [l(x[0], y[0]), l(x[1], y[1])];
+                SpatialInput {
+                    body: hermite_kin3(&a.body, &b.body, h, tau),
+                    feet: [hermite_kin3(&a.feet[0], &b.feet[0], h, tau), hermite_kin3(&a.feet[1], &b.feet[1], h, tau)],
+                    t_id_nm: l2(a.t_id_nm, b.t_id_nm),
+                    inclination_d_rad: l2(a.inclination_d_rad, b.inclination_d_rad),
+                    torque_limits_nm: [l2(a.torque_limits_nm[0], b.torque_limits_nm[0]), l2(a.torque_limits_nm[1], b.torque_limits_nm[1])],
+                    hand: match (a.hand, b.hand) {
+                        (Some(x), Some(y)) => Some(hermite_kin3(&x, &y, h, tau)),
+                        (x, _) => x,
+                    },
+                }
+            }
+        }
+    }
+
+    #[inline]
+    fn input_ref(&self, t: f64) -> Option<&SpatialInput> {
+        if self.inputs.is_empty() {
+            return None;
+        }
+        self.locate(t).ok().map(|i| &self.inputs[i])
+    }
+
+    #[inline]
+    fn rows(&self) -> Option<RowGrid<'_>> {
+        let grid = self.grid()?;
+        (self.rows.len() == self.inputs.len()).then_some(RowGrid { grid, rows: &self.rows, masses_kg: self.masses_kg })
+    }
 }
 
 /// A constant input (e.g. standing): the same [`SpatialInput`] at every time.
@@ -271,18 +489,6 @@ impl Rot {
         Vector3::new(-r.sxsy * p.z, -r.sy * p.y - r.cxcy * p.z, r.cy * p.y - r.cxsy * p.z)
     }
 
-    /// `(∂²A_IT/∂φx²) p wx² + 2 (∂²A_IT/∂φx∂φy) p wx wy + (∂²A_IT/∂φy²) p wy²`, given
-    /// `ap = A_IT p`. Uses `∂²A_IT/∂φx² p = −A_IT p + [0, cy py, sy py]` and
-    /// `∂²A_IT/∂φy² p = −A_IT p + [cx px, 0, −sx px]` (differentiate (4.61) twice).
-    #[inline(always)]
-    fn second(&self, p: &Vector3<f64>, ap: &Vector3<f64>, wx: f64, wy: f64) -> Vector3<f64> {
-        let r = self;
-        let (xx, xy, yy) = (wx * wx, 2.0 * wx * wy, wy * wy);
-        let xy_z = xy * p.z;
-        Vector3::new(r.cx * p.x * yy - r.cxsy * xy_z, r.cy * p.y * xx + r.sxcy * xy_z, r.sy * p.y * xx - r.sx * p.x * yy + r.sxsy * xy_z)
-            - ap * (xx + yy)
-    }
-
     /// `J = ∂(z e_z + A p)/∂[φx, φy, z]`.
     fn jacobian(&self, p: &Vector3<f64>) -> Matrix3<f64> {
         Matrix3::from_columns(&[self.ax(p), self.ay(p), Vector3::z()])
@@ -294,14 +500,6 @@ impl Rot {
     #[inline(always)]
     fn rotational_inertia(&self, p: &SpatialParams) -> [f64; 2] {
         [p.theta_yy_kg_m2 * self.cy * self.cy, p.theta_xx_kg_m2 * self.cx * self.cx]
-    }
-
-    /// The rotational part of `h_s`: `Ṅ φ̇ − ½ ∂(φ̇ᵀ N φ̇)/∂φ` for the diagonal `N` above.
-    #[inline(always)]
-    fn rotational_bias(&self, p: &SpatialParams, wx: f64, wy: f64) -> [f64; 2] {
-        let gx = p.theta_xx_kg_m2 * self.cx * self.sx; // −½ ∂N₁₁/∂φx
-        let gy = p.theta_yy_kg_m2 * self.cy * self.sy; // −½ ∂N₀₀/∂φy
-        [-2.0 * gy * wx * wy + gx * wy * wy, -2.0 * gx * wx * wy + gy * wx * wx]
     }
 }
 
@@ -364,91 +562,174 @@ impl SpatialModel {
         (dz, grad, rate)
     }
 
-    /// Mass matrix `M_s` and vector `h_s` (4.66). With `J_j = [a_x, a_y, e_z]`
-    /// (`a_x = ∂A_IT/∂φx p_j`, `a_y` likewise), `J_jᵀ J_j` and `J_jᵀ (b_j + g e_z)` are
-    /// written out as dot products; `M_s` is symmetric (only its upper triangle is summed).
-    ///
-    /// Also returns, per foot, the third rows `[(A_IT p)_z, (∂A_IT/∂φx p)_z, (∂A_IT/∂φy p)_z]`
-    /// that the contact distance (4.65) and its gradient consist of (the same products as in
-    /// [`distance`](Self::distance), computed once).
-    #[inline(always)]
-    fn mass_and_bias(&self, rot: &Rot, z: &SpatialState, u: &SpatialInput) -> (Matrix3<f64>, Vector3<f64>, [[f64; 3]; 2]) {
-        let p = &self.params;
-        let (wx, wy) = (z.qd[0], z.qd[1]);
-        let (mut m00, mut m01, mut m02, mut m11, mut m12, mut m22) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-        let mut h = Vector3::zeros();
-        let mut feet = [[0.0; 3]; 2];
-        for (j, (mass, k)) in self.masses(u).into_iter().enumerate() {
-            let ap = rot.a(&k.p);
-            // `(∂A/∂φx p)_z = −(A p)_x` and `(∂A/∂φy p)_z = (A p)_y` exactly (negation is exact
-            // and the products and sums are the same), shared instead of recomputed.
-            let jx = Vector3::new(-rot.sx * k.p.x + rot.cxcy * k.p.z, rot.sxsy * k.p.z, -ap.x);
-            let jy = Vector3::new(-rot.sxsy * k.p.z, -rot.sy * k.p.y - rot.cxcy * k.p.z, ap.y);
-            if j > 0 {
-                feet[j - 1] = [ap.z, jx.z, jy.z];
-            }
-            // Acceleration of the point apart from J q̈, plus gravity.
-            let mut b = rot.second(&k.p, &ap, wx, wy) + (rot.ax(&k.v) * wx + rot.ay(&k.v) * wy) * 2.0 + rot.a(&k.a);
-            b.z += p.gravity_m_per_s2;
-            m00 += mass * jx.norm_squared();
-            m01 += mass * jx.dot(&jy);
-            m02 += mass * jx.z;
-            m11 += mass * jy.norm_squared();
-            m12 += mass * jy.z;
-            m22 += mass;
-            h += Vector3::new(jx.dot(&b), jy.dot(&b), b.z) * mass;
+    /// The state-independent terms of (4.66) at input `u` ([`SpatialRow`]): the mass
+    /// moments of the three point masses in `T` and what the contacts (4.65) and the
+    /// stabilisation (4.20) read.
+    #[inline]
+    pub fn row(&self, u: &SpatialInput) -> SpatialRow {
+        let (mb, mf) = (self.params.body_mass_kg, self.params.foot_mass_kg);
+        // Body, then the two feet summed before their common mass (as `MassSums`).
+        let (b, f1, f2) = (&u.body, &u.feet[0], &u.feet[1]);
+        macro_rules! w {
+            (|$k:ident| $e:expr) => {{
+                let g = |$k: &Kin3| $e;
+                mb * g(b) + mf * (g(f1) + g(f2))
+            }};
         }
-        let n = rot.rotational_inertia(p);
-        let hr = rot.rotational_bias(p, wx, wy);
-        let m = Matrix3::new(m00 + n[0], m01, m02, m01, m11 + n[1], m12, m02, m12, m22);
-        h.x += hr[0];
-        h.y += hr[1];
-        (m, h, feet)
+        let foot = |k: &Kin3| [k.p.x, k.p.y, k.p.z, k.v.x, k.v.y, k.v.z];
+        SpatialRow {
+            p: [w!(|k| k.p.x), w!(|k| k.p.y), w!(|k| k.p.z)],
+            v: [w!(|k| k.v.x), w!(|k| k.v.y), w!(|k| k.v.z)],
+            a: [w!(|k| k.a.x), w!(|k| k.a.y), w!(|k| k.a.z)],
+            s: [
+                w!(|k| k.p.x * k.p.x),
+                w!(|k| k.p.y * k.p.y),
+                w!(|k| k.p.z * k.p.z),
+                w!(|k| k.p.x * k.p.y),
+                w!(|k| k.p.x * k.p.z),
+                w!(|k| k.p.y * k.p.z),
+            ],
+            c: [
+                [w!(|k| k.p.x * k.v.x), w!(|k| k.p.x * k.v.y), w!(|k| k.p.x * k.v.z)],
+                [w!(|k| k.p.y * k.v.x), w!(|k| k.p.y * k.v.y), w!(|k| k.p.y * k.v.z)],
+                [w!(|k| k.p.z * k.v.x), w!(|k| k.p.z * k.v.y), w!(|k| k.p.z * k.v.z)],
+            ],
+            d_zx_xz: w!(|k| k.p.z * k.a.x - k.p.x * k.a.z),
+            d_yz_zy: w!(|k| k.p.y * k.a.z - k.p.z * k.a.y),
+            d_xy: w!(|k| k.p.x * k.a.y),
+            d_yx: w!(|k| k.p.y * k.a.x),
+            d_zz: w!(|k| k.p.z * k.a.z),
+            feet: [foot(f1), foot(f2)],
+            t_id_nm: u.t_id_nm,
+            inclination_d_rad: u.inclination_d_rad,
+            torque_limits_nm: u.torque_limits_nm,
+            hand: u.hand,
+        }
     }
 
-    /// The right-hand side (4.67) and its by-products for state `z` and input `u`.
+    /// Mass matrix `M_s` (upper triangle `[M00, M01, M02, M11, M12, M22]`) and `h_s` of
+    /// (4.66) in closed form from the mass moments of `r` ([`SpatialRow`]).
+    ///
+    /// With `A_IT = [e_x(φx), e_y(φy), n]` (4.60)–(4.61), `I r_j = z e_z + A_IT p_j` (4.62) and
+    /// `J_j = [∂_x A p_j, ∂_y A p_j, e_z]` every entry of `M_s = Σ m_j J_jᵀ J_j + N(φ)` and of
+    /// `h_s = Σ m_j J_jᵀ (b_j + g e_z) + Ṅ φ̇ − ½ ∂(φ̇ᵀNφ̇)/∂φ` (module doc) is a sum over the
+    /// masses of products of two of `p_j, ṗ_j, p̈_j` components times dot products of the
+    /// columns of `A_IT` and their partial derivatives, which depend on `φ` only. Summing the
+    /// masses first (the moments `Σ m p`, `Σ m p pᵀ`, `Σ m p ṗᵀ`, …, state-independent:
+    /// precomputed per grid point, thesis 6.4.1) and simplifying the dot products with
+    /// `s² + c² = 1` gives, with `k00 = sx² + cx²cy²`, `k11 = sy² + cx²cy²`,
+    /// `k01 = −cx cy sx sy`, `S = Σ m p pᵀ`, `C = Σ m p ṗᵀ`, `D = Σ m p p̈ᵀ`, `P = Σ m p`:
+    ///
+    /// ```text
+    /// M00 = Sxx + k00 Szz + Θyy cy²        M11 = Syy + k11 Szz + Θxx cx²
+    /// M01 = sy Sxz − sx Syz − cxcy Sxy + k01 Szz
+    /// M02 = −(cx Px + sx cy Pz)             M12 = cy Py − cx sy Pz          M22 = m
+    /// e   = Szz (sx sy ω² − 2 cx cy φ̇x φ̇y) − sx sy Dzz,   ω² = φ̇x² + φ̇y²
+    /// h0  = cy (Dzx − Dxz) − cx sy Dxy + g M02 + cx sy e + φ̇y² (cy Sxz + cx sy Sxy)
+    ///       + 2 (φ̇x Cxx + Czz (k00 φ̇x + k01 φ̇y) + φ̇y (sy Cxz − sx Czy − cxcy Cxy))
+    ///       − 2 Θyy cy sy φ̇x φ̇y + Θxx cx sx φ̇y²
+    /// h1  = cx (Dyz − Dzy) − sx cy Dyx + g M12 + sx cy e + φ̇x² (sx cy Sxy − cx Syz)
+    ///       + 2 (φ̇y Cyy + Czz (k11 φ̇y + k01 φ̇x) + φ̇x (sy Czx − sx Cyz − cxcy Cyx))
+    ///       − 2 Θxx cx sx φ̇x φ̇y + Θyy cy sy φ̇x²
+    /// h2  = m g − sx Ax + sy Ay + cxcy Az + sx φ̇x² Px − sy φ̇y² Py
+    ///       − (cxcy ω² − 2 sx sy φ̇x φ̇y) Pz − 2 (cx φ̇x Vx − cy φ̇y Vy + (cx sy φ̇y + sx cy φ̇x) Vz)
+    /// ```
+    ///
+    /// (`V = Σ m ṗ`, `A = Σ m p̈`). For `φy = 0` and a planar motion this is (4.14). Checked
+    /// against the point-mass matrix form with an LU solve to 1e-12 relative
+    /// (`blocks/tests/prediction_spatial.rs`).
+    #[inline(always)]
+    fn mass_and_bias_row(&self, rot: &Rot, z: &SpatialState, r: &SpatialRow) -> ([f64; 6], Vector3<f64>) {
+        let p = &self.params;
+        let g = p.gravity_m_per_s2;
+        let (wx, wy) = (z.qd[0], z.qd[1]);
+        let Rot { sx, cx, sy, cy, cxcy, sxcy, cxsy, sxsy } = *rot;
+        let cxcy2 = cxcy * cxcy;
+        let (k00, k11, k01) = (sx * sx + cxcy2, sy * sy + cxcy2, -(cxcy * sxsy));
+        let [sxx, syy, szz, sxy, sxz, syz] = r.s;
+        let [px, py, pz] = r.p;
+        let c = &r.c;
+        let m00 = sxx + szz * k00 + p.theta_yy_kg_m2 * (cy * cy);
+        let m11 = syy + szz * k11 + p.theta_xx_kg_m2 * (cx * cx);
+        let m01 = (sxz * sy - syz * sx) + (szz * k01 - sxy * cxcy);
+        let m02 = -(px * cx + pz * sxcy);
+        let m12 = py * cy - pz * cxsy;
+        let m22 = p.body_mass_kg + 2.0 * p.foot_mass_kg;
+        let (wxx, wyy, wxy) = (wx * wx, wy * wy, wx * wy);
+        let w2 = wxx + wyy;
+        let e = szz * (sxsy * w2 - 2.0 * cxcy * wxy) - sxsy * r.d_zz;
+        let gx = p.theta_xx_kg_m2 * cx * sx;
+        let gy = p.theta_yy_kg_m2 * cy * sy;
+        let h0 = (cy * r.d_zx_xz - cxsy * r.d_xy + g * m02 + cxsy * e)
+            + wyy * (sxz * cy + sxy * cxsy)
+            + 2.0 * (wx * c[0][0] + c[2][2] * (wx * k00 + wy * k01) + wy * (c[0][2] * sy - c[2][1] * sx - c[0][1] * cxcy))
+            + (gx * wyy - 2.0 * gy * wxy);
+        let h1 = (cx * r.d_yz_zy - sxcy * r.d_yx + g * m12 + sxcy * e)
+            + wxx * (sxy * sxcy - syz * cx)
+            + 2.0 * (wy * c[1][1] + c[2][2] * (wy * k11 + wx * k01) + wx * (c[2][0] * sy - c[1][2] * sx - c[1][0] * cxcy))
+            + (gy * wxx - 2.0 * gx * wxy);
+        let [ax, ay, az] = r.a;
+        let [vx, vy, vz] = r.v;
+        let h2 = (m22 * g + (ay * sy - ax * sx) + az * cxcy) + (px * sx * wxx - py * sy * wyy - pz * (cxcy * w2 - 2.0 * sxsy * wxy))
+            - 2.0 * ((vx * cx * wx - vy * cy * wy) + vz * (cxsy * wy + sxcy * wx));
+        ([m00, m01, m02, m11, m12, m22], Vector3::new(h0, h1, h2))
+    }
+
+    /// The right-hand side (4.67) and its by-products for state `z` and input `u`
+    /// ([`eval_row`](Self::eval_row) of [`row`](Self::row)`(u)`).
     pub fn eval(&self, z: &SpatialState, u: &SpatialInput) -> SpatialEval {
+        self.eval_row(&self.row(u), z)
+    }
+
+    /// The right-hand side (4.67) and its by-products for state `z` from a precomputed
+    /// [`row`](Self::row).
+    pub fn eval_row(&self, r: &SpatialRow, z: &SpatialState) -> SpatialEval {
         let mut out = SpatialEval::default();
-        self.eval_into(z, u, &mut out);
+        self.eval_into(r, z, &mut out);
         out
     }
 
     /// `ż_s = f_s(z_s, t)` (4.67) for input `u` and whether `M_s` was singular (then `q̈ = 0`):
-    /// [`eval`](Self::eval) without its by-products (the same code, inlined, so the unused
-    /// by-products are not computed or stored; bitwise the same derivative). The hot path
-    /// of the Euler integrations.
+    /// [`derivative_row`](Self::derivative_row) of [`row`](Self::row)`(u)`.
     #[inline]
     pub fn derivative(&self, z: &SpatialState, u: &SpatialInput) -> (SpatialState, bool) {
+        self.derivative_row(&self.row(u), z)
+    }
+
+    /// [`eval_row`](Self::eval_row) without its by-products (the same code, inlined, so the
+    /// unused by-products are not computed or stored; bitwise the same derivative). The hot
+    /// path of the Euler integrations.
+    #[inline]
+    pub fn derivative_row(&self, r: &SpatialRow, z: &SpatialState) -> (SpatialState, bool) {
         let mut out = SpatialEval::default();
-        self.eval_into(z, u, &mut out);
+        self.eval_into(r, z, &mut out);
         (out.derivative, out.singular)
     }
 
     #[inline(always)]
-    fn eval_into(&self, z: &SpatialState, u: &SpatialInput, out: &mut SpatialEval) {
+    fn eval_into(&self, r: &SpatialRow, z: &SpatialState, out: &mut SpatialEval) {
         let p = &self.params;
         let rot = Rot::new(z.q[0], z.q[1]);
-        let (m, h, feet) = self.mass_and_bias(&rot, z, u);
+        let (m, h) = self.mass_and_bias_row(&rot, z, r);
         let mut rhs = -h;
-        // Point-foot contacts (4.65), forces as in (4.14) with the reduced-model parameters;
-        // distance, gradient and rate as `distance` from the rows computed with the masses.
-        for (i, f) in u.feet.iter().enumerate() {
-            let [apz, gx, gy] = feet[i];
-            let v = &f.v;
-            let dz = z.q[2] + apz - p.z0_m;
-            let grad = Vector3::new(gx, gy, 1.0);
-            let rate = grad.dot(&z.qd) + (-rot.sx * v.x + rot.sy * v.y + rot.cxcy * v.z);
+        // Point-foot contacts (4.65), forces as in (4.14) with the reduced-model parameters:
+        // distance, gradient `∂Δz/∂q_s` (the third rows of A_IT, ∂A_IT/∂φx, ∂A_IT/∂φy applied
+        // to the foot) and rate.
+        for (i, &[fx, fy, fz, vx, vy, vz]) in r.feet.iter().enumerate() {
+            let dz = z.q[2] + ((rot.sy * fy - rot.sx * fx) + rot.cxcy * fz) - p.z0_m;
             out.contact_distance_m[i] = dz;
             if dz < 0.0 {
-                let fz = (-p.contact_stiffness_n_per_m * dz - p.contact_damping_n_s_per_m * rate).max(0.0);
-                out.contact_force_n[i] = fz;
-                rhs += grad * fz;
+                let grad = Vector3::new(-(rot.cx * fx + rot.sxcy * fz), rot.cy * fy - rot.cxsy * fz, 1.0);
+                let rate = grad.dot(&z.qd) + ((rot.sy * vy - rot.sx * vx) + rot.cxcy * vz);
+                let force = (-p.contact_stiffness_n_per_m * dz - p.contact_damping_n_s_per_m * rate).max(0.0);
+                out.contact_force_n[i] = force;
+                rhs += grad * force;
             }
         }
         // Stabilisation torque (4.20) per inclination.
         for a in 0..2 {
-            let raw = u.t_id_nm[a] + p.kp_nm_per_rad[a] * (u.inclination_d_rad[a] - z.q[a]) - p.kd_nm_s_per_rad[a] * z.qd[a];
-            let [lo, hi] = u.torque_limits_nm[a];
+            let raw = r.t_id_nm[a] + p.kp_nm_per_rad[a] * (r.inclination_d_rad[a] - z.q[a]) - p.kd_nm_s_per_rad[a] * z.qd[a];
+            let [lo, hi] = r.torque_limits_nm[a];
             let t = if raw < lo {
                 lo
             } else if raw > hi {
@@ -460,13 +741,13 @@ impl SpatialModel {
             rhs[a] += t;
         }
         // Arm/wall contact (4.56)–(4.58).
-        if let (Some(w), Some(hand)) = (p.wall, u.hand) {
+        if let (Some(w), Some(hand)) = (p.wall, r.hand) {
             let nn = w.normal.norm_squared();
             if nn > 0.0 {
                 let j = rot.jacobian(&hand.p);
-                let r = Vector3::new(0.0, 0.0, z.q[2]) + rot.a(&hand.p);
+                let pos = Vector3::new(0.0, 0.0, z.q[2]) + rot.a(&hand.p);
                 let v = j * z.qd + rot.a(&hand.v);
-                let d = w.normal.dot(&(r - w.neutral_point_m));
+                let d = w.normal.dot(&(pos - w.neutral_point_m));
                 if d < 0.0 {
                     // (4.56) with the sign that pushes out of the wall: F_a = −n nᵀ (k Δr + d ṙ)/|n|².
                     let mag = -(w.stiffness_n_per_m * d + w.damping_n_s_per_m * w.normal.dot(&v));
@@ -497,9 +778,17 @@ impl SpatialModel {
         }
     }
 
+    /// Whether rows precomputed with `params` are this model's (the moments weight the
+    /// masses: rows of other masses are not used).
+    #[inline]
+    fn same_masses(&self, masses: [f64; 2]) -> bool {
+        masses[0].to_bits() == self.params.body_mass_kg.to_bits() && masses[1].to_bits() == self.params.foot_mass_kg.to_bits()
+    }
+
     /// Mass matrix `M_s(q_s, t)` of (4.66).
     pub fn mass_matrix(&self, z: &SpatialState, u: &SpatialInput) -> Matrix3<f64> {
-        self.mass_and_bias(&Rot::new(z.q[0], z.q[1]), z, u).0
+        let [a, b, c, d, e, f] = self.mass_and_bias_row(&Rot::new(z.q[0], z.q[1]), z, &self.row(u)).0;
+        Matrix3::new(a, b, c, b, d, e, c, e, f)
     }
 
     /// Kinetic energy (4.63) (with ½), gravity and contact-spring energy (4.12). With a
@@ -554,14 +843,14 @@ impl SpatialModel {
     }
 }
 
-/// Solves `m x = r` for a symmetric 3×3 `m` by its adjugate (one division instead of the
+/// Solves `m x = r` for a symmetric 3×3 `m` (upper triangle `[m00, m01, m02, m11, m12, m22]`) by its adjugate (one division instead of the
 /// three square roots and six divisions of a Cholesky factorisation: this is the hot path of
 /// every prediction step). `None` if `m` is singular relative to its scale or not finite.
 /// `M_s` is a well-conditioned positive definite mass matrix (its eigenvalues are the total
 /// mass and the inertias about the feet), for which the adjugate is as accurate as Cholesky.
 #[inline(always)]
-fn solve_symmetric3(m: &Matrix3<f64>, r: &Vector3<f64>) -> Option<Vector3<f64>> {
-    let (a, b, c, d, e, f) = (m[(0, 0)], m[(0, 1)], m[(0, 2)], m[(1, 1)], m[(1, 2)], m[(2, 2)]);
+fn solve_symmetric3(m: &[f64; 6], r: &Vector3<f64>) -> Option<Vector3<f64>> {
+    let [a, b, c, d, e, f] = *m;
     // Cofactors of the symmetric matrix [[a, b, c], [b, d, e], [c, e, f]].
     let (c00, c01, c02) = (d * f - e * e, c * e - b * f, b * e - c * d);
     let (c11, c12, c22) = (a * f - c * c, b * c - a * e, a * d - b * b);
@@ -587,6 +876,12 @@ pub fn euler_step<M: SpatialMotion + ?Sized>(model: &SpatialModel, t: f64, z: &S
 /// `n` forward Euler steps from `(t0, z0)` with step `dt`; `observe(k, t_k, z_k)` sees every
 /// state including the initial (`k = 0`) and the final one. Stops early (returning the last
 /// finite state) if the state becomes non-finite. Allocation-free.
+///
+/// When the motion has precomputed rows for this model ([`SpatialMotion::rows`], e.g. a
+/// [`SpatialGrid`]), `dt` is their grid step and `t0` lies on their grid, step `k` reads row
+/// `j0 + k` (held at the grid's ends) instead of computing the row from the input: the same
+/// operations on the same row as [`SpatialModel::rhs`] at the grid times, so bitwise the same
+/// states (`blocks/tests/prediction_spatial.rs`).
 pub fn integrate_euler<M: SpatialMotion + ?Sized>(
     model: &SpatialModel,
     t0: f64,
@@ -598,6 +893,24 @@ pub fn integrate_euler<M: SpatialMotion + ?Sized>(
 ) -> SpatialState {
     let mut z = z0;
     observe(0, t0, &z);
+    // A one-point grid holds its row at every time, whatever the step.
+    let on_grid = motion
+        .rows()
+        .filter(|g| model.same_masses(g.masses_kg))
+        .and_then(|g| Some((g, if g.rows.len() == 1 { 0 } else { g.grid.euler_offset(t0, dt)? })));
+    if let Some((g, j0)) = on_grid {
+        let last = (g.rows.len() - 1) as i64;
+        for k in 0..n {
+            let r = &g.rows[(j0 + k as i64).clamp(0, last) as usize];
+            let next = z.add_scaled(&model.derivative_row(r, &z).0, dt);
+            if !next.is_finite() {
+                break;
+            }
+            z = next;
+            observe(k + 1, t0 + dt * (k + 1) as f64, &z);
+        }
+        return z;
+    }
     for k in 0..n {
         let t = t0 + dt * k as f64;
         let next = euler_step(model, t, &z, motion, dt);
