@@ -2,8 +2,10 @@
 //! for solving the reduced model with a time horizon of 0.8 s is approx. 80 µs"): the reduced
 //! planar model (4.24) with explicit Euler at 3 ms and 1 ms, the full model (4.19) at 3 ms and
 //! the reduced model with ode23-c for comparison, against the LIPM (4.5) at 3 ms as the
-//! baseline, all on the same walking-in-place planned motion, fall detection on. Also times
-//! sampling the planned motion onto the 3 ms grid (6.4.1). Prints µs per prediction, ns per
+//! baseline, all on the same walking-in-place planned motion, fall detection on; the spatial
+//! model (4.67) at 3 ms standing and walking in place, with its rows computed per step or
+//! precomputed on the grid. Also times sampling the planned motion onto the 3 ms grid (6.4.1),
+//! the one-pass sampler against the per-point reference. Prints µs per prediction, ns per
 //! integrator step and the ratio to the LIPM.
 
 #[path = "../blocks/tests/prediction_support/mod.rs"]
@@ -12,7 +14,7 @@ mod util;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use gaitflow_blocks::prediction::reduced::ReducedRows;
-use gaitflow_blocks::prediction::spatial::{SpatialInput, SpatialModel, SpatialState, integrate_euler};
+use gaitflow_blocks::prediction::spatial::{SpatialGrid, SpatialInput, SpatialModel, SpatialState, integrate_euler};
 use gaitflow_blocks::prediction::{
     FallCriteria, FullModel, Integrator, IntegratorSetup, Lipm, LipmVariant, ModelParams, OdeSystem, Plane, PredictionInput, ReducedModel,
     Trajectory, init_full, init_reduced, predict,
@@ -166,6 +168,95 @@ fn bench(c: &mut Criterion) {
             })
         })
     });
+    // Rows precomputed (`SpatialGrid`: the mass moments of (4.66) per grid point, 6.4.1): the
+    // standing input as a one-point grid, and the planned walking-in-place motion sampled on
+    // the 3 ms grid (268 rows) with and without filling the grid in every iteration.
+    let sgrid = SpatialGrid::constant(&sp, &u);
+    steps.insert("spatial3r", 267);
+    g.bench_function("spatial_euler_3ms_rows", |b| {
+        b.iter_custom(|n| {
+            util::timed("spatial3r", n, || {
+                black_box(integrate_euler(&sp, 0.0, z0, black_box(&sgrid), 3e-3, 267, |_, _, _| {}).q[0]);
+            })
+        })
+    });
+    let mut walk = SpatialGrid::with_capacity(400);
+    walk.fill_from(&sp, &motion, t0, HORIZON, 3e-3);
+    let zw = sp.equilibrium_height(0.03, 0.02, &walk.inputs()[0]).expect("equilibrium");
+    let zw0 = SpatialState { q: Vector3::new(0.03, 0.02, zw), qd: Vector3::new(0.1, -0.1, 0.0) };
+    let mut walk_steps = 0;
+    integrate_euler(&sp, t0, zw0, &walk, 3e-3, 267, |k, _, _| walk_steps = k);
+    steps.insert("spatial3w", walk_steps as u32);
+    steps.insert("spatial3wf", walk_steps as u32);
+    g.bench_function("spatial_euler_3ms_walking_rows", |b| {
+        b.iter_custom(|n| {
+            util::timed("spatial3w", n, || {
+                black_box(integrate_euler(&sp, t0, zw0, black_box(&walk), 3e-3, 267, |_, _, _| {}).q[0]);
+            })
+        })
+    });
+    g.bench_function("spatial_euler_3ms_walking_filled", |b| {
+        b.iter_custom(|n| {
+            util::timed("spatial3wf", n, || {
+                walk.fill_from(&sp, black_box(&motion), t0, HORIZON, 3e-3);
+                black_box(integrate_euler(&sp, t0, zw0, &walk, 3e-3, 267, |_, _, _| {}).q[0]);
+            })
+        })
+    });
+    g.bench_function("spatial_grid_fill_3ms", |b| {
+        b.iter_custom(|n| {
+            util::timed("sfill3", n, || {
+                walk.fill_from(&sp, black_box(&motion), t0, HORIZON, 3e-3);
+                black_box(walk.inputs().len());
+            })
+        })
+    });
+    let mut scratch_ref = PredictionInput::with_capacity(400);
+    g.bench_function("input_fill_3ms_reference", |b| {
+        b.iter_custom(|n| {
+            util::timed("fill3ref", n, || {
+                scratch_ref.fill_from_reference(&motion, Plane::Sagittal, t0, HORIZON, 3e-3, p.foot_length_m);
+                black_box(scratch_ref.samples.len());
+            })
+        })
+    });
+    // Instruction counts (load-independent): `PREDICTION_INSTR=KEY:N` runs case KEY N times
+    // and exits; run the binary under `valgrind --tool=callgrind` with a benchmark filter that
+    // matches nothing (`--bench none`), once with N and once with 0: the difference of the
+    // totals over N is the count per prediction.
+    if let Some((key, n)) = std::env::var("PREDICTION_INSTR").ok().and_then(|v| {
+        let (k, n) = v.split_once(':')?;
+        Some((k.to_string(), n.parse::<u64>().ok()?))
+    }) {
+        let rows3 = &rows;
+        for _ in 0..n {
+            match key.as_str() {
+                "lipm3" => black_box(predict(&lipm.system(black_box(&in3)), xl, t0, HORIZON, &e3, &fall, &mut t2).steps),
+                "red3" => black_box(predict(&reduced.system(black_box(&in3)), xr, t0, HORIZON, &e3, &fall, &mut t4).steps),
+                "red3r" => {
+                    black_box(predict(&reduced.system_with_rows(black_box(&in3), rows3), xr, t0, HORIZON, &e3, &fall, &mut t4).steps)
+                }
+                "spatial3" => black_box(integrate_euler(&sp, 0.0, z0, black_box(&u), 3e-3, 267, |_, _, _| {}).q[0] as u32),
+                "spatial3r" => black_box(integrate_euler(&sp, 0.0, z0, black_box(&sgrid), 3e-3, 267, |_, _, _| {}).q[0] as u32),
+                "spatial3w" => black_box(integrate_euler(&sp, t0, zw0, black_box(&walk), 3e-3, 267, |_, _, _| {}).q[0] as u32),
+                "fill3" => {
+                    scratch.fill_from(black_box(&motion), Plane::Sagittal, t0, HORIZON, 3e-3, p.foot_length_m);
+                    black_box(scratch.samples.len() as u32)
+                }
+                "fill3ref" => {
+                    scratch_ref.fill_from_reference(black_box(&motion), Plane::Sagittal, t0, HORIZON, 3e-3, p.foot_length_m);
+                    black_box(scratch_ref.samples.len() as u32)
+                }
+                "sfill3" => {
+                    walk.fill_from(&sp, black_box(&motion), t0, HORIZON, 3e-3);
+                    black_box(walk.inputs().len() as u32)
+                }
+                other => panic!("PREDICTION_INSTR: unknown case {other}"),
+            };
+        }
+        println!("PREDICTION_INSTR: {key} x {n}");
+        std::process::exit(0);
+    }
     g.bench_function("spatial_euler_3ms_closure", |b| {
         b.iter_custom(|n| {
             util::timed("spatial3c", n, || {
@@ -185,19 +276,31 @@ fn bench(c: &mut Criterion) {
         ("red1", "reduced (4.24), Euler 1 ms"),
         ("full3", "full (4.19), Euler 3 ms"),
         ("red23", "reduced (4.24), ode23-c"),
-        ("spatial3", "spatial (4.67), Euler 3 ms, standing"),
+        ("spatial3", "spatial (4.67), Euler 3 ms, standing, row computed per step"),
         ("spatial3c", "spatial (4.67), Euler 3 ms, standing, input copied by a closure"),
+        ("spatial3r", "spatial (4.67), Euler 3 ms, standing, rows precomputed"),
+        ("spatial3w", "spatial (4.67), Euler 3 ms, walking in place, rows precomputed"),
+        ("spatial3wf", "spatial (4.67), Euler 3 ms, walking in place, grid filled + prediction"),
     ] {
         let ns = util::mean_ns(key);
         let n = steps.get(key).copied().unwrap_or(1).max(1);
         println!("  {label}: {:.2} us per prediction, {:.1} ns per step ({n} steps), {:.2}x the LIPM", ns / 1e3, ns / n as f64, ns / base);
     }
-    println!("  sampling the planned motion onto the 3 ms grid: {:.2} us", util::mean_ns("fill3") / 1e3);
+    for (key, label) in [
+        ("fill3", "sampling the planned motion onto the 3 ms grid (PredictionInput::fill_from, 268 points)"),
+        ("fill3ref", "the same, one local_sample_at per point (reference)"),
+        ("sfill3", "sampling onto the 3 ms grid for the spatial model (SpatialGrid::fill_from, rows included)"),
+    ] {
+        let ns = util::mean_ns(key);
+        println!("  {label}: {:.2} us, {:.1} ns per point, {:.2}x the LIPM prediction", ns / 1e3, ns / 268.0, ns / base);
+    }
     println!(
-        "  issue 5 targets (10x the thesis's i7-3770K): reduced Euler 3 ms <= 8 us: {:.2} us (rows precomputed; {:.2} us with the rows filled, {:.2} us computed per step); spatial Euler 3 ms <= 15 us: {:.2} us",
+        "  issue 5 targets (10x the thesis's i7-3770K): reduced Euler 3 ms <= 8 us: {:.2} us (rows precomputed; {:.2} us with the rows filled, {:.2} us computed per step); spatial Euler 3 ms <= 15 us: {:.2} us (rows precomputed, walking; {:.2} us with the grid filled, {:.2} us standing with the row computed per step)",
         util::mean_ns("red3r") / 1e3,
         util::mean_ns("red3rf") / 1e3,
         util::mean_ns("red3") / 1e3,
+        util::mean_ns("spatial3w") / 1e3,
+        util::mean_ns("spatial3wf") / 1e3,
         util::mean_ns("spatial3") / 1e3
     );
 }
