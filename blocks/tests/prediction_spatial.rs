@@ -739,7 +739,7 @@ fn grid_rows_equal_the_row_per_step() {
     type Case<'a> = (SpatialParams, Box<dyn Fn(f64) -> SpatialInput + 'a>, [f64; 2], [f64; 2]);
     let cases: Vec<Case> = vec![
         (SpatialParams::default(), Box::new(move |_| stand), [0.05, -0.03], [0.0, 0.0]),
-        (SpatialParams::default(), Box::new(|t| sway(t)), [0.02, 0.01], [0.1, 0.1]),
+        (SpatialParams::default(), sway, [0.02, 0.01], [0.1, 0.1]),
         (with_wall, Box::new(move |_| on_wall), [0.3, 0.0], [0.0, 0.0]),
     ];
     for (params, motion, phi, phid) in &cases {
