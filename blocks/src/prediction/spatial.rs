@@ -262,9 +262,9 @@ pub struct SpatialRow {
 }
 
 /// A planned motion sampled on a grid (thesis 6.4.1) with its [`SpatialRow`]s precomputed for
-/// one model: `inputs()[i]` at `t0_s + i·dt_s`. Between grid points [`input_at`]
-/// (SpatialMotion::input_at) interpolates positions, velocities and accelerations with the
-/// quintic Hermite polynomial and the scalars linearly (as `PredictionInput::at`); before the
+/// one model: `inputs()[i]` at `t0_s + i·dt_s`. Between grid points
+/// [`input_at`](SpatialMotion::input_at) interpolates positions, velocities and accelerations
+/// with the quintic Hermite polynomial and the scalars linearly (as `PredictionInput::at`); before the
 /// first and after the last grid point it holds the first resp. last input. A reused buffer:
 /// no allocation once the capacity covers the horizon.
 #[derive(Clone, Debug, Default)]
