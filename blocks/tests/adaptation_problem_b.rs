@@ -6,9 +6,10 @@ mod prediction_support;
 
 use gaitflow_blocks::adaptation::cog::ExtState;
 use gaitflow_blocks::adaptation::{CogOptimizer, CogParams, CogReport, ParamUpdate};
+use gaitflow_blocks::prediction::gradient::{Differentiable, input_col};
 use gaitflow_blocks::prediction::params::Saturation;
-use gaitflow_blocks::prediction::{ModelParams, Plane, PredictionInput, ReducedModel, init_reduced};
-use nalgebra::Vector4;
+use gaitflow_blocks::prediction::{ModelParams, PlanarSample, Plane, PredictionInput, ReducedModel, init_reduced};
+use nalgebra::{SMatrix, Vector4};
 
 const DT: f64 = 0.004;
 const HORIZON: f64 = 0.8;
@@ -96,32 +97,169 @@ fn conjugate_gradient_beats_steepest_descent_on_the_thesis_example() {
     assert!(cg.windows(2).all(|w| w[1] <= w[0]), "monotone decrease (sufficient decrease line search)");
 }
 
+// ---------------------------------------------------------------------------------------------
+// The plain reference: Problem B as `CogOptimizer` computed it before its rows, restricted
+// Jacobians and sparse costate products (the sample modified per step and evaluated by the
+// model's generic `rhs` / `rhs_jacobian` with all 13 directions, the 6×6 `A_k` and `B_k` of
+// (6.35) formed and applied by nalgebra's dense products), the iteration without any reuse.
+// ---------------------------------------------------------------------------------------------
+
+type M6 = SMatrix<f64, 6, 6>;
+
+fn modified(s: &PlanarSample, z: &ExtState, u: f64) -> PlanarSample {
+    let mut m = *s;
+    m.body.x += z[4];
+    m.body.xd += z[5];
+    m.body.xdd += u;
+    m
+}
+
+/// One Euler step of (6.35); with `jac`, also `A = ∂f_e/∂z_e` and `B = ∂f_e/∂u`.
+fn plain_step(model: &ReducedModel, s: &PlanarSample, z: &ExtState, u: f64, dt: f64, jac: Option<(&mut M6, &mut ExtState)>) -> ExtState {
+    let ms = modified(s, z, u);
+    let x = Vector4::new(z[0], z[1], z[2], z[3]);
+    let f = match jac {
+        None => model.rhs(&ms, &x).0,
+        Some((a, b)) => {
+            let (f, _, j) = model.rhs_jacobian(&ms, &x);
+            a.fill(0.0);
+            a.fixed_view_mut::<4, 4>(0, 0).copy_from(&j.state);
+            for r in 0..4 {
+                a[(r, 4)] = j.input[(r, input_col(0, 0))];
+                a[(r, 5)] = j.input[(r, input_col(0, 1))];
+            }
+            a[(4, 5)] = 1.0;
+            b.fill(0.0);
+            for r in 0..4 {
+                b[r] = j.input[(r, input_col(0, 2))];
+            }
+            b[5] = 1.0;
+            f
+        }
+    };
+    let mut d = ExtState::zeros();
+    d.fixed_rows_mut::<4>(0).copy_from(&f);
+    d[4] = z[5];
+    d[5] = u;
+    z + d * dt
+}
+
+fn error(z: &ExtState, p: f64) -> ExtState {
+    let mut e = *z;
+    e[4] -= p;
+    e
+}
+
+fn running(w: &CogParams, z: &ExtState, u: f64, p: f64) -> f64 {
+    let e = error(z, p);
+    0.5 * (0..6).map(|i| w.q[i] * e[i] * e[i]).sum::<f64>() + 0.5 * w.r * u * u
+}
+
+fn terminal(w: &CogParams, z: &ExtState, p: f64) -> f64 {
+    let e = error(z, p);
+    0.5 * (0..6).map(|i| w.s_z[i] * e[i] * e[i]).sum::<f64>()
+}
+
+/// Cost (6.36) of `u` from `z0`.
+fn plain_cost(w: &CogParams, model: &ReducedModel, input: &PredictionInput, z0: &ExtState, u: &[f64], p: f64) -> f64 {
+    let mut z = *z0;
+    let mut j = 0.0;
+    for (k, uk) in u.iter().enumerate() {
+        j += DT * running(w, &z, *uk, p);
+        z = plain_step(model, &input.samples[k], &z, *uk, DT, None);
+        if !z.iter().all(|v| v.is_finite()) {
+            return f64::INFINITY;
+        }
+    }
+    j + terminal(w, &z, p)
+}
+
+/// Forward pass with Jacobians, cost, costates (6.38)–(6.40) and gradient (6.43): cost,
+/// gradient, states.
+fn plain_evaluate(
+    w: &CogParams,
+    model: &ReducedModel,
+    input: &PredictionInput,
+    z0: &ExtState,
+    u: &[f64],
+    p: f64,
+) -> (f64, Vec<f64>, Vec<ExtState>) {
+    let n = u.len();
+    let (mut a, mut b) = (vec![M6::zeros(); n], vec![ExtState::zeros(); n]);
+    let mut states = vec![*z0; n + 1];
+    for k in 0..n {
+        let z = states[k];
+        states[k + 1] = plain_step(model, &input.samples[k], &z, u[k], DT, Some((&mut a[k], &mut b[k])));
+    }
+    let en = error(&states[n], p);
+    let mut psi = ExtState::from_fn(|i, _| w.s_z[i] * en[i]);
+    let mut g = vec![0.0; n];
+    for k in (0..n).rev() {
+        g[k] = w.r * u[k] + b[k].dot(&psi);
+        let e = error(&states[k], p);
+        let qe = ExtState::from_fn(|i, _| w.q[i] * e[i]);
+        psi += (qe + a[k].transpose() * psi) * DT;
+    }
+    let mut j = 0.0;
+    for k in 0..n {
+        j += DT * running(w, &states[k], u[k], p);
+    }
+    let j = j + terminal(w, &states[n], p);
+    (if j.is_finite() { j } else { f64::INFINITY }, g, states)
+}
+
+/// ψ_p(t_a) (6.63) on `states`.
+fn plain_psi_p(w: &CogParams, states: &[ExtState], p: f64) -> f64 {
+    let n = states.len() - 1;
+    let mut r = 0.0;
+    for z in &states[..n] {
+        r -= DT * w.q[4] * (z[4] - p);
+    }
+    r - w.s_z[4] * (states[n][4] - p)
+}
+
+/// The heuristic (6.47) from its own uncontrolled prediction.
+fn plain_heuristic(w: &CogParams, model: &ReducedModel, input: &PredictionInput, z0: &ExtState, n: usize) -> f64 {
+    let mut z = *z0;
+    for k in 0..n {
+        z = plain_step(model, &input.samples[k], &z, 0.0, DT, None);
+    }
+    let c = &input.samples[n.min(input.samples.len() - 1)].cog;
+    let (s, co) = z[1].sin_cos();
+    let dx = c.x * co + c.z * s - c.x;
+    let dxd = c.xd * co + c.zd * s + z[3] * (-c.x * s + c.z * co) - c.xd;
+    let omega = (model.params().gravity_m_per_s2 / c.z.max(0.1)).sqrt();
+    let p = w.k_step_b * (dx + dxd / omega);
+    if p.is_finite() { p } else { 0.0 }
+}
+
 /// The iteration (6.44)–(6.46) / Algorithm 3 written plainly, as `CogOptimizer::solve_from`
 /// was before its line search reused trial prefixes, cut trials short and took the accepted
-/// trial's states (module doc of `cog`): every trial integrated in full by `cost_from`, every
-/// iterate by `evaluate_from` (forward pass with Jacobians, costates), the heuristic (6.47) by
-/// its own integration. `ev` supplies the evaluations; `u0` is the initial input.
+/// trial's states, and before its rows, restricted Jacobians and sparse costate products
+/// (module doc of `cog`): every trial integrated in full by `plain_cost`, every iterate by
+/// `plain_evaluate`, the heuristic (6.47) by its own integration; nothing of `CogOptimizer`
+/// but its parameters. `u0` is the initial input. Returns the report, input, cost and `p`
+/// series, the last states and gradient.
+#[allow(clippy::type_complexity)]
 fn reference_solve(
-    ev: &mut CogOptimizer,
+    prm: &CogParams,
     model: &ReducedModel,
     input: &PredictionInput,
     z0: &ExtState,
     u0: &[f64],
     p_in: Option<f64>,
-) -> (CogReport, Vec<f64>, Vec<f64>, Vec<f64>) {
-    let prm = ev.params.clone();
-    let n = ev.steps();
+) -> (CogReport, Vec<f64>, Vec<f64>, Vec<f64>, Vec<ExtState>, Vec<f64>) {
+    let n = u0.len();
     let mut rep = CogReport::default();
     let (plo, phi) = (prm.p_bounds_m[0].min(prm.p_bounds_m[1]), prm.p_bounds_m[1].max(prm.p_bounds_m[0]));
-    let mut p = p_in.unwrap_or_else(|| ev.heuristic_p(model, input, z0));
+    let mut p = p_in.unwrap_or_else(|| plain_heuristic(prm, model, input, z0, n));
     if prm.parameter != ParamUpdate::Fixed {
         p = p.clamp(plo, phi);
     }
     rep.p0_m = p;
     let (lo, hi) = (prm.u_min, prm.u_max);
     let mut u: Vec<f64> = u0.iter().map(|v| v.clamp(lo, hi)).collect();
-    ev.u.copy_from_slice(&u);
-    let mut cost = ev.evaluate_from(model, input, z0, p);
+    let (mut cost, mut g, mut states) = plain_evaluate(prm, model, input, z0, &u, p);
     rep.evaluations += 1;
     let (mut costs, mut ps) = (vec![cost], vec![p]);
     let joint = prm.parameter == ParamUpdate::Gradient;
@@ -129,14 +267,13 @@ fn reference_solve(
     let mut dir = vec![0.0; n];
     let mut trial = vec![0.0; n];
     for it in 0..prm.max_iterations {
-        let g = ev.gradient().to_vec();
         let gg: f64 = g.iter().map(|g| g * g).sum::<f64>() * DT;
         let beta = if prm.conjugate && it > 0 && gg_prev > 0.0 { gg / gg_prev } else { 0.0 };
         for k in 0..n {
             dir[k] = -g[k] + beta * dir[k];
         }
         let mut slope: f64 = g.iter().zip(&dir).map(|(g, d)| g * d).sum::<f64>() * DT;
-        let gp = if joint { ev.psi_p(p) } else { 0.0 };
+        let gp = if joint { plain_psi_p(prm, &states, p) } else { 0.0 };
         if joint {
             let beta_p = if prm.conjugate && it > 0 && gp_prev > 0.0 { gp * gp / gp_prev } else { 0.0 };
             dir_p = -gp + beta_p * dir_p;
@@ -158,7 +295,7 @@ fn reference_solve(
                 trial[k] = (u[k] + alpha * dir[k]).clamp(lo, hi);
             }
             let pt = if joint { (p + alpha * dir_p).clamp(plo, phi) } else { p };
-            let c = ev.cost_from(model, input, z0, &trial, pt);
+            let c = plain_cost(prm, model, input, z0, &trial, pt);
             rep.evaluations += 1;
             if c <= cost + prm.armijo_c * alpha * slope {
                 accepted = Some(pt);
@@ -171,26 +308,25 @@ fn reference_solve(
             break;
         };
         u.copy_from_slice(&trial);
-        ev.u.copy_from_slice(&u);
         p = pt;
-        cost = ev.evaluate_from(model, input, z0, p);
+        (cost, g, states) = plain_evaluate(prm, model, input, z0, &u, p);
         rep.evaluations += 1;
         if prm.parameter == ParamUpdate::Newton {
             let h = prm.p_fd_step_m.max(1e-9);
-            let d = (ev.psi_p(p + h) - ev.psi_p(p - h)) / (2.0 * h);
-            let r = ev.psi_p(p);
+            let d = (plain_psi_p(prm, &states, p + h) - plain_psi_p(prm, &states, p - h)) / (2.0 * h);
+            let r = plain_psi_p(prm, &states, p);
             if d > 0.0 && r.is_finite() {
                 p = (p - r / d).clamp(plo, phi);
             }
-            cost = ev.evaluate_from(model, input, z0, p);
+            (cost, g, states) = plain_evaluate(prm, model, input, z0, &u, p);
         }
         costs.push(cost);
         ps.push(p);
         rep.iterations = it + 1;
     }
     rep.p_m = p;
-    rep.psi_p = ev.psi_p(p);
-    (rep, u, costs, ps)
+    rep.psi_p = plain_psi_p(prm, &states, p);
+    (rep, u, costs, ps, states, g)
 }
 
 fn bits(v: &[f64]) -> Vec<u64> {
@@ -199,8 +335,9 @@ fn bits(v: &[f64]) -> Vec<u64> {
 
 /// The optimised solve (trial prefixes reused, trials cut at the sufficient-decrease
 /// threshold, the accepted trial's states taken, the cold start's forward pass shared with the
-/// heuristic) returns bit for bit what the plain iteration returns: input, cost and `p`
-/// series, states, report. Sagittal (large terminal cost: long shared prefixes at the bound)
+/// heuristic; the rows of the samples computed once per solve, the restricted Jacobian
+/// evaluated inside the costate pass, the sparse `A_kᵀψ`, `B_kᵀψ`) returns bit for bit what the
+/// plain iteration returns: input, cost and `p` series, states, gradient, report. Sagittal (large terminal cost: long shared prefixes at the bound)
 /// and lateral (small cost: trials cut early), cold and warm starts, an initial CoG
 /// modification, p fixed / Newton / gradient, up to the stalled line search, and one
 /// optimiser reused across different problems.
@@ -228,8 +365,7 @@ fn optimised_solve_equals_the_plain_iteration_bitwise() {
                     opt.params = params.clone();
                     opt.u.copy_from_slice(&u0);
                     let rep = opt.solve_from(&model, &input, &z0, p_in);
-                    let mut ev = CogOptimizer::new(params, DT, n);
-                    let (r_rep, r_u, r_costs, r_ps) = reference_solve(&mut ev, &model, &input, &z0, &u0, p_in);
+                    let (r_rep, r_u, r_costs, r_ps, r_states, r_g) = reference_solve(&params, &model, &input, &z0, &u0, p_in);
                     let what = format!("{plane:?} φ0 {phi0} {parameter:?} {iterations} it, p {p_in:?}, warm {}", u0[0] != 0.0);
                     assert_eq!(rep.iterations, r_rep.iterations, "{what}: iterations");
                     assert_eq!(rep.evaluations, r_rep.evaluations, "{what}: evaluations");
@@ -239,8 +375,8 @@ fn optimised_solve_equals_the_plain_iteration_bitwise() {
                     assert_eq!(bits(&opt.costs), bits(&r_costs), "{what}: costs {:?} vs {r_costs:?}", opt.costs);
                     assert_eq!(bits(&opt.ps), bits(&r_ps), "{what}: p series");
                     let flat = |s: &[ExtState]| s.iter().flat_map(|z| z.iter().map(|v| v.to_bits())).collect::<Vec<_>>();
-                    assert_eq!(flat(&opt.states), flat(&ev.states), "{what}: states");
-                    assert_eq!(bits(opt.gradient()), bits(ev.gradient()), "{what}: gradient");
+                    assert_eq!(flat(&opt.states), flat(&r_states), "{what}: states");
+                    assert_eq!(bits(opt.gradient()), bits(&r_g), "{what}: gradient");
                     println!(
                         "{what}: {} iterations, {} evaluations, J_B {:.6}",
                         rep.iterations,
@@ -253,4 +389,52 @@ fn optimised_solve_equals_the_plain_iteration_bitwise() {
         }
     }
     assert_eq!(cases, 48);
+}
+
+/// The samples' [`BodyShiftRow`]s completed by `shifted_row` are bitwise the rows of the
+/// modified samples (body moved by `Δx_b`, `Δẋ_b`, `Δẍ_b`), and `shifted_jacobian` returns the
+/// right-hand side bitwise and, for the directions (z, φ, ż, φ̇, x_b, ẋ_b, ẍ_b), the entries of
+/// the full `jacobian` of the modified sample (`==`: equal values, a zero's sign may differ).
+/// Both planes, every sample of the horizon, states with no, one and two contacts closed.
+#[test]
+fn shifted_rows_and_jacobian_equal_the_modified_sample_s() {
+    use gaitflow_blocks::prediction::gradient::SHIFT_DIRS;
+    let motion = prediction_support::walking_in_place();
+    let mut checked = [0usize; 3];
+    for plane in [Plane::Sagittal, Plane::Lateral] {
+        let mut mp = ModelParams::for_plane(plane);
+        mp.saturation = Saturation::Smooth { kappa_per_nm: 0.05 };
+        for model in [ReducedModel::new(mp.clone()).unwrap(), ReducedModel::new(ModelParams { saturation: Saturation::Hard, ..mp.clone() }).unwrap()] {
+            let mut input = PredictionInput::default();
+            input.fill_from(&motion, plane, motion.t0_s, HORIZON, DT, mp.foot_length_m);
+            for (k, s) in input.samples.iter().enumerate() {
+                let r = model.body_shift_row(s);
+                for (i, (dz, phi, dzd, phid)) in [(0.0, 0.0, 0.0, 0.0), (-0.002, 0.15, -0.05, 0.35), (0.01, -0.08, 0.2, -0.6), (-0.01, 0.02, 0.1, 0.0)]
+                    .into_iter()
+                    .enumerate()
+                {
+                    let t = k as f64 * 0.37 + i as f64;
+                    let (dx, dxd, u) = (0.05 * t.sin(), 0.3 * (1.3 * t).cos(), 3.0 * (0.7 * t).sin());
+                    let z = ExtState::new(0.0, 0.0, 0.0, 0.0, dx, dxd);
+                    let ms = modified(s, &z, u);
+                    assert_eq!(model.shifted_row(&r, dx, dxd, u), model.row(&ms), "sample {k}: row");
+                    let (x0, _) = init_reduced(&model, &ms, phi, phid);
+                    let x = Vector4::new(x0[0] + dz, x0[1], x0[2] + dzd, x0[3]);
+                    let (f, mask, j) = model.jacobian(&ms, &x);
+                    let (fs, masks, js) = model.shifted_jacobian(&r, dx, dxd, u, &x);
+                    let fb = model.derivative(&ms, &x);
+                    assert_eq!(bits(fs.as_slice()), bits(f.as_slice()), "sample {k}: f");
+                    assert_eq!((bits(fs.as_slice()), masks), (bits(fb.0.as_slice()), fb.1), "sample {k}: f vs derivative");
+                    assert_eq!(mask, masks);
+                    for d in 0..SHIFT_DIRS {
+                        let (e2, e3) = if d < 4 { (j.state[(2, d)], j.state[(3, d)]) } else { (j.input[(2, input_col(0, d - 4))], j.input[(3, input_col(0, d - 4))]) };
+                        assert!(js.zdd[d] == e2 && js.phidd[d] == e3, "sample {k}, direction {d}: {} {} vs {e2} {e3}", js.zdd[d], js.phidd[d]);
+                    }
+                    checked[mask.count_ones() as usize] += 1;
+                }
+            }
+        }
+    }
+    println!("checked states with 0/1/2 contacts closed: {checked:?}");
+    assert!(checked.iter().all(|c| *c > 20), "{checked:?}");
 }

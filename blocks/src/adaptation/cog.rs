@@ -49,10 +49,9 @@
 //! `evaluations` counts cost evaluations as the plain iteration does (one per trial step
 //! length, however much of it was reused or cut short).
 
-use crate::prediction::gradient::{Differentiable, input_col};
-use crate::prediction::input::{PlanarSample, PredictionInput};
-use crate::prediction::reduced::ReducedModel;
-use nalgebra::{SMatrix, SVector, Vector4};
+use crate::prediction::input::PredictionInput;
+use crate::prediction::reduced::{BodyShiftRow, ReducedModel};
+use nalgebra::{SVector, Vector4};
 use serde::{Deserialize, Serialize};
 
 /// Extended state `[z, φ, ż, φ̇, Δx_b, Δẋ_b]` of (6.35).
@@ -167,20 +166,13 @@ pub struct CogOptimizer {
     trial_p: f64,
     /// States `z_e,k`, `k = 0..=n`, of the current input.
     pub states: Vec<ExtState>,
-    a: Vec<SMatrix<f64, 6, 6>>,
-    b: Vec<ExtState>,
+    /// The state-independent terms of the input samples `0..n` of the current solve or
+    /// evaluation ([`BodyShiftRow`]; module doc).
+    rows: Vec<BodyShiftRow>,
     /// Cost after each iteration (index 0: the initial input).
     pub costs: Vec<f64>,
     /// `p` after each iteration (index 0: `p⁰`).
     pub ps: Vec<f64>,
-}
-
-fn modified(s: &PlanarSample, z: &ExtState, u: f64) -> PlanarSample {
-    let mut m = *s;
-    m.body.x += z[4];
-    m.body.xd += z[5];
-    m.body.xdd += u;
-    m
 }
 
 impl CogOptimizer {
@@ -202,8 +194,7 @@ impl CogOptimizer {
             trial_valid: 0,
             trial_p: 0.0,
             states: vec![ExtState::zeros(); n + 1],
-            a: vec![SMatrix::zeros(); n],
-            b: vec![ExtState::zeros(); n],
+            rows: Vec::with_capacity(n),
             costs: Vec::with_capacity(cap),
             ps: Vec::with_capacity(cap),
         }
@@ -226,42 +217,23 @@ impl CogOptimizer {
         0.5 * (0..6).map(|i| self.params.s_z[i] * e[i] * e[i]).sum::<f64>()
     }
 
-    /// One Euler step of (6.35) for input `u`; with `jac`, also `A = ∂f_e/∂z_e` and
-    /// `B = ∂f_e/∂u`.
-    fn step(
-        model: &ReducedModel,
-        s: &PlanarSample,
-        z: &ExtState,
-        u: f64,
-        dt: f64,
-        jac: Option<(&mut SMatrix<f64, 6, 6>, &mut ExtState)>,
-    ) -> ExtState {
-        let ms = modified(s, z, u);
-        let x = Vector4::new(z[0], z[1], z[2], z[3]);
-        let f = match jac {
-            None => model.rhs(&ms, &x).0,
-            Some((a, b)) => {
-                let (f, _, j) = model.rhs_jacobian(&ms, &x);
-                a.fill(0.0);
-                a.fixed_view_mut::<4, 4>(0, 0).copy_from(&j.state);
-                for r in 0..4 {
-                    a[(r, 4)] = j.input[(r, input_col(0, 0))];
-                    a[(r, 5)] = j.input[(r, input_col(0, 1))];
-                }
-                a[(4, 5)] = 1.0;
-                b.fill(0.0);
-                for r in 0..4 {
-                    b[r] = j.input[(r, input_col(0, 2))];
-                }
-                b[5] = 1.0;
-                f
-            }
-        };
+    /// One Euler step of (6.35) for input `u` from the sample's [`BodyShiftRow`] `r`:
+    /// `z_e + Δt f_e(z_e, u)` with `f_e = [f_r(z_r; x_b + Δx_b, ẋ_b + Δẋ_b, ẍ_b + u), Δẋ_b, u]`.
+    #[inline(always)]
+    fn step(model: &ReducedModel, r: &BodyShiftRow, z: &ExtState, u: f64, dt: f64) -> ExtState {
+        let row = model.shifted_row(r, z[4], z[5], u);
+        let f = model.derivative_row(&row, &Vector4::new(z[0], z[1], z[2], z[3])).0;
         let mut d = ExtState::zeros();
         d.fixed_rows_mut::<4>(0).copy_from(&f);
         d[4] = z[5];
         d[5] = u;
         z + d * dt
+    }
+
+    /// The rows of `input`'s samples `0..n` (no allocation: the capacity is `n`).
+    fn fill_rows(&mut self, model: &ReducedModel, input: &PredictionInput) {
+        self.rows.clear();
+        self.rows.extend(input.samples[..self.n].iter().map(|s| model.body_shift_row(s)));
     }
 
     /// Cost (6.36) of the input `u` (length `n`) from the reduced state `x0` with no initial
@@ -276,10 +248,7 @@ impl CogOptimizer {
     /// Cost of the current `u` and its gradient `g_k = (1/Δt) ∂J/∂u_k` (module doc), read
     /// with [`gradient`](Self::gradient).
     pub fn evaluate(&mut self, model: &ReducedModel, input: &PredictionInput, x0: &Vector4<f64>, p: f64) -> f64 {
-        if input.samples.len() <= self.n {
-            return f64::INFINITY;
-        }
-        self.cost_and_gradient(model, input, &ExtState::new(x0[0], x0[1], x0[2], x0[3], 0.0, 0.0), p)
+        self.evaluate_from(model, input, &ExtState::new(x0[0], x0[1], x0[2], x0[3], 0.0, 0.0), p)
     }
 
     /// The gradient of the last [`evaluate`](Self::evaluate) or iteration.
@@ -307,7 +276,8 @@ impl CogOptimizer {
         if input.samples.len() <= self.n {
             return f64::INFINITY;
         }
-        self.cost_and_gradient(model, input, z0, p)
+        self.fill_rows(model, input);
+        self.cost_and_gradient(model, z0, p)
     }
 
     /// Cost (6.36) of input `u` from `z0` (no Jacobians, states not stored).
@@ -316,7 +286,7 @@ impl CogOptimizer {
         let mut j = 0.0;
         for (k, uk) in u.iter().enumerate().take(self.n) {
             j += self.dt * self.running(&z, *uk, p);
-            z = Self::step(model, &input.samples[k], &z, *uk, self.dt, None);
+            z = Self::step(model, &model.body_shift_row(&input.samples[k]), &z, *uk, self.dt);
             if !z.iter().all(|v| v.is_finite()) {
                 return f64::INFINITY;
             }
@@ -329,7 +299,7 @@ impl CogOptimizer {
     /// trial whose partial cost exceeds `threshold` returns that partial cost (a lower bound,
     /// also above `threshold`). Records the trial for the next call; `trial_valid == 0` means
     /// nothing is recorded for this `z0` and input.
-    fn trial_cost_of(&mut self, model: &ReducedModel, input: &PredictionInput, z0: &ExtState, p: f64, threshold: f64) -> f64 {
+    fn trial_cost_of(&mut self, model: &ReducedModel, z0: &ExtState, p: f64, threshold: f64) -> f64 {
         let n = self.n;
         let dt = self.dt;
         let mut m = 0;
@@ -359,7 +329,7 @@ impl CogOptimizer {
         for k in m..n {
             let uk = self.trial[k];
             j += dt * self.running(&z, uk, p);
-            z = Self::step(model, &input.samples[k], &z, uk, dt, None);
+            z = Self::step(model, &self.rows[k], &z, uk, dt);
             self.trial_u[k] = uk;
             if !z.iter().all(|v| v.is_finite()) {
                 return f64::INFINITY;
@@ -374,32 +344,20 @@ impl CogOptimizer {
         j + self.terminal(&z, p)
     }
 
-    /// `A_k`, `B_k` at the stored states and the current `u` (the states already known: no
-    /// integration, so the steps do not wait for each other).
-    fn jacobians(&mut self, model: &ReducedModel, input: &PredictionInput) {
-        let dt = self.dt;
-        for k in 0..self.n {
-            let (a, b) = (&mut self.a[k], &mut self.b[k]);
-            let _ = Self::step(model, &input.samples[k], &self.states[k], self.u[k], dt, Some((a, b)));
-        }
-    }
-
-    /// Forward pass with Jacobians and cost, then the backward costate pass and the
-    /// gradient `g_k` (module doc). Returns the cost.
-    fn cost_and_gradient(&mut self, model: &ReducedModel, input: &PredictionInput, z0: &ExtState, p: f64) -> f64 {
-        self.forward(model, input, z0);
-        self.backward(p);
+    /// Forward pass and cost, then the backward costate pass and the gradient `g_k` (module
+    /// doc), on the rows of the current input. Returns the cost.
+    fn cost_and_gradient(&mut self, model: &ReducedModel, z0: &ExtState, p: f64) -> f64 {
+        self.forward(model, z0);
+        self.backward(model, p);
         self.cost_of_states(p)
     }
 
-    /// Forward integration of the current `u` from `z0`, storing states and Jacobians.
-    fn forward(&mut self, model: &ReducedModel, input: &PredictionInput, z0: &ExtState) {
+    /// Forward integration of the current `u` from `z0`, storing the states.
+    fn forward(&mut self, model: &ReducedModel, z0: &ExtState) {
         let dt = self.dt;
         self.states[0] = *z0;
         for k in 0..self.n {
-            let z = self.states[k];
-            let (a, b) = (&mut self.a[k], &mut self.b[k]);
-            self.states[k + 1] = Self::step(model, &input.samples[k], &z, self.u[k], dt, Some((a, b)));
+            self.states[k + 1] = Self::step(model, &self.rows[k], &self.states[k], self.u[k], dt);
         }
     }
 
@@ -415,16 +373,37 @@ impl CogOptimizer {
     }
 
     /// Backward costate pass (6.38)–(6.40) on the stored trajectory and the gradient (6.43).
-    fn backward(&mut self, p: f64) {
+    ///
+    /// `A_k = ∂f_e/∂z_e`, `B_k = ∂f_e/∂u` are evaluated here, at the stored states, step by
+    /// step ([`ReducedModel::shifted_jacobian`]: the steps do not depend on each other, and no
+    /// Jacobian is stored). Of the 6×6 `A_k` only the rows of `z̈`, `φ̈` are not structural
+    /// (`∂ż/∂ż = ∂φ̇/∂φ̇ = ∂Δx_b/∂Δẋ_b = 1`, else 0), and `B_k = [0, 0, ∂z̈/∂u, ∂φ̈/∂u, 0, 1]`, so
+    /// `A_kᵀψ` and `B_kᵀψ` are written out: the terms of the dense products `Σ_i A_ij ψ_i`
+    /// (ascending `i`) that are not multiplied by a structural zero, in the same order.
+    fn backward(&mut self, model: &ReducedModel, p: f64) {
         let dt = self.dt;
+        let (q, r) = (self.params.q, self.params.r);
         let en = Self::error(&self.states[self.n], p);
         let mut psi = ExtState::from_fn(|i, _| self.params.s_z[i] * en[i]);
         for k in (0..self.n).rev() {
+            let z = &self.states[k];
+            let uk = self.u[k];
+            let (_, _, j) = model.shifted_jacobian(&self.rows[k], z[4], z[5], uk, &Vector4::new(z[0], z[1], z[2], z[3]));
+            let (a2, a3) = (&j.zdd, &j.phidd);
             // g_k = R u_k + B_kᵀ ψ_{k+1} (6.43).
-            self.g[k] = self.params.r * self.u[k] + self.b[k].dot(&psi);
-            let e = Self::error(&self.states[k], p);
-            let qe = ExtState::from_fn(|i, _| self.params.q[i] * e[i]);
-            psi += (qe + self.a[k].transpose() * psi) * dt;
+            self.g[k] = r * uk + ((a2[6] * psi[2] + a3[6] * psi[3]) + psi[5]);
+            let e = Self::error(z, p);
+            let at = [
+                a2[0] * psi[2] + a3[0] * psi[3],
+                a2[1] * psi[2] + a3[1] * psi[3],
+                (psi[0] + a2[2] * psi[2]) + a3[2] * psi[3],
+                (psi[1] + a2[3] * psi[2]) + a3[3] * psi[3],
+                a2[4] * psi[2] + a3[4] * psi[3],
+                (a2[5] * psi[2] + a3[5] * psi[3]) + psi[4],
+            ];
+            for i in 0..6 {
+                psi[i] += (q[i] * e[i] + at[i]) * dt;
+            }
         }
     }
 
@@ -447,7 +426,7 @@ impl CogOptimizer {
     pub fn heuristic_p(&self, model: &ReducedModel, input: &PredictionInput, z0: &ExtState) -> f64 {
         let mut z = *z0;
         for k in 0..self.n {
-            z = Self::step(model, &input.samples[k], &z, 0.0, self.dt, None);
+            z = Self::step(model, &model.body_shift_row(&input.samples[k]), &z, 0.0, self.dt);
         }
         self.heuristic_at_end(model, input, &z)
     }
@@ -492,6 +471,7 @@ impl CogOptimizer {
         let (plo, phi) =
             (self.params.p_bounds_m[0].min(self.params.p_bounds_m[1]), self.params.p_bounds_m[1].max(self.params.p_bounds_m[0]));
         self.trial_valid = 0;
+        self.fill_rows(model, input);
         let (lo, hi) = (self.params.u_min, self.params.u_max);
         for v in self.u.iter_mut() {
             *v = v.clamp(lo, hi);
@@ -500,7 +480,7 @@ impl CogOptimizer {
         let cold = p.is_none() && self.u.iter().all(|v| v.to_bits() == 0);
         let mut p = match p {
             _ if cold => {
-                self.forward(model, input, &z0);
+                self.forward(model, &z0);
                 self.heuristic_at_end(model, input, &self.states[self.n])
             }
             Some(p) => p,
@@ -511,10 +491,10 @@ impl CogOptimizer {
         }
         rep.p0_m = p;
         let mut cost = if cold {
-            self.backward(p);
+            self.backward(model, p);
             self.cost_of_states(p)
         } else {
-            self.cost_and_gradient(model, input, &z0, p)
+            self.cost_and_gradient(model, &z0, p)
         };
         rep.evaluations += 1;
         self.costs.push(cost);
@@ -554,7 +534,7 @@ impl CogOptimizer {
                 }
                 let pt = if joint { (p + alpha * dir_p).clamp(plo, phi) } else { p };
                 let threshold = cost + self.params.armijo_c * alpha * slope;
-                let c = self.trial_cost_of(model, input, &z0, pt, threshold);
+                let c = self.trial_cost_of(model, &z0, pt, threshold);
                 rep.evaluations += 1;
                 if c <= threshold {
                     accepted = Some(pt);
@@ -571,9 +551,8 @@ impl CogOptimizer {
             if self.trial_valid == self.n + 1 {
                 // The accepted trial ran to the end (no cut below the threshold): its states.
                 self.states.copy_from_slice(&self.trial_states);
-                self.jacobians(model, input);
             } else {
-                self.forward(model, input, &z0);
+                self.forward(model, &z0);
             }
             rep.evaluations += 1;
             if self.params.parameter == ParamUpdate::Newton {
@@ -586,7 +565,7 @@ impl CogOptimizer {
                     p = (p - r / d).clamp(plo, phi);
                 }
             }
-            self.backward(p);
+            self.backward(model, p);
             cost = self.cost_of_states(p);
             self.costs.push(cost);
             self.ps.push(p);

@@ -57,7 +57,7 @@ use super::eom::{Eom, MassSums, sin_cos};
 use super::full::FullModel;
 use super::input::{PlanarSample, PredictionInput};
 use super::modification::{CogInputKind, MAX_SWINGS, SwingSchedule, cog_propagate, swing_offset};
-use super::reduced::ReducedModel;
+use super::reduced::{BodyShiftRow, ReducedModel};
 use crate::signals::Kin1;
 use nalgebra::{SMatrix, SVector};
 
@@ -238,6 +238,119 @@ impl ReducedModel {
             j.input[(3, col)] = dphidd[INP + col];
         }
         (SVector::<f64, 4>::new(zd, phid, zdd, phidd), mask, j)
+    }
+}
+
+/// Directions of [`ReducedModel::shifted_jacobian`]: the state `z, φ, ż, φ̇`, then the body's
+/// horizontal `x_b, ẋ_b, ẍ_b` (the CoG modification's `Δx_b`, `Δẋ_b` and input `u` of (6.35)).
+pub const SHIFT_DIRS: usize = 7;
+
+/// The non-trivial rows of the reduced model's Jacobian for Problem B (thesis (6.35)):
+/// `∂z̈/∂(z, φ, ż, φ̇, x_b, ẋ_b, ẍ_b)` and the same of `φ̈`. The other rows of
+/// `∂f_r/∂(z_r, x_b, ẋ_b, ẍ_b)` are structural (`∂ż/∂ż = ∂φ̇/∂φ̇ = 1`, else 0).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ShiftJacobian {
+    pub zdd: [f64; SHIFT_DIRS],
+    pub phidd: [f64; SHIFT_DIRS],
+}
+
+impl ReducedModel {
+    /// [`jacobian`](Self::jacobian) restricted to the directions [`SHIFT_DIRS`] at the sample
+    /// of `r` with the body moved by `dx`, `dxd`, `dxdd` ([`shifted_row`](Self::shifted_row)):
+    /// `f_r` (bitwise [`derivative`](Self::derivative) of the moved sample), the contact mask
+    /// and the rows `∂z̈`, `∂φ̈` ((4.42)–(4.44) for the state, the CoG gradients (4.49)–(4.51)
+    /// for the body). Each entry is the value [`jacobian`](Self::jacobian) computes for that
+    /// direction of the moved sample, by the same operations in the same order; the terms that
+    /// are zero for every state (the feet's directions, the body's in the contact forces) are
+    /// left out, which can change at most the sign of an entry that is zero
+    /// (`blocks/tests/adaptation_problem_b.rs` compares with `==`). Why: Problem B's costate
+    /// pass needs only these 14 entries per step, [`jacobian`](Self::jacobian) carries 13
+    /// directions through every intermediate.
+    #[inline(always)]
+    pub fn shifted_jacobian(&self, r: &BodyShiftRow, dx: f64, dxd: f64, dxdd: f64, x: &SVector<f64, 4>) -> (SVector<f64, 4>, u32, ShiftJacobian) {
+        const PHI: usize = 1;
+        const PHID: usize = 3;
+        let p = &self.p;
+        let row = self.shifted_row(r, dx, dxd, dxdd);
+        let (bx, bxd) = (r.body[0] + dx, r.body[1] + dxd);
+        let (bz, bzdd) = (r.body[3], r.body[5]);
+        let (z, phi, zd, phid) = (x[0], x[1], x[2], x[3]);
+        let (sn, c) = sin_cos(phi);
+        let (mut lz, mut lphi) = (0.0, 0.0);
+        // ∂λ along z, φ, ż, φ̇ (the body's directions do not enter the contact forces).
+        let (mut dlz, mut dlphi) = ([0.0; 4], [0.0; 4]);
+        let mut mask = 0;
+        let z0 = p.ground_height_m;
+        for (i, &[fx, fz, fxd, fzd]) in row.feet.iter().enumerate() {
+            // (4.21), (4.22) as `deformation`, Appendix B.3.
+            let lever = -fx * c - fz * sn;
+            let dz = z + (fz * c - fx * sn - z0);
+            let dzd = zd + (phid * lever + (fzd * c - fxd * sn));
+            if dz < 0.0 {
+                let fi = -self.k * dz - self.d * dzd;
+                if fi > 0.0 {
+                    mask |= 1 << i;
+                    // ∂Δż/∂φ; ∂F = −k ∂Δz − d ∂Δż with ∂Δz = [1, lever, 0, 0],
+                    // ∂Δż = [0, ∂Δż/∂φ, 1, lever].
+                    let dzd_phi = -fxd * c + fx * phid * sn - fzd * sn - fz * phid * c;
+                    let dfi = [-self.k, lever * (-self.k) - dzd_phi * self.d, -self.d, -(lever * self.d)];
+                    // (4.46)–(4.48); ∂²Δz/∂φ∂φ.
+                    let djac = fx * sn - fz * c;
+                    lz += fi;
+                    lphi += fi * lever;
+                    for j in 0..4 {
+                        dlz[j] += dfi[j];
+                    }
+                    dlphi[0] += dfi[0] * lever;
+                    dlphi[PHI] += dfi[PHI] * lever + djac * fi;
+                    dlphi[2] += dfi[2] * lever;
+                    dlphi[PHID] += dfi[PHID] * lever;
+                }
+            }
+        }
+        if mask != 0 {
+            // (4.20) with (4.45).
+            let u = row.t_id_nm + p.kp_nm_per_rad * (row.phi_d_rad - phi) - p.kd_nms_per_rad * phid;
+            let (ts, slope) = p.saturation.eval(u, row.t_min_nm, row.t_max_nm);
+            lphi += ts;
+            dlphi[PHI] -= slope * p.kp_nm_per_rad;
+            dlphi[PHID] -= slope * p.kd_nms_per_rad;
+        }
+        // M, h (4.14) as `Eom::with_sin_cos` / `derivative_row`, q̈ as `Eom::accelerations`.
+        let g = p.gravity_m_per_s2;
+        let a = row.mx * c + row.mz * sn;
+        let inv_det = 1.0 / (row.m * row.m22 - a * a);
+        let h1 = row.mg + row.mzdd * c - row.mxdd * sn - phid * phid * (row.mz * c - row.mx * sn) - 2.0 * phid * (row.mxd * c + row.mzd * sn);
+        let h2 = row.mzx_xz + 2.0 * phid * row.mrrd - g * a;
+        let (m11, m12, m22) = (row.m, -a, row.m22);
+        let (r1, r2) = (lz - h1, lphi - h2);
+        let (zdd, phidd) = ((m22 * r1 - m12 * r2) * inv_det, (m11 * r2 - m12 * r1) * inv_det);
+        // Tangents of a, M22, h1, h2 (`eom_tangent`): state directions φ, φ̇ …
+        let a_phi = -row.mx * sn + row.mz * c;
+        let dh1_phi = -row.mzdd * sn - row.mxdd * c + phid * phid * (row.mz * sn + row.mx * c) - 2.0 * phid * (-row.mxd * sn + row.mzd * c);
+        let dh1_phid = -2.0 * phid * (row.mz * c - row.mx * sn) - 2.0 * (row.mxd * c + row.mzd * sn);
+        let dh2_phi = -g * a_phi;
+        let dh2_phid = 2.0 * row.mrrd;
+        // … and the body's x_b, ẋ_b, ẍ_b (4.49)–(4.51).
+        let m = self.mb;
+        let da_x = m * c;
+        let dm22_x = 2.0 * m * bx;
+        let dh1_x = m * phid * phid * sn;
+        let dh1_xd = -2.0 * m * phid * c;
+        let dh1_xdd = -m * sn;
+        let dh2_x = -m * bzdd + 2.0 * phid * m * bxd - g * m * c;
+        let dh2_xd = 2.0 * phid * m * bx;
+        let dh2_xdd = m * bz;
+        // `accel_tangent`: u = ∂λ − ∂h − ∂M q̈, ∂q̈ = M⁻¹ u (by the division by det M).
+        let u1 = [dlz[0], dlz[PHI] - dh1_phi + a_phi * phidd, dlz[2], dlz[PHID] - dh1_phid, -dh1_x + da_x * phidd, -dh1_xd, -dh1_xdd];
+        let u2 = [dlphi[0], dlphi[PHI] - dh2_phi + a_phi * zdd, dlphi[2], dlphi[PHID] - dh2_phid, -dh2_x + da_x * zdd - dm22_x * phidd, -dh2_xd, -dh2_xdd];
+        let det = m11 * m22 - m12 * m12;
+        let mut jac = ShiftJacobian::default();
+        for j in 0..SHIFT_DIRS {
+            jac.zdd[j] = (u1[j] * m22 - u2[j] * m12) / det;
+            jac.phidd[j] = (u2[j] * m11 - u1[j] * m12) / det;
+        }
+        (SVector::<f64, 4>::new(zd, phid, zdd, phidd), mask, jac)
     }
 }
 

@@ -311,3 +311,76 @@ impl OdeSystem<4> for ReducedSystem<'_> {
         }
     }
 }
+
+/// The state-independent terms of the reduced model at one input sample with the body's
+/// horizontal motion left open: Problem B (thesis 6.5.1, (6.35)) moves the body by the CoG
+/// modification, `x_b + Δx_b`, `ẋ_b + Δẋ_b`, `ẍ_b + u`, which are state and input there.
+/// [`ReducedModel::shifted_row`] completes it to the [`ReducedRow`] of the modified sample,
+/// bitwise (the feet's sums, the body's `z` terms and every unshifted entry are computed once
+/// per sample instead of once per evaluation).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct BodyShiftRow {
+    /// The row of the unmodified sample (its `mx`, `mxd`, `mxdd`, `m22`, `mrrd`, `mzx_xz` are
+    /// replaced by [`ReducedModel::shifted_row`]).
+    pub base: ReducedRow,
+    /// The body's planned `[x, ẋ, ẍ, z, ż, z̈]`.
+    pub body: [f64; 6],
+    /// `z_b²` and `z_b ż_b` (the body's `z` parts of [`MassSums`]' quadratic terms).
+    pub zz: f64,
+    pub zzd: f64,
+    /// The feet's parts of the shifted sums: `m_f (x_f1 + x_f2)`, the same of `ẋ` and `ẍ`,
+    /// `m_f Σ (x² + z²)`, `m_f Σ (x ẋ + z ż)`, `m_f Σ (z ẍ − x z̈)` (as [`MassSums::with_body`]).
+    pub fx: f64,
+    pub fxd: f64,
+    pub fxdd: f64,
+    pub fr2: f64,
+    pub frrd: f64,
+    pub fzx: f64,
+}
+
+impl ReducedModel {
+    /// The [`BodyShiftRow`] of sample `s`.
+    #[inline]
+    pub fn body_shift_row(&self, s: &PlanarSample) -> BodyShiftRow {
+        let mf = self.p.foot_mass_kg;
+        let (f1, f2) = (&s.feet[0], &s.feet[1]);
+        // `quadratic_terms` of `eom`, per foot, in the same order of operations.
+        let q = |k: &super::input::PlanarKin| (k.x * k.x + k.z * k.z, k.x * k.xd + k.z * k.zd, k.z * k.xdd - k.x * k.zdd);
+        let (f12, f1d, f1x) = q(f1);
+        let (f22, f2d, f2x) = q(f2);
+        let b = &s.body;
+        BodyShiftRow {
+            base: self.row(s),
+            body: [b.x, b.xd, b.xdd, b.z, b.zd, b.zdd],
+            zz: b.z * b.z,
+            zzd: b.z * b.zd,
+            fx: mf * (f1.x + f2.x),
+            fxd: mf * (f1.xd + f2.xd),
+            fxdd: mf * (f1.xdd + f2.xdd),
+            fr2: mf * (f12 + f22),
+            frrd: mf * (f1d + f2d),
+            fzx: mf * (f1x + f2x),
+        }
+    }
+
+    /// The [`ReducedRow`] of the sample of `r` with the body moved by `Δx_b`, `Δẋ_b`, `Δẍ_b`
+    /// (Problem B (6.35): the state's `Δx_b`, `Δẋ_b` and the input `u`): bitwise
+    /// [`row`](Self::row) of the sample with `body.x += dx`, `body.xd += dxd`,
+    /// `body.xdd += dxdd` (the operations of [`BodySums::new`](super::eom::BodySums::new),
+    /// [`MassSums::with_body`] and [`row_from`](Self::row_from) on the entries `x_b` enters;
+    /// `blocks/tests/adaptation_problem_b.rs`).
+    #[inline(always)]
+    pub fn shifted_row(&self, r: &BodyShiftRow, dx: f64, dxd: f64, dxdd: f64) -> ReducedRow {
+        let mb = self.mb;
+        let [bx, bxd, bxdd, bz, _, bzdd] = r.body;
+        let (x, xd, xdd) = (bx + dx, bxd + dxd, bxdd + dxdd);
+        let mut o = r.base;
+        o.mx = mb * x + r.fx;
+        o.mxd = mb * xd + r.fxd;
+        o.mxdd = mb * xdd + r.fxdd;
+        o.m22 = (mb * (x * x + r.zz) + r.fr2) + self.p.inertia_kg_m2;
+        o.mrrd = mb * (x * xd + r.zzd) + r.frrd;
+        o.mzx_xz = mb * (bz * xdd - x * bzdd) + r.fzx;
+        o
+    }
+}
