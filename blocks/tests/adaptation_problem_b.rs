@@ -58,8 +58,9 @@ fn costate_gradient_equals_finite_differences() {
 /// better than steepest descent except for the first iteration. Checked: within 1 % of its
 /// converged cost in at most 8 iterations, below steepest descent from iteration 2 on. With
 /// the input at its bound (|u| = 3 m/s² is active here) the iteration ends when the line
-/// search finds no further decrease (measured: after 22 iterations, J_B = 2765.9); that is the
-/// converged cost.
+/// search finds no further decrease; that is the converged cost (measured: with the default
+/// restarted line search after 11 iterations, J_B = 2775.26; with every search from `alpha0`
+/// after 22 iterations, J_B = 2765.9, the same series up to iteration 8).
 #[test]
 fn conjugate_gradient_beats_steepest_descent_on_the_thesis_example() {
     let (model, input, x0) = setup(0.15, 0.35);
@@ -233,6 +234,34 @@ fn plain_heuristic(w: &CogParams, model: &ReducedModel, input: &PredictionInput,
     if p.is_finite() { p } else { 0.0 }
 }
 
+/// The restarted line search (`restart_above_previous: Some(2)`, the default) takes the steps of
+/// Algorithm 2 from `alpha0` on the section 6.5.1 example for the first 8 iterations (the
+/// cost series of Fig. 6.11 bitwise, conjugate gradient and steepest descent) with fewer cost
+/// evaluations, and reaches the same cost after the iterations of the convergence test.
+#[test]
+fn restarted_line_search_takes_algorithm_2_s_steps_on_the_thesis_example() {
+    let (model, input, x0) = setup(0.15, 0.35);
+    let n = PredictionInput::grid_len(HORIZON, DT) - 1;
+    let run = |conjugate: bool, iterations: usize, restart: Option<usize>| {
+        let prm = CogParams { conjugate, max_iterations: iterations, restart_above_previous: restart, ..CogParams::default() };
+        let mut opt = CogOptimizer::new(prm, DT, n);
+        let rep = opt.solve(&model, &input, &x0, None);
+        (opt.costs.clone(), rep.evaluations)
+    };
+    for conjugate in [true, false] {
+        let (c_from0, e_from0) = run(conjugate, 8, None);
+        let (c_restart, e_restart) = run(conjugate, 8, Some(2));
+        let (_, e3_from0) = run(conjugate, 3, None);
+        let (_, e3_restart) = run(conjugate, 3, Some(2));
+        println!(
+            "conjugate {conjugate}: evaluations for 3 / 8 iterations: from alpha0 {e3_from0} / {e_from0}, restarted {e3_restart} / {e_restart}; J_B after 8: {:.4}",
+            c_restart[8]
+        );
+        assert_eq!(bits(&c_restart), bits(&c_from0), "conjugate {conjugate}: cost series");
+        assert!(e_restart < e_from0 && e3_restart < e3_from0);
+    }
+}
+
 /// The iteration (6.44)–(6.46) / Algorithm 3 written plainly, as `CogOptimizer::solve_from`
 /// was before its line search reused trial prefixes, cut trials short and took the accepted
 /// trial's states, and before its rows, restricted Jacobians and sparse costate products
@@ -266,6 +295,7 @@ fn reference_solve(
     let (mut gg_prev, mut gp_prev, mut dir_p) = (0.0, 0.0, 0.0);
     let mut dir = vec![0.0; n];
     let mut trial = vec![0.0; n];
+    let mut prev_index: Option<usize> = None;
     for it in 0..prm.max_iterations {
         let gg: f64 = g.iter().map(|g| g * g).sum::<f64>() * DT;
         let beta = if prm.conjugate && it > 0 && gg_prev > 0.0 { gg / gg_prev } else { 0.0 };
@@ -288,9 +318,17 @@ fn reference_solve(
         }
         gg_prev = gg;
         gp_prev = gp * gp;
-        let mut alpha = prm.alpha0;
+        // Algorithm 2 on the grid alpha0 · shrink^i, started `restart_above_previous` steps
+        // above the last accepted index, the skipped larger steps last.
+        let alphas: Vec<f64> = (0..prm.max_backtracks).scan(prm.alpha0, |a, _| { let v = *a; *a *= prm.shrink; Some(v) }).collect();
+        let start = match (prm.restart_above_previous, prev_index) {
+            (Some(m), Some(i)) => i - m.min(i),
+            _ => 0,
+        };
+        let order: Vec<usize> = (start..alphas.len()).chain(0..start).collect();
         let mut accepted = None;
-        for _ in 0..prm.max_backtracks {
+        for i in order {
+            let alpha = alphas[i];
             for k in 0..n {
                 trial[k] = (u[k] + alpha * dir[k]).clamp(lo, hi);
             }
@@ -299,9 +337,9 @@ fn reference_solve(
             rep.evaluations += 1;
             if c <= cost + prm.armijo_c * alpha * slope {
                 accepted = Some(pt);
+                prev_index = Some(i);
                 break;
             }
-            alpha *= prm.shrink;
         }
         let Some(pt) = accepted else {
             rep.stalled = true;
@@ -357,16 +395,20 @@ fn optimised_solve_equals_the_plain_iteration_bitwise() {
         for (phi0, phid0, dx, dxd) in [(0.15, 0.35, 0.0, 0.0), (0.02, -0.05, 0.01, -0.03)] {
             let (x0, _) = init_reduced(&model, &input.samples[0], phi0, phid0);
             let z0 = ExtState::new(x0[0], x0[1], x0[2], x0[3], dx, dxd);
-            for (parameter, iterations) in
-                [(ParamUpdate::Fixed, 3), (ParamUpdate::Newton, 3), (ParamUpdate::Gradient, 8), (ParamUpdate::Fixed, 30)]
-            {
+            for (parameter, iterations, restart) in [
+                (ParamUpdate::Fixed, 3, Some(2)),
+                (ParamUpdate::Newton, 3, Some(2)),
+                (ParamUpdate::Gradient, 8, Some(2)),
+                (ParamUpdate::Fixed, 30, Some(2)),
+                (ParamUpdate::Fixed, 30, None),
+            ] {
                 for (u0, p_in) in [(vec![0.0; n], None), (warm.clone(), None), (warm.clone(), Some(0.05))] {
-                    let params = CogParams { parameter, max_iterations: iterations, ..CogParams::default() };
+                    let params = CogParams { parameter, max_iterations: iterations, restart_above_previous: restart, ..CogParams::default() };
                     opt.params = params.clone();
                     opt.u.copy_from_slice(&u0);
                     let rep = opt.solve_from(&model, &input, &z0, p_in);
                     let (r_rep, r_u, r_costs, r_ps, r_states, r_g) = reference_solve(&params, &model, &input, &z0, &u0, p_in);
-                    let what = format!("{plane:?} φ0 {phi0} {parameter:?} {iterations} it, p {p_in:?}, warm {}", u0[0] != 0.0);
+                    let what = format!("{plane:?} φ0 {phi0} {parameter:?} {iterations} it, restart {restart:?}, p {p_in:?}, warm {}", u0[0] != 0.0);
                     assert_eq!(rep.iterations, r_rep.iterations, "{what}: iterations");
                     assert_eq!(rep.evaluations, r_rep.evaluations, "{what}: evaluations");
                     assert_eq!(rep.stalled, r_rep.stalled, "{what}: stalled");
@@ -388,7 +430,7 @@ fn optimised_solve_equals_the_plain_iteration_bitwise() {
             }
         }
     }
-    assert_eq!(cases, 48);
+    assert_eq!(cases, 60);
 }
 
 /// The samples' [`BodyShiftRow`]s completed by `shifted_row` are bitwise the rows of the

@@ -100,6 +100,18 @@ pub struct CogParams {
     pub shrink: f64,
     pub armijo_c: f64,
     pub max_backtracks: usize,
+    /// Where a search starts (our choice; the thesis names Algorithm 2 without an initial
+    /// step for Problem B). `Some(m)`: `m` shrink steps above the previous iteration's accepted
+    /// step on Algorithm 2's grid `alpha0 · shrink^i`, `i < max_backtracks` (at most at
+    /// `alpha0`; the first iteration from `alpha0`); when no step from there down is accepted,
+    /// the skipped larger ones are tried from `alpha0` down. The candidates are those of the
+    /// search from `alpha0`, so a search fails exactly when that one would, and the step taken
+    /// differs from it only when the accepted step grows by more than `shrink^−m` from one
+    /// iteration to the next. `None`: every search from `alpha0`. Default `Some(2)`: on the
+    /// section 6.5.1 example the first 8 iterations take the steps of the search from `alpha0`
+    /// (the same cost series, bitwise) with 17 instead of 23 evaluations for three iterations
+    /// (`blocks/tests/adaptation_problem_b.rs`).
+    pub restart_above_previous: Option<usize>,
     /// Footstep parameter treatment (Algorithm 3 or fixed).
     pub parameter: ParamUpdate,
     /// The set `P` for `p`, m (`[min, max]`; the block narrows it to its kinematic box).
@@ -123,6 +135,7 @@ impl Default for CogParams {
             shrink: 0.5,
             armijo_c: 1e-4,
             max_backtracks: 30,
+            restart_above_previous: Some(2),
             parameter: ParamUpdate::Fixed,
             p_bounds_m: [-0.3, 0.3],
             p_fd_step_m: 1e-4,
@@ -501,6 +514,7 @@ impl CogOptimizer {
         self.ps.push(p);
         let joint = self.params.parameter == ParamUpdate::Gradient;
         let (mut gg_prev, mut gp_prev, mut dir_p) = (0.0, 0.0, 0.0);
+        let mut prev_index = None;
         for it in 0..self.params.max_iterations {
             let gg: f64 = self.g.iter().map(|g| g * g).sum::<f64>() * self.dt;
             let beta = if self.params.conjugate && it > 0 && gg_prev > 0.0 { gg / gg_prev } else { 0.0 };
@@ -526,9 +540,20 @@ impl CogOptimizer {
             gg_prev = gg;
             gp_prev = gp * gp;
             // Backtracking (6.46) / (6.66), Algorithm 2's sufficient decrease.
-            let mut alpha = self.params.alpha0;
+            // Candidates α_i = alpha0 · shrink^i (by repeated multiplication, as Algorithm 2),
+            // in the order `start..max_backtracks`, then `0..start` (`restart_above_previous`).
+            let nb = self.params.max_backtracks;
+            let start = match self.params.restart_above_previous {
+                Some(m) => prev_index.map_or(0, |i: usize| i.saturating_sub(m)).min(nb),
+                None => 0,
+            };
             let mut accepted = None;
-            for _ in 0..self.params.max_backtracks {
+            for j in 0..nb {
+                let i = if j < nb - start { start + j } else { j - (nb - start) };
+                let mut alpha = self.params.alpha0;
+                for _ in 0..i {
+                    alpha *= self.params.shrink;
+                }
                 for k in 0..self.n {
                     self.trial[k] = (self.u[k] + alpha * self.dir[k]).clamp(lo, hi);
                 }
@@ -538,9 +563,9 @@ impl CogOptimizer {
                 rep.evaluations += 1;
                 if c <= threshold {
                     accepted = Some(pt);
+                    prev_index = Some(i);
                     break;
                 }
-                alpha *= self.params.shrink;
             }
             let Some(pt) = accepted else {
                 rep.stalled = true;
