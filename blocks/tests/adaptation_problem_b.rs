@@ -418,7 +418,7 @@ fn optimised_solve_equals_the_plain_iteration_bitwise() {
                     assert_eq!(bits(&opt.ps), bits(&r_ps), "{what}: p series");
                     let flat = |s: &[ExtState]| s.iter().flat_map(|z| z.iter().map(|v| v.to_bits())).collect::<Vec<_>>();
                     assert_eq!(flat(&opt.states), flat(&r_states), "{what}: states");
-                    assert_eq!(bits(opt.gradient()), bits(&r_g), "{what}: gradient");
+                    assert_eq!(bits(opt.result_gradient(&model)), bits(&r_g), "{what}: gradient");
                     println!(
                         "{what}: {} iterations, {} evaluations, J_B {:.6}",
                         rep.iterations,

@@ -21,9 +21,11 @@
 //! Iteration (6.44)–(6.46): search direction `s^k = −g^k + β^k s^{k−1}` with the
 //! Fletcher–Reeves factor `β^k = (g^k, g^k)/(g^{k−1}, g^{k−1})` (`(a, b) = Σ a_k b_k Δt`), or
 //! plain steepest descent (`β = 0`) for comparison; step length by backtracking with the
-//! sufficient-decrease condition of Algorithm 2 (each search from `alpha0`; starting from twice
-//! the previous step saved a third of the evaluations but slowed the convergence on the
-//! section 6.5.1 example from 1 % in 6 iterations to 1.2 % after 8); the input is projected onto
+//! sufficient-decrease condition of Algorithm 2 on the grid `alpha0 · shrink^i`, each search
+//! starting two halvings above the previous accepted step, the skipped larger steps tried last
+//! ([`CogParams::restart_above_previous`]; a plain start at twice the previous step, off that
+//! order, saved a third of the evaluations but slowed the convergence on the section 6.5.1
+//! example from 1 % in 6 iterations to 1.2 % after 8); the input is projected onto
 //! `U = [u_min, u_max]` (the experiments clip to `[−3, 3]`). A direction that is not a descent
 //! direction restarts with steepest descent.
 //!
@@ -42,9 +44,21 @@
 //!   would be rejected anyway);
 //! - the accepted trial's states are the next iterate's states (the Jacobian's right-hand side
 //!   is the model's, bit for bit), so only the Jacobians `A_k`, `B_k` are evaluated at them —
-//!   without the step-to-step dependency of a forward integration;
+//!   without the step-to-step dependency of a forward integration, inside the costate pass;
 //! - from a cold start (`u = 0`) the uncontrolled prediction of the heuristic (6.47) is the
-//!   first forward pass.
+//!   first forward pass;
+//! - the state-independent terms of each sample ([`BodyShiftRow`]: the feet's mass sums, the
+//!   body's vertical terms) are computed once per solve; each step only completes the terms the
+//!   CoG modification `Δx_b`, `Δẋ_b`, `u` enters (bitwise the row of the modified sample);
+//! - the Jacobian carries only the 7 directions (6.35) needs (state, `x_b`, `ẋ_b`, `ẍ_b`)
+//!   instead of the 13 of [`ReducedModel::jacobian`], and `A_kᵀψ`, `B_kᵀψ` skip the structural
+//!   zeros of the 6×6 `A_k` (the same sums in the same order);
+//! - the last iteration does not evaluate the gradient at its result (no direction needs it;
+//!   [`CogOptimizer::result_gradient`] computes it on demand).
+//!
+//! Changed from a search from `alpha0` in every iteration (results differ, convergence tests
+//! in `blocks/tests/adaptation_problem_b.rs`): each search starts two halvings above the
+//! previous iteration's accepted step ([`CogParams::restart_above_previous`]).
 //!
 //! `evaluations` counts cost evaluations as the plain iteration does (one per trial step
 //! length, however much of it was reused or cut short).
@@ -94,8 +108,9 @@ pub struct CogParams {
     pub max_iterations: usize,
     /// Backtracking: initial step, shrink factor, sufficient-decrease constant, max trials.
     /// The thesis gives no initial step for Problem B; 0.02 (our choice) needs 23 cost
-    /// evaluations for three iterations on the section 6.5.1 example and reaches a lower cost
-    /// after them than 1.0 (30 evaluations; J_B 2945 vs 3091).
+    /// evaluations for three iterations on the section 6.5.1 example with every search from
+    /// `alpha0` (17 with the default `restart_above_previous`) and reaches a lower cost after
+    /// them than 1.0 (30 evaluations; J_B 2945 vs 3091).
     pub alpha0: f64,
     pub shrink: f64,
     pub armijo_c: f64,
@@ -182,6 +197,10 @@ pub struct CogOptimizer {
     /// The state-independent terms of the input samples `0..n` of the current solve or
     /// evaluation ([`BodyShiftRow`]; module doc).
     rows: Vec<BodyShiftRow>,
+    /// `g` is not the gradient at the current `u` (a solve's last iteration skipped it) and
+    /// the `p` to compute it with.
+    grad_stale: bool,
+    result_p: f64,
     /// Cost after each iteration (index 0: the initial input).
     pub costs: Vec<f64>,
     /// `p` after each iteration (index 0: `p⁰`).
@@ -208,6 +227,8 @@ impl CogOptimizer {
             trial_p: 0.0,
             states: vec![ExtState::zeros(); n + 1],
             rows: Vec::with_capacity(n),
+            grad_stale: false,
+            result_p: 0.0,
             costs: Vec::with_capacity(cap),
             ps: Vec::with_capacity(cap),
         }
@@ -264,8 +285,21 @@ impl CogOptimizer {
         self.evaluate_from(model, input, &ExtState::new(x0[0], x0[1], x0[2], x0[3], 0.0, 0.0), p)
     }
 
-    /// The gradient of the last [`evaluate`](Self::evaluate) or iteration.
+    /// The gradient of the last [`evaluate`](Self::evaluate), or after a solve the one its
+    /// last iteration started from (a solve does not evaluate the gradient at its result: no
+    /// iteration would use it; [`result_gradient`](Self::result_gradient) does).
     pub fn gradient(&self) -> &[f64] {
+        &self.g
+    }
+
+    /// The gradient `g_k` (6.43) at the current `u` and states: after a solve at its result
+    /// (one costate pass on demand, with the solve's input rows and `p`), after an
+    /// [`evaluate`](Self::evaluate) its gradient.
+    pub fn result_gradient(&mut self, model: &ReducedModel) -> &[f64] {
+        if self.grad_stale {
+            self.backward(model, self.result_p);
+            self.grad_stale = false;
+        }
         &self.g
     }
 
@@ -290,6 +324,7 @@ impl CogOptimizer {
             return f64::INFINITY;
         }
         self.fill_rows(model, input);
+        self.grad_stale = false;
         self.cost_and_gradient(model, z0, p)
     }
 
@@ -477,6 +512,7 @@ impl CogOptimizer {
         let mut rep = CogReport::default();
         self.costs.clear();
         self.ps.clear();
+        self.grad_stale = false;
         if input.samples.len() <= self.n || !z0.iter().all(|v| v.is_finite()) {
             rep.stalled = true;
             return rep;
@@ -590,7 +626,13 @@ impl CogOptimizer {
                     p = (p - r / d).clamp(plo, phi);
                 }
             }
-            self.backward(model, p);
+            if it + 1 < self.params.max_iterations {
+                self.backward(model, p);
+            } else {
+                // The last iteration: the gradient at the result is not needed for a direction
+                // (result_gradient computes it on demand).
+                self.grad_stale = true;
+            }
             cost = self.cost_of_states(p);
             self.costs.push(cost);
             self.ps.push(p);
@@ -598,6 +640,7 @@ impl CogOptimizer {
         }
         rep.p_m = p;
         rep.psi_p = self.psi_p(p);
+        self.result_p = p;
         rep
     }
 
