@@ -1,9 +1,11 @@
 //! Problem B (thesis 6.5.1) against the thesis's QNX figure (section 6.5.4 / Table 6.5: CoG
 //! optimisation with three CG iterations per direction, max 3.5 ms; our target ≤ 350 µs): three
 //! conjugate-gradient iterations on the section 6.5.1 example (0.8 s horizon, Δt = 4 ms,
-//! reduced model, Table 6.3), from a cold start each time. Baseline in the same run: one plain
-//! forward prediction of the same model over the same grid (`predict`, Euler 4 ms), so the
-//! ratio says how many predictions one solve costs.
+//! reduced model, Table 6.3), from a cold start each time. Baselines in the same run: one plain
+//! forward prediction of the same model over the same grid (`predict`, Euler 4 ms), with the
+//! rows computed per step (the generic path) and with the rows precomputed (`ReducedRows`, the
+//! faster one, the yardstick of the ≤ 8× aim), so the ratios say how many predictions one solve
+//! costs.
 //!
 //! Also Algorithm 3 (section 6.5.2/6.5.3): the same three iterations with the footstep
 //! parameter updated by Newton's method (6.80), and one call of the 50 Hz MPC core
@@ -18,7 +20,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use gaitflow_blocks::adaptation::{CogMpcCore, CogMpcParams, CogOptimizer, CogParams, ParamUpdate};
 use gaitflow_blocks::prediction::params::Saturation;
 use gaitflow_blocks::prediction::{
-    FallCriteria, Integrator, ModelParams, Plane, PredictionInput, ReducedModel, Trajectory, init_reduced, predict,
+    FallCriteria, Integrator, ModelParams, Plane, PredictionInput, ReducedModel, ReducedRows, Trajectory, init_reduced, predict,
 };
 use std::hint::black_box;
 
@@ -41,6 +43,23 @@ fn bench(c: &mut Criterion) {
         b.iter_custom(|k| {
             util::timed("predict", k, || {
                 black_box(predict(&model.system(&input), x0, motion.t0_s, horizon, &Integrator::Euler { dt_s: dt }, &fall, &mut tr));
+            })
+        })
+    });
+    let mut rows = ReducedRows::with_capacity(n + 1);
+    rows.fill(&model, &input);
+    g.bench_function("predict_reduced_rows_4ms", |b| {
+        b.iter_custom(|k| {
+            util::timed("predict_rows", k, || {
+                black_box(predict(
+                    &model.system_with_rows(&input, &rows),
+                    x0,
+                    motion.t0_s,
+                    horizon,
+                    &Integrator::Euler { dt_s: dt },
+                    &fall,
+                    &mut tr,
+                ));
             })
         })
     });
@@ -79,13 +98,16 @@ fn bench(c: &mut Criterion) {
     });
     g.finish();
     let (base, cg) = (util::mean_ns("predict"), util::mean_ns("cg3"));
+    let base_rows = util::mean_ns("predict_rows");
     let (alg3, mpc_ns) = (util::mean_ns("alg3"), util::mean_ns("mpc"));
     println!("Problem B, 0.8 s horizon at 4 ms ({n} steps), one direction:");
     println!("  forward prediction (baseline): {:8.2} us", base / 1e3);
+    println!("  forward prediction, rows precomputed (baseline of the <= 8x aim): {:8.2} us", base_rows / 1e3);
     println!(
-        "  3 CG iterations ({evals} evaluations): {:8.2} us = {:.1}x the prediction; per direction, thesis max 3500 us, target <= 350 us",
+        "  3 CG iterations ({evals} evaluations): {:8.2} us = {:.1}x the prediction = {:.1}x the rows-precomputed prediction; per direction, thesis max 3500 us, target <= 350 us",
         cg / 1e3,
-        cg / base
+        cg / base,
+        cg / base_rows
     );
     println!(
         "  Algorithm 3, Newton p (6.80), 3 iterations ({evals_n} evaluations): {:8.2} us = {:.1}x the prediction, {:.2}x the p-fixed solve",

@@ -320,7 +320,13 @@ fn reference_solve(
         gp_prev = gp * gp;
         // Algorithm 2 on the grid alpha0 · shrink^i, started `restart_above_previous` steps
         // above the last accepted index, the skipped larger steps last.
-        let alphas: Vec<f64> = (0..prm.max_backtracks).scan(prm.alpha0, |a, _| { let v = *a; *a *= prm.shrink; Some(v) }).collect();
+        let alphas: Vec<f64> = (0..prm.max_backtracks)
+            .scan(prm.alpha0, |a, _| {
+                let v = *a;
+                *a *= prm.shrink;
+                Some(v)
+            })
+            .collect();
         let start = match (prm.restart_above_previous, prev_index) {
             (Some(m), Some(i)) => i - m.min(i),
             _ => 0,
@@ -403,12 +409,16 @@ fn optimised_solve_equals_the_plain_iteration_bitwise() {
                 (ParamUpdate::Fixed, 30, None),
             ] {
                 for (u0, p_in) in [(vec![0.0; n], None), (warm.clone(), None), (warm.clone(), Some(0.05))] {
-                    let params = CogParams { parameter, max_iterations: iterations, restart_above_previous: restart, ..CogParams::default() };
+                    let params =
+                        CogParams { parameter, max_iterations: iterations, restart_above_previous: restart, ..CogParams::default() };
                     opt.params = params.clone();
                     opt.u.copy_from_slice(&u0);
                     let rep = opt.solve_from(&model, &input, &z0, p_in);
                     let (r_rep, r_u, r_costs, r_ps, r_states, r_g) = reference_solve(&params, &model, &input, &z0, &u0, p_in);
-                    let what = format!("{plane:?} φ0 {phi0} {parameter:?} {iterations} it, restart {restart:?}, p {p_in:?}, warm {}", u0[0] != 0.0);
+                    let what = format!(
+                        "{plane:?} φ0 {phi0} {parameter:?} {iterations} it, restart {restart:?}, p {p_in:?}, warm {}",
+                        u0[0] != 0.0
+                    );
                     assert_eq!(rep.iterations, r_rep.iterations, "{what}: iterations");
                     assert_eq!(rep.evaluations, r_rep.evaluations, "{what}: evaluations");
                     assert_eq!(rep.stalled, r_rep.stalled, "{what}: stalled");
@@ -446,14 +456,17 @@ fn shifted_rows_and_jacobian_equal_the_modified_sample_s() {
     for plane in [Plane::Sagittal, Plane::Lateral] {
         let mut mp = ModelParams::for_plane(plane);
         mp.saturation = Saturation::Smooth { kappa_per_nm: 0.05 };
-        for model in [ReducedModel::new(mp.clone()).unwrap(), ReducedModel::new(ModelParams { saturation: Saturation::Hard, ..mp.clone() }).unwrap()] {
+        for model in
+            [ReducedModel::new(mp.clone()).unwrap(), ReducedModel::new(ModelParams { saturation: Saturation::Hard, ..mp.clone() }).unwrap()]
+        {
             let mut input = PredictionInput::default();
             input.fill_from(&motion, plane, motion.t0_s, HORIZON, DT, mp.foot_length_m);
             for (k, s) in input.samples.iter().enumerate() {
                 let r = model.body_shift_row(s);
-                for (i, (dz, phi, dzd, phid)) in [(0.0, 0.0, 0.0, 0.0), (-0.002, 0.15, -0.05, 0.35), (0.01, -0.08, 0.2, -0.6), (-0.01, 0.02, 0.1, 0.0)]
-                    .into_iter()
-                    .enumerate()
+                for (i, (dz, phi, dzd, phid)) in
+                    [(0.0, 0.0, 0.0, 0.0), (-0.002, 0.15, -0.05, 0.35), (0.01, -0.08, 0.2, -0.6), (-0.01, 0.02, 0.1, 0.0)]
+                        .into_iter()
+                        .enumerate()
                 {
                     let t = k as f64 * 0.37 + i as f64;
                     let (dx, dxd, u) = (0.05 * t.sin(), 0.3 * (1.3 * t).cos(), 3.0 * (0.7 * t).sin());
@@ -469,8 +482,17 @@ fn shifted_rows_and_jacobian_equal_the_modified_sample_s() {
                     assert_eq!((bits(fs.as_slice()), masks), (bits(fb.0.as_slice()), fb.1), "sample {k}: f vs derivative");
                     assert_eq!(mask, masks);
                     for d in 0..SHIFT_DIRS {
-                        let (e2, e3) = if d < 4 { (j.state[(2, d)], j.state[(3, d)]) } else { (j.input[(2, input_col(0, d - 4))], j.input[(3, input_col(0, d - 4))]) };
-                        assert!(js.zdd[d] == e2 && js.phidd[d] == e3, "sample {k}, direction {d}: {} {} vs {e2} {e3}", js.zdd[d], js.phidd[d]);
+                        let (e2, e3) = if d < 4 {
+                            (j.state[(2, d)], j.state[(3, d)])
+                        } else {
+                            (j.input[(2, input_col(0, d - 4))], j.input[(3, input_col(0, d - 4))])
+                        };
+                        assert!(
+                            js.zdd[d] == e2 && js.phidd[d] == e3,
+                            "sample {k}, direction {d}: {} {} vs {e2} {e3}",
+                            js.zdd[d],
+                            js.phidd[d]
+                        );
                     }
                     checked[mask.count_ones() as usize] += 1;
                 }

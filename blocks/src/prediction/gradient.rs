@@ -267,7 +267,14 @@ impl ReducedModel {
     /// pass needs only these 14 entries per step, [`jacobian`](Self::jacobian) carries 13
     /// directions through every intermediate.
     #[inline(always)]
-    pub fn shifted_jacobian(&self, r: &BodyShiftRow, dx: f64, dxd: f64, dxdd: f64, x: &SVector<f64, 4>) -> (SVector<f64, 4>, u32, ShiftJacobian) {
+    pub fn shifted_jacobian(
+        &self,
+        r: &BodyShiftRow,
+        dx: f64,
+        dxd: f64,
+        dxdd: f64,
+        x: &SVector<f64, 4>,
+    ) -> (SVector<f64, 4>, u32, ShiftJacobian) {
         const PHI: usize = 1;
         const PHID: usize = 3;
         let p = &self.p;
@@ -320,7 +327,8 @@ impl ReducedModel {
         let g = p.gravity_m_per_s2;
         let a = row.mx * c + row.mz * sn;
         let inv_det = 1.0 / (row.m * row.m22 - a * a);
-        let h1 = row.mg + row.mzdd * c - row.mxdd * sn - phid * phid * (row.mz * c - row.mx * sn) - 2.0 * phid * (row.mxd * c + row.mzd * sn);
+        let h1 =
+            row.mg + row.mzdd * c - row.mxdd * sn - phid * phid * (row.mz * c - row.mx * sn) - 2.0 * phid * (row.mxd * c + row.mzd * sn);
         let h2 = row.mzx_xz + 2.0 * phid * row.mrrd - g * a;
         let (m11, m12, m22) = (row.m, -a, row.m22);
         let (r1, r2) = (lz - h1, lphi - h2);
@@ -343,7 +351,15 @@ impl ReducedModel {
         let dh2_xdd = m * bz;
         // `accel_tangent`: u = ∂λ − ∂h − ∂M q̈, ∂q̈ = M⁻¹ u (by the division by det M).
         let u1 = [dlz[0], dlz[PHI] - dh1_phi + a_phi * phidd, dlz[2], dlz[PHID] - dh1_phid, -dh1_x + da_x * phidd, -dh1_xd, -dh1_xdd];
-        let u2 = [dlphi[0], dlphi[PHI] - dh2_phi + a_phi * zdd, dlphi[2], dlphi[PHID] - dh2_phid, -dh2_x + da_x * zdd - dm22_x * phidd, -dh2_xd, -dh2_xdd];
+        let u2 = [
+            dlphi[0],
+            dlphi[PHI] - dh2_phi + a_phi * zdd,
+            dlphi[2],
+            dlphi[PHID] - dh2_phid,
+            -dh2_x + da_x * zdd - dm22_x * phidd,
+            -dh2_xd,
+            -dh2_xdd,
+        ];
         let det = m11 * m22 - m12 * m12;
         let mut jac = ShiftJacobian::default();
         for j in 0..SHIFT_DIRS {
