@@ -21,9 +21,11 @@
 //! Iteration (6.44)–(6.46): search direction `s^k = −g^k + β^k s^{k−1}` with the
 //! Fletcher–Reeves factor `β^k = (g^k, g^k)/(g^{k−1}, g^{k−1})` (`(a, b) = Σ a_k b_k Δt`), or
 //! plain steepest descent (`β = 0`) for comparison; step length by backtracking with the
-//! sufficient-decrease condition of Algorithm 2 (each search from `alpha0`; starting from twice
-//! the previous step saved a third of the evaluations but slowed the convergence on the
-//! section 6.5.1 example from 1 % in 6 iterations to 1.2 % after 8); the input is projected onto
+//! sufficient-decrease condition of Algorithm 2 on the grid `alpha0 · shrink^i`, each search
+//! starting two halvings above the previous accepted step, the skipped larger steps tried last
+//! ([`CogParams::restart_above_previous`]; a plain start at twice the previous step, off that
+//! order, saved a third of the evaluations but slowed the convergence on the section 6.5.1
+//! example from 1 % in 6 iterations to 1.2 % after 8); the input is projected onto
 //! `U = [u_min, u_max]` (the experiments clip to `[−3, 3]`). A direction that is not a descent
 //! direction restarts with steepest descent.
 //!
@@ -42,17 +44,28 @@
 //!   would be rejected anyway);
 //! - the accepted trial's states are the next iterate's states (the Jacobian's right-hand side
 //!   is the model's, bit for bit), so only the Jacobians `A_k`, `B_k` are evaluated at them —
-//!   without the step-to-step dependency of a forward integration;
+//!   without the step-to-step dependency of a forward integration, inside the costate pass;
 //! - from a cold start (`u = 0`) the uncontrolled prediction of the heuristic (6.47) is the
-//!   first forward pass.
+//!   first forward pass;
+//! - the state-independent terms of each sample ([`BodyShiftRow`]: the feet's mass sums, the
+//!   body's vertical terms) are computed once per solve; each step only completes the terms the
+//!   CoG modification `Δx_b`, `Δẋ_b`, `u` enters (bitwise the row of the modified sample);
+//! - the Jacobian carries only the 7 directions (6.35) needs (state, `x_b`, `ẋ_b`, `ẍ_b`)
+//!   instead of the 13 of [`ReducedModel::jacobian`], and `A_kᵀψ`, `B_kᵀψ` skip the structural
+//!   zeros of the 6×6 `A_k` (the same sums in the same order);
+//! - the last iteration does not evaluate the gradient at its result (no direction needs it;
+//!   [`CogOptimizer::result_gradient`] computes it on demand).
+//!
+//! Changed from a search from `alpha0` in every iteration (results differ, convergence tests
+//! in `blocks/tests/adaptation_problem_b.rs`): each search starts two halvings above the
+//! previous iteration's accepted step ([`CogParams::restart_above_previous`]).
 //!
 //! `evaluations` counts cost evaluations as the plain iteration does (one per trial step
 //! length, however much of it was reused or cut short).
 
-use crate::prediction::gradient::{Differentiable, input_col};
-use crate::prediction::input::{PlanarSample, PredictionInput};
-use crate::prediction::reduced::ReducedModel;
-use nalgebra::{SMatrix, SVector, Vector4};
+use crate::prediction::input::PredictionInput;
+use crate::prediction::reduced::{BodyShiftRow, ReducedModel};
+use nalgebra::{SVector, Vector4};
 use serde::{Deserialize, Serialize};
 
 /// Extended state `[z, φ, ż, φ̇, Δx_b, Δẋ_b]` of (6.35).
@@ -95,12 +108,25 @@ pub struct CogParams {
     pub max_iterations: usize,
     /// Backtracking: initial step, shrink factor, sufficient-decrease constant, max trials.
     /// The thesis gives no initial step for Problem B; 0.02 (our choice) needs 23 cost
-    /// evaluations for three iterations on the section 6.5.1 example and reaches a lower cost
-    /// after them than 1.0 (30 evaluations; J_B 2945 vs 3091).
+    /// evaluations for three iterations on the section 6.5.1 example with every search from
+    /// `alpha0` (17 with the default `restart_above_previous`) and reaches a lower cost after
+    /// them than 1.0 (30 evaluations; J_B 2945 vs 3091).
     pub alpha0: f64,
     pub shrink: f64,
     pub armijo_c: f64,
     pub max_backtracks: usize,
+    /// Where a search starts (our choice; the thesis names Algorithm 2 without an initial
+    /// step for Problem B). `Some(m)`: `m` shrink steps above the previous iteration's accepted
+    /// step on Algorithm 2's grid `alpha0 · shrink^i`, `i < max_backtracks` (at most at
+    /// `alpha0`; the first iteration from `alpha0`); when no step from there down is accepted,
+    /// the skipped larger ones are tried from `alpha0` down. The candidates are those of the
+    /// search from `alpha0`, so a search fails exactly when that one would, and the step taken
+    /// differs from it only when the accepted step grows by more than `shrink^−m` from one
+    /// iteration to the next. `None`: every search from `alpha0`. Default `Some(2)`: on the
+    /// section 6.5.1 example the first 8 iterations take the steps of the search from `alpha0`
+    /// (the same cost series, bitwise) with 17 instead of 23 evaluations for three iterations
+    /// (`blocks/tests/adaptation_problem_b.rs`).
+    pub restart_above_previous: Option<usize>,
     /// Footstep parameter treatment (Algorithm 3 or fixed).
     pub parameter: ParamUpdate,
     /// The set `P` for `p`, m (`[min, max]`; the block narrows it to its kinematic box).
@@ -124,6 +150,7 @@ impl Default for CogParams {
             shrink: 0.5,
             armijo_c: 1e-4,
             max_backtracks: 30,
+            restart_above_previous: Some(2),
             parameter: ParamUpdate::Fixed,
             p_bounds_m: [-0.3, 0.3],
             p_fd_step_m: 1e-4,
@@ -167,20 +194,17 @@ pub struct CogOptimizer {
     trial_p: f64,
     /// States `z_e,k`, `k = 0..=n`, of the current input.
     pub states: Vec<ExtState>,
-    a: Vec<SMatrix<f64, 6, 6>>,
-    b: Vec<ExtState>,
+    /// The state-independent terms of the input samples `0..n` of the current solve or
+    /// evaluation ([`BodyShiftRow`]; module doc).
+    rows: Vec<BodyShiftRow>,
+    /// `g` is not the gradient at the current `u` (a solve's last iteration skipped it) and
+    /// the `p` to compute it with.
+    grad_stale: bool,
+    result_p: f64,
     /// Cost after each iteration (index 0: the initial input).
     pub costs: Vec<f64>,
     /// `p` after each iteration (index 0: `p⁰`).
     pub ps: Vec<f64>,
-}
-
-fn modified(s: &PlanarSample, z: &ExtState, u: f64) -> PlanarSample {
-    let mut m = *s;
-    m.body.x += z[4];
-    m.body.xd += z[5];
-    m.body.xdd += u;
-    m
 }
 
 impl CogOptimizer {
@@ -202,8 +226,9 @@ impl CogOptimizer {
             trial_valid: 0,
             trial_p: 0.0,
             states: vec![ExtState::zeros(); n + 1],
-            a: vec![SMatrix::zeros(); n],
-            b: vec![ExtState::zeros(); n],
+            rows: Vec::with_capacity(n),
+            grad_stale: false,
+            result_p: 0.0,
             costs: Vec::with_capacity(cap),
             ps: Vec::with_capacity(cap),
         }
@@ -226,42 +251,23 @@ impl CogOptimizer {
         0.5 * (0..6).map(|i| self.params.s_z[i] * e[i] * e[i]).sum::<f64>()
     }
 
-    /// One Euler step of (6.35) for input `u`; with `jac`, also `A = ∂f_e/∂z_e` and
-    /// `B = ∂f_e/∂u`.
-    fn step(
-        model: &ReducedModel,
-        s: &PlanarSample,
-        z: &ExtState,
-        u: f64,
-        dt: f64,
-        jac: Option<(&mut SMatrix<f64, 6, 6>, &mut ExtState)>,
-    ) -> ExtState {
-        let ms = modified(s, z, u);
-        let x = Vector4::new(z[0], z[1], z[2], z[3]);
-        let f = match jac {
-            None => model.rhs(&ms, &x).0,
-            Some((a, b)) => {
-                let (f, _, j) = model.rhs_jacobian(&ms, &x);
-                a.fill(0.0);
-                a.fixed_view_mut::<4, 4>(0, 0).copy_from(&j.state);
-                for r in 0..4 {
-                    a[(r, 4)] = j.input[(r, input_col(0, 0))];
-                    a[(r, 5)] = j.input[(r, input_col(0, 1))];
-                }
-                a[(4, 5)] = 1.0;
-                b.fill(0.0);
-                for r in 0..4 {
-                    b[r] = j.input[(r, input_col(0, 2))];
-                }
-                b[5] = 1.0;
-                f
-            }
-        };
+    /// One Euler step of (6.35) for input `u` from the sample's [`BodyShiftRow`] `r`:
+    /// `z_e + Δt f_e(z_e, u)` with `f_e = [f_r(z_r; x_b + Δx_b, ẋ_b + Δẋ_b, ẍ_b + u), Δẋ_b, u]`.
+    #[inline(always)]
+    fn step(model: &ReducedModel, r: &BodyShiftRow, z: &ExtState, u: f64, dt: f64) -> ExtState {
+        let row = model.shifted_row(r, z[4], z[5], u);
+        let f = model.derivative_row(&row, &Vector4::new(z[0], z[1], z[2], z[3])).0;
         let mut d = ExtState::zeros();
         d.fixed_rows_mut::<4>(0).copy_from(&f);
         d[4] = z[5];
         d[5] = u;
         z + d * dt
+    }
+
+    /// The rows of `input`'s samples `0..n` (no allocation: the capacity is `n`).
+    fn fill_rows(&mut self, model: &ReducedModel, input: &PredictionInput) {
+        self.rows.clear();
+        self.rows.extend(input.samples[..self.n].iter().map(|s| model.body_shift_row(s)));
     }
 
     /// Cost (6.36) of the input `u` (length `n`) from the reduced state `x0` with no initial
@@ -276,14 +282,24 @@ impl CogOptimizer {
     /// Cost of the current `u` and its gradient `g_k = (1/Δt) ∂J/∂u_k` (module doc), read
     /// with [`gradient`](Self::gradient).
     pub fn evaluate(&mut self, model: &ReducedModel, input: &PredictionInput, x0: &Vector4<f64>, p: f64) -> f64 {
-        if input.samples.len() <= self.n {
-            return f64::INFINITY;
-        }
-        self.cost_and_gradient(model, input, &ExtState::new(x0[0], x0[1], x0[2], x0[3], 0.0, 0.0), p)
+        self.evaluate_from(model, input, &ExtState::new(x0[0], x0[1], x0[2], x0[3], 0.0, 0.0), p)
     }
 
-    /// The gradient of the last [`evaluate`](Self::evaluate) or iteration.
+    /// The gradient of the last [`evaluate`](Self::evaluate), or after a solve the one its
+    /// last iteration started from (a solve does not evaluate the gradient at its result: no
+    /// iteration would use it; [`result_gradient`](Self::result_gradient) does).
     pub fn gradient(&self) -> &[f64] {
+        &self.g
+    }
+
+    /// The gradient `g_k` (6.43) at the current `u` and states: after a solve at its result
+    /// (one costate pass on demand, with the solve's input rows and `p`), after an
+    /// [`evaluate`](Self::evaluate) its gradient.
+    pub fn result_gradient(&mut self, model: &ReducedModel) -> &[f64] {
+        if self.grad_stale {
+            self.backward(model, self.result_p);
+            self.grad_stale = false;
+        }
         &self.g
     }
 
@@ -307,7 +323,9 @@ impl CogOptimizer {
         if input.samples.len() <= self.n {
             return f64::INFINITY;
         }
-        self.cost_and_gradient(model, input, z0, p)
+        self.fill_rows(model, input);
+        self.grad_stale = false;
+        self.cost_and_gradient(model, z0, p)
     }
 
     /// Cost (6.36) of input `u` from `z0` (no Jacobians, states not stored).
@@ -316,7 +334,7 @@ impl CogOptimizer {
         let mut j = 0.0;
         for (k, uk) in u.iter().enumerate().take(self.n) {
             j += self.dt * self.running(&z, *uk, p);
-            z = Self::step(model, &input.samples[k], &z, *uk, self.dt, None);
+            z = Self::step(model, &model.body_shift_row(&input.samples[k]), &z, *uk, self.dt);
             if !z.iter().all(|v| v.is_finite()) {
                 return f64::INFINITY;
             }
@@ -329,7 +347,7 @@ impl CogOptimizer {
     /// trial whose partial cost exceeds `threshold` returns that partial cost (a lower bound,
     /// also above `threshold`). Records the trial for the next call; `trial_valid == 0` means
     /// nothing is recorded for this `z0` and input.
-    fn trial_cost_of(&mut self, model: &ReducedModel, input: &PredictionInput, z0: &ExtState, p: f64, threshold: f64) -> f64 {
+    fn trial_cost_of(&mut self, model: &ReducedModel, z0: &ExtState, p: f64, threshold: f64) -> f64 {
         let n = self.n;
         let dt = self.dt;
         let mut m = 0;
@@ -359,7 +377,7 @@ impl CogOptimizer {
         for k in m..n {
             let uk = self.trial[k];
             j += dt * self.running(&z, uk, p);
-            z = Self::step(model, &input.samples[k], &z, uk, dt, None);
+            z = Self::step(model, &self.rows[k], &z, uk, dt);
             self.trial_u[k] = uk;
             if !z.iter().all(|v| v.is_finite()) {
                 return f64::INFINITY;
@@ -374,32 +392,20 @@ impl CogOptimizer {
         j + self.terminal(&z, p)
     }
 
-    /// `A_k`, `B_k` at the stored states and the current `u` (the states already known: no
-    /// integration, so the steps do not wait for each other).
-    fn jacobians(&mut self, model: &ReducedModel, input: &PredictionInput) {
-        let dt = self.dt;
-        for k in 0..self.n {
-            let (a, b) = (&mut self.a[k], &mut self.b[k]);
-            let _ = Self::step(model, &input.samples[k], &self.states[k], self.u[k], dt, Some((a, b)));
-        }
-    }
-
-    /// Forward pass with Jacobians and cost, then the backward costate pass and the
-    /// gradient `g_k` (module doc). Returns the cost.
-    fn cost_and_gradient(&mut self, model: &ReducedModel, input: &PredictionInput, z0: &ExtState, p: f64) -> f64 {
-        self.forward(model, input, z0);
-        self.backward(p);
+    /// Forward pass and cost, then the backward costate pass and the gradient `g_k` (module
+    /// doc), on the rows of the current input. Returns the cost.
+    fn cost_and_gradient(&mut self, model: &ReducedModel, z0: &ExtState, p: f64) -> f64 {
+        self.forward(model, z0);
+        self.backward(model, p);
         self.cost_of_states(p)
     }
 
-    /// Forward integration of the current `u` from `z0`, storing states and Jacobians.
-    fn forward(&mut self, model: &ReducedModel, input: &PredictionInput, z0: &ExtState) {
+    /// Forward integration of the current `u` from `z0`, storing the states.
+    fn forward(&mut self, model: &ReducedModel, z0: &ExtState) {
         let dt = self.dt;
         self.states[0] = *z0;
         for k in 0..self.n {
-            let z = self.states[k];
-            let (a, b) = (&mut self.a[k], &mut self.b[k]);
-            self.states[k + 1] = Self::step(model, &input.samples[k], &z, self.u[k], dt, Some((a, b)));
+            self.states[k + 1] = Self::step(model, &self.rows[k], &self.states[k], self.u[k], dt);
         }
     }
 
@@ -415,16 +421,37 @@ impl CogOptimizer {
     }
 
     /// Backward costate pass (6.38)–(6.40) on the stored trajectory and the gradient (6.43).
-    fn backward(&mut self, p: f64) {
+    ///
+    /// `A_k = ∂f_e/∂z_e`, `B_k = ∂f_e/∂u` are evaluated here, at the stored states, step by
+    /// step ([`ReducedModel::shifted_jacobian`]: the steps do not depend on each other, and no
+    /// Jacobian is stored). Of the 6×6 `A_k` only the rows of `z̈`, `φ̈` are not structural
+    /// (`∂ż/∂ż = ∂φ̇/∂φ̇ = ∂Δx_b/∂Δẋ_b = 1`, else 0), and `B_k = [0, 0, ∂z̈/∂u, ∂φ̈/∂u, 0, 1]`, so
+    /// `A_kᵀψ` and `B_kᵀψ` are written out: the terms of the dense products `Σ_i A_ij ψ_i`
+    /// (ascending `i`) that are not multiplied by a structural zero, in the same order.
+    fn backward(&mut self, model: &ReducedModel, p: f64) {
         let dt = self.dt;
+        let (q, r) = (self.params.q, self.params.r);
         let en = Self::error(&self.states[self.n], p);
         let mut psi = ExtState::from_fn(|i, _| self.params.s_z[i] * en[i]);
         for k in (0..self.n).rev() {
+            let z = &self.states[k];
+            let uk = self.u[k];
+            let (_, _, j) = model.shifted_jacobian(&self.rows[k], z[4], z[5], uk, &Vector4::new(z[0], z[1], z[2], z[3]));
+            let (a2, a3) = (&j.zdd, &j.phidd);
             // g_k = R u_k + B_kᵀ ψ_{k+1} (6.43).
-            self.g[k] = self.params.r * self.u[k] + self.b[k].dot(&psi);
-            let e = Self::error(&self.states[k], p);
-            let qe = ExtState::from_fn(|i, _| self.params.q[i] * e[i]);
-            psi += (qe + self.a[k].transpose() * psi) * dt;
+            self.g[k] = r * uk + ((a2[6] * psi[2] + a3[6] * psi[3]) + psi[5]);
+            let e = Self::error(z, p);
+            let at = [
+                a2[0] * psi[2] + a3[0] * psi[3],
+                a2[1] * psi[2] + a3[1] * psi[3],
+                (psi[0] + a2[2] * psi[2]) + a3[2] * psi[3],
+                (psi[1] + a2[3] * psi[2]) + a3[3] * psi[3],
+                a2[4] * psi[2] + a3[4] * psi[3],
+                (a2[5] * psi[2] + a3[5] * psi[3]) + psi[4],
+            ];
+            for i in 0..6 {
+                psi[i] += (q[i] * e[i] + at[i]) * dt;
+            }
         }
     }
 
@@ -447,7 +474,7 @@ impl CogOptimizer {
     pub fn heuristic_p(&self, model: &ReducedModel, input: &PredictionInput, z0: &ExtState) -> f64 {
         let mut z = *z0;
         for k in 0..self.n {
-            z = Self::step(model, &input.samples[k], &z, 0.0, self.dt, None);
+            z = Self::step(model, &model.body_shift_row(&input.samples[k]), &z, 0.0, self.dt);
         }
         self.heuristic_at_end(model, input, &z)
     }
@@ -485,6 +512,7 @@ impl CogOptimizer {
         let mut rep = CogReport::default();
         self.costs.clear();
         self.ps.clear();
+        self.grad_stale = false;
         if input.samples.len() <= self.n || !z0.iter().all(|v| v.is_finite()) {
             rep.stalled = true;
             return rep;
@@ -492,6 +520,7 @@ impl CogOptimizer {
         let (plo, phi) =
             (self.params.p_bounds_m[0].min(self.params.p_bounds_m[1]), self.params.p_bounds_m[1].max(self.params.p_bounds_m[0]));
         self.trial_valid = 0;
+        self.fill_rows(model, input);
         let (lo, hi) = (self.params.u_min, self.params.u_max);
         for v in self.u.iter_mut() {
             *v = v.clamp(lo, hi);
@@ -500,7 +529,7 @@ impl CogOptimizer {
         let cold = p.is_none() && self.u.iter().all(|v| v.to_bits() == 0);
         let mut p = match p {
             _ if cold => {
-                self.forward(model, input, &z0);
+                self.forward(model, &z0);
                 self.heuristic_at_end(model, input, &self.states[self.n])
             }
             Some(p) => p,
@@ -511,16 +540,17 @@ impl CogOptimizer {
         }
         rep.p0_m = p;
         let mut cost = if cold {
-            self.backward(p);
+            self.backward(model, p);
             self.cost_of_states(p)
         } else {
-            self.cost_and_gradient(model, input, &z0, p)
+            self.cost_and_gradient(model, &z0, p)
         };
         rep.evaluations += 1;
         self.costs.push(cost);
         self.ps.push(p);
         let joint = self.params.parameter == ParamUpdate::Gradient;
         let (mut gg_prev, mut gp_prev, mut dir_p) = (0.0, 0.0, 0.0);
+        let mut prev_index = None;
         for it in 0..self.params.max_iterations {
             let gg: f64 = self.g.iter().map(|g| g * g).sum::<f64>() * self.dt;
             let beta = if self.params.conjugate && it > 0 && gg_prev > 0.0 { gg / gg_prev } else { 0.0 };
@@ -546,21 +576,32 @@ impl CogOptimizer {
             gg_prev = gg;
             gp_prev = gp * gp;
             // Backtracking (6.46) / (6.66), Algorithm 2's sufficient decrease.
-            let mut alpha = self.params.alpha0;
+            // Candidates α_i = alpha0 · shrink^i (by repeated multiplication, as Algorithm 2),
+            // in the order `start..max_backtracks`, then `0..start` (`restart_above_previous`).
+            let nb = self.params.max_backtracks;
+            let start = match self.params.restart_above_previous {
+                Some(m) => prev_index.map_or(0, |i: usize| i.saturating_sub(m)).min(nb),
+                None => 0,
+            };
             let mut accepted = None;
-            for _ in 0..self.params.max_backtracks {
+            for j in 0..nb {
+                let i = if j < nb - start { start + j } else { j - (nb - start) };
+                let mut alpha = self.params.alpha0;
+                for _ in 0..i {
+                    alpha *= self.params.shrink;
+                }
                 for k in 0..self.n {
                     self.trial[k] = (self.u[k] + alpha * self.dir[k]).clamp(lo, hi);
                 }
                 let pt = if joint { (p + alpha * dir_p).clamp(plo, phi) } else { p };
                 let threshold = cost + self.params.armijo_c * alpha * slope;
-                let c = self.trial_cost_of(model, input, &z0, pt, threshold);
+                let c = self.trial_cost_of(model, &z0, pt, threshold);
                 rep.evaluations += 1;
                 if c <= threshold {
                     accepted = Some(pt);
+                    prev_index = Some(i);
                     break;
                 }
-                alpha *= self.params.shrink;
             }
             let Some(pt) = accepted else {
                 rep.stalled = true;
@@ -571,9 +612,8 @@ impl CogOptimizer {
             if self.trial_valid == self.n + 1 {
                 // The accepted trial ran to the end (no cut below the threshold): its states.
                 self.states.copy_from_slice(&self.trial_states);
-                self.jacobians(model, input);
             } else {
-                self.forward(model, input, &z0);
+                self.forward(model, &z0);
             }
             rep.evaluations += 1;
             if self.params.parameter == ParamUpdate::Newton {
@@ -586,7 +626,13 @@ impl CogOptimizer {
                     p = (p - r / d).clamp(plo, phi);
                 }
             }
-            self.backward(p);
+            if it + 1 < self.params.max_iterations {
+                self.backward(model, p);
+            } else {
+                // The last iteration: the gradient at the result is not needed for a direction
+                // (result_gradient computes it on demand).
+                self.grad_stale = true;
+            }
             cost = self.cost_of_states(p);
             self.costs.push(cost);
             self.ps.push(p);
@@ -594,6 +640,7 @@ impl CogOptimizer {
         }
         rep.p_m = p;
         rep.psi_p = self.psi_p(p);
+        self.result_p = p;
         rep
     }
 
