@@ -391,13 +391,16 @@ fn the_penalty_moves_the_optimum_out_of_an_obstacle() {
 
 #[test]
 fn shooting_cost_with_precomputed_rows_equals_the_sample_path_bitwise() {
-    // `PlanarFootstep::cost` integrates the reduced model on rows (`ReducedRows`: mass sums,
-    // m g, M₂₂ per grid point) that it updates for the modification `p` with the body's
-    // terms computed once per setup (issue 5/7 speed). Reference: the same shooting problem
-    // built by hand from the public pieces — the motion grid projected onto the plane, the
-    // landed foot moved by `p` with the ρ-weighted point and moment range recomputed as
-    // `prediction::input` does, integrated by `predict` on `ReducedModel::system` (each step
-    // evaluates the model from the sample) and (6.1) summed on the grid. Must be bitwise equal.
+    // `PlanarFootstep::cost` integrates the reduced model in its own Euler loop on rows
+    // (mass sums, m g, M₂₂ per grid point) built for the modification `p` from terms computed
+    // once per setup, summing (6.1) and running the fall monitor on the way (issue 7 speed).
+    // Reference: the same shooting problem built by hand from the public pieces — the motion
+    // grid projected onto the plane, the landed foot moved by `p` with the ρ-weighted point
+    // and moment range recomputed as `prediction::input` does, integrated by `predict` on
+    // `ReducedModel::system` (each step evaluates the model from the sample) and (6.1) summed
+    // on the grid. Cost and fall flag must be bitwise equal, also for a state that falls;
+    // `PlanarFootstep::prediction` (the path the pendulum predictors take) gives the
+    // reference's trajectory and report.
     use gaitflow_blocks::prediction::integrate::{FallCriteria, Integrator, Trajectory, predict};
     use gaitflow_blocks::prediction::{ReducedModel, ReducedRows};
     use nalgebra::Vector4;
@@ -406,11 +409,14 @@ fn shooting_cost_with_precomputed_rows_equals_the_sample_path_bitwise() {
     let prm = ProblemAParams::default();
     let dt = prm.integrator_dt_s;
     let mut checked = 0;
-    for plane in [Plane::Sagittal, Plane::Lateral] {
+    let mut fell = 0;
+    for (plane, phi, phid) in
+        [(Plane::Sagittal, PHI, PHID), (Plane::Lateral, PHI, PHID), (Plane::Sagittal, 0.06, 0.9), (Plane::Lateral, -0.05, -0.8)]
+    {
         let mp = ModelParams::for_plane(plane);
         let model = ReducedModel::new(mp.clone()).unwrap();
         let mut pa = PlanarFootstep::new(plane, prm.clone()).unwrap();
-        let rep = pa.setup(&motion, &w, t0, PHI, PHID).unwrap();
+        let rep = pa.setup(&motion, &w, t0, phi, phid).unwrap();
         let mut grid = MotionGrid::default();
         let n1 = PlanarFootstep::sample_grid(&mut grid, &motion, &w, t0, dt);
         let n2 = grid.len() - 1;
@@ -460,6 +466,12 @@ fn shooting_cost_with_precomputed_rows_equals_the_sample_path_bitwise() {
             j += 0.5 * prm.s_p * p * p;
             let got = pa.cost(p);
             assert_eq!(got.to_bits(), j.to_bits(), "{plane:?} p = {p}: {got:e} vs reference {j:e}");
+            assert_eq!(pa.last_fell(), traj.report.fell, "{plane:?} p = {p}: {:?}", traj.report);
+            fell += usize::from(traj.report.fell);
+            let (tr, report) = pa.prediction(p).unwrap();
+            assert_eq!(report, traj.report);
+            assert!(tr.states.iter().zip(&traj.states).all(|(a, b)| a.iter().zip(b.iter()).all(|(u, v)| u.to_bits() == v.to_bits())));
+            assert_eq!(tr.states.len(), traj.states.len());
             // The rows of the modified input, filled from its samples, integrate bitwise as
             // the samples do.
             let mut rows = ReducedRows::default();
@@ -479,5 +491,55 @@ fn shooting_cost_with_precomputed_rows_equals_the_sample_path_bitwise() {
             checked += 1;
         }
     }
-    assert_eq!(checked, 10);
+    assert_eq!(checked, 20);
+    assert!(fell >= 2 && fell < 20, "{fell} of the predictions fall: both flags must be checked");
+}
+
+#[test]
+fn costs_in_one_pass_and_the_batched_solve_equal_one_by_one_evaluation_bitwise() {
+    // `PlanarFootstep::costs` integrates up to three modifications in one pass over the
+    // horizon and `solve` gives it the points that do not depend on each other (the
+    // central differences (6.12)-(6.13) of an iteration, and the guess with the first
+    // iteration's): each cost must be bitwise `cost(p)`, and the solve bitwise the Newton
+    // solve evaluating point by point (newton::minimize on `cost`), with the same fall flag.
+    use gaitflow_blocks::adaptation::newton::minimize;
+    let (motion, t_start) = motion_and_t0();
+    let mut solves = 0;
+    for plane in [Plane::Sagittal, Plane::Lateral] {
+        for (dt0, phi, phid) in [(0.0, PHI, PHID), (-0.3, 0.03, 0.4), (0.1, -0.02, -0.35), (-0.5, 0.0, 0.0), (0.0, 0.08, 1.2)] {
+            let t0 = t_start + dt0;
+            let w = StepWindows::find(&motion, t0).unwrap();
+            let mut pa = PlanarFootstep::new(plane, ProblemAParams::default()).unwrap();
+            let rep = pa.setup(&motion, &w, t0, phi, phid).unwrap();
+            let ps = [0.0, 0.031, -0.045, 0.12, 0.031, 0.2999, -0.19, f64::NAN, 0.01];
+            for n in 1..=ps.len() {
+                let mut out = vec![0.0; n];
+                pa.costs(&ps[..n], &mut out);
+                for (p, j) in ps[..n].iter().zip(&out) {
+                    assert_eq!(j.to_bits(), pa.cost(*p).to_bits(), "{plane:?} p = {p}");
+                }
+            }
+            let sol = pa.solve(-0.2, 0.3, None);
+            let fell = pa.last_fell();
+            let mut one = PlanarFootstep::new(plane, ProblemAParams::default()).unwrap();
+            one.setup(&motion, &w, t0, phi, phid).unwrap();
+            let prm = ProblemAParams::default();
+            let seq = minimize(|p: &[f64; 1]| one.cost(p[0]), [rep.p0_m], [-0.2], [0.3], [prm.s_p], &prm.newton, None);
+            eprintln!(
+                "{plane:?} t0 {dt0:+.1} φ {phi:+.2} φ̇ {phid:+.2}: ΔL = {:+.4} J = {:.5} {} it {} ev {:?} fell {fell}",
+                sol.p[0], sol.cost, sol.iterations, sol.evaluations, sol.status
+            );
+            assert_eq!(
+                (sol.p[0].to_bits(), sol.cost.to_bits(), sol.cost0.to_bits()),
+                (seq.p[0].to_bits(), seq.cost.to_bits(), seq.cost0.to_bits())
+            );
+            assert_eq!((sol.iterations, sol.status, sol.steepest_descent_steps), (seq.iterations, seq.status, seq.steepest_descent_steps));
+            // + 1: the result integrated again when the solver's last evaluation was not it.
+            assert!(sol.evaluations == seq.evaluations || sol.evaluations == seq.evaluations + 1, "{sol:?} {seq:?}");
+            let _ = one.cost(sol.p[0]);
+            assert_eq!(fell, one.last_fell());
+            solves += 1;
+        }
+    }
+    assert_eq!(solves, 10);
 }

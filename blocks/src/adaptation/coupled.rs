@@ -36,7 +36,7 @@
 //! `ΔL_x > 0`.
 
 use super::footstep::{MotionGrid, ProblemAError, StepWindows};
-use super::newton::{Iterates, NewtonParams, Solution, SolveStatus, minimize};
+use super::newton::{Iterates, NewtonParams, Solution, minimize};
 use crate::prediction::Plane;
 use crate::prediction::spatial::{SpatialInput, SpatialModel, SpatialParams, SpatialState, a_it};
 use nalgebra::{Vector2, Vector3};
@@ -302,15 +302,7 @@ impl SpatialFootstep {
         trace: Option<&mut Iterates<2>>,
     ) -> Solution<2> {
         let Some(rep) = self.setup else {
-            return Solution {
-                p: [0.0; 2],
-                cost0: f64::INFINITY,
-                cost: f64::INFINITY,
-                iterations: 0,
-                evaluations: 0,
-                steepest_descent_steps: 0,
-                status: SolveStatus::NonFinite,
-            };
+            return Solution::unsolved([0.0; 2]);
         };
         let prm = NewtonParams { bfgs, ..self.params.newton };
         let s_p = self.params.s_p;

@@ -16,11 +16,17 @@
 //!    integration grid (rectangle rule), `z_r = [z, φ − φ_d, ż, φ̇]` (the planned inclination
 //!    is zero in every plan, so this is the thesis's `z_r`).
 //!    The ideal trajectories are sampled once onto the integration grid (6.4.1: "evaluated at
-//!    the time steps for the prediction horizon in advance and are stored into an array");
-//!    an evaluation only rewrites the landed foot's position, its ρ-weighted reference point
-//!    and the feasible moment range of the samples (the centre of pressure stays within the
-//!    soles on the ground, `prediction::input`), then integrates. No allocation after the
-//!    first solve with the longest horizon.
+//!    the time steps for the prediction horizon in advance and are stored into an array"),
+//!    with the reduced model's state-independent terms of every grid point; an evaluation
+//!    only rebuilds what the landed foot's position enters — its ρ-weighted reference point,
+//!    the feasible moment range (the centre of pressure stays within the soles on the
+//!    ground, `prediction::input`) and four mass sums — while it integrates, sums the cost and
+//!    runs `predict`'s fall monitor in the same loop (bitwise `predict` on the modified
+//!    input, [`PlanarFootstep::prediction`]; tested). Points whose costs do not depend on each
+//!    other (the central differences of an iteration) are integrated in one pass, their
+//!    Euler recursions interleaved ([`PlanarFootstep::costs`]): the recursion is a chain of
+//!    dependent floating-point operations, so two or three of them share the processor's
+//!    units. No allocation after the first solve with the longest horizon.
 //! 3. **Newton + Algorithm 2** ([`super::newton::minimize`]), the result bounded to the box
 //!    `P` (6.4): the section 6.6 polytopes are the obstacle issue's part; here `P` is a box
 //!    relative to the ideal foothold.
@@ -33,14 +39,14 @@
 //! (`euler-c`, thesis 4.3.5). Signs: the model convention of `prediction::input` — `φ > 0`
 //! moves the body towards `+h`, so a push from behind (`φ > 0` sagittal) gives `ΔL_x > 0`.
 
-use super::newton::{Iterates, NewtonParams, Solution, SolveStatus, minimize};
+use super::newton::{Iterates, NewtonParams, Objective, Solution, minimize_batched};
 use crate::global::motion::Lookup;
 use crate::prediction::eom::{BodySums, MassSums};
 use crate::prediction::init::init_reduced;
 use crate::prediction::input::{PlanarKin, PlanarSample, Plane, PredictionInput};
 use crate::prediction::integrate::{FallCause, FallCriteria, Integrator, PredictionReport, Trajectory, predict};
 use crate::prediction::lipm::{Lipm, LipmVariant};
-use crate::prediction::reduced::ReducedRows;
+use crate::prediction::reduced::ReducedRow;
 use crate::prediction::{ModelParams, ReducedModel};
 use crate::signals::{MotionSample, PlannedMotion, WalkingPhase};
 use nalgebra::{Vector2, Vector4};
@@ -185,9 +191,103 @@ struct Base {
     x: [f64; 2],
     /// Planned vertical contact force (from the ideal moment range), N.
     fz: f64,
-    /// The body's terms of the mass sums (4.14), unchanged by the modification.
-    body: BodySums,
 }
+
+/// One grid point of the shooting horizon for the reduced model (module doc, step 2): the
+/// row of the ideal sample (`ReducedModel::row`) and the terms from which [`Shot::row`] builds
+/// the row of the sample with the landed foot moved by `p` — the operations of
+/// [`PlanarFootstep::apply`] (`prediction::input`'s moment range) and of
+/// `ReducedModel::update_row_feet_x` (the mass sums the feet's `x` enters, from the body's
+/// terms), in the same order, with the products that do not involve the landed foot's `x`
+/// computed once per setup: bitwise the row of the modified sample.
+#[derive(Clone, Copy, Debug, Default)]
+struct Shot {
+    row: ReducedRow,
+    /// Ideal horizontal positions of both feet, ρ, planned contacts, planned vertical force.
+    x: [f64; 2],
+    rho: [f64; 2],
+    contact: [bool; 2],
+    fz: f64,
+    /// The body's `m x`, `m (x² + z²)`, `m (x ẋ + z ż)`, `m (z ẍ − x z̈)` (`BodySums`).
+    b_mx: f64,
+    b_mr2: f64,
+    b_mrrd: f64,
+    b_mzx_xz: f64,
+    /// Landed foot: `z²`, `z ż`, `z ẍ`, `ẋ`, `z̈`.
+    l_zz: f64,
+    l_zzd: f64,
+    l_zxdd: f64,
+    l_xd: f64,
+    l_zdd: f64,
+    /// The other foot's `(x² + z², x ẋ + z ż, z ẍ − x z̈)`.
+    o_q: [f64; 3],
+}
+
+impl Shot {
+    fn new(model: &ReducedModel, s: &PlanarSample, fz: f64, landed: usize) -> Shot {
+        let b = BodySums::new(&s.body, model.params().body_mass_kg());
+        let (l, o) = (&s.feet[landed], &s.feet[1 - landed]);
+        Shot {
+            row: model.row(s),
+            x: [s.feet[0].x, s.feet[1].x],
+            rho: s.rho,
+            contact: s.contact,
+            fz,
+            b_mx: b.mx,
+            b_mr2: b.mr2,
+            b_mrrd: b.mrrd,
+            b_mzx_xz: b.mzx_xz,
+            l_zz: l.z * l.z,
+            l_zzd: l.z * l.zd,
+            l_zxdd: l.z * l.xdd,
+            l_xd: l.xd,
+            l_zdd: l.zdd,
+            o_q: [o.x * o.x + o.z * o.z, o.x * o.xd + o.z * o.zd, o.z * o.xdd - o.x * o.zdd],
+        }
+    }
+
+    /// The row of the sample with the landed foot `LANDED` moved by `p` (struct doc; `half`:
+    /// half the sole length, `mf`: foot mass, `inertia`: `Θ`). The foot is a constant so that
+    /// the row is built in registers.
+    #[inline(always)]
+    fn row<const LANDED: usize>(&self, p: f64, half: f64, mf: f64, inertia: f64) -> ReducedRow {
+        let mut x = self.x;
+        x[LANDED] += p;
+        let cbar = self.rho[0] * x[0] + self.rho[1] * x[1];
+        let (mut lo, mut up) = (f64::INFINITY, f64::NEG_INFINITY);
+        for (xi, c) in x.iter().zip(self.contact) {
+            if c {
+                lo = lo.min(xi - half);
+                up = up.max(xi + half);
+            }
+        }
+        if !lo.is_finite() {
+            (lo, up) = (cbar, cbar);
+        }
+        let xl = x[LANDED];
+        // `quadratic_terms` of the landed foot (the sums below add the two feet's terms; the
+        // order of two summands does not change an IEEE sum).
+        let (l2, ld, lx) = (xl * xl + self.l_zz, xl * self.l_xd + self.l_zzd, self.l_zxdd - xl * self.l_zdd);
+        let mut r = self.row;
+        r.feet[LANDED][0] = xl;
+        r.mx = self.b_mx + mf * (x[0] + x[1]);
+        r.m22 = (self.b_mr2 + mf * (l2 + self.o_q[0])) + inertia;
+        r.mrrd = self.b_mrrd + mf * (ld + self.o_q[1]);
+        r.mzx_xz = self.b_mzx_xz + mf * (lx + self.o_q[2]);
+        r.t_min_nm = -(up - cbar) * self.fz;
+        r.t_max_nm = -(lo - cbar) * self.fz;
+        r
+    }
+}
+
+/// `½ xᵀ diag(w) x` (the integrand and final term of (6.1)).
+#[inline(always)]
+fn quad(x: &Vector4<f64>, w: &[f64; 4]) -> f64 {
+    0.5 * (0..4).map(|i| w[i] * x[i] * x[i]).sum::<f64>()
+}
+
+/// Most points [`PlanarFootstep::costs`] integrates in one pass.
+const LANES: usize = 3;
 
 /// The planned motion sampled once on the grid `t0 + k dt` in the frame of its step
 /// (`PlannedMotion::local_sample_at`), shared by both planes and both parts of a solve (the
@@ -200,7 +300,13 @@ pub struct MotionGrid {
     dt_s: f64,
     samples: Vec<MotionSample>,
     beyond_motion: bool,
+    /// Identifies the samples: unique per [`sample`](Self::sample) call in the process (0:
+    /// never sampled), so a solver can reuse what it derived from a grid it has seen.
+    id: u64,
 }
+
+/// Source of [`MotionGrid`] ids.
+static NEXT_GRID_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
 
 impl MotionGrid {
     pub fn with_capacity(n: usize) -> Self {
@@ -213,6 +319,7 @@ impl MotionGrid {
         self.dt_s = dt;
         self.samples.clear();
         self.beyond_motion = false;
+        self.id = NEXT_GRID_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         for k in 0..n {
             let (s, l) = motion.local_sample_at(t0 + k as f64 * dt);
             self.beyond_motion |= matches!(l, Lookup::AfterMoving | Lookup::Empty);
@@ -312,11 +419,22 @@ pub struct PlanarFootstep {
     head: PredictionInput,
     shoot: PredictionInput,
     base: Vec<Base>,
-    /// The reduced model's rows of `shoot` for the current modification (reduced model only).
-    rows: ReducedRows,
+    /// The shooting horizon for the reduced model ([`Shot`]) and the Euler steps of `predict`
+    /// on it (`[t_k, h_k]`: start and length of step `k`).
+    shots: Vec<Shot>,
+    steps: Vec<[f64; 2]>,
+    /// `cost` integrates with [`shoot_lanes`](Self::shoot_lanes) (reduced model, the integration grid is
+    /// the input grid); else as [`prediction`](Self::prediction).
+    fused: bool,
+    /// Fall flag of the last [`cost`](Self::cost).
+    last_fell: bool,
+    /// The grid (id), window `(n1, n2, landed foot)` and step the shooting horizon was built for:
+    /// a solve on the same ones (the calls of one step) reuses it.
+    horizon_key: Option<(u64, usize, usize, usize, u64)>,
+    /// The first sample of the shooting horizon as projected (`apply` rewrites `shoot`).
+    shoot0: PlanarSample,
     traj: Trajectory<4>,
     setup: Option<SetupReport>,
-    last_report: PredictionReport,
     grid: MotionGrid,
     /// The pendulum of [`PredictorModel::Lipm`] / [`PredictorModel::PdLipm`].
     lipm: Option<Lipm>,
@@ -350,10 +468,14 @@ impl PlanarFootstep {
             head: PredictionInput::with_capacity(n),
             shoot: PredictionInput::with_capacity(n),
             base: Vec::with_capacity(n),
-            rows: ReducedRows::with_capacity(n),
+            shots: Vec::with_capacity(n),
+            steps: Vec::with_capacity(n),
+            fused: false,
+            last_fell: false,
+            horizon_key: None,
+            shoot0: PlanarSample::default(),
             traj: Trajectory::new(params.integrator_dt_s, n + 1),
             setup: None,
-            last_report: PredictionReport::default(),
             grid: MotionGrid::with_capacity(n),
             params,
         })
@@ -418,11 +540,18 @@ impl PlanarFootstep {
         let t1 = grid.time(n1);
         let h1 = t1 - t0;
         grid.project(k0, n1, plane, self.foot_length_m, &mut self.head);
-        grid.project(n1, n2, plane, self.foot_length_m, &mut self.shoot);
         self.last_p = None;
+        let landed = w.swing_foot.min(1);
+        let key = (grid.id, n1, n2, landed, dt.to_bits());
+        if grid.id == 0 || self.horizon_key != Some(key) {
+            self.horizon_key = None;
+            self.horizon(grid, n1, n2, landed);
+            self.horizon_key = Some(key);
+        }
         let s0 = self.head.samples[0];
         let crit = self.fall_criteria();
         let integ = Integrator::Euler { dt_s: dt };
+        let mut fell_before_t1 = false;
         let z1 = if let Some(lipm) = &self.lipm {
             // Pendulum (4.5) / (4.35): x_c(t0) from the measured φ, φ̇ (Lipm::initial_state);
             // z_r(t1) is reported as the equivalent inclination [0, φ, 0, φ̇] (lipm.rs).
@@ -434,13 +563,13 @@ impl PlanarFootstep {
                 if r.cause == FallCause::Numerical || !last.iter().all(|v| v.is_finite()) {
                     return Err(ProblemAError::InitialIntegration { plane, t0_s: t0, t1_s: t1 });
                 }
-                self.last_report = r;
+                fell_before_t1 = r.fell;
                 last
             } else {
                 x0
             };
             self.lipm_x1 = x1;
-            let s1 = &self.shoot.samples[0];
+            let s1 = &self.shoot0;
             let zc = s1.cog.z.max(0.05);
             Vector4::new(0.0, (x1[0] - s1.cog.x) / zc, 0.0, (x1[1] - s1.cog.xd) / zc)
         } else {
@@ -452,27 +581,14 @@ impl PlanarFootstep {
                 if r.cause == FallCause::Numerical || !last.iter().all(|v| v.is_finite()) {
                     return Err(ProblemAError::InitialIntegration { plane, t0_s: t0, t1_s: t1 });
                 }
-                self.last_report = r;
+                fell_before_t1 = r.fell;
                 last
             } else {
                 x0
             }
         };
-        let fell_before_t1 = h1 > 1e-9 && self.last_report.fell;
-        // Shooting input: remember the ideal foot positions and vertical forces.
-        self.base.clear();
-        let mb = self.model.params().body_mass_kg();
-        for (s, m) in self.shoot.samples.iter().zip(&grid.samples[n1..=n2]) {
-            self.base.push(Base { x: [s.feet[0].x, s.feet[1].x], fz: m.force_n[2].max(0.0), body: BodySums::new(&s.body, mb) });
-        }
-        // The rows of the ideal shooting input; `apply` rewrites what the modification touches.
-        if self.lipm.is_none() {
-            self.rows.fill(&self.model, &self.shoot);
-        } else {
-            self.rows.rows.clear();
-        }
         // Heuristic (6.16)-(6.18) at t1.
-        let s1 = self.shoot.samples[0];
+        let s1 = self.shoot0;
         let p = self.model.params();
         let p0 = if self.lipm.is_some() {
             // The pendulum's own CoG error and height.
@@ -495,16 +611,33 @@ impl PlanarFootstep {
         Ok(rep)
     }
 
-    /// Writes the landed foot's modification `p` into the shooting input (and, for the reduced
-    /// model, into its rows: `ReducedModel::update_row_feet_x` rewrites only the terms the
-    /// feet's `x` enters, from the body's terms computed once per setup; bitwise
-    /// `ReducedModel::row` of the modified sample).
+    /// The shooting input on grid points `n1..=n2` (module doc, step 2): the projected samples,
+    /// the ideal foot positions and vertical forces, for the reduced model the [`Shot`]s and
+    /// the Euler steps. It depends on the grid's samples and the window only, not on `t0` or
+    /// the state: built once for the calls of a step ([`setup_on_grid`](Self::setup_on_grid)).
+    fn horizon(&mut self, grid: &MotionGrid, n1: usize, n2: usize, landed: usize) {
+        grid.project(n1, n2, self.plane, self.foot_length_m, &mut self.shoot);
+        self.shoot0 = self.shoot.samples[0];
+        self.base.clear();
+        for (s, m) in self.shoot.samples.iter().zip(&grid.samples[n1..=n2]) {
+            self.base.push(Base { x: [s.feet[0].x, s.feet[1].x], fz: m.force_n[2].max(0.0) });
+        }
+        self.shots.clear();
+        if self.lipm.is_none() {
+            for (s, b) in self.shoot.samples.iter().zip(&self.base) {
+                self.shots.push(Shot::new(&self.model, s, b.fz, landed));
+            }
+        }
+        self.fused = self.lipm.is_none() && self.euler_steps();
+    }
+
+    /// Writes the landed foot's modification `p` into the shooting input: its `x`, the
+    /// ρ-weighted point and the moment range (as `prediction::input` computes them).
     fn apply(&mut self, p: f64) {
         let Some(rep) = self.setup else { return };
         let landed = rep.windows.swing_foot.min(1);
         let half = 0.5 * self.foot_length_m;
-        let rows = self.lipm.is_none() && self.rows.rows.len() == self.shoot.samples.len();
-        for (k, (s, b)) in self.shoot.samples.iter_mut().zip(&self.base).enumerate() {
+        for (s, b) in self.shoot.samples.iter_mut().zip(&self.base) {
             let mut x = b.x;
             x[landed] += p;
             s.feet[0].x = x[0];
@@ -523,19 +656,172 @@ impl PlanarFootstep {
             s.cbar_m = cbar;
             s.t_min_nm = -(up - cbar) * b.fz;
             s.t_max_nm = -(lo - cbar) * b.fz;
-            if rows {
-                self.model.update_row_feet_x(&mut self.rows.rows[k], &b.body, s);
-            }
         }
     }
 
+    /// The Euler steps `predict` takes on the shooting horizon (its index-based path: the
+    /// integration grid is the input grid), `[t_k, h_k]` with its operations, into `steps`;
+    /// false (and `cost` integrates with `predict`) unless every step writes exactly one
+    /// output state, the step's end point itself.
+    fn euler_steps(&mut self) -> bool {
+        self.steps.clear();
+        let dt = self.params.integrator_dt_s;
+        let (t0, len) = (self.shoot.t0_s, self.shoot.samples.len());
+        let horizon = self.shoot.end_s() - t0;
+        let aligned = self.shoot.grid().and_then(|g| g.euler_offset(t0, dt)) == Some(0);
+        let n_out = (horizon / dt + 1e-9).floor() as usize;
+        let n = (horizon / dt - 1e-9).ceil().max(0.0) as usize;
+        if !(aligned && dt > 0.0 && len >= 2 && n == len - 1 && n_out == n) {
+            return false;
+        }
+        let t_end = t0 + horizon;
+        let (mut t, mut k1f) = (t0, 1.0f64);
+        for k in 0..n {
+            let t1 = (t0 + k1f * dt).min(t_end);
+            let (tn, tn_next) = (t0 + k1f * dt, t0 + (k1f + 1.0) * dt);
+            k1f += 1.0;
+            let one = tn <= t1 + 1e-12 && (tn - t1).abs() < 1e-12 && !(k + 1 < n_out && tn_next <= t1 + 1e-12);
+            if !one {
+                self.steps.clear();
+                return false;
+            }
+            self.steps.push([t, t1 - t]);
+            t = t1;
+        }
+        true
+    }
+
+    /// `J_A` (6.1) and the fall flag of `predict`'s monitor for `L` modifications in one pass
+    /// over the horizon (the lanes' integrations interleaved; each lane is the operation
+    /// sequence of `predict` on the modified input, so `shoot_lanes([p])` is bitwise
+    /// [`prediction`](Self::prediction)`(p)` and its cost). A lane whose state or cost is not
+    /// finite costs `∞` (and is flagged as fallen, as `predict`'s numerical stop).
+    fn shoot_lanes<const L: usize>(&self, p: [f64; L]) -> ([f64; L], [bool; L]) {
+        match self.setup.map(|r| r.windows.swing_foot) {
+            Some(0) => self.shoot_landed::<L, 0>(p),
+            _ => self.shoot_landed::<L, 1>(p),
+        }
+    }
+
+    /// [`shoot_lanes`](Self::shoot_lanes) with the landed foot `LANDED`.
+    fn shoot_landed<const L: usize, const LANDED: usize>(&self, p: [f64; L]) -> ([f64; L], [bool; L]) {
+        let Some(rep) = self.setup.filter(|_| self.fused) else { return ([f64::INFINITY; L], [true; L]) };
+        let mp = self.model.params();
+        let (half, mf, inertia) = (0.5 * self.foot_length_m, mp.foot_mass_kg, mp.inertia_kg_m2);
+        let (q, sz, dt) = (&self.params.q, &self.params.s_z, self.params.integrator_dt_s);
+        let crit = self.fall_criteria();
+        let z1 = Vector4::from(rep.z1);
+        let mut y = [z1; L];
+        let mut j = [0.0f64; L];
+        // The monitor: largest |φ| at the checked points, start of a phase without contact.
+        let mut max_phi = [0.0f64; L];
+        let mut since = [f64::NAN; L];
+        let mut flight = [false; L];
+        let j0 = quad(&z1, q) * dt;
+        for jl in j.iter_mut() {
+            *jl += j0;
+        }
+        let n = self.shots.len();
+        for (k, (s, &[t, h])) in self.shots.iter().zip(&self.steps).enumerate() {
+            let last = k + 2 == n;
+            for l in 0..L {
+                let r = s.row::<LANDED>(p[l], half, mf, inertia);
+                let (f, mask) = self.model.derivative_row(&r, &y[l]);
+                max_phi[l] = max_phi[l].max(y[l][1].abs());
+                if mask != 0 {
+                    since[l] = f64::NAN;
+                } else if since[l].is_nan() {
+                    since[l] = t;
+                } else if t - since[l] > crit.max_flight_s {
+                    flight[l] = true;
+                }
+                y[l] = y[l] + f * h;
+                j[l] += if last { quad(&y[l], sz) } else { quad(&y[l], q) * dt };
+            }
+        }
+        let mut fell = [false; L];
+        for l in 0..L {
+            let phi = max_phi[l].max(y[l][1].abs());
+            j[l] += 0.5 * self.params.s_p * p[l] * p[l];
+            if !j[l].is_finite() {
+                j[l] = f64::INFINITY;
+            }
+            fell[l] = j[l] == f64::INFINITY || phi > crit.max_abs_inclination_rad || flight[l];
+        }
+        (j, fell)
+    }
+
     /// `J_A(p)` (6.1) for the prepared problem; `∞` before a setup or for a non-finite
-    /// prediction. One call = one integration over `[t1, t2]`.
+    /// prediction. One call = one integration over `[t1, t2]`: the reduced model's by
+    /// [`shoot_lanes`](Self::shoot_lanes), the pendulums' by `predict`.
     pub fn cost(&mut self, p: f64) -> f64 {
-        let Some(rep) = self.setup else { return f64::INFINITY };
-        if !p.is_finite() {
+        if self.setup.is_none() || !p.is_finite() {
             return f64::INFINITY;
         }
+        if self.fused {
+            let ([j], [fell]) = self.shoot_lanes([p]);
+            self.last_p = Some(p);
+            self.last_fell = fell;
+            return j;
+        }
+        let (j, r) = self.integrate(p);
+        self.last_fell = r.fell;
+        j
+    }
+
+    /// `J_A(p)` at several points: [`cost`](Self::cost) at each, bitwise, [`LANES`] at a time
+    /// in one pass over the horizon. Afterwards the last integration counts as the first
+    /// point's ([`last_fell`](Self::last_fell); the order of the Newton solve, which evaluates
+    /// the guess before the first iteration's points).
+    pub fn costs(&mut self, ps: &[f64], out: &mut [f64]) {
+        let m = ps.len().min(out.len());
+        if m == 0 {
+            return;
+        }
+        if !self.fused {
+            // The first point last: its integration stays in the buffers.
+            for i in (0..m).rev() {
+                out[i] = self.cost(ps[i]);
+            }
+            return;
+        }
+        let mut fell = [false; LANES];
+        let mut i = 0;
+        while i < m {
+            let k = (m - i).min(LANES);
+            // Non-finite points cost ∞ (as `cost`); their lane integrates p = 0.
+            let at = |d: usize| if ps[i + d].is_finite() { ps[i + d] } else { 0.0 };
+            let (j, f) = (&mut out[i..i + k], &mut fell[..k]);
+            match k {
+                1 => ([j[0]], [f[0]]) = self.shoot_lanes([at(0)]),
+                2 => ([j[0], j[1]], [f[0], f[1]]) = self.shoot_lanes([at(0), at(1)]),
+                _ => ([j[0], j[1], j[2]], [f[0], f[1], f[2]]) = self.shoot_lanes([at(0), at(1), at(2)]),
+            }
+            for d in 0..k {
+                if !ps[i + d].is_finite() {
+                    out[i + d] = f64::INFINITY;
+                }
+            }
+            if i == 0 {
+                self.last_fell = fell[0];
+                self.last_p = ps[0].is_finite().then_some(ps[0]);
+            }
+            i += k;
+        }
+    }
+
+    /// The prediction of `J_A(p)` by `predict` on the modified input (the reference of
+    /// [`shoot_lanes`](Self::shoot_lanes); the pendulums' only path): its trajectory on the grid
+    /// `t1 + k dt` and report. `None` before a setup.
+    pub fn prediction(&mut self, p: f64) -> Option<(&Trajectory<4>, PredictionReport)> {
+        self.setup?;
+        let (_, r) = self.integrate(p);
+        Some((&self.traj, r))
+    }
+
+    /// `predict` on the input modified by `p` (module doc, step 2) and (6.1) on its states.
+    fn integrate(&mut self, p: f64) -> (f64, PredictionReport) {
+        let Some(rep) = self.setup else { return (f64::INFINITY, PredictionReport::default()) };
         self.apply(p);
         self.last_p = Some(p);
         let dt = self.params.integrator_dt_s;
@@ -544,14 +830,13 @@ impl PlanarFootstep {
         let crit = self.fall_criteria();
         let integ = Integrator::Euler { dt_s: dt };
         let q = &self.params.q;
-        let quad = |x: &Vector4<f64>, wgt: &[f64; 4]| 0.5 * (0..4).map(|i| wgt[i] * x[i] * x[i]).sum::<f64>();
         let mut j = 0.0;
+        let r;
         if let Some(lipm) = &self.lipm {
             self.traj2.dt_s = dt;
-            let r = predict(&lipm.system(&self.shoot), self.lipm_x1, t1, horizon, &integ, &crit, &mut self.traj2);
-            self.last_report = r;
+            r = predict(&lipm.system(&self.shoot), self.lipm_x1, t1, horizon, &integ, &crit, &mut self.traj2);
             if r.cause == FallCause::Numerical {
-                return f64::INFINITY;
+                return (f64::INFINITY, r);
             }
             // The equivalent inclination error and rate (lipm.rs) in place of z_r.
             let n = self.traj2.states.len();
@@ -570,10 +855,9 @@ impl PlanarFootstep {
         } else {
             let z1 = Vector4::from(rep.z1);
             self.traj.dt_s = dt;
-            let r = predict(&self.model.system_with_rows(&self.shoot, &self.rows), z1, t1, horizon, &integ, &crit, &mut self.traj);
-            self.last_report = r;
+            r = predict(&self.model.system(&self.shoot), z1, t1, horizon, &integ, &crit, &mut self.traj);
             if r.cause == FallCause::Numerical {
-                return f64::INFINITY;
+                return (f64::INFINITY, r);
             }
             let n = self.traj.states.len();
             for x in &self.traj.states[..n.saturating_sub(1)] {
@@ -584,36 +868,25 @@ impl PlanarFootstep {
             }
         }
         j += 0.5 * self.params.s_p * p * p;
-        if j.is_finite() { j } else { f64::INFINITY }
+        (if j.is_finite() { j } else { f64::INFINITY }, r)
     }
 
-    /// The report of the last integration (e.g. after `cost(p*)`: fall flag, largest `|φ|`).
-    pub fn last_report(&self) -> &PredictionReport {
-        &self.last_report
-    }
-
-    /// The states of the last integration on the grid `t1 + k dt`.
-    pub fn last_trajectory(&self) -> &Trajectory<4> {
-        &self.traj
+    /// The fall flag of the last [`cost`](Self::cost) (after [`solve`](Self::solve): of the
+    /// result): `|φ|` beyond the fall inclination or no contact for longer than the flight
+    /// time on `[t1, t2]` (`predict`'s monitor), or a non-finite prediction.
+    pub fn last_fell(&self) -> bool {
+        self.last_fell
     }
 
     /// Solves the prepared problem from the heuristic guess, bounded to `[lo_m, hi_m]`.
     /// Afterwards the last integration is the one of the result (for its fall flag).
     pub fn solve(&mut self, lo_m: f64, hi_m: f64, trace: Option<&mut Iterates<1>>) -> Solution<1> {
         let Some(rep) = self.setup else {
-            return Solution {
-                p: [0.0],
-                cost0: f64::INFINITY,
-                cost: f64::INFINITY,
-                iterations: 0,
-                evaluations: 0,
-                steepest_descent_steps: 0,
-                status: SolveStatus::NonFinite,
-            };
+            return Solution::unsolved([0.0]);
         };
         let prm = self.params.newton;
         let s_p = self.params.s_p;
-        let sol = minimize(|p: &[f64; 1]| self.cost(p[0]), [rep.p0_m], [lo_m], [hi_m], [s_p], &prm, trace);
+        let sol = minimize_batched(&mut Batched(self), [rep.p0_m], [lo_m], [hi_m], [s_p], &prm, trace);
         // Leave the result's prediction in the buffers (counted as an evaluation) unless the
         // solver's last evaluation was the result.
         if self.last_p == Some(sol.p[0]) {
@@ -621,5 +894,27 @@ impl PlanarFootstep {
         }
         let _ = self.cost(sol.p[0]);
         Solution { evaluations: sol.evaluations + 1, ..sol }
+    }
+}
+
+/// [`PlanarFootstep`] as the objective of the Newton solve: the points that do not depend on
+/// each other go through [`PlanarFootstep::costs`].
+struct Batched<'a>(&'a mut PlanarFootstep);
+
+impl Objective<1> for Batched<'_> {
+    fn cost(&mut self, p: &[f64; 1]) -> f64 {
+        self.0.cost(p[0])
+    }
+
+    fn costs(&mut self, ps: &[[f64; 1]], out: &mut [f64]) {
+        let mut flat = [0.0; 16];
+        let n = ps.len().min(16);
+        for (f, p) in flat.iter_mut().zip(&ps[..n]) {
+            *f = p[0];
+        }
+        self.0.costs(&flat[..n], &mut out[..n]);
+        for (o, p) in out.iter_mut().zip(ps).skip(n) {
+            *o = self.0.cost(p[0]);
+        }
     }
 }

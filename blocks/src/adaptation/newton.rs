@@ -3,7 +3,11 @@
 //! (6.25)), for costs of one or two parameters evaluated by a shooting integration.
 //!
 //! Plain Rust: the cost is any `FnMut(&[f64; N]) -> f64` (one call = one integration of the
-//! prediction model, "evaluation"), the feasible set `P` a box. Every trial point is clamped
+//! prediction model, "evaluation"; [`minimize`]) or an [`Objective`] that can also evaluate
+//! several points in one pass ([`minimize_batched`]: the central-difference points of an
+//! iteration, and at the start the initial guess with the first iteration's points — they do
+//! not depend on each other's costs; the iterates are those of one-by-one evaluation, tested),
+//! the feasible set `P` a box. Every trial point is clamped
 //! into the box ("the variables are bounded to kinematically feasible values", (6.4)); the
 //! sufficient-decrease test (6.14) uses the clamped step.
 //!
@@ -121,6 +125,22 @@ pub struct Solution<const N: usize> {
     pub status: SolveStatus,
 }
 
+impl<const N: usize> Solution<N> {
+    /// The result of a solve that could not start (no prepared problem): `p`, infinite costs,
+    /// no evaluations, [`SolveStatus::NonFinite`].
+    pub fn unsolved(p: [f64; N]) -> Self {
+        Solution {
+            p,
+            cost0: f64::INFINITY,
+            cost: f64::INFINITY,
+            iterations: 0,
+            evaluations: 0,
+            steepest_descent_steps: 0,
+            status: SolveStatus::NonFinite,
+        }
+    }
+}
+
 /// The iterates `p^0, p^1, …` of a solve (for plots like Fig. 6.3), at most 16.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Iterates<const N: usize> {
@@ -149,10 +169,85 @@ fn clamp<const N: usize>(p: [f64; N], lo: &[f64; N], hi: &[f64; N]) -> [f64; N] 
     std::array::from_fn(|i| p[i].max(lo[i]).min(hi[i]))
 }
 
-/// Minimises `cost` over the box `[lo, hi]` from `p0` (module doc). `s_p` is the diagonal of
-/// the regularisation weight (steepest-descent scaling). `trace` receives the iterates.
+/// A cost function of `N` parameters for [`minimize_batched`]. `costs` evaluates several
+/// points; its results must be those of `cost` at each point (the default calls it point by
+/// point), so that the solve does not depend on how the points are grouped.
+pub trait Objective<const N: usize> {
+    fn cost(&mut self, p: &[f64; N]) -> f64;
+
+    /// `out[i] = cost(&ps[i])` (`out.len() == ps.len()`).
+    fn costs(&mut self, ps: &[[f64; N]], out: &mut [f64]) {
+        for (o, p) in out.iter_mut().zip(ps) {
+            *o = self.cost(p);
+        }
+    }
+}
+
+/// A closure as an [`Objective`] evaluated point by point.
+pub struct Sequential<F>(pub F);
+
+impl<const N: usize, F: FnMut(&[f64; N]) -> f64> Objective<N> for Sequential<F> {
+    fn cost(&mut self, p: &[f64; N]) -> f64 {
+        (self.0)(p)
+    }
+}
+
+/// Most central-difference points of one iteration (`2N + 2N(N−1)` for `N ≤ 2`, plus the
+/// initial guess in the first batch).
+const MAX_BATCH: usize = 9;
+
+/// The central-difference points of (6.12), (6.13) / (6.24) around `p` in the order they were
+/// evaluated one by one: `p ± δ e_i` for each `i`, then, with `mixed`, `p + δ(±e_i ± e_k)` in
+/// the order `(+,+), (−,−), (+,−), (−,+)` for each pair `i < k`. Returns the count.
+fn fd_points<const N: usize>(p: &[f64; N], d: f64, mixed: bool, out: &mut [[f64; N]; MAX_BATCH]) -> usize {
+    let mut n = 0;
+    for i in 0..N {
+        let mut pp = *p;
+        pp[i] += d;
+        let mut pm = *p;
+        pm[i] -= d;
+        out[n] = pp;
+        out[n + 1] = pm;
+        n += 2;
+    }
+    if mixed {
+        for i in 0..N {
+            for k in (i + 1)..N {
+                for (si, sk) in [(1.0, 1.0), (-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0)] {
+                    let mut q = *p;
+                    q[i] += si * d;
+                    q[k] += sk * d;
+                    out[n] = q;
+                    n += 1;
+                }
+            }
+        }
+    }
+    n
+}
+
+/// Minimises `cost` over the box `[lo, hi]` from `p0` (module doc), evaluating point by
+/// point. `s_p` is the diagonal of the regularisation weight (steepest-descent scaling).
+/// `trace` receives the iterates.
 pub fn minimize<const N: usize>(
-    mut cost: impl FnMut(&[f64; N]) -> f64,
+    cost: impl FnMut(&[f64; N]) -> f64,
+    p0: [f64; N],
+    lo: [f64; N],
+    hi: [f64; N],
+    s_p: [f64; N],
+    prm: &NewtonParams,
+    trace: Option<&mut Iterates<N>>,
+) -> Solution<N> {
+    minimize_batched(&mut Sequential(cost), p0, lo, hi, s_p, prm, trace)
+}
+
+/// [`minimize`] with the points that do not depend on each other's costs evaluated together
+/// ([`Objective::costs`]): each iteration's central-difference points, and the initial guess
+/// with the first iteration's points (computed only if the first iteration will run; when the
+/// guess's cost turns out non-finite they are not used). The iterates, costs, counts and
+/// status are those of [`minimize`] (`evaluations` counts what the algorithm uses).
+pub fn minimize_batched<const N: usize>(
+    obj: &mut impl Objective<N>,
     p0: [f64; N],
     lo: [f64; N],
     hi: [f64; N],
@@ -160,14 +255,35 @@ pub fn minimize<const N: usize>(
     prm: &NewtonParams,
     mut trace: Option<&mut Iterates<N>>,
 ) -> Solution<N> {
+    assert!(2 * N + 2 * N * N.saturating_sub(1) < MAX_BATCH, "minimize: at most two parameters");
+    let fin = |j: f64| if j.is_finite() { j } else { f64::INFINITY };
+    let d = prm.delta_m;
+    let fd_evals = (2 * N + 2 * N * (N - 1)) as u32;
+    let grad_evals = (2 * N) as u32;
     let mut evals = 0u32;
-    let mut eval = |p: &[f64; N], evals: &mut u32| {
-        *evals += 1;
-        let j = cost(p);
-        if j.is_finite() { j } else { f64::INFINITY }
-    };
     let mut p = clamp(p0, &lo, &hi);
-    let mut j = eval(&p, &mut evals);
+    // The first iteration's points, evaluated with the guess when that iteration will run
+    // (the budget test at the top of the loop below passes with one evaluation done).
+    let mut pts = [[0.0; N]; MAX_BATCH];
+    let mut vals = [0.0; MAX_BATCH];
+    let mut pending = false;
+    let mut j = if prm.max_iterations > 0 && 1 + fd_evals < prm.max_evaluations {
+        let mut all = [[0.0; N]; MAX_BATCH];
+        all[0] = p;
+        let mut fd = [[0.0; N]; MAX_BATCH];
+        let n = fd_points(&p, d, true, &mut fd);
+        all[1..=n].copy_from_slice(&fd[..n]);
+        let mut out = [0.0; MAX_BATCH];
+        obj.costs(&all[..=n], &mut out[..=n]);
+        pts = fd;
+        vals[..n].copy_from_slice(&out[1..=n]);
+        pending = true;
+        out[0]
+    } else {
+        obj.cost(&p)
+    };
+    j = fin(j);
+    evals += 1;
     let mut sol =
         Solution { p, cost0: j, cost: j, iterations: 0, evaluations: 0, steepest_descent_steps: 0, status: SolveStatus::Converged };
     if let Some(t) = trace.as_deref_mut() {
@@ -178,48 +294,40 @@ pub fn minimize<const N: usize>(
         sol.evaluations = evals;
         return sol;
     }
-    let d = prm.delta_m;
-    let fd_evals = (2 * N + 2 * N * (N - 1)) as u32;
-    let grad_evals = (2 * N) as u32;
     // BFGS: inverse Hessian approximation.
     let mut hinv: Option<[[f64; N]; N]> = None;
     let mut last_g = [0.0; N];
     let mut status = SolveStatus::MaxIterations;
     for _ in 0..prm.max_iterations {
-        let need = if prm.bfgs && hinv.is_some() { grad_evals } else { fd_evals };
+        let use_fd_hessian = !(prm.bfgs && hinv.is_some());
+        let need = if use_fd_hessian { fd_evals } else { grad_evals };
         if evals + need + 1 > prm.max_evaluations {
             status = SolveStatus::MaxEvaluations;
             break;
         }
         // Central differences (6.12), (6.13), (6.24). Points outside the box are evaluated
         // anyway: the model is defined there, only the result is bounded.
+        if !std::mem::take(&mut pending) {
+            let n = fd_points(&p, d, use_fd_hessian, &mut pts);
+            obj.costs(&pts[..n], &mut vals[..n]);
+        }
+        evals += need;
+        let v = |k: usize| fin(vals[k]);
         let mut g = [0.0; N];
         let mut h = [[0.0; N]; N];
         for i in 0..N {
-            let mut pp = p;
-            pp[i] += d;
-            let mut pm = p;
-            pm[i] -= d;
-            let (jp, jm) = (eval(&pp, &mut evals), eval(&pm, &mut evals));
+            let (jp, jm) = (v(2 * i), v(2 * i + 1));
             g[i] = (jp - jm) / (2.0 * d);
             h[i][i] = (jp - 2.0 * j + jm) / (d * d);
         }
-        let use_fd_hessian = !(prm.bfgs && hinv.is_some());
         if use_fd_hessian {
+            let mut m = 2 * N;
             for i in 0..N {
                 for k in (i + 1)..N {
-                    let at = |si: f64, sk: f64| {
-                        let mut q = p;
-                        q[i] += si * d;
-                        q[k] += sk * d;
-                        q
-                    };
-                    let v = (eval(&at(1.0, 1.0), &mut evals) + eval(&at(-1.0, -1.0), &mut evals)
-                        - eval(&at(1.0, -1.0), &mut evals)
-                        - eval(&at(-1.0, 1.0), &mut evals))
-                        / (4.0 * d * d);
-                    h[i][k] = v;
-                    h[k][i] = v;
+                    let val = (v(m) + v(m + 1) - v(m + 2) - v(m + 3)) / (4.0 * d * d);
+                    h[i][k] = val;
+                    h[k][i] = val;
+                    m += 4;
                 }
             }
         }
@@ -259,7 +367,8 @@ pub fn minimize<const N: usize>(
             let trial = clamp(std::array::from_fn(|i| p[i] + alpha * dir[i]), &lo, &hi);
             let step: [f64; N] = std::array::from_fn(|i| trial[i] - p[i]);
             let slope: f64 = (0..N).map(|i| g[i] * step[i]).sum();
-            let jt = eval(&trial, &mut evals);
+            let jt = fin(obj.cost(&trial));
+            evals += 1;
             if jt < j + prm.c_armijo * slope {
                 accepted = Some((trial, jt, step));
                 break;
@@ -379,5 +488,64 @@ mod tests {
         let s = minimize(|_: &[f64; 1]| f64::NAN, [0.0], [-1.0], [1.0], [1.0], &NewtonParams::default(), None);
         assert_eq!(s.status, SolveStatus::NonFinite);
         assert_eq!(s.p, [0.0]);
+    }
+
+    /// Batched evaluation (each iteration's central-difference points together, the guess
+    /// with the first iteration's points) gives bitwise the solve of one-by-one evaluation:
+    /// 1-D and 2-D, Newton and BFGS, small budgets, a non-finite guess, a concave start.
+    #[test]
+    fn batched_evaluation_gives_the_sequential_solve_bitwise() {
+        struct Reversed<F> {
+            f: F,
+            batches: Vec<usize>,
+        }
+        impl<const N: usize, F: FnMut(&[f64; N]) -> f64> Objective<N> for Reversed<F> {
+            fn cost(&mut self, p: &[f64; N]) -> f64 {
+                (self.f)(p)
+            }
+            fn costs(&mut self, ps: &[[f64; N]], out: &mut [f64]) {
+                self.batches.push(ps.len());
+                for i in (0..ps.len()).rev() {
+                    out[i] = (self.f)(&ps[i]);
+                }
+            }
+        }
+        fn same<const N: usize>(a: &Solution<N>, b: &Solution<N>) -> bool {
+            let bits = |s: &Solution<N>| (s.p.map(f64::to_bits), s.cost0.to_bits(), s.cost.to_bits());
+            bits(a) == bits(b)
+                && (a.iterations, a.evaluations, a.steepest_descent_steps, a.status)
+                    == (b.iterations, b.evaluations, b.steepest_descent_steps, b.status)
+        }
+        let f1 = |p: &[f64; 1]| -(3.0 * p[0]).cos() + 0.3 * p[0] * p[0] + 0.05 * p[0].powi(3);
+        let f2 =
+            |p: &[f64; 2]| (p[0] - 0.1).powi(2) * 3.0 + (p[1] + 0.05).powi(2) + 0.5 * p[0] * p[1] + 0.2 * p[0].powi(4) - (2.0 * p[1]).cos();
+        let mut cases = 0;
+        let mut batched_points = 0;
+        for max_evaluations in [3, 4, 5, 7, 12, 40, 200] {
+            for max_iterations in [0, 1, 4, 20] {
+                for bfgs in [false, true] {
+                    let prm = NewtonParams { max_evaluations, max_iterations, bfgs, ..Default::default() };
+                    for p0 in [-1.3, 0.0, 0.4, 2.0] {
+                        let seq = minimize(f1, [p0], [-2.0], [2.5], [0.6], &prm, None);
+                        let mut r = Reversed { f: f1, batches: Vec::new() };
+                        let bat = minimize_batched(&mut r, [p0], [-2.0], [2.5], [0.6], &prm, None);
+                        assert!(same(&seq, &bat), "{prm:?} {p0}: {seq:?} vs {bat:?}");
+                        batched_points += r.batches.iter().sum::<usize>();
+                        let seq = minimize(f2, [p0, -p0], [-2.0; 2], [2.5; 2], [0.6, 1.0], &prm, None);
+                        let mut r = Reversed { f: f2, batches: Vec::new() };
+                        let bat = minimize_batched(&mut r, [p0, -p0], [-2.0; 2], [2.5; 2], [0.6, 1.0], &prm, None);
+                        assert!(same(&seq, &bat), "{prm:?} {p0}: {seq:?} vs {bat:?}");
+                        cases += 2;
+                    }
+                }
+            }
+        }
+        let nan = |_: &[f64; 1]| f64::NAN;
+        let mut r = Reversed { f: nan, batches: Vec::new() };
+        let bat = minimize_batched(&mut r, [0.0], [-1.0], [1.0], [1.0], &NewtonParams::default(), None);
+        assert!(same(&minimize(nan, [0.0], [-1.0], [1.0], [1.0], &NewtonParams::default(), None), &bat));
+        assert_eq!(r.batches, vec![3], "the guess goes with the first iteration's points");
+        assert_eq!(cases, 7 * 4 * 2 * 4 * 2);
+        assert!(batched_points > 1000, "{batched_points}");
     }
 }

@@ -311,7 +311,7 @@ impl FootstepOptimizerCore {
                         out.dl_m[k] = sol.p[0];
                         out.cost0[k] = sol.cost0;
                         out.cost[k] = sol.cost;
-                        out.fall_predicted |= pl.last_report().fell || rep.fell_before_t1;
+                        out.fall_predicted |= pl.last_fell() || rep.fell_before_t1;
                     } else {
                         out.fault = true;
                         out.dl_m[k] = if same_step { self.last.dl_m[k] } else { 0.0 };
