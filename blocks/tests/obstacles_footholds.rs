@@ -8,7 +8,7 @@
 //! the proposed foothold than the returned one (up to the grid's half-diagonal, 0.71 mm).
 
 use gaitflow_blocks::obstacles::{
-    SafeRegions, Scene, SceneParams, Ssv, SsvShape, SwingSide, closest_valid, closest_valid_exact, closest_valid_plain,
+    ConvexPolygon, SafeRegions, Scene, SceneParams, Ssv, SsvShape, SwingSide, closest_valid, closest_valid_exact, closest_valid_plain,
     find_convex_regions, penalty,
 };
 use nalgebra::Vector2;
@@ -209,4 +209,147 @@ fn pruned_closest_valid_equals_projecting_onto_every_region_bitwise() {
         }
     }
     assert_eq!(targets, 150 * 60);
+}
+
+/// Algorithm 4 as written before the seed test was reordered and the initial overlap test
+/// hoisted (regions.rs at 0c91ab0, without its pruning and hint, which were proven equal to
+/// their plain forms then): the reference of the next test.
+fn reference_regions(scene: &Scene, ideal: &Vector2<f64>, grid_step_m: f64) -> (Vec<ConvexPolygon>, usize) {
+    use gaitflow_blocks::obstacles::HalfPlane;
+    use gaitflow_blocks::obstacles::polygon::{EPS_M, cross};
+    use gaitflow_blocks::obstacles::scene::intersects;
+    fn segment_intersection(a: &Vector2<f64>, b: &Vector2<f64>, c: &Vector2<f64>, d: &Vector2<f64>) -> Option<Vector2<f64>> {
+        let (r, s) = (b - a, d - c);
+        let den = cross(&r, &s);
+        if den.abs() < 1e-15 {
+            return None;
+        }
+        let t = cross(&(c - a), &s) / den;
+        let u = cross(&(c - a), &r) / den;
+        ((0.0..=1.0).contains(&t) && (0.0..=1.0).contains(&u)).then(|| a + r * t)
+    }
+    let mut out: Vec<ConvexPolygon> = Vec::new();
+    let mut tried = 0;
+    let mut grow = |seed: &Vector2<f64>, out: &mut Vec<ConvexPolygon>| {
+        tried += 1;
+        if out.len() == 64 || !scene.is_valid(seed) || out.iter().any(|r| r.contains(seed)) {
+            return;
+        }
+        let obstacles = scene.obstacles();
+        let mut region = scene.kinematic;
+        let mut active: Vec<bool> = obstacles.iter().map(|o| intersects(o, &region)).collect();
+        loop {
+            let mut best: Option<(f64, usize, Vector2<f64>)> = None;
+            for (k, o) in obstacles.iter().enumerate() {
+                if !active[k] {
+                    continue;
+                }
+                let Some(c) = o.closest_boundary_point(seed) else { continue };
+                let d = (c - seed).norm();
+                if best.is_none_or(|(bd, _, _)| d < bd) {
+                    best = Some((d, k, c));
+                }
+            }
+            let Some((d, k, c)) = best else { break };
+            let normal = if d > EPS_M {
+                c - seed
+            } else {
+                let o = &obstacles[k];
+                let n = (0..o.vertices().len())
+                    .filter_map(|j| o.half_plane(j))
+                    .min_by(|a, b| a.excess(&c).abs().total_cmp(&b.excess(&c).abs()))
+                    .map(|h| h.n);
+                n.unwrap_or(Vector2::x()) * -1.0
+            };
+            let Some(h) = HalfPlane::through(&c, &normal) else { break };
+            region = region.clip(&h);
+            active[k] = false;
+            for (a, o) in active.iter_mut().zip(obstacles) {
+                if *a && !intersects(o, &region) {
+                    *a = false;
+                }
+            }
+        }
+        if region.vertices().len() >= 3 && region.area() > 1e-6 {
+            out.push(region);
+        }
+    };
+    grow(ideal, &mut out);
+    let offset = 1e-4;
+    let polys = || std::iter::once((&scene.kinematic, -1.0)).chain(scene.obstacles().iter().map(|o| (o, 1.0)));
+    for (poly, outward) in polys() {
+        for j in 0..poly.vertices().len() {
+            let (a, b) = poly.edge(j);
+            let Some(h) = poly.half_plane(j) else { continue };
+            let n = (((b - a).norm() / grid_step_m).ceil() as usize).clamp(1, 1000);
+            for k in 0..=n {
+                if out.len() == 64 {
+                    return (out, tried);
+                }
+                grow(&(a + (b - a) * (k as f64 / n as f64) + h.n * (outward * offset)), &mut out);
+            }
+        }
+    }
+    for (i, (p1, s1)) in polys().enumerate() {
+        for (p2, s2) in polys().skip(i + 1) {
+            let (Some((lo1, hi1)), Some((lo2, hi2))) = (p1.bounds(), p2.bounds()) else { continue };
+            if lo1.x > hi2.x || lo2.x > hi1.x || lo1.y > hi2.y || lo2.y > hi1.y {
+                continue;
+            }
+            for j1 in 0..p1.vertices().len() {
+                let (a, b) = p1.edge(j1);
+                let Some(h1) = p1.half_plane(j1) else { continue };
+                for j2 in 0..p2.vertices().len() {
+                    let (c, d) = p2.edge(j2);
+                    let Some(h2) = p2.half_plane(j2) else { continue };
+                    let Some(x) = segment_intersection(&a, &b, &c, &d) else { continue };
+                    let dir = h1.n * s1 + h2.n * s2;
+                    if dir.norm() < 1e-9 {
+                        continue;
+                    }
+                    if out.len() == 64 {
+                        return (out, tried);
+                    }
+                    grow(&(x + dir.normalize() * offset), &mut out);
+                }
+            }
+        }
+    }
+    let (lo, hi) = scene.kinematic.bounds().unwrap();
+    let nx = (((hi.x - lo.x) / grid_step_m).floor() as usize).min(1000);
+    let ny = (((hi.y - lo.y) / grid_step_m).floor() as usize).min(1000);
+    for i in 0..=nx {
+        for j in 0..=ny {
+            if out.len() == 64 {
+                return (out, tried);
+            }
+            grow(&Vector2::new(lo.x + (i as f64 + 0.5) * grid_step_m, lo.y + (j as f64 + 0.5) * grid_step_m), &mut out);
+        }
+    }
+    (out, tried)
+}
+
+/// `find_convex_regions` returns bit for bit the regions of the reference above (and tries as
+/// many seeds), on random scenes with 5 cm and 2 cm seed grids.
+#[test]
+fn safe_regions_equal_the_reference_algorithm_bitwise() {
+    let mut rng = ChaCha8Rng::seed_from_u64(4_4);
+    let mut regions = SafeRegions::default();
+    let (mut scenes, mut total) = (0, 0);
+    let bits = |r: &ConvexPolygon| r.vertices().iter().map(|v| (v.x.to_bits(), v.y.to_bits())).collect::<Vec<_>>();
+    while scenes < 120 {
+        let Some(sc) = scenario(&mut rng) else { continue };
+        scenes += 1;
+        for step in [0.05, 0.02] {
+            find_convex_regions(&sc.scene, &sc.ideal, step, &mut regions);
+            let (want, tried) = reference_regions(&sc.scene, &sc.ideal, step);
+            assert_eq!(regions.seeds_tried, tried);
+            assert_eq!(regions.regions().len(), want.len());
+            for (a, b) in regions.regions().iter().zip(&want) {
+                assert_eq!(bits(a), bits(b));
+            }
+            total += want.len();
+        }
+    }
+    assert!(total > 500, "{total} regions compared");
 }

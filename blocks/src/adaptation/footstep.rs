@@ -697,13 +697,27 @@ impl PlanarFootstep {
     /// [`prediction`](Self::prediction)`(p)` and its cost). A lane whose state or cost is not
     /// finite costs `∞` (and is flagged as fallen, as `predict`'s numerical stop).
     fn shoot_lanes<const L: usize>(&self, p: [f64; L]) -> ([f64; L], [bool; L]) {
-        match self.setup.map(|r| r.windows.swing_foot) {
-            Some(0) => self.shoot_landed::<L, 0>(p),
-            _ => self.shoot_landed::<L, 1>(p),
+        let left = self.setup.is_some_and(|r| r.windows.swing_foot >= 1);
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx") {
+            // SAFETY: the processor has AVX (checked just above).
+            return unsafe { if left { self.shoot_avx::<L, 1>(p) } else { self.shoot_avx::<L, 0>(p) } };
         }
+        if left { self.shoot_landed::<L, 1>(p) } else { self.shoot_landed::<L, 0>(p) }
+    }
+
+    /// [`shoot_landed`](Self::shoot_landed) compiled with AVX: the same IEEE operations in the
+    /// same order (no fused multiply-add: Rust never contracts), so bitwise the same results;
+    /// the three-operand instructions save the register copies of the two-operand SSE2 forms
+    /// the baseline target has (≈ 1/5 of the loop's instructions).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    fn shoot_avx<const L: usize, const LANDED: usize>(&self, p: [f64; L]) -> ([f64; L], [bool; L]) {
+        self.shoot_landed::<L, LANDED>(p)
     }
 
     /// [`shoot_lanes`](Self::shoot_lanes) with the landed foot `LANDED`.
+    #[inline(always)]
     fn shoot_landed<const L: usize, const LANDED: usize>(&self, p: [f64; L]) -> ([f64; L], [bool; L]) {
         let Some(rep) = self.setup.filter(|_| self.fused) else { return ([f64::INFINITY; L], [true; L]) };
         let mp = self.model.params();

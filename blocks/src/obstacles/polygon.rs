@@ -182,6 +182,13 @@ impl ConvexPolygon {
         (self.v[j], self.v[(j + 1) % self.len])
     }
 
+    /// The edges `(from, to, half-plane)` in order, as [`edge`](Self::edge) and
+    /// [`half_plane`](Self::half_plane) give them.
+    pub fn edges(&self) -> impl Iterator<Item = (Vector2<f64>, Vector2<f64>, Option<HalfPlane>)> + '_ {
+        let v = self.vertices();
+        (0..v.len()).map(move |j| (v[j], v[if j + 1 == v.len() { 0 } else { j + 1 }], self.h[j]))
+    }
+
     /// The half-plane of edge `j` (outward normal). `None` for a degenerate edge.
     pub fn half_plane(&self, j: usize) -> Option<HalfPlane> {
         self.h[j]

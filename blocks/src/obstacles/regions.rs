@@ -65,7 +65,14 @@ pub fn find_convex_regions(scene: &Scene, ideal: &Vector2<f64>, grid_step_m: f64
     out.seeds_tried = 0;
     out.truncated = false;
     let mut hint = 0;
-    grow_from(scene, ideal, out, &mut hint);
+    // Line 7 for every seed: the obstacles overlapping the kinematic polygon, where each
+    // region starts.
+    let mut active = [false; MAX_OBSTACLES];
+    for (a, o) in active.iter_mut().zip(scene.obstacles()) {
+        *a = intersects(o, &scene.kinematic);
+    }
+    let grow_from = |p: &Vector2<f64>, out: &mut SafeRegions, hint: &mut usize| grow_from(scene, &active, p, out, hint);
+    grow_from(ideal, out, &mut hint);
     if !(grid_step_m.is_finite() && grid_step_m > 0.0) {
         return;
     }
@@ -83,7 +90,7 @@ pub fn find_convex_regions(scene: &Scene, ideal: &Vector2<f64>, grid_step_m: f64
                     return;
                 }
                 let p = a + (b - a) * (k as f64 / n as f64) + h.n * (outward * offset);
-                grow_from(scene, &p, out, &mut hint);
+                grow_from(&p, out, &mut hint);
             }
         }
     }
@@ -98,12 +105,10 @@ pub fn find_convex_regions(scene: &Scene, ideal: &Vector2<f64>, grid_step_m: f64
                 // overlaps every obstacle in the scene, so it is never skipped wrongly.)
                 continue;
             }
-            for j1 in 0..p1.vertices().len() {
-                let (a, b) = p1.edge(j1);
-                let Some(h1) = p1.half_plane(j1) else { continue };
-                for j2 in 0..p2.vertices().len() {
-                    let (c, d) = p2.edge(j2);
-                    let Some(h2) = p2.half_plane(j2) else { continue };
+            for (a, b, h1) in p1.edges() {
+                let Some(h1) = h1 else { continue };
+                for (c, d, h2) in p2.edges() {
+                    let Some(h2) = h2 else { continue };
                     let Some(x) = segment_intersection(&a, &b, &c, &d) else { continue };
                     let dir = h1.n * s1 + h2.n * s2;
                     if dir.norm() < 1e-9 {
@@ -113,7 +118,7 @@ pub fn find_convex_regions(scene: &Scene, ideal: &Vector2<f64>, grid_step_m: f64
                         out.truncated = true;
                         return;
                     }
-                    grow_from(scene, &(x + dir.normalize() * offset), out, &mut hint);
+                    grow_from(&(x + dir.normalize() * offset), out, &mut hint);
                 }
             }
         }
@@ -128,20 +133,20 @@ pub fn find_convex_regions(scene: &Scene, ideal: &Vector2<f64>, grid_step_m: f64
                 return;
             }
             let seed = Vector2::new(lo.x + (i as f64 + 0.5) * grid_step_m, lo.y + (j as f64 + 0.5) * grid_step_m);
-            grow_from(scene, &seed, out, &mut hint);
+            grow_from(&seed, out, &mut hint);
         }
     }
 }
 
-/// [`SafeRegions::covers`] testing region `hint` first (consecutive seeds are neighbours, so
-/// mostly in the same region) and leaving the covering region's index there: the same answer
-/// (an `any` over the regions in another order).
-fn covers_hinted(out: &SafeRegions, x: &Vector2<f64>, hint: &mut usize) -> bool {
-    let rs = out.regions();
-    if *hint < rs.len() && rs[*hint].contains(x) {
-        return true;
-    }
-    match rs.iter().enumerate().position(|(i, r)| i != *hint && r.contains(x)) {
+/// Region `hint` covers `x` (consecutive seeds are neighbours, so mostly in the same region).
+fn hint_covers(out: &SafeRegions, x: &Vector2<f64>, hint: usize) -> bool {
+    out.regions().get(hint).is_some_and(|r| r.contains(x))
+}
+
+/// A region other than `hint` covers `x`; its index is left in `hint`. With
+/// [`hint_covers`]: [`SafeRegions::covers`] (an `any` over the regions in another order).
+fn others_cover(out: &SafeRegions, x: &Vector2<f64>, hint: &mut usize) -> bool {
+    match out.regions().iter().enumerate().position(|(i, r)| i != *hint && r.contains(x)) {
         Some(i) => {
             *hint = i;
             true
@@ -150,18 +155,18 @@ fn covers_hinted(out: &SafeRegions, x: &Vector2<f64>, hint: &mut usize) -> bool 
     }
 }
 
-/// Lines 5–14 for one seed (`hint`: [`covers_hinted`]).
-fn grow_from(scene: &Scene, seed: &Vector2<f64>, out: &mut SafeRegions, hint: &mut usize) {
+/// Lines 5–14 for one seed: skipped if it is invalid or covered (line 13) — tested in the
+/// order cheapest for the usual seed, a neighbour's region first — else grown from the
+/// kinematic polygon with the obstacles `active0` overlapping it (line 7; `hint`:
+/// [`hint_covers`]).
+fn grow_from(scene: &Scene, active0: &[bool; MAX_OBSTACLES], seed: &Vector2<f64>, out: &mut SafeRegions, hint: &mut usize) {
     out.seeds_tried += 1;
-    if out.count == MAX_REGIONS || !scene.is_valid(seed) || covers_hinted(out, seed, hint) {
+    if out.count == MAX_REGIONS || hint_covers(out, seed, *hint) || !scene.is_valid(seed) || others_cover(out, seed, hint) {
         return;
     }
     let obstacles = scene.obstacles();
     let mut region = scene.kinematic;
-    let mut active = [false; MAX_OBSTACLES];
-    for (a, o) in active.iter_mut().zip(obstacles) {
-        *a = intersects(o, &region);
-    }
+    let mut active = *active0;
     loop {
         // Line 8: the closest boundary of an active obstacle.
         let mut best: Option<(f64, usize, Vector2<f64>)> = None;
