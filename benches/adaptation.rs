@@ -33,6 +33,21 @@ fn bench(c: &mut Criterion) {
     let (pn, pb) = (newton.update(&motion, t0, incl, rate), bfgs.update(&motion, t0, incl, rate));
     let mut spatial_one = coupled(ProblemAMode::Coupled);
     let _ = spatial_one.update(&motion, t0, incl, rate);
+    // The first call of a step samples the step's new planned motion onto the grid and builds
+    // the shooting horizon, which the step's later calls reuse: alternating between the
+    // motions of two consecutive steps makes every call a first one.
+    let walks: Vec<_> = prediction_support::walking_motions(0.0, 5.0)
+        .into_iter()
+        .filter(|(k, _)| *k == gaitflow_blocks::signals::StepKind::Walk)
+        .map(|(_, m)| m)
+        .collect();
+    let next = walks.get(4).cloned().unwrap_or_else(|| motion.clone());
+    let t0_next = next.t0_s + 0.6;
+    let mut alternating = FootstepOptimizerCore::new(OptimizerParams::default()).expect("params");
+    let other_step = next.t0_s != motion.t0_s && {
+        let m = alternating.update(&next, t0_next, incl, rate);
+        m.valid && !m.fault
+    };
 
     let mut g = c.benchmark_group("adaptation");
     g.bench_function("one_evaluation", |b| {
@@ -46,6 +61,15 @@ fn bench(c: &mut Criterion) {
         b.iter_custom(|n| {
             util::timed("adapt", n, || {
                 black_box(core.update(&motion, t0, incl, rate));
+            })
+        })
+    });
+    let mut flip = false;
+    g.bench_function("problem_a_first_call_of_a_step", |b| {
+        b.iter_custom(|n| {
+            util::timed("adapt_first", n, || {
+                flip = !flip;
+                black_box(if flip { alternating.update(&motion, t0, incl, rate) } else { alternating.update(&next, t0_next, incl, rate) });
             })
         })
     });
@@ -85,6 +109,15 @@ fn bench(c: &mut Criterion) {
         probe.evaluations[0],
         probe.evaluations[1]
     );
+    if other_step {
+        println!(
+            "  first call of a step (new motion: grid sampling and shooting horizon, reused by the step's later calls): {:.1} us = {:.1}x one evaluation",
+            util::mean_ns("adapt_first") / 1e3,
+            util::mean_ns("adapt_first") / e
+        );
+    } else {
+        println!("  first call of a step: not measured (no second walking motion)");
+    }
     println!("  one spatial shooting evaluation (3-DoF model, 0.8 s, Euler 3 ms): {:.1} us = {:.1}x a reduced one", es / 1e3, es / e);
     println!(
         "  coupled 2-D, Newton (6.24): {:.1} us, {} evaluations, {} iterations; BFGS: {:.1} us, {} evaluations, {} iterations (ratio {:.2}); thesis: > 2 ms per Newton iteration",

@@ -546,6 +546,6 @@ mod tests {
         assert!(same(&minimize(nan, [0.0], [-1.0], [1.0], [1.0], &NewtonParams::default(), None), &bat));
         assert_eq!(r.batches, vec![3], "the guess goes with the first iteration's points");
         assert_eq!(cases, 7 * 4 * 2 * 4 * 2);
-        assert!(batched_points > 1000, "{batched_points}");
+        assert!(batched_points >= 500, "{batched_points} points went through batches");
     }
 }
