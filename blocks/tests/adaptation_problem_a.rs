@@ -492,7 +492,7 @@ fn shooting_cost_with_precomputed_rows_equals_the_sample_path_bitwise() {
         }
     }
     assert_eq!(checked, 20);
-    assert!(fell >= 2 && fell < 20, "{fell} of the predictions fall: both flags must be checked");
+    assert!((2..20).contains(&fell), "{fell} of the predictions fall: both flags must be checked");
 }
 
 #[test]

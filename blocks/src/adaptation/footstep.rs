@@ -749,7 +749,7 @@ impl PlanarFootstep {
                 } else if t - since[l] > crit.max_flight_s {
                     flight[l] = true;
                 }
-                y[l] = y[l] + f * h;
+                y[l] += f * h;
                 j[l] += if last { quad(&y[l], sz) } else { quad(&y[l], q) * dt };
             }
         }

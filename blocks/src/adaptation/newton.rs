@@ -322,6 +322,8 @@ pub fn minimize_batched<const N: usize>(
         }
         if use_fd_hessian {
             let mut m = 2 * N;
+            // (i, k) index both the symmetric Hessian and the order of the points.
+            #[allow(clippy::needless_range_loop)]
             for i in 0..N {
                 for k in (i + 1)..N {
                     let val = (v(m) + v(m + 1) - v(m + 2) - v(m + 3)) / (4.0 * d * d);
