@@ -65,14 +65,15 @@
 //!   Undisturbed and after 10 N s the adapted stack walks as the plain one (max |φx| 0.0026 /
 //!   0.015 rad, no modified step). Does not reproduce: the thesis's reliable recovery (Fig. 6.5,
 //!   ch. 7).
-//! - `cargo bench --bench adaptation`: one shooting evaluation 21.8 µs, Problem A both
-//!   directions 474 µs with 20 evaluations (thesis "Adapt total" avg 1000 µs; the ≤ 200 µs
-//!   target is not met). The planned motion is sampled once per step (≈ 170 µs, amortised over
-//!   the step's 40 calls); per call the projection and initial integration take ≈ 65 µs per
-//!   plane, the solve ≈ 280 µs per plane (evaluations inside the solve cost about twice the
-//!   isolated one; not investigated). Closed loop in release lockstep: 12.8–15.2× real time with
-//!   the adaptation, 18.7–19.9× without (load average ≈ 5.5 on 2 cores): the 20× target is not
-//!   met on this machine.
+//! - `cargo bench --bench adaptation` (2026-12-13, idle machine): one shooting evaluation
+//!   13.3 µs; Problem A both directions 262 µs with 15 evaluations (thesis "Adapt total" avg
+//!   1000 µs; the ≤ 200 µs target is not met in that run, 198 µs in a helper's best run); the
+//!   first call of a step, which samples the new motion onto the grid, 475 µs. The shooting runs
+//!   a fused Euler loop on per-setup terms (`footstep::Shot`) and evaluates independent points
+//!   of the central differences together (`newton::minimize_batched`), bitwise equal to the
+//!   plain path. Closed loop in release lockstep, same day: 14.2–14.8× real time for
+//!   `push_in_place_full.ron` (IK 28 µs, robot 20 µs per tick, adapt 215–227 µs per call),
+//!   17.9–18.4× for `push_in_place_adapt.ron`: the 20× target is not met on this machine.
 
 pub mod capture_point;
 pub mod cog;
