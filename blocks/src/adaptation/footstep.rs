@@ -43,7 +43,7 @@ use super::newton::{Iterates, NewtonParams, Objective, Solution, minimize_batche
 use crate::global::motion::Lookup;
 use crate::prediction::eom::{BodySums, MassSums};
 use crate::prediction::init::init_reduced;
-use crate::prediction::input::{PlanarKin, PlanarSample, Plane, PredictionInput};
+use crate::prediction::input::{PlanarSample, Plane, PredictionInput};
 use crate::prediction::integrate::{FallCause, FallCriteria, Integrator, PredictionReport, Trajectory, predict};
 use crate::prediction::lipm::{Lipm, LipmVariant};
 use crate::prediction::reduced::ReducedRow;
@@ -359,42 +359,12 @@ impl MotionGrid {
     /// `PredictionInput::fill_from`: sole extent `foot_length_m` bounds the moments).
     pub fn project(&self, from: usize, to: usize, plane: Plane, foot_length_m: f64, out: &mut PredictionInput) {
         let to = to.min(self.samples.len().saturating_sub(1));
-        let hi = plane.horizontal_index();
         let mut k = from;
         out.fill_with(self.time(from), self.dt_s, (to + 1).saturating_sub(from), |_| {
             let s = &self.samples[k.min(to)];
             k += 1;
-            project_sample(s, plane, hi, foot_length_m)
+            PlanarSample::project(s, plane, foot_length_m)
         });
-    }
-}
-
-/// One motion sample projected onto a plane, as `PredictionInput::fill_from` does.
-fn project_sample(s: &MotionSample, plane: Plane, hi: usize, foot_length_m: f64) -> PlanarSample {
-    let feet = [PlanarKin::from_kin3(&s.feet[0], plane), PlanarKin::from_kin3(&s.feet[1], plane)];
-    let cbar = s.rho[0] * feet[0].x + s.rho[1] * feet[1].x;
-    let (mut lo, mut up) = (f64::INFINITY, f64::NEG_INFINITY);
-    for (f, c) in feet.iter().zip(s.contact) {
-        if c {
-            lo = lo.min(f.x - 0.5 * foot_length_m);
-            up = up.max(f.x + 0.5 * foot_length_m);
-        }
-    }
-    if !lo.is_finite() {
-        (lo, up) = (cbar, cbar);
-    }
-    let fz = s.force_n[2].max(0.0);
-    PlanarSample {
-        body: PlanarKin::from_kin3(&s.body, plane),
-        feet,
-        cog: PlanarKin::from_kin3(&s.cog, plane),
-        rho: s.rho,
-        t_id_nm: plane.model_torque([s.t_id_nm[0], s.t_id_nm[1]]),
-        t_min_nm: -(up - cbar) * fz,
-        t_max_nm: -(lo - cbar) * fz,
-        phi_d_rad: -s.inclination_d_rad[hi],
-        cbar_m: cbar,
-        contact: s.contact,
     }
 }
 

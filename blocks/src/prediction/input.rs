@@ -187,33 +187,8 @@ impl PredictionInput {
     /// Projects one sample in `T` onto `plane` and appends it.
     #[inline]
     fn push_sample(&mut self, s: &MotionSample, lookup: Lookup, plane: Plane, foot_length_m: f64) {
-        let hi = plane.horizontal_index();
         self.beyond_motion |= matches!(lookup, Lookup::AfterMoving | Lookup::Empty);
-        let feet = [PlanarKin::from_kin3(&s.feet[0], plane), PlanarKin::from_kin3(&s.feet[1], plane)];
-        let cbar = s.rho[0] * feet[0].x + s.rho[1] * feet[1].x;
-        let (mut lo, mut up) = (f64::INFINITY, f64::NEG_INFINITY);
-        for (f, c) in feet.iter().zip(s.contact) {
-            if c {
-                lo = lo.min(f.x - 0.5 * foot_length_m);
-                up = up.max(f.x + 0.5 * foot_length_m);
-            }
-        }
-        if !lo.is_finite() {
-            (lo, up) = (cbar, cbar);
-        }
-        let fz = s.force_n[2].max(0.0);
-        self.samples.push(PlanarSample {
-            body: PlanarKin::from_kin3(&s.body, plane),
-            feet,
-            cog: PlanarKin::from_kin3(&s.cog, plane),
-            rho: s.rho,
-            t_id_nm: plane.model_torque([s.t_id_nm[0], s.t_id_nm[1]]),
-            t_min_nm: -(up - cbar) * fz,
-            t_max_nm: -(lo - cbar) * fz,
-            phi_d_rad: -s.inclination_d_rad[hi],
-            cbar_m: cbar,
-            contact: s.contact,
-        });
+        self.samples.push(PlanarSample::project(s, plane, foot_length_m));
     }
 
     /// Fills the grid from a function of time (hand-made motions in tests and studies).
@@ -269,6 +244,41 @@ impl PredictionInput {
             f(&self.samples[i + 1])
         } else {
             f(&PlanarSample::interpolate(&self.samples[i], &self.samples[i + 1], self.dt_s, frac * self.dt_s))
+        }
+    }
+}
+
+impl PlanarSample {
+    /// One sample of the planned motion in `T` projected onto `plane`: the planar kinematics,
+    /// the load-weighted foot position `c̄` and the bounds of the contact moment over the
+    /// closed feet's soles of length `foot_length_m`.
+    #[inline]
+    pub fn project(s: &MotionSample, plane: Plane, foot_length_m: f64) -> PlanarSample {
+        let hi = plane.horizontal_index();
+        let feet = [PlanarKin::from_kin3(&s.feet[0], plane), PlanarKin::from_kin3(&s.feet[1], plane)];
+        let cbar = s.rho[0] * feet[0].x + s.rho[1] * feet[1].x;
+        let (mut lo, mut up) = (f64::INFINITY, f64::NEG_INFINITY);
+        for (f, c) in feet.iter().zip(s.contact) {
+            if c {
+                lo = lo.min(f.x - 0.5 * foot_length_m);
+                up = up.max(f.x + 0.5 * foot_length_m);
+            }
+        }
+        if !lo.is_finite() {
+            (lo, up) = (cbar, cbar);
+        }
+        let fz = s.force_n[2].max(0.0);
+        PlanarSample {
+            body: PlanarKin::from_kin3(&s.body, plane),
+            feet,
+            cog: PlanarKin::from_kin3(&s.cog, plane),
+            rho: s.rho,
+            t_id_nm: plane.model_torque([s.t_id_nm[0], s.t_id_nm[1]]),
+            t_min_nm: -(up - cbar) * fz,
+            t_max_nm: -(lo - cbar) * fz,
+            phi_d_rad: -s.inclination_d_rad[hi],
+            cbar_m: cbar,
+            contact: s.contact,
         }
     }
 }
