@@ -288,6 +288,21 @@ fn small_inclination_recovers_large_one_falls() {
     println!("Euler Δt = 3 ms, 3 s, standing in DS with thesis defaults:\n  {}", report.join("\n  "));
 }
 
+/// A wall 0.5 m ahead (normal −x, 5000 N/m, 500 N s/m) and the standing input with the hand at
+/// (0.2, 0, 1.2) m touching it: the wall-leaning case of the model-equivalence tests below.
+fn leaning_on_a_wall() -> (SpatialParams, SpatialInput) {
+    let wall = WallContact {
+        normal: Vector3::new(-1.0, 0.0, 0.0),
+        neutral_point_m: Vector3::new(0.5, 0.0, 0.0),
+        stiffness_n_per_m: 5000.0,
+        damping_n_s_per_m: 500.0,
+    };
+    let with_wall = SpatialParams { wall: Some(wall), ..Default::default() };
+    let mut on_wall = standing(&with_wall);
+    on_wall.hand = Some(point(0.2, 0.0, 1.2));
+    (with_wall, on_wall)
+}
+
 #[test]
 fn wall_contact_catches_a_fall() {
     let wall = WallContact {
@@ -554,15 +569,7 @@ fn swaying(params: &SpatialParams) -> Box<dyn Fn(f64) -> SpatialInput> {
 /// over the trajectory (the two differ by rounding only).
 #[test]
 fn spatial_model_matches_the_matrix_reference() {
-    let wall = WallContact {
-        normal: Vector3::new(-1.0, 0.0, 0.0),
-        neutral_point_m: Vector3::new(0.5, 0.0, 0.0),
-        stiffness_n_per_m: 5000.0,
-        damping_n_s_per_m: 500.0,
-    };
-    let with_wall = SpatialParams { wall: Some(wall), ..Default::default() };
-    let mut on_wall = standing(&with_wall);
-    on_wall.hand = Some(point(0.2, 0.0, 1.2));
+    let (with_wall, on_wall) = leaning_on_a_wall();
     let sway = swaying(&SpatialParams::default());
     type Case<'a> = (&'a str, SpatialParams, Box<dyn Fn(f64) -> SpatialInput + 'a>, [f64; 2], [f64; 2]);
     let stand = standing(&SpatialParams::default());
@@ -613,15 +620,7 @@ fn spatial_model_matches_the_matrix_reference() {
 /// (copied per step), bitwise over 267 Euler steps.
 #[test]
 fn derivative_equals_eval_and_a_constant_input_equals_its_closure() {
-    let wall = WallContact {
-        normal: Vector3::new(-1.0, 0.0, 0.0),
-        neutral_point_m: Vector3::new(0.5, 0.0, 0.0),
-        stiffness_n_per_m: 5000.0,
-        damping_n_s_per_m: 500.0,
-    };
-    let with_wall = SpatialParams { wall: Some(wall), ..Default::default() };
-    let mut on_wall = standing(&with_wall);
-    on_wall.hand = Some(point(0.2, 0.0, 1.2));
+    let (with_wall, on_wall) = leaning_on_a_wall();
     let sway = swaying(&SpatialParams::default());
     let bits = |s: &SpatialState| [s.q.x, s.q.y, s.q.z, s.qd.x, s.qd.y, s.qd.z].map(f64::to_bits);
     let mut compared = 0;
@@ -721,15 +720,7 @@ fn closed_form_matches_the_matrix_reference_at_random_states() {
 /// (then trivially equal, checked too).
 #[test]
 fn grid_rows_equal_the_row_per_step() {
-    let wall = WallContact {
-        normal: Vector3::new(-1.0, 0.0, 0.0),
-        neutral_point_m: Vector3::new(0.5, 0.0, 0.0),
-        stiffness_n_per_m: 5000.0,
-        damping_n_s_per_m: 500.0,
-    };
-    let with_wall = SpatialParams { wall: Some(wall), ..Default::default() };
-    let mut on_wall = standing(&with_wall);
-    on_wall.hand = Some(point(0.2, 0.0, 1.2));
+    let (with_wall, on_wall) = leaning_on_a_wall();
     let sway = swaying(&SpatialParams::default());
     let stand = standing(&SpatialParams::default());
     let bits = |s: &SpatialState| [s.q.x, s.q.y, s.q.z, s.qd.x, s.qd.y, s.qd.z].map(f64::to_bits);
