@@ -41,7 +41,7 @@
 
 use super::newton::{Iterates, NewtonParams, Objective, Solution, minimize_batched};
 use crate::global::motion::Lookup;
-use crate::prediction::eom::{BodySums, MassSums};
+use crate::prediction::eom::MassSums;
 use crate::prediction::init::init_reduced;
 use crate::prediction::input::{PlanarSample, Plane, PredictionInput};
 use crate::prediction::integrate::{FallCause, FallCriteria, Integrator, PredictionReport, Trajectory, predict};
@@ -208,7 +208,7 @@ struct Shot {
     rho: [f64; 2],
     contact: [bool; 2],
     fz: f64,
-    /// The body's `m x`, `m (x² + z²)`, `m (x ẋ + z ż)`, `m (z ẍ − x z̈)` (`BodySums`).
+    /// The body's `m x`, `m (x² + z²)`, `m (x ẋ + z ż)`, `m (z ẍ − x z̈)` (`MassSums::body`).
     b_mx: f64,
     b_mr2: f64,
     b_mrrd: f64,
@@ -225,7 +225,7 @@ struct Shot {
 
 impl Shot {
     fn new(model: &ReducedModel, s: &PlanarSample, fz: f64, landed: usize) -> Shot {
-        let b = BodySums::new(&s.body, model.params().body_mass_kg());
+        let b = MassSums::body(&s.body, model.params().body_mass_kg());
         let (l, o) = (&s.feet[landed], &s.feet[1 - landed]);
         Shot {
             row: model.row(s),

@@ -72,14 +72,34 @@ impl MassSums {
     /// evaluation than mass by mass, the same sums up to rounding).
     #[inline]
     pub fn new(s: &PlanarSample, mb: f64, mf: f64) -> Self {
-        Self::with_body(&BodySums::new(&s.body, mb), &s.feet, mf)
+        Self::with_body(&Self::body(&s.body, mb), &s.feet, mf)
     }
 
-    /// The sums from the body's terms `b` ([`BodySums::new`]) and the feet: bitwise what
+    /// The terms of the body mass `mb` at `b` alone (`m_b`, `m_b x_b`, …,
+    /// `m_b (z_b ẍ_b − x_b z̈_b)`): the part of the sums that a footstep modification does not
+    /// change.
+    #[inline]
+    pub fn body(b: &super::input::PlanarKin, mb: f64) -> Self {
+        let (b2, bd, bx) = quadratic_terms(b);
+        MassSums {
+            m: mb,
+            mx: mb * b.x,
+            mz: mb * b.z,
+            mxd: mb * b.xd,
+            mzd: mb * b.zd,
+            mxdd: mb * b.xdd,
+            mzdd: mb * b.zdd,
+            mr2: mb * b2,
+            mrrd: mb * bd,
+            mzx_xz: mb * bx,
+        }
+    }
+
+    /// The sums from the body's terms `b` ([`body`](Self::body)) and the feet: bitwise what
     /// [`new`](Self::new) gives (it is this function), so that a caller that moves only the
     /// feet (Problem A's footstep modification) computes the body's terms once.
     #[inline]
-    pub fn with_body(b: &BodySums, feet: &[super::input::PlanarKin; 2], mf: f64) -> Self {
+    pub fn with_body(b: &MassSums, feet: &[super::input::PlanarKin; 2], mf: f64) -> Self {
         let (f1, f2) = (&feet[0], &feet[1]);
         let (f12, f1d, f1x) = quadratic_terms(f1);
         let (f22, f2d, f2x) = quadratic_terms(f2);
@@ -102,41 +122,6 @@ impl MassSums {
 #[inline(always)]
 fn quadratic_terms(k: &super::input::PlanarKin) -> (f64, f64, f64) {
     (k.x * k.x + k.z * k.z, k.x * k.xd + k.z * k.zd, k.z * k.xdd - k.x * k.zdd)
-}
-
-/// The body mass's terms of [`MassSums`] (`m_b`, `m_b x_b`, …, `m_b (z_b ẍ_b − x_b z̈_b)`).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct BodySums {
-    pub m: f64,
-    pub mx: f64,
-    pub mz: f64,
-    pub mxd: f64,
-    pub mzd: f64,
-    pub mxdd: f64,
-    pub mzdd: f64,
-    pub mr2: f64,
-    pub mrrd: f64,
-    pub mzx_xz: f64,
-}
-
-impl BodySums {
-    /// The terms of body mass `mb` at `b`.
-    #[inline]
-    pub fn new(b: &super::input::PlanarKin, mb: f64) -> Self {
-        let (b2, bd, bx) = quadratic_terms(b);
-        BodySums {
-            m: mb,
-            mx: mb * b.x,
-            mz: mb * b.z,
-            mxd: mb * b.xd,
-            mzd: mb * b.zd,
-            mxdd: mb * b.xdd,
-            mzdd: mb * b.zdd,
-            mr2: mb * b2,
-            mrrd: mb * bd,
-            mzx_xz: mb * bx,
-        }
-    }
 }
 
 /// `M(q, t)` and `h(q, q̇, t)` of (4.15) at one instant.

@@ -149,7 +149,7 @@ impl ReducedModel {
     /// `m̄(zẍ − xz̈)`) with the operations of [`MassSums::with_body`] from the body's terms `b`;
     /// the result is bitwise [`row`](Self::row)`(s)` (`blocks/tests/adaptation_problem_a.rs`).
     #[inline]
-    pub fn update_row_feet_x(&self, r: &mut ReducedRow, b: &super::eom::BodySums, s: &PlanarSample) {
+    pub fn update_row_feet_x(&self, r: &mut ReducedRow, b: &super::eom::MassSums, s: &PlanarSample) {
         let mf = self.p.foot_mass_kg;
         let (f1, f2) = (&s.feet[0], &s.feet[1]);
         let q = |k: &super::input::PlanarKin| (k.x * k.x + k.z * k.z, k.x * k.xd + k.z * k.zd, k.z * k.xdd - k.x * k.zdd);
@@ -366,7 +366,7 @@ impl ReducedModel {
     /// The [`ReducedRow`] of the sample of `r` with the body moved by `Δx_b`, `Δẋ_b`, `Δẍ_b`
     /// (Problem B (6.35): the state's `Δx_b`, `Δẋ_b` and the input `u`): bitwise
     /// [`row`](Self::row) of the sample with `body.x += dx`, `body.xd += dxd`,
-    /// `body.xdd += dxdd` (the operations of [`BodySums::new`](super::eom::BodySums::new),
+    /// `body.xdd += dxdd` (the operations of [`MassSums::body`](super::eom::MassSums::body),
     /// [`MassSums::with_body`] and [`row_from`](Self::row_from) on the entries `x_b` enters;
     /// `blocks/tests/adaptation_problem_b.rs`).
     #[inline(always)]
