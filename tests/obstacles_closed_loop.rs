@@ -215,3 +215,21 @@ fn obstacle_constrained_footholds_keep_the_feet_off_the_obstacle() {
     // The constrained one does not.
     assert!(worst <= 0.0, "a constrained touch-down lies {worst:+.3} m inside the invalid area");
 }
+
+/// The stubbed toe of graphs/sweeps/obstacles.ron (seed 1, 10 N s from behind at 5.8 s): the
+/// toes stand 0–0.02 m from the box, and in the swing at 8.5–8.85 s the left toe rubs the
+/// box's front face (measured foot force ≈ (−34, −4, 27) N, friction μ = 0.8 on a vertical
+/// face) with its contact switch closed. Taken for an early touch-down, the pattern continues
+/// from a foot in the air, Problem A's lateral prediction runs to its bound and the robot
+/// falls (at 10.7 s, measured). The state machine's contact plausibility check
+/// (‖F_xy‖ ≤ F_z) rejects that contact; switched off (ratio 1e9), the fall comes back.
+#[test]
+fn a_stubbed_toe_is_not_taken_for_a_touch_down() {
+    let push = "blocks.robot.params.pushes=[(start_s: 5.8, duration_s: 0.2244, peak_force_n: 69.999836309933, direction_rad: 0.0, height_m: 1.2, profile: HalfSine)]";
+    let checked = run(&[push, "seed=1"]);
+    report("obstacle_push.ron, 10 N s, seed 1, contact plausibility check on", &checked);
+    let unchecked = run(&[push, "seed=1", "blocks.fsm.params.contact_max_tangential_ratio=1e9"]);
+    report("obstacle_push.ron, 10 N s, seed 1, contact plausibility check off", &unchecked);
+    assert!(checked.fell_at_s < 0.0, "fell at {:.3} s with the check on: {}", checked.fell_at_s, checked.summary);
+    assert!(unchecked.fell_at_s > 0.0, "without the check the stubbed toe no longer makes the robot fall: {}", unchecked.summary);
+}

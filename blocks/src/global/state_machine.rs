@@ -5,7 +5,8 @@
 //!
 //! Ports: input `plan` (`gaitflow::StepPlan`, required), optional inputs `foot_force_z_n`
 //! (`[f64; 2]`, measured vertical foot forces `[right, left]`, N) and `contact_switch`
-//! (`[bool; 2]`, contact switches of the soles), `fault` (bool) and pulse `reset` (see
+//! (`[bool; 2]`, contact switches of the soles), `foot_wrenches` (`gaitflow::FootWrenches`,
+//! measured, for the contact plausibility check), `fault` (bool) and pulse `reset` (see
 //! Faults below); outputs `state` (`gaitflow::WalkingState`), `halted` (bool, fault latched);
 //! event outputs `step_start` and `touch_down` (payload `gaitflow::StepEvent`) and
 //! `phase_change` (payload `gaitflow::WalkingPhase`, the new phase). Runs at the local rate
@@ -32,6 +33,18 @@
 //! initiated"). That DS is longer by the time the contact came early (`state.early_by_s`), so
 //! it ends — and the rest of the plan runs — at the planned times; the pattern generator holds
 //! the ZMP on the old stance foot for that time, which keeps the CoG plan nearly unchanged.
+//!
+//! Contact plausibility (not in the thesis; added after a stubbed toe was taken for a
+//! touch-down, see `graphs/sweeps/obstacles.ron`): with the optional input `foot_wrenches`
+//! wired, a sensed contact counts only if the swing foot's measured force lies in a cone
+//! around the sole normal, `‖F_xy‖ ≤ contact_max_tangential_ratio · F_z`. A foot standing on
+//! ground with friction coefficient μ < 1 has `‖F_xy‖ ≤ μ F_z`; a toe pressed against a
+//! vertical wall (the front face of an obstacle) has `F_z ≤ μ ‖F_xy‖`, i.e. `‖F_xy‖ ≥ F_z / μ`.
+//! The default ratio 1 (a 45° cone) separates the two for any μ < 1. The force is taken in
+//! the frame the wrench is given in (world-aligned in simulation, the sole frame on the
+//! robot); for a foot near flat on the ground the two agree. While the input is unwired (it
+//! then reads NaN) or non-finite, the check is skipped and the rule above is used alone.
+//!
 //! A late contact does not hold the machine: the SS phase ends at its planned time, and
 //! `state.late_contact` reports that the swing foot had no sensed contact then (only once any
 //! contact was ever sensed, i.e. when sensors are wired).
@@ -63,10 +76,13 @@
 //!
 //! Params: `contact_force_threshold_n` (100 N ≈ 1/6 of LOLA's weight, estimate),
 //! `use_contact_switches` (true), `early_contact` (true: enable the event-based transition),
-//! `early_contact_min_ss_fraction` (0.5, estimate), `fallback_stop_ds_s` (0.8 s).
+//! `early_contact_min_ss_fraction` (0.5, estimate), `fallback_stop_ds_s` (0.8 s),
+//! `contact_max_tangential_ratio` (1, see Contact plausibility).
 
 use crate::signals::{Foot, Step, StepEvent, StepKind, StepPlan, WalkingPhase, WalkingState};
+use crate::local::FootWrenches;
 use gaitflow_framework::prelude::*;
+use nalgebra::Vector3;
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -81,6 +97,9 @@ pub struct StateMachineParams {
     pub early_contact_min_ss_fraction: f64,
     /// DS of the stop the machine makes when the plan lacks the next step, s.
     pub fallback_stop_ds_s: f64,
+    /// Largest `‖F_xy‖ / F_z` of the swing foot's measured force for which a sensed contact
+    /// counts (contact plausibility, module doc).
+    pub contact_max_tangential_ratio: f64,
 }
 
 impl Default for StateMachineParams {
@@ -91,6 +110,7 @@ impl Default for StateMachineParams {
             early_contact: true,
             early_contact_min_ss_fraction: 0.5,
             fallback_stop_ds_s: 0.8,
+            contact_max_tangential_ratio: 1.0,
         }
     }
 }
@@ -105,6 +125,12 @@ impl StateMachineParams {
         }
         if !(self.fallback_stop_ds_s.is_finite() && self.fallback_stop_ds_s > 0.0) {
             return Err(format!("fallback_stop_ds_s must be finite and > 0, found {}", self.fallback_stop_ds_s));
+        }
+        if !(self.contact_max_tangential_ratio.is_finite() && self.contact_max_tangential_ratio > 0.0) {
+            return Err(format!(
+                "contact_max_tangential_ratio must be finite and > 0, found {}",
+                self.contact_max_tangential_ratio
+            ));
         }
         Ok(())
     }
@@ -125,6 +151,8 @@ pub struct ContactSense {
     pub force_z_n: [f64; 2],
     /// Contact switches `[right, left]`.
     pub switch_closed: [bool; 2],
+    /// Measured foot forces `[right, left]` (N) for the plausibility check, if known.
+    pub force_n: Option<[Vector3<f64>; 2]>,
 }
 
 /// The walking state machine (algorithm, no framework types).
@@ -202,7 +230,16 @@ impl WalkingStateMachine {
     fn contact(&self, foot: Foot, s: &ContactSense) -> bool {
         let i = foot.index();
         let f = s.force_z_n[i];
-        (f.is_finite() && f > self.p.contact_force_threshold_n) || (self.p.use_contact_switches && s.switch_closed[i])
+        let sensed = (f.is_finite() && f > self.p.contact_force_threshold_n) || (self.p.use_contact_switches && s.switch_closed[i]);
+        sensed && self.plausible(s.force_n.map(|w| w[i]))
+    }
+
+    /// The contact plausibility check of the module doc: true without a finite force.
+    fn plausible(&self, force: Option<Vector3<f64>>) -> bool {
+        match force {
+            Some(f) if f.iter().all(|x| x.is_finite()) => f.x.hypot(f.y) <= self.p.contact_max_tangential_ratio * f.z,
+            _ => true,
+        }
     }
 
     fn set_phase(&mut self, phase: WalkingPhase, t: f64, duration: f64, ev: &mut FsmEvents) {
@@ -334,6 +371,7 @@ pub struct WalkingStateMachineBlock {
     plan: In<StepPlan>,
     force: In<[f64; 2]>,
     switch: In<[bool; 2]>,
+    wrenches: In<FootWrenches>,
     fault: In<bool>,
     reset: PulseIn,
     state: Out<WalkingState>,
@@ -355,6 +393,11 @@ impl BlockKind for WalkingStateMachineBlock {
             plan: b.input("plan", "step plan (current and future steps)"),
             force: b.input_or("foot_force_z_n", [0.0, 0.0], "measured vertical foot forces [right, left], N"),
             switch: b.input_or("contact_switch", [false, false], "sole contact switches [right, left]"),
+            wrenches: b.input_or(
+                "foot_wrenches",
+                FootWrenches { force_n: [Vector3::repeat(f64::NAN); 2], torque_nm: [Vector3::repeat(f64::NAN); 2] },
+                "measured foot wrenches [right, left] for the contact plausibility check (unwired: NaN, no check)",
+            ),
             fault: b.input_or("fault", false, "hardware fault (bus, sensors): stop walking safely, latched while walking"),
             reset: b.pulse_in("reset", "clears a latched fault (explicit operator reset)"),
             state: b.output("state", "walking state: phase, step, timing, contact flags"),
@@ -368,7 +411,11 @@ impl BlockKind for WalkingStateMachineBlock {
 
 impl Block for WalkingStateMachineBlock {
     fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
-        let sense = ContactSense { force_z_n: *cx.get(&self.force), switch_closed: *cx.get(&self.switch) };
+        let sense = ContactSense {
+            force_z_n: *cx.get(&self.force),
+            switch_closed: *cx.get(&self.switch),
+            force_n: Some(cx.get(&self.wrenches).force_n),
+        };
         let (t, dt) = (cx.time_s(), cx.dt_s());
         if cx.pulses(&self.reset) > 0 {
             self.fsm.clear_fault();
@@ -497,7 +544,7 @@ mod tests {
     #[test]
     fn contacts_early_in_the_swing_are_ignored() {
         // The swing foot still reports load right after lift-off (first half of SS).
-        let sense = |t: f64| ContactSense { force_z_n: if t < 1.0 { [300.0, 300.0] } else { [0.0, 300.0] }, switch_closed: [false; 2] };
+        let sense = |t: f64| ContactSense { force_z_n: if t < 1.0 { [300.0, 300.0] } else { [0.0, 300.0] }, switch_closed: [false; 2], ..Default::default() };
         let (ev, end) = run(&plan_from(1), 1500, sense);
         let td = ev.iter().find_map(|(k, e)| e.touch_down.map(|t| (*k, t.early_contact)));
         assert_eq!(td, Some((1441, false)));
@@ -506,8 +553,44 @@ mod tests {
 
     #[test]
     fn contact_switch_counts_as_contact() {
-        let sense = |t: f64| ContactSense { force_z_n: [0.0; 2], switch_closed: [t >= 1.2, true] };
+        let sense = |t: f64| ContactSense { force_z_n: [0.0; 2], switch_closed: [t >= 1.2, true], ..Default::default() };
         let (ev, _) = run(&plan_from(1), 1500, sense);
+        let td = ev.iter().find_map(|(k, e)| e.touch_down.map(|t| (*k, t.early_contact)));
+        assert_eq!(td, Some((1200, true)));
+    }
+
+    /// The swing foot's force from t = 1.2 s on: `wall` is the reading of a toe pressed
+    /// against an obstacle's front face while the foot moves down (recorded in
+    /// graphs/obstacle_push.ron, seed 1, 10 N s: F = (−34.1, −3.7, 26.8) N, the switch
+    /// closed: friction μ = 0.8 on a vertical face), `ground` a foot set down on the floor
+    /// with the same switch and tangential load.
+    fn sensed_from_1200(force: Vector3<f64>) -> impl Fn(f64) -> ContactSense {
+        move |t: f64| {
+            let on = t >= 1.2;
+            let swing = if on { force } else { Vector3::zeros() };
+            ContactSense {
+                force_z_n: [swing.z, 600.0],
+                switch_closed: [on, true],
+                force_n: Some([swing, Vector3::new(0.0, 0.0, 600.0)]),
+            }
+        }
+    }
+
+    #[test]
+    fn a_toe_against_a_wall_is_not_a_touch_down() {
+        let wall = Vector3::new(-34.1, -3.7, 26.8);
+        let (ev, end) = run(&plan_from(1), 1500, sensed_from_1200(wall));
+        let td = ev.iter().find_map(|(k, e)| e.touch_down.map(|t| (*k, t.early_contact)));
+        assert_eq!(td, Some((1441, false)), "the SS phase runs to its planned end");
+        assert!(end.late_contact, "no plausible contact at the planned touch-down");
+        // The same reading on the ground (force turned towards the sole normal) counts.
+        let ground = Vector3::new(-26.8, -3.7, 34.1);
+        let (ev, _) = run(&plan_from(1), 1500, sensed_from_1200(ground));
+        let td = ev.iter().find_map(|(k, e)| e.touch_down.map(|t| (*k, t.early_contact)));
+        assert_eq!(td, Some((1200, true)));
+        // Without a (finite) force the switch alone decides, as before.
+        let unknown = Vector3::new(f64::NAN, 0.0, 0.0);
+        let (ev, _) = run(&plan_from(1), 1500, sensed_from_1200(unknown));
         let td = ev.iter().find_map(|(k, e)| e.touch_down.map(|t| (*k, t.early_contact)));
         assert_eq!(td, Some((1200, true)));
     }
