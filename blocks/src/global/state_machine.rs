@@ -36,14 +36,21 @@
 //!
 //! Contact plausibility (not in the thesis; added after a stubbed toe was taken for a
 //! touch-down, see `graphs/sweeps/obstacles.ron`): with the optional input `foot_wrenches`
-//! wired, a sensed contact counts only if the swing foot's measured force lies in a cone
-//! around the sole normal, `‖F_xy‖ ≤ contact_max_tangential_ratio · F_z`. A foot standing on
-//! ground with friction coefficient μ < 1 has `‖F_xy‖ ≤ μ F_z`; a toe pressed against a
+//! wired, a closed contact switch counts only if the swing foot's measured force lies in a
+//! cone around the sole normal, `‖F_xy‖ ≤ contact_max_tangential_ratio · F_z`. A foot set down
+//! on ground with friction coefficient μ < 1 has `‖F_xy‖ ≤ μ F_z`; a toe pressed against a
 //! vertical wall (the front face of an obstacle) has `F_z ≤ μ ‖F_xy‖`, i.e. `‖F_xy‖ ≥ F_z / μ`.
-//! The default ratio 1 (a 45° cone) separates the two for any μ < 1. The force is taken in
-//! the frame the wrench is given in (world-aligned in simulation, the sole frame on the
-//! robot); for a foot near flat on the ground the two agree. While the input is unwired (it
-//! then reads NaN) or non-finite, the check is skipped and the rule above is used alone.
+//! The default ratio 1 (a 45° cone) separates the two for any μ < 1. By default the check
+//! guards only the switch: a vertical force above `contact_force_threshold_n` counts without
+//! it, because at a ground impact the first millisecond's tangential force can exceed F_z
+//! (measured in simulation: F = (62, 202, 185) N at a touch-down on the floor); checking it
+//! delays such touch-downs by a tick (it changed 16 of 48 sampled push-recovery runs of
+//! graphs/sweeps/push_recovery_more.ron, the switch-only check 1 of 48). Near obstacles a toe
+//! can rub a wall hard enough for friction alone to carry more than that threshold;
+//! `check_force_contacts: true` applies the check to the force path too (as
+//! graphs/obstacle_push.ron does). The force is taken in the frame the wrench is given in (world-aligned in simulation, the sole frame on
+//! the robot); for a foot near flat on the ground the two agree. While the input is unwired
+//! (it then reads NaN) or non-finite, the check is skipped.
 //!
 //! A late contact does not hold the machine: the SS phase ends at its planned time, and
 //! `state.late_contact` reports that the swing foot had no sensed contact then (only once any
@@ -77,10 +84,11 @@
 //! Params: `contact_force_threshold_n` (100 N ≈ 1/6 of LOLA's weight, estimate),
 //! `use_contact_switches` (true), `early_contact` (true: enable the event-based transition),
 //! `early_contact_min_ss_fraction` (0.5, estimate), `fallback_stop_ds_s` (0.8 s),
-//! `contact_max_tangential_ratio` (1, see Contact plausibility).
+//! `contact_max_tangential_ratio` (1) and `check_force_contacts` (false), see Contact
+//! plausibility.
 
-use crate::signals::{Foot, Step, StepEvent, StepKind, StepPlan, WalkingPhase, WalkingState};
 use crate::local::FootWrenches;
+use crate::signals::{Foot, Step, StepEvent, StepKind, StepPlan, WalkingPhase, WalkingState};
 use gaitflow_framework::prelude::*;
 use nalgebra::Vector3;
 
@@ -97,9 +105,11 @@ pub struct StateMachineParams {
     pub early_contact_min_ss_fraction: f64,
     /// DS of the stop the machine makes when the plan lacks the next step, s.
     pub fallback_stop_ds_s: f64,
-    /// Largest `‖F_xy‖ / F_z` of the swing foot's measured force for which a sensed contact
-    /// counts (contact plausibility, module doc).
+    /// Largest `‖F_xy‖ / F_z` of the swing foot's measured force for which a closed contact
+    /// switch counts (contact plausibility, module doc).
     pub contact_max_tangential_ratio: f64,
+    /// Apply the plausibility check to the force path (`F_z` above the threshold) too.
+    pub check_force_contacts: bool,
 }
 
 impl Default for StateMachineParams {
@@ -111,6 +121,7 @@ impl Default for StateMachineParams {
             early_contact_min_ss_fraction: 0.5,
             fallback_stop_ds_s: 0.8,
             contact_max_tangential_ratio: 1.0,
+            check_force_contacts: false,
         }
     }
 }
@@ -127,10 +138,7 @@ impl StateMachineParams {
             return Err(format!("fallback_stop_ds_s must be finite and > 0, found {}", self.fallback_stop_ds_s));
         }
         if !(self.contact_max_tangential_ratio.is_finite() && self.contact_max_tangential_ratio > 0.0) {
-            return Err(format!(
-                "contact_max_tangential_ratio must be finite and > 0, found {}",
-                self.contact_max_tangential_ratio
-            ));
+            return Err(format!("contact_max_tangential_ratio must be finite and > 0, found {}", self.contact_max_tangential_ratio));
         }
         Ok(())
     }
@@ -230,8 +238,10 @@ impl WalkingStateMachine {
     fn contact(&self, foot: Foot, s: &ContactSense) -> bool {
         let i = foot.index();
         let f = s.force_z_n[i];
-        let sensed = (f.is_finite() && f > self.p.contact_force_threshold_n) || (self.p.use_contact_switches && s.switch_closed[i]);
-        sensed && self.plausible(s.force_n.map(|w| w[i]))
+        let loaded = f.is_finite() && f > self.p.contact_force_threshold_n;
+        let switched = self.p.use_contact_switches && s.switch_closed[i];
+        let plausible = || self.plausible(s.force_n.map(|w| w[i]));
+        if self.p.check_force_contacts { (loaded || switched) && plausible() } else { loaded || (switched && plausible()) }
     }
 
     /// The contact plausibility check of the module doc: true without a finite force.
@@ -544,7 +554,11 @@ mod tests {
     #[test]
     fn contacts_early_in_the_swing_are_ignored() {
         // The swing foot still reports load right after lift-off (first half of SS).
-        let sense = |t: f64| ContactSense { force_z_n: if t < 1.0 { [300.0, 300.0] } else { [0.0, 300.0] }, switch_closed: [false; 2], ..Default::default() };
+        let sense = |t: f64| ContactSense {
+            force_z_n: if t < 1.0 { [300.0, 300.0] } else { [0.0, 300.0] },
+            switch_closed: [false; 2],
+            ..Default::default()
+        };
         let (ev, end) = run(&plan_from(1), 1500, sense);
         let td = ev.iter().find_map(|(k, e)| e.touch_down.map(|t| (*k, t.early_contact)));
         assert_eq!(td, Some((1441, false)));
@@ -563,16 +577,13 @@ mod tests {
     /// against an obstacle's front face while the foot moves down (recorded in
     /// graphs/obstacle_push.ron, seed 1, 10 N s: F = (−34.1, −3.7, 26.8) N, the switch
     /// closed: friction μ = 0.8 on a vertical face), `ground` a foot set down on the floor
-    /// with the same switch and tangential load.
+    /// with the same switch and tangential load, `impact` the first millisecond of a recorded
+    /// touch-down on the floor (graphs/ablation/lipm_predictor.ron).
     fn sensed_from_1200(force: Vector3<f64>) -> impl Fn(f64) -> ContactSense {
         move |t: f64| {
             let on = t >= 1.2;
             let swing = if on { force } else { Vector3::zeros() };
-            ContactSense {
-                force_z_n: [swing.z, 600.0],
-                switch_closed: [on, true],
-                force_n: Some([swing, Vector3::new(0.0, 0.0, 600.0)]),
-            }
+            ContactSense { force_z_n: [swing.z, 600.0], switch_closed: [on, true], force_n: Some([swing, Vector3::new(0.0, 0.0, 600.0)]) }
         }
     }
 
@@ -588,6 +599,33 @@ mod tests {
         let (ev, _) = run(&plan_from(1), 1500, sensed_from_1200(ground));
         let td = ev.iter().find_map(|(k, e)| e.touch_down.map(|t| (*k, t.early_contact)));
         assert_eq!(td, Some((1200, true)));
+        // A vertical load above the threshold counts at once, whatever the tangential force:
+        // the first millisecond of a ground impact (recorded: (62, 202, 185) N).
+        let impact = Vector3::new(61.6, 202.2, 185.1);
+        let (ev, _) = run(&plan_from(1), 1500, sensed_from_1200(impact));
+        let td = ev.iter().find_map(|(k, e)| e.touch_down.map(|t| (*k, t.early_contact)));
+        assert_eq!(td, Some((1200, true)));
+        // Unless the force path is checked too (`check_force_contacts`): then the impact
+        // counts a tick later, when the tangential force has fallen below F_z.
+        let p = StateMachineParams { check_force_contacts: true, ..Default::default() };
+        let mut m = WalkingStateMachine::new(p).unwrap_or_else(|e| panic!("{e}"));
+        let plan = plan_from(1);
+        let mut first = None;
+        for k in 0..1500u64 {
+            let t = k as f64 * 1e-3;
+            let f = if k == 1200 {
+                impact
+            } else if k > 1200 {
+                Vector3::new(21.7, 64.6, 258.7)
+            } else {
+                Vector3::zeros()
+            };
+            let ev = m.step(t, 1e-3, &plan, &sensed_from_1200(f)(t));
+            if let (None, Some(td)) = (first, ev.touch_down) {
+                first = Some((k, td.early_contact));
+            }
+        }
+        assert_eq!(first, Some((1201, true)));
         // Without a (finite) force the switch alone decides, as before.
         let unknown = Vector3::new(f64::NAN, 0.0, 0.0);
         let (ev, _) = run(&plan_from(1), 1500, sensed_from_1200(unknown));
