@@ -49,6 +49,39 @@ fn bench(c: &mut Criterion) {
         m.valid && !m.fault
     };
 
+    // Instruction counts (load-independent): `ADAPTATION_INSTR=KEY:N` runs case KEY N times
+    // and exits; run the binary under `valgrind --tool=callgrind` with a benchmark filter that
+    // matches nothing (`--bench none`), once with N and once with 0: the difference of the
+    // totals over N is the count per call. Cases: `adapt` (one `update`, both directions, as
+    // `problem_a_both_directions`), `eval` (one shooting evaluation), `first` (alternating
+    // steps, as `problem_a_first_call_of_a_step`).
+    if let Some((key, n)) = std::env::var("ADAPTATION_INSTR").ok().and_then(|v| {
+        let (k, n) = v.split_once(':')?;
+        Some((k.to_string(), n.parse::<u64>().ok()?))
+    }) {
+        let mut flip = false;
+        for _ in 0..n {
+            match key.as_str() {
+                "adapt" => {
+                    black_box(core.update(black_box(&motion), t0, incl, rate));
+                }
+                "eval" => {
+                    black_box(one.cost(black_box(0.03)));
+                }
+                "first" => {
+                    flip = !flip;
+                    black_box(if flip {
+                        alternating.update(&motion, t0, incl, rate)
+                    } else {
+                        alternating.update(&next, t0_next, incl, rate)
+                    });
+                }
+                other => panic!("ADAPTATION_INSTR: unknown case {other}"),
+            }
+        }
+        println!("ADAPTATION_INSTR: {key} x {n}");
+        std::process::exit(0);
+    }
     let mut g = c.benchmark_group("adaptation");
     g.bench_function("one_evaluation", |b| {
         b.iter_custom(|n| {

@@ -47,7 +47,7 @@ use crate::prediction::input::{PlanarSample, Plane, PredictionInput};
 use crate::prediction::integrate::{FallCause, FallCriteria, Integrator, PredictionReport, Trajectory, predict};
 use crate::prediction::lipm::{Lipm, LipmVariant};
 use crate::prediction::reduced::ReducedRow;
-use crate::prediction::{ModelParams, ReducedModel};
+use crate::prediction::{ModelParams, ReducedModel, Saturation};
 use crate::signals::{MotionSample, PlannedMotion, WalkingPhase};
 use nalgebra::{Vector2, Vector4};
 use serde::{Deserialize, Serialize};
@@ -286,8 +286,171 @@ fn quad(x: &Vector4<f64>, w: &[f64; 4]) -> f64 {
     0.5 * (0..4).map(|i| w[i] * x[i] * x[i]).sum::<f64>()
 }
 
-/// Most points [`PlanarFootstep::costs`] integrates in one pass.
+/// Most points [`PlanarFootstep::costs`] integrates in one pass of interleaved scalar lanes.
 const LANES: usize = 3;
+
+/// Points of one vector pass ([`PlanarFootstep::shoot_wide`]): four `f64` lanes, one AVX
+/// register per state component.
+pub const WIDE: usize = 4;
+
+/// Four-lane `f64` operations for [`PlanarFootstep::shoot_wide`] (AVX): the IEEE operations
+/// of the scalar code lane by lane; `min`/`max` with the NaN rule of `f64::min`/`f64::max`
+/// (the other operand when one is NaN), comparisons ordered (false on NaN, as Rust's).
+#[cfg(target_arch = "x86_64")]
+mod lanes4 {
+    use super::WIDE;
+    use crate::prediction::eom::sin_cos;
+    use std::arch::x86_64::*;
+
+    pub type V = __m256d;
+
+    #[inline]
+    #[target_feature(enable = "avx")]
+    pub fn b(x: f64) -> V {
+        _mm256_set1_pd(x)
+    }
+    #[inline]
+    #[target_feature(enable = "avx")]
+    pub fn add(a: V, b: V) -> V {
+        _mm256_add_pd(a, b)
+    }
+    #[inline]
+    #[target_feature(enable = "avx")]
+    pub fn sub(a: V, b: V) -> V {
+        _mm256_sub_pd(a, b)
+    }
+    #[inline]
+    #[target_feature(enable = "avx")]
+    pub fn mul(a: V, b: V) -> V {
+        _mm256_mul_pd(a, b)
+    }
+    #[inline]
+    #[target_feature(enable = "avx")]
+    pub fn div(a: V, b: V) -> V {
+        _mm256_div_pd(a, b)
+    }
+    /// `-x` (the sign bit flipped, as `f64::neg`).
+    #[inline]
+    #[target_feature(enable = "avx")]
+    pub fn neg(x: V) -> V {
+        _mm256_xor_pd(x, _mm256_set1_pd(-0.0))
+    }
+    #[inline]
+    #[target_feature(enable = "avx")]
+    pub fn abs(x: V) -> V {
+        _mm256_andnot_pd(_mm256_set1_pd(-0.0), x)
+    }
+    #[inline]
+    #[target_feature(enable = "avx")]
+    pub fn lt(a: V, b: V) -> V {
+        _mm256_cmp_pd::<_CMP_LT_OQ>(a, b)
+    }
+    #[inline]
+    #[target_feature(enable = "avx")]
+    pub fn gt(a: V, b: V) -> V {
+        _mm256_cmp_pd::<_CMP_GT_OQ>(a, b)
+    }
+    #[inline]
+    #[target_feature(enable = "avx")]
+    pub fn is_nan(a: V) -> V {
+        _mm256_cmp_pd::<_CMP_UNORD_Q>(a, a)
+    }
+    /// `x.is_finite()`: `|x| < ∞` (false for NaN).
+    #[inline]
+    #[target_feature(enable = "avx")]
+    pub fn is_finite(x: V) -> V {
+        lt(abs(x), b(f64::INFINITY))
+    }
+    #[inline]
+    #[target_feature(enable = "avx")]
+    pub fn and(a: V, b: V) -> V {
+        _mm256_and_pd(a, b)
+    }
+    #[inline]
+    #[target_feature(enable = "avx")]
+    pub fn or(a: V, b: V) -> V {
+        _mm256_or_pd(a, b)
+    }
+    /// `!a & b`.
+    #[inline]
+    #[target_feature(enable = "avx")]
+    pub fn andnot(a: V, b: V) -> V {
+        _mm256_andnot_pd(a, b)
+    }
+    /// `m ? a : b` per lane.
+    #[inline]
+    #[target_feature(enable = "avx")]
+    pub fn sel(m: V, a: V, b: V) -> V {
+        _mm256_blendv_pd(b, a, m)
+    }
+    /// `a.min(b)`: `vminpd` gives `b` when either is NaN, so a NaN `b` takes `a`.
+    #[inline]
+    #[target_feature(enable = "avx")]
+    pub fn min(a: V, b: V) -> V {
+        sel(is_nan(b), a, _mm256_min_pd(a, b))
+    }
+    /// `a.max(b)`, as [`min`].
+    #[inline]
+    #[target_feature(enable = "avx")]
+    pub fn max(a: V, b: V) -> V {
+        sel(is_nan(b), a, _mm256_max_pd(a, b))
+    }
+    #[inline]
+    #[target_feature(enable = "avx")]
+    pub fn movemask(m: V) -> i32 {
+        _mm256_movemask_pd(m)
+    }
+    #[inline]
+    #[target_feature(enable = "avx")]
+    pub fn load(a: &[f64; WIDE]) -> V {
+        // SAFETY: `a` holds four f64 (unaligned load).
+        unsafe { _mm256_loadu_pd(a.as_ptr()) }
+    }
+    #[inline]
+    #[target_feature(enable = "avx")]
+    pub fn store(v: V) -> [f64; WIDE] {
+        let mut a = [0.0; WIDE];
+        // SAFETY: `a` holds four f64 (unaligned store).
+        unsafe { _mm256_storeu_pd(a.as_mut_ptr(), v) };
+        a
+    }
+
+    /// `prediction::eom::sin_cos` per lane: its polynomial (the same operations in the same
+    /// order) on every lane, the function itself on a lane with `|x| > 0.5` (or NaN).
+    #[inline]
+    #[target_feature(enable = "avx")]
+    pub fn sin_cos4(x: V) -> (V, V) {
+        let y = mul(x, x);
+        let y2 = mul(y, y);
+        let y4 = mul(y2, y2);
+        let p = add(
+            add(add(b(-1.0 / 6.0), mul(y, b(1.0 / 120.0))), mul(y2, add(b(-1.0 / 5040.0), mul(y, b(1.0 / 362_880.0))))),
+            mul(y4, add(add(b(-1.0 / 39_916_800.0), mul(y, b(1.0 / 6_227_020_800.0))), mul(y2, b(-1.0 / 1_307_674_368_000.0)))),
+        );
+        let q = add(
+            add(add(b(-0.5), mul(y, b(1.0 / 24.0))), mul(y2, add(b(-1.0 / 720.0), mul(y, b(1.0 / 40_320.0))))),
+            mul(
+                y4,
+                add(
+                    add(b(-1.0 / 3_628_800.0), mul(y, b(1.0 / 479_001_600.0))),
+                    mul(y2, add(b(-1.0 / 87_178_291_200.0), mul(y, b(1.0 / 20_922_789_888_000.0)))),
+                ),
+            ),
+        );
+        let (sn, c) = (add(x, mul(mul(x, y), p)), add(b(1.0), mul(y, q)));
+        let inside = _mm256_cmp_pd::<_CMP_LE_OQ>(abs(x), b(0.5));
+        if movemask(inside) == 0b1111 {
+            return (sn, c);
+        }
+        let (xa, mut sa, mut ca, ia) = (store(x), store(sn), store(c), movemask(inside));
+        for l in 0..WIDE {
+            if (ia >> l) & 1 == 0 {
+                (sa[l], ca[l]) = sin_cos(xa[l]);
+            }
+        }
+        (load(&sa), load(&ca))
+    }
+}
 
 /// The planned motion sampled once on the grid `t0 + k dt` in the frame of its step
 /// (`PlannedMotion::local_sample_at`), shared by both planes and both parts of a solve (the
@@ -414,7 +577,14 @@ pub struct PlanarFootstep {
     /// `p` of the integration whose trajectory is in the buffers (skips re-integrating the
     /// result when the solver's last evaluation was the result).
     last_p: Option<f64>,
+    /// The fall flags of the last [`SEEN`] points integrated since the setup (`p` as bits):
+    /// the result's flag without integrating it again.
+    seen: [(u64, bool); SEEN],
+    seen_len: usize,
 }
+
+/// Points whose fall flag [`PlanarFootstep`] keeps (a solve integrates about ten).
+const SEEN: usize = 16;
 
 impl PlanarFootstep {
     pub fn new(plane: Plane, params: ProblemAParams) -> Result<Self, String> {
@@ -432,6 +602,8 @@ impl PlanarFootstep {
             traj2: Trajectory::new(params.integrator_dt_s, n + 1),
             lipm_x1: Vector2::zeros(),
             last_p: None,
+            seen: [(0, false); SEEN],
+            seen_len: 0,
             plane,
             foot_length_m: mp.foot_length_m,
             model,
@@ -511,6 +683,7 @@ impl PlanarFootstep {
         let h1 = t1 - t0;
         grid.project(k0, n1, plane, self.foot_length_m, &mut self.head);
         self.last_p = None;
+        self.seen_len = 0;
         let landed = w.swing_foot.min(1);
         let key = (grid.id, n1, n2, landed, dt.to_bits());
         if grid.id == 0 || self.horizon_key != Some(key) {
@@ -735,6 +908,149 @@ impl PlanarFootstep {
         (j, fell)
     }
 
+    /// [`shoot_lanes`](Self::shoot_lanes) for [`WIDE`] points as one vector pass (AVX, one
+    /// register per quantity, a lane per point): every operation of [`Shot::row`],
+    /// `ReducedModel::derivative_row` (hard saturation), the monitor, the Euler step and (6.1)
+    /// in the scalar order, a branch on a lane's value turned into a select between the
+    /// branch's result and the value without it, so that each lane is bitwise the scalar lane
+    /// (tested against it and against `predict`). The grid point's row data is shared by the
+    /// lanes (broadcast); only what the landed foot's `x` enters differs. `None` unless the
+    /// pass applies ([`wide`](Self::wide)).
+    fn shoot_wide(&self, p: [f64; WIDE]) -> Option<([f64; WIDE], [bool; WIDE])> {
+        if !self.wide() {
+            return None;
+        }
+        #[cfg(target_arch = "x86_64")]
+        {
+            let left = self.setup.is_some_and(|r| r.windows.swing_foot >= 1);
+            // SAFETY: `wide` checked that the processor has AVX.
+            Some(unsafe { if left { self.shoot_wide_avx::<1>(p) } else { self.shoot_wide_avx::<0>(p) } })
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            let _ = p;
+            None
+        }
+    }
+
+    /// The vector pass applies: the fused path, the hard saturation (the smooth one's `atan`
+    /// stays scalar) and an x86-64 processor with AVX (four `f64` per register).
+    fn wide(&self) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        let simd = std::arch::is_x86_feature_detected!("avx");
+        #[cfg(not(target_arch = "x86_64"))]
+        let simd = false;
+        simd && self.fused && self.setup.is_some() && matches!(self.model.params().saturation, Saturation::Hard)
+    }
+
+    /// [`shoot_wide`](Self::shoot_wide) with the landed foot `LANDED`.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    fn shoot_wide_avx<const LANDED: usize>(&self, p: [f64; WIDE]) -> ([f64; WIDE], [bool; WIDE]) {
+        use lanes4::*;
+        let Some(rep) = self.setup.filter(|_| self.fused) else { return ([f64::INFINITY; WIDE], [true; WIDE]) };
+        let mp = self.model.params();
+        let (half, mf, inertia) = (b(0.5 * self.foot_length_m), b(mp.foot_mass_kg), b(mp.inertia_kg_m2));
+        // The constants of `derivative_row` (`k_rc = 2 k_c`, `d_rc = 2 d_c`: `ReducedModel::new`).
+        let (neg_kc, dc, z0) = (b(-self.model.contact_stiffness_n_per_m()), b(2.0 * mp.contact_damping_ns_per_m), b(mp.ground_height_m));
+        let (kp, kd, g) = (b(mp.kp_nm_per_rad), b(mp.kd_nms_per_rad), b(mp.gravity_m_per_s2));
+        let (q, sz, dt) = (&self.params.q, &self.params.s_z, self.params.integrator_dt_s);
+        let (qv, szv, dtv) = ([b(q[0]), b(q[1]), b(q[2]), b(q[3])], [b(sz[0]), b(sz[1]), b(sz[2]), b(sz[3])], b(dt));
+        let crit = self.fall_criteria();
+        let max_flight = b(crit.max_flight_s);
+        let (zero, one, two, half_w) = (b(0.0), b(1.0), b(2.0), b(0.5));
+        let pv = load(&p);
+        let z1 = rep.z1;
+        let (mut z, mut phi, mut zd, mut phid) = (b(z1[0]), b(z1[1]), b(z1[2]), b(z1[3]));
+        let mut j0 = 0.0f64;
+        j0 += quad(&Vector4::from(z1), q) * dt;
+        let mut j = b(j0);
+        // The monitor: largest |φ|, start of a phase without contact, flight (mask).
+        let mut max_phi = zero;
+        let mut since = b(f64::NAN);
+        let mut flight = zero;
+        let n = self.shots.len();
+        for (k, (s, &[t, h])) in self.shots.iter().zip(&self.steps).enumerate() {
+            let last = k + 2 == n;
+            let r = &s.row;
+            // Shot::row.
+            let xl = add(b(s.x[LANDED]), pv);
+            let xo = b(s.x[1 - LANDED]);
+            let (x0, x1) = if LANDED == 0 { (xl, xo) } else { (xo, xl) };
+            let cbar = add(mul(b(s.rho[0]), x0), mul(b(s.rho[1]), x1));
+            let (mut lo, mut up) = (b(f64::INFINITY), b(f64::NEG_INFINITY));
+            for (xi, c) in [x0, x1].into_iter().zip(s.contact) {
+                if c {
+                    lo = min(lo, sub(xi, half));
+                    up = max(up, add(xi, half));
+                }
+            }
+            let fin = is_finite(lo);
+            (lo, up) = (sel(fin, lo, cbar), sel(fin, up, cbar));
+            let mx = add(b(s.b_mx), mul(mf, add(x0, x1)));
+            let m22 = add(add(b(s.b_mr2), mul(mf, add(add(mul(xl, xl), b(s.l_zz)), b(s.o_q[0])))), inertia);
+            let mrrd = add(b(s.b_mrrd), mul(mf, add(add(mul(xl, b(s.l_xd)), b(s.l_zzd)), b(s.o_q[1]))));
+            let mzx_xz = add(b(s.b_mzx_xz), mul(mf, add(sub(b(s.l_zxdd), mul(xl, b(s.l_zdd))), b(s.o_q[2]))));
+            let fz = b(s.fz);
+            let (t_min, t_max) = (mul(neg(sub(up, cbar)), fz), mul(neg(sub(lo, cbar)), fz));
+            // derivative_row.
+            let (sn, c) = sin_cos4(phi);
+            let (mut lz, mut lphi, mut closed) = (zero, zero, zero);
+            for (i, &[fx_i, fz_i, fxd_i, fzd_i]) in r.feet.iter().enumerate() {
+                let fx = if i == LANDED { xl } else { b(fx_i) };
+                let (fzf, fxd, fzd) = (b(fz_i), b(fxd_i), b(fzd_i));
+                let lever = sub(mul(neg(fx), c), mul(fzf, sn));
+                let dz = add(z, sub(sub(mul(fzf, c), mul(fx, sn)), z0));
+                let dzd = add(zd, add(mul(phid, lever), sub(mul(fzd, c), mul(fxd, sn))));
+                let fi = sub(mul(neg_kc, dz), mul(dc, dzd));
+                let on = and(lt(dz, zero), gt(fi, zero));
+                lz = sel(on, add(lz, fi), lz);
+                lphi = sel(on, add(lphi, mul(fi, lever)), lphi);
+                closed = or(closed, on);
+            }
+            let tq = sub(add(b(r.t_id_nm), mul(kp, sub(b(r.phi_d_rad), phi))), mul(kd, phid));
+            lphi = sel(closed, add(lphi, min(max(tq, t_min), t_max)), lphi);
+            let (m, mz) = (b(r.m), b(r.mz));
+            let a = add(mul(mx, c), mul(mz, sn));
+            let inv_det = div(one, sub(mul(m, m22), mul(a, a)));
+            let pd2 = mul(two, phid);
+            let h1 = sub(
+                sub(sub(add(b(r.mg), mul(b(r.mzdd), c)), mul(b(r.mxdd), sn)), mul(mul(phid, phid), sub(mul(mz, c), mul(mx, sn)))),
+                mul(pd2, add(mul(b(r.mxd), c), mul(b(r.mzd), sn))),
+            );
+            let h2 = sub(add(mzx_xz, mul(pd2, mrrd)), mul(g, a));
+            let m12 = neg(a);
+            let (r1, r2) = (sub(lz, h1), sub(lphi, h2));
+            let zdd = mul(sub(mul(m22, r1), mul(m12, r2)), inv_det);
+            let phidd = mul(sub(mul(m, r2), mul(m12, r1)), inv_det);
+            // The monitor at the step's start (as `predict`), the Euler step, (6.1).
+            max_phi = max(max_phi, abs(phi));
+            let was_nan = is_nan(since);
+            flight = or(flight, andnot(closed, andnot(was_nan, gt(sub(b(t), since), max_flight))));
+            since = sel(closed, b(f64::NAN), sel(was_nan, b(t), since));
+            let hv = b(h);
+            (z, phi, zd, phid) = (add(z, mul(zd, hv)), add(phi, mul(phid, hv)), add(zd, mul(zdd, hv)), add(phid, mul(phidd, hv)));
+            let w = if last { &szv } else { &qv };
+            let sum = add(add(add(mul(mul(w[0], z), z), mul(mul(w[1], phi), phi)), mul(mul(w[2], zd), zd)), mul(mul(w[3], phid), phid));
+            let jq = mul(half_w, sum);
+            j = add(j, if last { jq } else { mul(jq, dtv) });
+        }
+        let (ja, pha, mpa, fla) = (store(j), store(phi), store(max_phi), movemask(flight));
+        let mut out = [0.0; WIDE];
+        let mut fell = [false; WIDE];
+        for l in 0..WIDE {
+            let ph = mpa[l].max(pha[l].abs());
+            let mut jl = ja[l];
+            jl += 0.5 * self.params.s_p * p[l] * p[l];
+            if !jl.is_finite() {
+                jl = f64::INFINITY;
+            }
+            out[l] = jl;
+            fell[l] = jl == f64::INFINITY || ph > crit.max_abs_inclination_rad || (fla >> l) & 1 != 0;
+        }
+        (out, fell)
+    }
+
     /// `J_A(p)` (6.1) for the prepared problem; `∞` before a setup or for a non-finite
     /// prediction. One call = one integration over `[t1, t2]`: the reduced model's by
     /// [`shoot_lanes`](Self::shoot_lanes), the pendulums' by `predict`.
@@ -746,11 +1062,27 @@ impl PlanarFootstep {
             let ([j], [fell]) = self.shoot_lanes([p]);
             self.last_p = Some(p);
             self.last_fell = fell;
+            self.remember(p, fell);
             return j;
         }
         let (j, r) = self.integrate(p);
         self.last_fell = r.fell;
+        self.remember(p, r.fell);
         j
+    }
+
+    /// Keeps the fall flag of an integration of the current setup (finite `p` only).
+    fn remember(&mut self, p: f64, fell: bool) {
+        if p.is_finite() {
+            self.seen[self.seen_len % SEEN] = (p.to_bits(), fell);
+            self.seen_len += 1;
+        }
+    }
+
+    /// The fall flag of `p` if it was integrated since the setup (the latest of the kept).
+    fn seen_fell(&self, p: f64) -> Option<bool> {
+        let n = self.seen_len.min(SEEN);
+        (0..n).map(|i| self.seen[(self.seen_len - 1 - i) % SEEN]).find(|e| e.0 == p.to_bits()).map(|e| e.1)
     }
 
     /// `J_A(p)` at several points: [`cost`](Self::cost) at each, bitwise, [`LANES`] at a time
@@ -766,6 +1098,34 @@ impl PlanarFootstep {
             // The first point last: its integration stays in the buffers.
             for i in (0..m).rev() {
                 out[i] = self.cost(ps[i]);
+            }
+            return;
+        }
+        if self.wide() {
+            let mut i = 0;
+            while i < m {
+                let k = (m - i).min(WIDE);
+                // Non-finite points cost ∞ (as `cost`); their lane integrates p = 0, unused
+                // lanes repeat the first point.
+                let at = |d: usize| {
+                    if d < k && ps[i + d].is_finite() {
+                        ps[i + d]
+                    } else if ps[i].is_finite() {
+                        ps[i]
+                    } else {
+                        0.0
+                    }
+                };
+                let Some((j, f)) = self.shoot_wide([at(0), at(1), at(2), at(3)]) else { break };
+                for d in 0..k {
+                    out[i + d] = if ps[i + d].is_finite() { j[d] } else { f64::INFINITY };
+                    self.remember(ps[i + d], f[d]);
+                }
+                if i == 0 {
+                    self.last_fell = f[0];
+                    self.last_p = ps[0].is_finite().then_some(ps[0]);
+                }
+                i += k;
             }
             return;
         }
@@ -785,6 +1145,7 @@ impl PlanarFootstep {
                 if !ps[i + d].is_finite() {
                     out[i + d] = f64::INFINITY;
                 }
+                self.remember(ps[i + d], fell[d]);
             }
             if i == 0 {
                 self.last_fell = fell[0];
@@ -872,8 +1233,13 @@ impl PlanarFootstep {
         let s_p = self.params.s_p;
         let sol = minimize_batched(&mut Batched(self), [rep.p0_m], [lo_m], [hi_m], [s_p], &prm, trace);
         // Leave the result's prediction in the buffers (counted as an evaluation) unless the
-        // solver's last evaluation was the result.
+        // solver's last evaluation was the result; the fused path keeps no trajectory, so the
+        // result's fall flag from its earlier integration is all it needs.
         if self.last_p == Some(sol.p[0]) {
+            return sol;
+        }
+        if let Some(fell) = self.seen_fell(sol.p[0]).filter(|_| self.fused) {
+            self.last_fell = fell;
             return sol;
         }
         let _ = self.cost(sol.p[0]);
@@ -900,5 +1266,11 @@ impl Objective<1> for Batched<'_> {
         for (o, p) in out.iter_mut().zip(ps).skip(n) {
             *o = self.0.cost(p[0]);
         }
+    }
+
+    /// A vector pass costs about one scalar integration whatever its lanes hold: the solver
+    /// may fill them with points it will probably need ([`WIDE`]); else one.
+    fn lanes(&self) -> usize {
+        if self.0.wide() { WIDE } else { 1 }
     }
 }

@@ -7,7 +7,13 @@
 //! several points in one pass ([`minimize_batched`]: the central-difference points of an
 //! iteration, and at the start the initial guess with the first iteration's points — they do
 //! not depend on each other's costs; the iterates are those of one-by-one evaluation, tested),
-//! the feasible set `P` a box. Every trial point is clamped
+//! the feasible set `P` a box. An objective whose one call evaluates several points for about
+//! the price of one ([`Objective::lanes`]: a vector pass, four lanes) gets the line search's
+//! trial together with the points the solve will probably ask for next — the next iteration's
+//! central differences around the trial (used when the trial is accepted, the usual case) and
+//! the next backtracking trials — and the solve takes those costs from the pass when it needs
+//! them: the same iterates, costs and counts (`evaluations` counts the points the algorithm
+//! uses, as one-by-one evaluation would), fewer passes. Every trial point is clamped
 //! into the box ("the variables are bounded to kinematically feasible values", (6.4)); the
 //! sufficient-decrease test (6.14) uses the clamped step.
 //!
@@ -181,6 +187,37 @@ pub trait Objective<const N: usize> {
             *o = self.cost(p);
         }
     }
+
+    /// Points one [`costs`](Self::costs) call evaluates for about the price of one (default
+    /// 1: each point costs its own evaluation). With more, [`minimize_batched`] fills the
+    /// line search's call with the points the solve will probably ask for next (module doc).
+    fn lanes(&self) -> usize {
+        1
+    }
+}
+
+/// Costs a solve already has from the extra points of a line-search call, by the points' bits.
+struct Known<const N: usize> {
+    p: [[u64; N]; MAX_BATCH],
+    j: [f64; MAX_BATCH],
+    len: usize,
+}
+
+impl<const N: usize> Known<N> {
+    fn new() -> Self {
+        Known { p: [[0; N]; MAX_BATCH], j: [0.0; MAX_BATCH], len: 0 }
+    }
+
+    fn put(&mut self, p: &[f64; N], j: f64) {
+        self.p[self.len % MAX_BATCH] = p.map(f64::to_bits);
+        self.j[self.len % MAX_BATCH] = j;
+        self.len += 1;
+    }
+
+    fn get(&self, p: &[f64; N]) -> Option<f64> {
+        let bits = p.map(f64::to_bits);
+        (0..self.len.min(MAX_BATCH)).find(|&k| self.p[k] == bits).map(|k| self.j[k])
+    }
 }
 
 /// A closure as an [`Objective`] evaluated point by point.
@@ -262,6 +299,8 @@ pub fn minimize_batched<const N: usize>(
     let grad_evals = (2 * N) as u32;
     let mut evals = 0u32;
     let mut p = clamp(p0, &lo, &hi);
+    let lanes = obj.lanes().min(MAX_BATCH);
+    let mut known = Known::<N>::new();
     // The first iteration's points, evaluated with the guess when that iteration will run
     // (the budget test at the top of the loop below passes with one evaluation done).
     let mut pts = [[0.0; N]; MAX_BATCH];
@@ -309,7 +348,15 @@ pub fn minimize_batched<const N: usize>(
         // anyway: the model is defined there, only the result is bounded.
         if !std::mem::take(&mut pending) {
             let n = fd_points(&p, d, use_fd_hessian, &mut pts);
-            obj.costs(&pts[..n], &mut vals[..n]);
+            let mut have = 0;
+            while have < n {
+                let Some(v) = known.get(&pts[have]) else { break };
+                vals[have] = v;
+                have += 1;
+            }
+            if have < n {
+                obj.costs(&pts[..n], &mut vals[..n]);
+            }
         }
         evals += need;
         let v = |k: usize| fin(vals[k]);
@@ -369,7 +416,35 @@ pub fn minimize_batched<const N: usize>(
             let trial = clamp(std::array::from_fn(|i| p[i] + alpha * dir[i]), &lo, &hi);
             let step: [f64; N] = std::array::from_fn(|i| trial[i] - p[i]);
             let slope: f64 = (0..N).map(|i| g[i] * step[i]).sum();
-            let jt = fin(obj.cost(&trial));
+            let jt = fin(match known.get(&trial) {
+                Some(v) => v,
+                None if lanes > 1 => {
+                    // The trial, the next iteration's central-difference points around it
+                    // (used if it is accepted), then the next trials of this search.
+                    let mut batch = [[0.0; N]; MAX_BATCH];
+                    batch[0] = trial;
+                    let mut m = 1;
+                    let mut fd = [[0.0; N]; MAX_BATCH];
+                    let nf = fd_points(&trial, d, !(prm.bfgs && hinv.is_some()), &mut fd);
+                    if m + nf <= lanes {
+                        batch[m..m + nf].copy_from_slice(&fd[..nf]);
+                        m += nf;
+                    }
+                    let mut a = alpha;
+                    while m < lanes {
+                        a *= prm.rho;
+                        batch[m] = clamp(std::array::from_fn(|i| p[i] + a * dir[i]), &lo, &hi);
+                        m += 1;
+                    }
+                    let mut out = [0.0; MAX_BATCH];
+                    obj.costs(&batch[..m], &mut out[..m]);
+                    for k in 1..m {
+                        known.put(&batch[k], out[k]);
+                    }
+                    out[0]
+                }
+                None => obj.cost(&trial),
+            });
             evals += 1;
             if jt < j + prm.c_armijo * slope {
                 accepted = Some((trial, jt, step));
@@ -500,16 +575,23 @@ mod tests {
         struct Reversed<F> {
             f: F,
             batches: Vec<usize>,
+            lanes: usize,
+            calls: usize,
         }
         impl<const N: usize, F: FnMut(&[f64; N]) -> f64> Objective<N> for Reversed<F> {
             fn cost(&mut self, p: &[f64; N]) -> f64 {
+                self.calls += 1;
                 (self.f)(p)
             }
             fn costs(&mut self, ps: &[[f64; N]], out: &mut [f64]) {
+                self.calls += 1;
                 self.batches.push(ps.len());
                 for i in (0..ps.len()).rev() {
                     out[i] = (self.f)(&ps[i]);
                 }
+            }
+            fn lanes(&self) -> usize {
+                self.lanes
             }
         }
         fn same<const N: usize>(a: &Solution<N>, b: &Solution<N>) -> bool {
@@ -523,31 +605,39 @@ mod tests {
             |p: &[f64; 2]| (p[0] - 0.1).powi(2) * 3.0 + (p[1] + 0.05).powi(2) + 0.5 * p[0] * p[1] + 0.2 * p[0].powi(4) - (2.0 * p[1]).cos();
         let mut cases = 0;
         let mut batched_points = 0;
+        // Calls of the objective with one lane and with four (the line search's calls then
+        // carry the next points; fewer calls, the same solve).
+        let mut calls = [0usize; 2];
         for max_evaluations in [3, 4, 5, 7, 12, 40, 200] {
             for max_iterations in [0, 1, 4, 20] {
                 for bfgs in [false, true] {
                     let prm = NewtonParams { max_evaluations, max_iterations, bfgs, ..Default::default() };
                     for p0 in [-1.3, 0.0, 0.4, 2.0] {
-                        let seq = minimize(f1, [p0], [-2.0], [2.5], [0.6], &prm, None);
-                        let mut r = Reversed { f: f1, batches: Vec::new() };
-                        let bat = minimize_batched(&mut r, [p0], [-2.0], [2.5], [0.6], &prm, None);
-                        assert!(same(&seq, &bat), "{prm:?} {p0}: {seq:?} vs {bat:?}");
-                        batched_points += r.batches.iter().sum::<usize>();
-                        let seq = minimize(f2, [p0, -p0], [-2.0; 2], [2.5; 2], [0.6, 1.0], &prm, None);
-                        let mut r = Reversed { f: f2, batches: Vec::new() };
-                        let bat = minimize_batched(&mut r, [p0, -p0], [-2.0; 2], [2.5; 2], [0.6, 1.0], &prm, None);
-                        assert!(same(&seq, &bat), "{prm:?} {p0}: {seq:?} vs {bat:?}");
-                        cases += 2;
+                        for (li, lanes) in [1, 4].into_iter().enumerate() {
+                            let seq = minimize(f1, [p0], [-2.0], [2.5], [0.6], &prm, None);
+                            let mut r = Reversed { f: f1, batches: Vec::new(), lanes, calls: 0 };
+                            let bat = minimize_batched(&mut r, [p0], [-2.0], [2.5], [0.6], &prm, None);
+                            assert!(same(&seq, &bat), "{prm:?} {p0} {lanes}: {seq:?} vs {bat:?}");
+                            batched_points += r.batches.iter().sum::<usize>();
+                            calls[li] += r.calls;
+                            let seq = minimize(f2, [p0, -p0], [-2.0; 2], [2.5; 2], [0.6, 1.0], &prm, None);
+                            let mut r = Reversed { f: f2, batches: Vec::new(), lanes, calls: 0 };
+                            let bat = minimize_batched(&mut r, [p0, -p0], [-2.0; 2], [2.5; 2], [0.6, 1.0], &prm, None);
+                            assert!(same(&seq, &bat), "{prm:?} {p0} {lanes}: {seq:?} vs {bat:?}");
+                            calls[li] += r.calls;
+                            cases += 2;
+                        }
                     }
                 }
             }
         }
+        assert!(calls[1] * 10 < calls[0] * 9, "four lanes: {} calls, one: {}", calls[1], calls[0]);
         let nan = |_: &[f64; 1]| f64::NAN;
-        let mut r = Reversed { f: nan, batches: Vec::new() };
+        let mut r = Reversed { f: nan, batches: Vec::new(), lanes: 1, calls: 0 };
         let bat = minimize_batched(&mut r, [0.0], [-1.0], [1.0], [1.0], &NewtonParams::default(), None);
         assert!(same(&minimize(nan, [0.0], [-1.0], [1.0], [1.0], &NewtonParams::default(), None), &bat));
         assert_eq!(r.batches, vec![3], "the guess goes with the first iteration's points");
-        assert_eq!(cases, 7 * 4 * 2 * 4 * 2);
+        assert_eq!(cases, 7 * 4 * 2 * 4 * 2 * 2);
         assert!(batched_points >= 500, "{batched_points} points went through batches");
     }
 }
