@@ -497,20 +497,34 @@ fn shooting_cost_with_precomputed_rows_equals_the_sample_path_bitwise() {
 
 #[test]
 fn costs_in_one_pass_and_the_batched_solve_equal_one_by_one_evaluation_bitwise() {
-    // `PlanarFootstep::costs` integrates up to three modifications in one pass over the
-    // horizon and `solve` gives it the points that do not depend on each other (the
-    // central differences (6.12)-(6.13) of an iteration, and the guess with the first
-    // iteration's): each cost must be bitwise `cost(p)`, and the solve bitwise the Newton
-    // solve evaluating point by point (newton::minimize on `cost`), with the same fall flag.
+    // `PlanarFootstep::costs` integrates up to four modifications in one pass over the
+    // horizon (an AVX pass, a lane per point; without AVX up to three interleaved scalar
+    // lanes) and `solve` gives it the points that do not depend on each other (the
+    // central differences (6.12)-(6.13) of an iteration, the guess with the first
+    // iteration's, the line-search trial with the next central differences around it): each
+    // cost must be bitwise `cost(p)` (the scalar lane, itself bitwise `predict`: the test
+    // above), and the solve bitwise the Newton solve evaluating point by point
+    // (newton::minimize on `cost`), with the same fall flag. The states include ones that
+    // fall past |φ| = 0.5 rad (the lanes where `sin_cos` leaves its polynomial).
     use gaitflow_blocks::adaptation::newton::minimize;
     let (motion, t_start) = motion_and_t0();
     let mut solves = 0;
     for plane in [Plane::Sagittal, Plane::Lateral] {
-        for (dt0, phi, phid) in [(0.0, PHI, PHID), (-0.3, 0.03, 0.4), (0.1, -0.02, -0.35), (-0.5, 0.0, 0.0), (0.0, 0.08, 1.2)] {
+        for (dt0, phi, phid) in
+            [(0.0, PHI, PHID), (-0.3, 0.03, 0.4), (0.1, -0.02, -0.35), (-0.5, 0.0, 0.0), (0.0, 0.08, 1.2), (-0.4, 0.2, 2.5)]
+        {
             let t0 = t_start + dt0;
             let w = StepWindows::find(&motion, t0).unwrap();
             let mut pa = PlanarFootstep::new(plane, ProblemAParams::default()).unwrap();
             let rep = pa.setup(&motion, &w, t0, phi, phid).unwrap();
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx") {
+                assert!(pa.wide(), "the vector pass is the one tested");
+            }
+            if phid > 2.0 {
+                let (tr, _) = pa.prediction(0.0).unwrap();
+                assert!(tr.states.iter().any(|x| x[1].abs() > 0.5), "a lane leaves |φ| <= 0.5");
+            }
             let ps = [0.0, 0.031, -0.045, 0.12, 0.031, 0.2999, -0.19, f64::NAN, 0.01];
             for n in 1..=ps.len() {
                 let mut out = vec![0.0; n];
@@ -541,5 +555,5 @@ fn costs_in_one_pass_and_the_batched_solve_equal_one_by_one_evaluation_bitwise()
             solves += 1;
         }
     }
-    assert_eq!(solves, 10);
+    assert_eq!(solves, 12);
 }

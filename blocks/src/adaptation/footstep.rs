@@ -438,13 +438,19 @@ mod lanes4 {
             ),
         );
         let (sn, c) = (add(x, mul(mul(x, y), p)), add(b(1.0), mul(y, q)));
-        let inside = _mm256_cmp_pd::<_CMP_LE_OQ>(abs(x), b(0.5));
-        if movemask(inside) == 0b1111 {
-            return (sn, c);
-        }
-        let (xa, mut sa, mut ca, ia) = (store(x), store(sn), store(c), movemask(inside));
+        let inside = movemask(_mm256_cmp_pd::<_CMP_LE_OQ>(abs(x), b(0.5)));
+        if inside == 0b1111 { (sn, c) } else { sin_cos_outside(x, sn, c, inside) }
+    }
+
+    /// The lanes of [`sin_cos4`] outside `|x| ≤ 0.5` (bit clear in `inside`) by `sin_cos`
+    /// (out of line: the loop's common case stays small enough to inline).
+    #[cold]
+    #[inline(never)]
+    #[target_feature(enable = "avx")]
+    fn sin_cos_outside(x: V, sn: V, c: V, inside: i32) -> (V, V) {
+        let (xa, mut sa, mut ca) = (store(x), store(sn), store(c));
         for l in 0..WIDE {
-            if (ia >> l) & 1 == 0 {
+            if (inside >> l) & 1 == 0 {
                 (sa[l], ca[l]) = sin_cos(xa[l]);
             }
         }
@@ -933,9 +939,10 @@ impl PlanarFootstep {
         }
     }
 
-    /// The vector pass applies: the fused path, the hard saturation (the smooth one's `atan`
+    /// [`costs`](Self::costs) integrates [`WIDE`] points per vector pass (else up to three
+    /// interleaved scalar lanes): the fused path, the hard saturation (the smooth one's `atan`
     /// stays scalar) and an x86-64 processor with AVX (four `f64` per register).
-    fn wide(&self) -> bool {
+    pub fn wide(&self) -> bool {
         #[cfg(target_arch = "x86_64")]
         let simd = std::arch::is_x86_feature_detected!("avx");
         #[cfg(not(target_arch = "x86_64"))]
