@@ -65,13 +65,20 @@
 //!   Undisturbed and after 10 N s the adapted stack walks as the plain one (max |φx| 0.0026 /
 //!   0.015 rad, no modified step). Does not reproduce: the thesis's reliable recovery (Fig. 6.5,
 //!   ch. 7).
-//! - `cargo bench --bench adaptation` (2026-12-13, idle machine): one shooting evaluation
-//!   13.3 µs; Problem A both directions 262 µs with 15 evaluations (thesis "Adapt total" avg
-//!   1000 µs; the ≤ 200 µs target is not met in that run, 198 µs in a helper's best run); the
-//!   first call of a step, which samples the new motion onto the grid, 475 µs. The shooting runs
-//!   a fused Euler loop on per-setup terms (`footstep::Shot`) and evaluates independent points
-//!   of the central differences together (`newton::minimize_batched`), bitwise equal to the
-//!   plain path. Closed loop in release lockstep, same day: 14.2–14.8× real time for
+//! - `cargo bench --bench adaptation` (2026-12-13, idle machine, before the vector pass): one
+//!   shooting evaluation 13.3 µs; Problem A both directions 262 µs = 19.7× one evaluation with
+//!   15 evaluations (thesis "Adapt total" avg 1000 µs); the first call of a step, which samples
+//!   the new motion onto the grid, 475 µs. The shooting runs a fused Euler loop on per-setup
+//!   terms (`footstep::Shot`) and evaluates independent points of the central differences
+//!   together (`newton::minimize_batched`), bitwise equal to the plain path.
+//! - With the AVX vector pass (`footstep`: four points per pass, bitwise the scalar lane) and
+//!   the line search's pass carrying the next central differences (`newton`: 3 passes per
+//!   plane for the 7 evaluations of two iterations), same day, load average 8.7 (the
+//!   machine shared with three builds): both directions 263.7 µs = 7.9× one evaluation
+//!   (33.5 µs in that run), i.e. ≈ 105 µs on the idle machine's 13.3 µs evaluation;
+//!   callgrind (`ADAPTATION_INSTR=adapt:20` minus `:0`): 0.70 M instructions per update
+//!   (1.27 M before; 0.60 M in the 6 shooting passes, 0.10 M in the initial integration to
+//!   `t1` and the projection of its samples). Closed loop in release lockstep, same day: 14.2–14.8× real time for
 //!   `push_in_place_full.ron` (IK 28 µs, robot 20 µs per tick, adapt 215–227 µs per call),
 //!   17.9–18.4× for `push_in_place_adapt.ron`: the 20× target is not met on this machine.
 
