@@ -470,3 +470,36 @@ fn model_gains_are_the_running_stabilisations() {
     let l = ModelParams::default().with_stabilization(Plane::Lateral, &other);
     assert_eq!((s.kp_nm_per_rad, s.kd_nms_per_rad, l.kp_nm_per_rad, l.kd_nms_per_rad), (3.0, 4.0, 1.0, 2.0));
 }
+
+/// `eom::saturate`, the models' hot-path saturation, against `Saturation::apply`: the hard
+/// saturation by comparisons equals `u.max(lo).min(hi)` bitwise for finite limits `lo ≤ hi`
+/// and any `u` (random, on and beyond the limits, ±∞, NaN → `lo`); the smooth one is `apply`.
+#[test]
+fn hot_path_saturation_equals_apply() {
+    use gaitflow_blocks::prediction::Saturation;
+    use gaitflow_blocks::prediction::eom::saturate;
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut rnd = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    };
+    let mut n = 0;
+    for _ in 0..20_000 {
+        let (a, b) = (100.0 * rnd(), 100.0 * rnd());
+        let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
+        for u in [150.0 * rnd(), lo, hi, 0.5 * (lo + hi), f64::INFINITY, f64::NEG_INFINITY, f64::NAN] {
+            let want = Saturation::Hard.apply(u, lo, hi);
+            let got = saturate(Saturation::Hard, u, lo, hi);
+            assert_eq!(got.to_bits(), want.to_bits(), "u {u} in [{lo}, {hi}]: {got} vs {want}");
+            let smooth = Saturation::Smooth { kappa_per_nm: 0.05 };
+            assert_eq!(saturate(smooth, u, lo, hi).to_bits(), smooth.apply(u, lo, hi).to_bits(), "smooth u {u} in [{lo}, {hi}]");
+            n += 1;
+        }
+    }
+    // Equal limits (double support with a zero range) clamp to the limit.
+    assert_eq!(saturate(Saturation::Hard, 3.0, 1.0, 1.0), 1.0);
+    assert_eq!(saturate(Saturation::Hard, f64::NAN, 1.0, 1.0), 1.0);
+    println!("{n} saturations bitwise equal");
+}

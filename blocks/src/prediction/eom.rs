@@ -48,6 +48,23 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     }
 }
 
+/// `sat_[lo, hi](u)` of (4.16)/(4.20) by [`Saturation`](super::params::Saturation) on the
+/// models' hot paths: the hard saturation `min(max(u, lo), hi)` by two comparisons (one
+/// `maxsd` and one `minsd`) instead of `f64::max`/`f64::min`, whose NaN handling compiles to
+/// seven instructions each; the same value for non-NaN limits, a NaN `u` gives `lo` as with
+/// `f64::max` (with a NaN limit the result is that NaN instead of the other operand, and of
+/// `u = ±0 = lo` the limit is taken). The smooth (4.45): [`Saturation::apply`](super::params::Saturation::apply).
+#[inline(always)]
+pub fn saturate(sat: super::params::Saturation, u: f64, lo: f64, hi: f64) -> f64 {
+    match sat {
+        super::params::Saturation::Hard => {
+            let a = if u > lo { u } else { lo };
+            if a < hi { a } else { hi }
+        }
+        smooth => smooth.apply(u, lo, hi),
+    }
+}
+
 /// Sums `m̄a` over the three masses for one input sample.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct MassSums {

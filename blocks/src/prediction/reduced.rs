@@ -13,7 +13,7 @@
 //! least one contact is closed (a moment can only be exerted through the ground; in flight the
 //! fall detection ends the prediction anyway).
 
-use super::eom::{Eom, MassSums, mechanical_energy, sin_cos};
+use super::eom::{Eom, MassSums, mechanical_energy, saturate, sin_cos};
 use super::input::{PlanarSample, PredictionInput};
 use super::integrate::{InputGrid, OdeSystem};
 use super::params::ModelParams;
@@ -54,7 +54,7 @@ impl ReducedModel {
     #[inline]
     pub fn stabilization_torque(&self, s: &PlanarSample, phi: f64, phid: f64) -> f64 {
         let t = s.t_id_nm + self.p.kp_nm_per_rad * (s.phi_d_rad - phi) - self.p.kd_nms_per_rad * phid;
-        self.p.saturation.apply(t, s.t_min_nm, s.t_max_nm)
+        saturate(self.p.saturation, t, s.t_min_nm, s.t_max_nm)
     }
 
     /// `M` and `h` of (4.23) at state `x`.
@@ -194,7 +194,7 @@ impl ReducedModel {
         if mask != 0 {
             // (4.20), as `stabilization_torque`.
             let t = r.t_id_nm + self.p.kp_nm_per_rad * (r.phi_d_rad - phi) - self.p.kd_nms_per_rad * phid;
-            lphi += self.p.saturation.apply(t, r.t_min_nm, r.t_max_nm);
+            lphi += saturate(self.p.saturation, t, r.t_min_nm, r.t_max_nm);
         }
         // (4.14) as `Eom::with_sin_cos`, then `Eom::accelerations`.
         let g = self.p.gravity_m_per_s2;
@@ -303,7 +303,7 @@ impl OdeSystem<4> for ReducedSystem<'_> {
     fn input_grid(&self) -> Option<InputGrid> {
         self.input.grid()
     }
-    #[inline]
+    #[inline(always)]
     fn eval_on_grid(&self, i: usize, _t_s: f64, x: &Vector4<f64>) -> (Vector4<f64>, u32) {
         match self.rows.get(i) {
             Some(r) => self.model.derivative_row(r, x),
