@@ -10,15 +10,159 @@
 //! Thesis value compared with: none — the two paths must give the same trajectories (to 1e-12
 //! relative, in fact bitwise) and the same reports.
 //!
+//! Also compared, bitwise: `predict` (compiled with AVX where the processor has it) against
+//! `predict_without_avx` (the baseline target), and both against [`reference_euler`], the
+//! explicit-Euler loop and fall monitor of `predict` as they were before the loop was
+//! streamlined (report counters in locals, `f64::min`/`max` replaced by comparisons, the
+//! monitor's common case first, the output time carried): the streamlined loop must take
+//! the same steps, push the same states and report the same.
+//!
 //! `cargo test -p gaitflow-blocks --test prediction_euler_grid -- --nocapture` prints counts.
 
 mod prediction_support;
 
+use gaitflow_blocks::prediction::integrate::predict_without_avx;
+use gaitflow_blocks::prediction::{FallCause, IntegratorSetup};
 use gaitflow_blocks::prediction::{
     FallCriteria, FullModel, Integrator, Lipm, LipmVariant, ModelParams, OdeSystem, Plane, PredictionInput, PredictionReport, ReducedModel,
     ReducedRows, Trajectory, init_full, init_reduced, predict,
 };
 use nalgebra::SVector;
+
+/// The fall monitor of `predict` before the streamlining (kept as the reference).
+struct RefMonitor {
+    crit: FallCriteria,
+    flight_since: Option<f64>,
+}
+
+impl RefMonitor {
+    fn check(&mut self, t: f64, phi: f64, mask: u32, finite: bool, r: &mut PredictionReport) -> bool {
+        r.max_abs_inclination_rad = r.max_abs_inclination_rad.max(phi.abs());
+        if r.fell {
+            return self.crit.stop_on_fall;
+        }
+        let cause = if !finite || !phi.is_finite() {
+            FallCause::Numerical
+        } else if phi.abs() > self.crit.max_abs_inclination_rad {
+            FallCause::Inclination
+        } else {
+            if mask != 0 {
+                self.flight_since = None;
+            } else if let Some(t1) = self.flight_since {
+                if t - t1 > self.crit.max_flight_s {
+                    return self.fall(FallCause::Flight, t, r);
+                }
+            } else {
+                self.flight_since = Some(t);
+            }
+            FallCause::None
+        };
+        if cause == FallCause::None { false } else { self.fall(cause, t, r) }
+    }
+
+    fn fall(&mut self, cause: FallCause, t: f64, r: &mut PredictionReport) -> bool {
+        r.fell = true;
+        r.cause = cause;
+        r.fall_time_s = t;
+        self.crit.stop_on_fall || cause == FallCause::Numerical
+    }
+}
+
+fn ref_finite<const N: usize>(y: &SVector<f64, N>) -> bool {
+    let mut s = 0.0;
+    for v in y.iter() {
+        s += 0.0 * *v;
+    }
+    s == 0.0
+}
+
+/// `predict` with `Integrator::Euler { dt_s: h }` as it was before the streamlining, on the
+/// general path (`eval(t, x)`; the index-based path equals it, tested above).
+#[allow(clippy::too_many_arguments)]
+fn reference_euler<const N: usize, S: OdeSystem<N>>(
+    sys: &S,
+    x0: SVector<f64, N>,
+    t0_s: f64,
+    horizon_s: f64,
+    h: f64,
+    fall: &FallCriteria,
+    out: &mut Trajectory<N>,
+) -> PredictionReport {
+    out.states.clear();
+    out.t0_s = t0_s;
+    let dt_out = if out.dt_s > 0.0 { out.dt_s } else { horizon_s.max(1e-6) };
+    out.dt_s = dt_out;
+    let n_out = (horizon_s / dt_out + 1e-9).floor() as usize;
+    let mut r = PredictionReport { min_step_s: f64::INFINITY, ..Default::default() };
+    let mut mon = RefMonitor { crit: *fall, flight_since: None };
+    let t_end = t0_s + horizon_s;
+    out.states.push(x0);
+    let (mut f0, mask) = sys.eval(t0_s, &x0);
+    r.evaluations = 1;
+    let mut stop = mon.check(t0_s, sys.inclination(t0_s, &x0), mask, ref_finite(&x0), &mut r);
+    let (mut t, mut y) = (t0_s, x0);
+    let n = (horizon_s / h - 1e-9).ceil().max(0.0) as usize;
+    if !stop {
+        let (out_t0, out_dt) = (out.t0_s, out.dt_s);
+        let mut next = 1usize;
+        let (mut k1f, mut next_f) = (1.0f64, 1.0f64);
+        for k in 0..n {
+            if k > 0 {
+                let (f, mask) = sys.eval(t, &y);
+                let phi = sys.inclination(t, &y);
+                f0 = f;
+                r.evaluations += 1;
+                if mon.check(t, phi, mask, ref_finite(&y), &mut r) {
+                    stop = true;
+                    break;
+                }
+            }
+            let t1 = (t0_s + k1f * h).min(t_end);
+            k1f += 1.0;
+            let hk = t1 - t;
+            let y1 = y + f0 * hk;
+            while next <= n_out && out_t0 + next_f * out_dt <= t1 + 1e-12 {
+                let tn = out_t0 + next_f * out_dt;
+                let yn = if (tn - t1).abs() < 1e-12 { y1 } else { y + (y1 - y) * ((tn - t) / hk).clamp(0.0, 1.0) };
+                out.states.push(yn);
+                next += 1;
+                next_f += 1.0;
+            }
+            r.steps += 1;
+            r.min_step_s = r.min_step_s.min(hk);
+            t = t1;
+            y = y1;
+        }
+        if !stop {
+            mon.check(t, sys.inclination(t, &y), 1, ref_finite(&y), &mut r);
+        }
+    }
+    r.end_time_s = t;
+    if !r.fell {
+        r.fall_time_s = t;
+    }
+    if !r.min_step_s.is_finite() {
+        r.min_step_s = 0.0;
+    }
+    out.report = r;
+    r
+}
+
+/// Bitwise equal trajectories and reports.
+fn assert_bitwise<const N: usize>(
+    label: &str,
+    what: &str,
+    a: &Trajectory<N>,
+    ra: &PredictionReport,
+    b: &Trajectory<N>,
+    rb: &PredictionReport,
+) {
+    assert_eq!(ra, rb, "{label}: reports differ ({what})");
+    assert_eq!(a.states.len(), b.states.len(), "{label}: lengths differ ({what})");
+    for (k, (u, v)) in a.states.iter().zip(&b.states).enumerate() {
+        assert!(u.iter().zip(v.iter()).all(|(p, q)| p.to_bits() == q.to_bits()), "{label}: state {k} differs ({what}): {u:?} vs {v:?}");
+    }
+}
 
 /// `S` without its input grid: `predict` takes the general path.
 struct General<'a, S>(&'a S);
@@ -62,6 +206,12 @@ impl Tally {
         assert_eq!(ra, rb, "{label}: reports differ");
         assert_eq!(a.states.len(), b.states.len(), "{label}: lengths differ");
         assert!(a.states.len() > 1, "{label}: empty prediction");
+        let mut c = Trajectory::<N>::new(dt_out, 1300);
+        let rc = predict_without_avx(sys, x0, t0, horizon, &integ, fall, &mut c);
+        assert_bitwise(label, "predict vs predict_without_avx", &a, &ra, &c, &rc);
+        let mut d = Trajectory::<N>::new(dt_out, 1300);
+        let rd = reference_euler(sys, x0, t0, horizon, h, fall, &mut d);
+        assert_bitwise(label, "predict vs the reference Euler loop", &a, &ra, &d, &rd);
         let scale = b.states.iter().map(|x| x.amax()).fold(0.0, f64::max).max(1e-300);
         for (k, (u, v)) in a.states.iter().zip(&b.states).enumerate() {
             let rel = (u - v).amax() / scale;
@@ -152,4 +302,105 @@ fn grid_euler_equals_the_general_path() {
         tally.runs, tally.fast, tally.states, tally.bitwise, tally.worst_rel
     );
     assert!(tally.fast >= tally.runs - 4, "the fast path must be taken on the grid: {} of {}", tally.fast, tally.runs);
+}
+
+/// The monitor's less common branches against the reference loop and the baseline-target
+/// build, bitwise: inclination limits of +∞ and NaN (the common-case test caps the limit at
+/// `f64::MAX`), no flight time (a fall at the first open step), a non-finite initial state,
+/// a state that becomes non-finite (an infinite initial rate), and large disturbances that
+/// fall, with and without stop at the fall.
+#[test]
+fn streamlined_euler_equals_the_reference_at_the_monitor_edges() {
+    let m = prediction_support::walking_in_place();
+    let p = ModelParams::for_plane(Plane::Sagittal);
+    let reduced = ReducedModel::new(p.clone()).unwrap_or_else(|e| panic!("{e}"));
+    let full = FullModel::new(p.clone()).unwrap_or_else(|e| panic!("{e}"));
+    let mut input = PredictionInput::default();
+    input.fill_from(&m, Plane::Sagittal, m.t0_s, 1.0, 3e-3, p.foot_length_m);
+    let mut rows = ReducedRows::default();
+    rows.fill(&reduced, &input);
+    let s0 = input.samples[0];
+    let t0 = input.t0_s;
+    let mut cases = 0;
+    let mut causes = std::collections::BTreeSet::new();
+    for stop_on_fall in [true, false] {
+        let crits = [
+            FallCriteria { stop_on_fall, ..Default::default() },
+            FallCriteria { max_abs_inclination_rad: f64::INFINITY, stop_on_fall, ..Default::default() },
+            FallCriteria { max_abs_inclination_rad: f64::NAN, stop_on_fall, ..Default::default() },
+            FallCriteria { max_flight_s: 0.0, stop_on_fall, ..Default::default() },
+            FallCriteria { max_abs_inclination_rad: 0.05, max_flight_s: 0.01, stop_on_fall },
+        ];
+        for fall in &crits {
+            for (phi0, phid0) in [(0.03, 0.1), (0.28, 1.5), (-0.1, -3.0), (f64::NAN, 0.0), (0.0, f64::INFINITY)] {
+                let (mut xr, _) = init_reduced(&reduced, &s0, if phi0.is_finite() { phi0 } else { 0.0 }, 0.0);
+                (xr[1], xr[3]) = (phi0, phid0);
+                let (mut xf, _) = init_full(&full, &s0, if phi0.is_finite() { phi0 } else { 0.0 }, 0.0);
+                (xf[1], xf[3]) = (phi0, phid0);
+                let label = format!("phi0 {phi0} phid0 {phid0} {fall:?}");
+                for (dt_out, what) in [(3e-3, "on grid"), (2e-3, "interpolated")] {
+                    let integ = Integrator::Euler { dt_s: 3e-3 };
+                    let sys = reduced.system_with_rows(&input, &rows);
+                    let (mut a, mut b, mut c) = (Trajectory::new(dt_out, 500), Trajectory::new(dt_out, 500), Trajectory::new(dt_out, 500));
+                    let ra = predict(&sys, xr, t0, 0.8, &integ, fall, &mut a);
+                    let rb = predict_without_avx(&sys, xr, t0, 0.8, &integ, fall, &mut b);
+                    let rc = reference_euler(&reduced.system(&input), xr, t0, 0.8, 3e-3, fall, &mut c);
+                    let l = format!("reduced rows {what} {label}");
+                    assert_bitwise(&l, "predict vs predict_without_avx", &a, &ra, &b, &rb);
+                    assert_bitwise(&l, "predict vs the reference Euler loop", &a, &ra, &c, &rc);
+                    causes.insert(format!("{:?}", ra.cause));
+                    cases += 1;
+                    let sys = full.system(&input);
+                    let (mut a, mut b, mut c) = (Trajectory::new(dt_out, 500), Trajectory::new(dt_out, 500), Trajectory::new(dt_out, 500));
+                    let ra = predict(&sys, xf, t0, 0.8, &integ, fall, &mut a);
+                    let rb = predict_without_avx(&sys, xf, t0, 0.8, &integ, fall, &mut b);
+                    let rc = reference_euler(&sys, xf, t0, 0.8, 3e-3, fall, &mut c);
+                    let l = format!("full {what} {label}");
+                    assert_bitwise(&l, "predict vs predict_without_avx", &a, &ra, &b, &rb);
+                    assert_bitwise(&l, "predict vs the reference Euler loop", &a, &ra, &c, &rc);
+                    causes.insert(format!("{:?}", ra.cause));
+                    cases += 1;
+                }
+            }
+        }
+    }
+    println!("{cases} monitor edge cases bitwise equal; fall causes seen: {causes:?}");
+    for c in ["None", "Inclination", "Flight", "Numerical"] {
+        assert!(causes.contains(c), "cause {c} not exercised: {causes:?}");
+    }
+}
+
+/// The adaptive RK23 setups of 4.3.5 through `predict` (AVX where present) and
+/// `predict_without_avx`: bitwise the same trajectories and reports.
+#[test]
+fn rk23_with_and_without_avx_are_bitwise_equal() {
+    let m = prediction_support::walking_in_place();
+    let mut n = 0;
+    for plane in [Plane::Sagittal, Plane::Lateral] {
+        let p = ModelParams::for_plane(plane);
+        let reduced = ReducedModel::new(p.clone()).unwrap_or_else(|e| panic!("{e}"));
+        let full = FullModel::new(p.clone()).unwrap_or_else(|e| panic!("{e}"));
+        let mut input = PredictionInput::default();
+        input.fill_from(&m, plane, m.t0_s, 1.0, 1e-3, p.foot_length_m);
+        let s0 = input.samples[0];
+        for setup in [IntegratorSetup::Ode23Fine, IntegratorSetup::Ode23Coarse] {
+            let integ = setup.integrator();
+            for (phi0, phid0) in [(0.03, 0.1), (0.25, 1.0)] {
+                let fall = FallCriteria::default();
+                let label = format!("{plane:?} {} phi0 {phi0} phid0 {phid0}", setup.name());
+                let (xr, _) = init_reduced(&reduced, &s0, phi0, phid0);
+                let (mut a, mut b) = (Trajectory::new(3e-3, 400), Trajectory::new(3e-3, 400));
+                let ra = predict(&reduced.system(&input), xr, input.t0_s, 0.8, &integ, &fall, &mut a);
+                let rb = predict_without_avx(&reduced.system(&input), xr, input.t0_s, 0.8, &integ, &fall, &mut b);
+                assert_bitwise(&format!("reduced {label}"), "predict vs predict_without_avx", &a, &ra, &b, &rb);
+                let (xf, _) = init_full(&full, &s0, phi0, phid0);
+                let (mut a, mut b) = (Trajectory::new(3e-3, 400), Trajectory::new(3e-3, 400));
+                let ra = predict(&full.system(&input), xf, input.t0_s, 0.8, &integ, &fall, &mut a);
+                let rb = predict_without_avx(&full.system(&input), xf, input.t0_s, 0.8, &integ, &fall, &mut b);
+                assert_bitwise(&format!("full {label}"), "predict vs predict_without_avx", &a, &ra, &b, &rb);
+                n += 2;
+            }
+        }
+    }
+    println!("{n} RK23 predictions bitwise equal with and without AVX");
 }

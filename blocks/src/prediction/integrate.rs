@@ -247,6 +247,25 @@ impl Monitor {
         if cause == FallCause::None { false } else { self.fall(cause, t, r) }
     }
 
+    /// [`check`](Self::check) with the common case of the Euler loop first: not fallen, the
+    /// state finite, `|φ| ≤ lim` (`lim` = the inclination limit capped at `f64::MAX`, so that
+    /// the test also rejects an infinite or NaN `φ`, as `check` does) and a contact closed;
+    /// then `check` only resets the flight timer. Otherwise `check` itself. The largest `|φ|`
+    /// is kept by a comparison: `f64::max` for a maximum that is never NaN (it starts at 0 and
+    /// a NaN `|φ|` compares false), without the NaN handling `f64::max` compiles to.
+    #[inline(always)]
+    fn check_common(&mut self, lim: f64, t: f64, phi: f64, mask: u32, finite: bool, r: &mut PredictionReport) -> bool {
+        let a = phi.abs();
+        if a > r.max_abs_inclination_rad {
+            r.max_abs_inclination_rad = a;
+        }
+        if !r.fell && finite && a <= lim && mask != 0 {
+            self.flight_since = None;
+            return false;
+        }
+        self.check(t, phi, mask, finite, r)
+    }
+
     fn fall(&mut self, cause: FallCause, t: f64, r: &mut PredictionReport) -> bool {
         r.fell = true;
         r.cause = cause;
@@ -256,14 +275,80 @@ impl Monitor {
 }
 
 /// All entries finite, without a branch per entry: `0 · v` is ±0 for a finite `v` and NaN for
-/// ±∞ and NaN, so the sum is 0 exactly when every entry is finite.
+/// ±∞ and NaN, so the sum is 0 exactly when every entry is finite. Summed in two interleaved
+/// halves (even and odd entries, a packed pair on SSE2) from `−0`, the neutral element of
+/// the addition (`−0 + v = v`, folded away).
 #[inline]
 fn finite<const N: usize>(y: &SVector<f64, N>) -> bool {
-    let mut s = 0.0;
-    for v in y.iter() {
-        s += 0.0 * *v;
+    let (mut a, mut b) = (-0.0f64, -0.0f64);
+    for (i, v) in y.iter().enumerate() {
+        if i % 2 == 0 {
+            a += 0.0 * *v;
+        } else {
+            b += 0.0 * *v;
+        }
     }
-    s == 0.0
+    a + b == 0.0
+}
+
+/// `y + (y1 − y) · clamp(dt / h, 0, 1)`: an output point inside an Euler step. Out of line
+/// (the output grid is usually the integration grid), so that `y1 − y` is not computed at
+/// every step ahead of the test that skips it.
+#[cold]
+#[inline(never)]
+fn interpolate<const N: usize>(y: &SVector<f64, N>, y1: &SVector<f64, N>, dt: f64, h: f64) -> SVector<f64, N> {
+    y + (y1 - y) * (dt / h).clamp(0.0, 1.0)
+}
+
+/// The right-hand side at the start of Euler step `k ≥ 1` at time `t`: `f(t, y)`, the contact
+/// mask and `φ` ([`Euler::run`]). A trait with `#[inline(always)]` methods rather than a
+/// closure, so that it is inlined into the AVX-compiled integration ([`predict`]).
+trait StepRhs<const N: usize> {
+    fn at(&mut self, k: usize, t: f64, y: &SVector<f64, N>) -> (SVector<f64, N>, u32, f64);
+}
+
+/// The input looked up by time: `eval`, `inclination`.
+struct ByTime<'a, S>(&'a S);
+
+impl<const N: usize, S: OdeSystem<N>> StepRhs<N> for ByTime<'_, S> {
+    #[inline(always)]
+    fn at(&mut self, _k: usize, t: f64, y: &SVector<f64, N>) -> (SVector<f64, N>, u32, f64) {
+        let (f, m) = self.0.eval(t, y);
+        (f, m, self.0.inclination(t, y))
+    }
+}
+
+/// Index-based: step `k` starts on grid point `j0 + k`, held at the grid's ends
+/// (`0..=last`), as `eval` holds the first/last sample.
+struct OnGrid<'a, S> {
+    sys: &'a S,
+    j0: i64,
+    last: i64,
+}
+
+impl<const N: usize, S: OdeSystem<N>> StepRhs<N> for OnGrid<'_, S> {
+    #[inline(always)]
+    fn at(&mut self, k: usize, t: f64, y: &SVector<f64, N>) -> (SVector<f64, N>, u32, f64) {
+        let i = (self.j0 + k as i64).clamp(0, self.last) as usize;
+        let (f, m) = self.sys.eval_on_grid(i, t, y);
+        (f, m, self.sys.inclination_on_grid(i, t, y))
+    }
+}
+
+/// [`OnGrid`] when every step `k < n` starts inside the grid (`0 ≤ j0` and `j0 + n ≤ len`):
+/// the clamp is the identity, grid point `j0 + k`.
+struct InsideGrid<'a, S> {
+    sys: &'a S,
+    j0: usize,
+}
+
+impl<const N: usize, S: OdeSystem<N>> StepRhs<N> for InsideGrid<'_, S> {
+    #[inline(always)]
+    fn at(&mut self, k: usize, t: f64, y: &SVector<f64, N>) -> (SVector<f64, N>, u32, f64) {
+        let i = self.j0 + k;
+        let (f, m) = self.sys.eval_on_grid(i, t, y);
+        (f, m, self.sys.inclination_on_grid(i, t, y))
+    }
 }
 
 /// The state of the fixed-step explicit Euler loop of [`predict`].
@@ -287,13 +372,7 @@ impl<const N: usize> Euler<N> {
     /// Runs the steps; `eval(k, t, y)` returns `f(t, y)`, the contact mask and `φ` at the start
     /// of step `k ≥ 1` (step 0 uses the `f0` evaluated by the caller).
     #[inline(always)]
-    fn run(
-        &mut self,
-        mon: &mut Monitor,
-        r: &mut PredictionReport,
-        out: &mut Trajectory<N>,
-        mut eval: impl FnMut(usize, f64, &SVector<f64, N>) -> (SVector<f64, N>, u32, f64),
-    ) {
+    fn run(&mut self, mon: &mut Monitor, r: &mut PredictionReport, out: &mut Trajectory<N>, mut eval: impl StepRhs<N>) {
         if self.stop {
             return;
         }
@@ -301,38 +380,56 @@ impl<const N: usize> Euler<N> {
         let (mut t, mut y, mut f0) = (self.t, self.y, self.f0);
         let mut next = self.next;
         let (out_t0, out_dt) = (out.t0_s, out.dt_s);
+        let lim = mon.crit.max_abs_inclination_rad.min(f64::MAX);
+        // The smallest step in a local (the monitor does not read it), written back at the end
+        // with the step and evaluation counts, which follow from the step the loop ended at.
+        let mut min_step = r.min_step_s;
+        let mut k_end = self.n;
         // `k + 1` and `next` as f64, counted in f64 (exact below 2⁵³): the same values as
         // `as f64` of the integers, without the multi-instruction u64 → f64 conversion.
         let mut k1f = 1.0f64;
         let mut next_f = next as f64;
+        // `out.time(next)`, as there, carried: recomputed when `next` moves.
+        let mut tn = out_t0 + next_f * out_dt;
         for k in 0..self.n {
             if k > 0 {
-                let (f, mask, phi) = eval(k, t, &y);
+                let (f, mask, phi) = eval.at(k, t, &y);
                 f0 = f;
-                r.evaluations += 1;
-                if mon.check(t, phi, mask, finite(&y), r) {
+                if mon.check_common(lim, t, phi, mask, finite(&y), r) {
                     self.stop = true;
+                    k_end = k;
                     break;
                 }
             }
-            let t1 = (t0_s + k1f * h).min(t_end);
+            // `(t0 + (k + 1) h).min(t_end)` and `min_step.min(hk)` by comparisons that yield
+            // the other operand when `ta` resp. `hk` is NaN, as `f64::min` does (`t_end` is NaN
+            // only with `t0_s`, `min_step` starts at +∞ and stays a number), without the NaN
+            // handling `f64::min` compiles to.
+            let ta = t0_s + k1f * h;
+            let t1 = if ta < t_end { ta } else { t_end };
             k1f += 1.0;
             let hk = t1 - t;
             let y1 = y + f0 * hk;
-            // `out.time(next)`, as there.
-            while next <= self.n_out && out_t0 + next_f * out_dt <= t1 + 1e-12 {
-                let tn = out_t0 + next_f * out_dt;
+            while tn <= t1 + 1e-12 && next <= self.n_out {
                 // Output grid = integration grid: no interpolation.
-                let yn = if (tn - t1).abs() < 1e-12 { y1 } else { y + (y1 - y) * ((tn - t) / hk).clamp(0.0, 1.0) };
+                let yn = if (tn - t1).abs() < 1e-12 { y1 } else { interpolate(&y, &y1, tn - t, hk) };
                 out.states.push(yn);
                 next += 1;
                 next_f += 1.0;
+                tn = out_t0 + next_f * out_dt;
             }
-            r.steps += 1;
-            r.min_step_s = r.min_step_s.min(hk);
+            if hk < min_step {
+                min_step = hk;
+            }
             t = t1;
             y = y1;
         }
+        // Steps `0..k_end` were taken; evaluations at the starts of steps `1..=k_end` (a stop
+        // at step `k_end` evaluated there) or `1..n` (all steps taken).
+        let evaluations = if self.stop { k_end } else { k_end.saturating_sub(1) };
+        r.steps += k_end as u32;
+        r.evaluations += evaluations as u32;
+        r.min_step_s = min_step;
         (self.t, self.y, self.f0, self.next) = (t, y, f0, next);
     }
 }
@@ -340,7 +437,61 @@ impl<const N: usize> Euler<N> {
 /// Integrates `sys` from `x0` at `t0_s` over `horizon_s` with `integ`, writing the states on
 /// `out`'s grid (`out.dt_s`, set by the caller; `out.states` is cleared first) and returning
 /// the report (also stored in `out.report`).
+///
+/// On x86-64 processors with AVX the integration (with the model's right-hand side inlined
+/// into it) is compiled with AVX: the same IEEE operations in the same order (Rust never
+/// contracts a multiply and an add into a fused multiply-add), so bitwise the results of
+/// [`predict_without_avx`] (`blocks/tests/prediction_euler_grid.rs`); the three-operand VEX
+/// forms save the register copies of the two-operand SSE2 forms of the baseline target.
 pub fn predict<const N: usize, S: OdeSystem<N>>(
+    sys: &S,
+    x0: SVector<f64, N>,
+    t0_s: f64,
+    horizon_s: f64,
+    integ: &Integrator,
+    fall: &FallCriteria,
+    out: &mut Trajectory<N>,
+) -> PredictionReport {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx") {
+        // SAFETY: the processor has AVX (checked just above).
+        return unsafe { predict_avx(sys, x0, t0_s, horizon_s, integ, fall, out) };
+    }
+    predict_body(sys, x0, t0_s, horizon_s, integ, fall, out)
+}
+
+/// [`predict`] compiled for the baseline target only (no AVX): the reference its AVX path is
+/// tested against.
+#[doc(hidden)]
+pub fn predict_without_avx<const N: usize, S: OdeSystem<N>>(
+    sys: &S,
+    x0: SVector<f64, N>,
+    t0_s: f64,
+    horizon_s: f64,
+    integ: &Integrator,
+    fall: &FallCriteria,
+    out: &mut Trajectory<N>,
+) -> PredictionReport {
+    predict_body(sys, x0, t0_s, horizon_s, integ, fall, out)
+}
+
+/// [`predict_body`] compiled with AVX.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+fn predict_avx<const N: usize, S: OdeSystem<N>>(
+    sys: &S,
+    x0: SVector<f64, N>,
+    t0_s: f64,
+    horizon_s: f64,
+    integ: &Integrator,
+    fall: &FallCriteria,
+    out: &mut Trajectory<N>,
+) -> PredictionReport {
+    predict_body(sys, x0, t0_s, horizon_s, integ, fall, out)
+}
+
+#[inline(always)]
+fn predict_body<const N: usize, S: OdeSystem<N>>(
     sys: &S,
     x0: SVector<f64, N>,
     t0_s: f64,
@@ -374,18 +525,12 @@ pub fn predict<const N: usize, S: OdeSystem<N>>(
                 // the grid's ends, as `eval` holds the first/last sample), so the input lookup
                 // is indexing; everything else is the general loop below, operation for
                 // operation, so the results are bitwise the same.
-                Some((g, j0)) => {
-                    let last = (g.len - 1) as i64;
-                    e.run(&mut mon, &mut r, out, |k, t, y| {
-                        let i = (j0 + k as i64).clamp(0, last) as usize;
-                        let (f, m) = sys.eval_on_grid(i, t, y);
-                        (f, m, sys.inclination_on_grid(i, t, y))
-                    })
+                // All steps inside the grid (the usual case): no clamping.
+                Some((g, j0)) if j0 >= 0 && (j0 as usize).checked_add(e.n).is_some_and(|end| end <= g.len) => {
+                    e.run(&mut mon, &mut r, out, InsideGrid { sys, j0: j0 as usize })
                 }
-                None => e.run(&mut mon, &mut r, out, |_, t, y| {
-                    let (f, m) = sys.eval(t, y);
-                    (f, m, sys.inclination(t, y))
-                }),
+                Some((g, j0)) => e.run(&mut mon, &mut r, out, OnGrid { sys, j0, last: (g.len - 1) as i64 }),
+                None => e.run(&mut mon, &mut r, out, ByTime(sys)),
             }
             (t, y) = (e.t, e.y);
             if !e.stop {
