@@ -36,6 +36,7 @@
 
 use gaitflow_blocks::prediction::spatial::{
     SpatialGrid, SpatialInput, SpatialModel, SpatialMotion, SpatialParams, SpatialState, WallContact, a_it, euler_step, integrate_euler,
+    integrate_euler_without_avx,
 };
 use gaitflow_blocks::signals::{Kin3, MotionSample};
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
@@ -757,6 +758,10 @@ fn grid_rows_equal_the_row_per_step() {
             integrate_euler(&m2, t0, z0, &|t: f64| grid.input_at(t), step, n, |_, _, z| b.push(bits(z)));
             assert_eq!(a.len(), n + 1);
             assert_eq!(a, b, "t0 {t0} step {step} other masses {other_masses}");
+            // The AVX build of the loop (where the processor has it) against the baseline one.
+            let mut d = Vec::new();
+            integrate_euler_without_avx(&m2, t0, z0, &grid, step, n, |_, _, z| d.push(bits(z)));
+            assert_eq!(a, d, "t0 {t0} step {step} other masses {other_masses}: with vs without AVX");
             if on_grid {
                 integrate_euler(&m2, t0, z0, &held, step, n, |_, _, z| c.push(bits(z)));
                 assert_eq!(a, c, "t0 {t0}: grid vs closure");
@@ -795,4 +800,47 @@ fn grid_from_a_planned_motion() {
     let (a, b) = (&grid.inputs()[10], &grid.inputs()[11]);
     assert!(mid.body.p.z > a.body.p.z.min(b.body.p.z) - 1e-9 && mid.body.p.z < a.body.p.z.max(b.body.p.z) + 1e-9);
     assert_eq!(grid.input_at(t0 + 10.0 * dt), *a);
+}
+
+/// The walking-in-place planned motion on the 3 ms grid (the `spatial3w` case of
+/// `benches/prediction.rs`) and per step by a closure: `integrate_euler` (AVX where present)
+/// and `integrate_euler_without_avx` give bitwise the same states; and `SpatialState::
+/// is_finite` is false exactly when an entry is ±∞ or NaN.
+#[test]
+fn walking_with_and_without_avx_are_bitwise_equal() {
+    let m = prediction_support::walking_in_place();
+    let model = SpatialModel::default();
+    let bits = |s: &SpatialState| [s.q.x, s.q.y, s.q.z, s.qd.x, s.qd.y, s.qd.z].map(f64::to_bits);
+    let mut walk = SpatialGrid::with_capacity(300);
+    walk.fill_from(&model, &m, m.t0_s, 0.8, 3e-3);
+    let mut compared = 0;
+    for (phi, phid) in [([0.03, 0.02], [0.1, -0.1]), ([0.0, 0.0], [0.0, 0.0]), ([0.2, -0.1], [1.0, 0.5])] {
+        let z = model.equilibrium_height(phi[0], phi[1], &walk.inputs()[0]).expect("a foot touches");
+        let z0 = SpatialState { q: Vector3::new(phi[0], phi[1], z), qd: Vector3::new(phid[0], phid[1], 0.0) };
+        let (mut a, mut b, mut c, mut d) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        integrate_euler(&model, m.t0_s, z0, &walk, 3e-3, 267, |_, _, z| a.push(bits(z)));
+        integrate_euler_without_avx(&model, m.t0_s, z0, &walk, 3e-3, 267, |_, _, z| b.push(bits(z)));
+        let per_step = |t: f64| walk.input_at(t);
+        integrate_euler(&model, m.t0_s, z0, &per_step, 3e-3, 267, |_, _, z| c.push(bits(z)));
+        integrate_euler_without_avx(&model, m.t0_s, z0, &per_step, 3e-3, 267, |_, _, z| d.push(bits(z)));
+        assert_eq!(a.len(), 268);
+        assert_eq!(a, b, "phi {phi:?}: grid, with vs without AVX");
+        assert_eq!(a, c, "phi {phi:?}: grid vs per step");
+        assert_eq!(c, d, "phi {phi:?}: per step, with vs without AVX");
+        compared += a.len();
+    }
+    let z = SpatialState { q: Vector3::new(0.1, -0.2, 0.3), qd: Vector3::new(-1.0, 2.0, -3.0) };
+    assert!(z.is_finite());
+    for i in 0..6 {
+        for v in [f64::INFINITY, f64::NEG_INFINITY, f64::NAN] {
+            let mut w = z;
+            if i < 3 {
+                w.q[i] = v
+            } else {
+                w.qd[i - 3] = v
+            }
+            assert!(!w.is_finite(), "entry {i} = {v}");
+        }
+    }
+    println!("walking in place: {compared} states bitwise equal with and without AVX");
 }

@@ -150,11 +150,12 @@ impl SpatialState {
         SpatialState { q: self.q + d.q * h, qd: self.qd + d.qd * h }
     }
 
-    /// All entries finite (branch-free: `0 · v` is ±0 for a finite `v`, NaN otherwise).
+    /// All entries finite (branch-free: `0 · v` is ±0 for a finite `v`, NaN otherwise; summed
+    /// as `q + q̇` entry by entry, three packable sums, then across).
     #[inline]
     pub fn is_finite(&self) -> bool {
-        let s = 0.0 * self.q.x + 0.0 * self.q.y + 0.0 * self.q.z + 0.0 * self.qd.x + 0.0 * self.qd.y + 0.0 * self.qd.z;
-        s == 0.0
+        let (a, b, c) = (0.0 * self.q.x + 0.0 * self.qd.x, 0.0 * self.q.y + 0.0 * self.qd.y, 0.0 * self.q.z + 0.0 * self.qd.z);
+        (a + b) + c == 0.0
     }
 }
 
@@ -882,7 +883,61 @@ pub fn euler_step<M: SpatialMotion + ?Sized>(model: &SpatialModel, t: f64, z: &S
 /// `j0 + k` (held at the grid's ends) instead of computing the row from the input: the same
 /// operations on the same row as [`SpatialModel::rhs`] at the grid times, so bitwise the same
 /// states (`blocks/tests/prediction_spatial.rs`).
+///
+/// On x86-64 processors with AVX the loop (with the right-hand side inlined) is compiled with
+/// AVX: the same IEEE operations in the same order (no fused multiply-add: Rust never
+/// contracts), so bitwise the states of [`integrate_euler_without_avx`]
+/// (`blocks/tests/prediction_spatial.rs`); the three-operand VEX forms save the register
+/// copies of the two-operand SSE2 forms of the baseline target.
 pub fn integrate_euler<M: SpatialMotion + ?Sized>(
+    model: &SpatialModel,
+    t0: f64,
+    z0: SpatialState,
+    motion: &M,
+    dt: f64,
+    n: usize,
+    observe: impl FnMut(usize, f64, &SpatialState),
+) -> SpatialState {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx") {
+        // SAFETY: the processor has AVX (checked just above).
+        return unsafe { integrate_euler_avx(model, t0, z0, motion, dt, n, observe) };
+    }
+    integrate_euler_body(model, t0, z0, motion, dt, n, observe)
+}
+
+/// [`integrate_euler`] compiled for the baseline target only (no AVX): the reference its AVX
+/// path is tested against.
+#[doc(hidden)]
+pub fn integrate_euler_without_avx<M: SpatialMotion + ?Sized>(
+    model: &SpatialModel,
+    t0: f64,
+    z0: SpatialState,
+    motion: &M,
+    dt: f64,
+    n: usize,
+    observe: impl FnMut(usize, f64, &SpatialState),
+) -> SpatialState {
+    integrate_euler_body(model, t0, z0, motion, dt, n, observe)
+}
+
+/// [`integrate_euler_body`] compiled with AVX.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+fn integrate_euler_avx<M: SpatialMotion + ?Sized>(
+    model: &SpatialModel,
+    t0: f64,
+    z0: SpatialState,
+    motion: &M,
+    dt: f64,
+    n: usize,
+    observe: impl FnMut(usize, f64, &SpatialState),
+) -> SpatialState {
+    integrate_euler_body(model, t0, z0, motion, dt, n, observe)
+}
+
+#[inline(always)]
+fn integrate_euler_body<M: SpatialMotion + ?Sized>(
     model: &SpatialModel,
     t0: f64,
     z0: SpatialState,
