@@ -389,6 +389,56 @@ impl TaskRows {
         VT::from(y)
     }
 
+    /// `(L Lᵀ)⁻¹ b_k` for `K` right-hand sides in one sweep over `L`. Every column goes
+    /// through exactly the operations of [`Self::solve`] in the same order, so the results are
+    /// bitwise those of `K` calls of `solve`; sharing the sweep lets the `K` independent
+    /// substitution chains (each row waits for its division) overlap, and reads `L` once.
+    fn solve_many<const K: usize>(&self, b: [&VT; K]) -> [VT; K] {
+        let mut y = [[0.0; NT]; K];
+        for i in 0..NT {
+            let (li, d) = (&self.l[i][..i], self.l[i][i]);
+            for k in 0..K {
+                y[k][i] = (b[k][i] - dot(li, &y[k][..i])) / d;
+            }
+        }
+        for i in (0..NT).rev() {
+            let (li, d) = (&self.l[i][..i], self.l[i][i]);
+            for yk in y.iter_mut() {
+                let x = yk[i] / d;
+                yk[i] = x;
+                for (ym, lm) in yk[..i].iter_mut().zip(li) {
+                    *ym -= lm * x;
+                }
+            }
+        }
+        y.map(VT::from)
+    }
+
+    /// `(J W⁻¹)ᵀ y_k` for `K` vectors in one pass over `J W⁻¹`, each column with exactly the
+    /// operations of [`Self::jw_t`] in the same order (bitwise equal).
+    fn jw_t_many<const K: usize>(&self, y: [&VT; K]) -> [VV; K] {
+        let mut out = [[0.0; NP]; K];
+        for i in 0..NG {
+            for (o, yk) in out.iter_mut().zip(&y) {
+                let yi = yk[i];
+                for (o, w) in o.iter_mut().zip(&self.jw[i]) {
+                    *o += w * yi;
+                }
+            }
+        }
+        for (o, yk) in out.iter_mut().zip(&y) {
+            for i in 15..18 {
+                for c in 0..3 {
+                    o[c] += self.jw[i][c] * yk[i];
+                }
+            }
+            for (u, &c) in self.unit.iter().enumerate() {
+                o[c] += self.jw[18 + u][c] * yk[18 + u];
+            }
+        }
+        out.map(|o| VV::from_fn(|c, _| o[c]))
+    }
+
     /// `W⁻¹ Jᵀ y = (J W⁻¹)ᵀ y`.
     fn jw_t(&self, y: &VT) -> VV {
         let mut out = [0.0; NP];
@@ -472,6 +522,9 @@ pub struct InverseKinematics {
     tol: f64,
     max_step: f64,
     initialized: bool,
+    /// `kin` and `foot_pose` hold the forward kinematics of `self.q` (the last one of the
+    /// previous tick, which the next tick starts from; cleared whenever `q` changes).
+    fk_current: bool,
     status: IkStatus,
     cog: Vector3<f64>,
     cog_vel: Vector3<f64>,
@@ -583,6 +636,7 @@ impl InverseKinematics {
             tol: p.tolerance,
             max_step: p.max_step_rad,
             initialized: false,
+            fk_current: false,
             status: IkStatus::default(),
             cog: Vector3::zeros(),
             cog_vel: Vector3::zeros(),
@@ -611,6 +665,7 @@ impl InverseKinematics {
         copy_config(&mut self.q, q);
         copy_config(&mut self.good, q);
         self.initialized = true;
+        self.fk_current = false;
         Ok(())
     }
 
@@ -622,6 +677,7 @@ impl InverseKinematics {
         copy_config(&mut self.good, &self.q);
         self.qdot.fill(0.0);
         self.initialized = false;
+        self.fk_current = false;
         self.status = IkStatus::default();
     }
 
@@ -814,6 +870,7 @@ impl InverseKinematics {
     }
 
     fn apply(&mut self, dnu: &VV) -> bool {
+        self.fk_current = false;
         let m = dnu.amax();
         let s = if m > self.max_step { self.max_step / m } else { 1.0 };
         self.dnu.copy_from_slice(dnu.as_slice());
@@ -835,6 +892,7 @@ impl InverseKinematics {
     }
 
     fn hold(&mut self) {
+        self.fk_current = false;
         copy_config(&mut self.q, &self.good);
         self.qdot.fill(0.0);
         self.cog_vel = Vector3::zeros();
@@ -876,12 +934,18 @@ impl InverseKinematics {
             self.kin.update_bodies(&self.model, &self.q).map_err(|_| "forward kinematics failed")?;
             self.q.base_position += t.cog_m - self.kin.com();
             self.q.base_orientation = nalgebra::UnitQuaternion::from_rotation_matrix(&rd[2]);
+            self.fk_current = false;
         }
         let iters = if first { self.init_iter } else { self.max_iter };
         let mut e = VT::zeros();
         let mut it = 0;
         loop {
-            self.forward_kinematics()?;
+            // The first forward kinematics of a tick is the last one of the previous tick
+            // when `q` has not changed since (the same function of the same `q`: bitwise).
+            if !self.fk_current {
+                self.forward_kinematics()?;
+                self.fk_current = true;
+            }
             self.task_error(t, &rd, &mut e);
             let en = e.norm();
             if !en.is_finite() {
@@ -896,22 +960,34 @@ impl InverseKinematics {
             self.status.sigma_min = sigma;
             self.status.damped |= damped;
             let rows = &*self.rows;
-            let mut dnu: VV = rows.jw_t(&rows.solve(&e));
-            if it == 0 {
-                // Null-space term of (3.5): −α t_c W⁻¹ ∂H/∂qᵀ, projected by (E − J# J).
-                let mut z = VV::zeros();
-                if self.alpha > 0.0 && !first {
+            let dnu = if it == 0 {
+                // The three right-hand sides of this factorisation share one sweep
+                // (`solve_many`, bitwise the same as three solves): the task step J# e, the
+                // null-space term of (3.5) −α t_c W⁻¹ ∂H/∂qᵀ projected by (E − J# J), and
+                // q̇_d = J# ẇ_mod + z / t_c.
+                let wd = Self::task_rate(w);
+                let (mut dnu, z, qdot) = if self.alpha > 0.0 && !first {
+                    let mut z = VV::zeros();
                     for k in 0..NJ {
                         z[6 + k] = -self.alpha * dt_s * self.winv[6 + k] * self.grad_h(k, self.q.joints[k]);
                     }
                     let jz: VT = rows.j_mul(&z);
-                    z -= rows.jw_t(&rows.solve(&jz));
-                }
+                    let [ye, yz, yw] = rows.solve_many([&e, &jz, &wd]);
+                    let [de, dz, dw] = rows.jw_t_many([&ye, &yz, &yw]);
+                    z -= dz;
+                    (de, z, dw)
+                } else {
+                    let [ye, yw] = rows.solve_many([&e, &wd]);
+                    let [de, dw] = rows.jw_t_many([&ye, &yw]);
+                    (de, VV::zeros(), dw)
+                };
                 dnu += z;
-                let wd = Self::task_rate(w);
-                self.qdot = rows.jw_t(&rows.solve(&wd)) + z / dt_s;
+                self.qdot = qdot + z / dt_s;
                 self.cog_vel = rows.cog_rows(&self.qdot);
-            }
+                dnu
+            } else {
+                rows.jw_t(&rows.solve(&e))
+            };
             if !self.apply(&dnu) {
                 return Err("integration failed");
             }
@@ -998,5 +1074,111 @@ impl Block for InverseKinematicsBlock {
 
     fn reset(&mut self) {
         self.alg.reset();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::test_util::{Rng, lola, random_configuration};
+
+    /// `solve_many` and `jw_t_many` (the batched paths of a tick) are bitwise the single
+    /// `solve` / `jw_t` they replace, on real factorisations of `J W⁻¹ Jᵀ` (plain and damped).
+    #[test]
+    fn batched_solves_are_bitwise_the_single_ones() {
+        let mut weights = BTreeMap::new();
+        weights.insert("pelvis_rot".to_string(), 4.0);
+        weights.insert("l_knee".to_string(), 0.3);
+        let p = IkParams { joint_weights: weights, base_weight: 2.0, ..IkParams::default() };
+        let mut ik = InverseKinematics::new(lola(), &p).expect("ik");
+        let mut rng = Rng::new(71);
+        let mut checked = 0;
+        for case in 0..12 {
+            let q = random_configuration(ik.model(), &mut rng);
+            copy_config(&mut ik.q, &q);
+            ik.forward_kinematics().expect("fk");
+            ik.jacobian().expect("jacobian");
+            ik.rows.gram();
+            if !ik.rows.cholesky(if case % 2 == 0 { 0.0 } else { 1e-3 }) {
+                continue;
+            }
+            let b: [VT; 3] = std::array::from_fn(|_| VT::from_fn(|_, _| rng.uniform(-1.0, 1.0)));
+            let rows = &*ik.rows;
+            let many = rows.solve_many([&b[0], &b[1], &b[2]]);
+            let two = rows.solve_many([&b[2], &b[0]]);
+            for k in 0..3 {
+                assert_eq!(many[k], rows.solve(&b[k]), "case {case}, column {k}");
+            }
+            assert_eq!(two, [many[2], many[0]]);
+            let t = rows.jw_t_many([&many[0], &many[1], &many[2]]);
+            for k in 0..3 {
+                assert_eq!(t[k], rows.jw_t(&many[k]), "case {case}, column {k}");
+            }
+            checked += 1;
+        }
+        assert!(checked >= 10, "only {checked} positive definite cases");
+    }
+
+    /// The task of the current forward kinematics of `ik` (its own `q`).
+    fn own_task(ik: &mut InverseKinematics) -> TaskSpaceSample {
+        ik.forward_kinematics().expect("fk");
+        let c = ik.kin.com();
+        let rb = *ik.kin.body_rotation(BodyId::BASE);
+        let mut w = TaskSpaceSample { valid: true, ..Default::default() };
+        for i in 0..2 {
+            w.pos.foot_rel_cog_m[i] = ik.foot_pose[i].translation.vector - c;
+            let rel = rb.transpose() * ik.foot_pose[i].rotation.to_rotation_matrix().into_inner();
+            let (r, p, y) = Rotation3::from_matrix_unchecked(rel).euler_angles();
+            w.pos.foot_orient_rad[i] = Vector3::new(r, p, y);
+        }
+        w.pos.cog_m = c;
+        w.pos.body_orient_rad = body_angles(&rb);
+        w.pos.toe_rad = [ik.q.joints[ik.toe[0]], ik.q.joints[ik.toe[1]]];
+        w.pos.pan_tilt_rad = [ik.q.joints[ik.pan_tilt[0]], ik.q.joints[ik.pan_tilt[1]]];
+        w
+    }
+
+    /// Starting a tick from the previous tick's last forward kinematics (`fk_current`) gives
+    /// bitwise the results of recomputing it, through a fault (held `q_d`) and a reset.
+    #[test]
+    fn reused_forward_kinematics_is_bitwise_a_fresh_one() {
+        for iterations in [1, 2] {
+            let p = IkParams { max_iterations: iterations, ..IkParams::default() };
+            let mut reuse = InverseKinematics::new(lola(), &p).expect("ik");
+            let mut fresh = reuse.clone();
+            let w0 = own_task(&mut reuse);
+            let mut reused = 0;
+            for k in 0..600 {
+                let t = k as f64 * 1e-3;
+                let om = std::f64::consts::TAU * 1.5;
+                let mut w = w0;
+                w.time_s = t;
+                let d = Vector3::new(0.01 * (om * t).sin(), 0.03 * (om * t).sin(), 0.01 * (2.0 * om * t).cos());
+                let dv = Vector3::new(0.01 * om * (om * t).cos(), 0.03 * om * (om * t).cos(), -0.02 * om * (2.0 * om * t).sin());
+                w.pos.cog_m += d;
+                w.vel.cog_m += dv;
+                for i in 0..2 {
+                    w.pos.foot_rel_cog_m[i] -= d;
+                    w.vel.foot_rel_cog_m[i] -= dv;
+                }
+                w.pos.body_orient_rad.z = 0.1 * (om * t).sin();
+                w.vel.body_orient_rad.z = 0.1 * om * (om * t).cos();
+                if k == 200 {
+                    w.pos.cog_m.x = f64::NAN;
+                }
+                if k == 400 {
+                    reuse.reset();
+                    fresh.reset();
+                }
+                reused += usize::from(reuse.fk_current);
+                fresh.fk_current = false;
+                let (a, b) = (*reuse.solve(&w, 1e-3), *fresh.solve(&w, 1e-3));
+                assert_eq!(a, b, "{iterations} iterations, tick {k}");
+                assert_eq!(reuse.q, fresh.q, "{iterations} iterations, tick {k}");
+                assert_eq!((reuse.qdot, reuse.cog, reuse.cog_vel), (fresh.qdot, fresh.cog, fresh.cog_vel), "tick {k}");
+                assert_eq!(a.fault, k == 200, "tick {k}");
+            }
+            assert!(reused > 500, "{iterations} iterations: the forward kinematics was reused {reused} times");
+        }
     }
 }
