@@ -298,7 +298,11 @@ impl Aba {
                 return Err(SimError::Singular { what: model.joints()[i - 1].name.clone() });
             }
             let u = tau[6 + i - 1] - s.dot(&self.pa[i]);
-            let ia = self.ia[i] - uu * uu.transpose() / d;
+            // `I^A − U Uᵀ / D` with one division per body instead of 36: `(U Uᵀ) D⁻¹` is
+            // exactly symmetric like `U Uᵀ / D` and equal to it up to one rounding per entry
+            // (test `one_reciprocal_per_body_matches_the_division_per_entry`).
+            let inv_d = 1.0 / d;
+            let ia = self.ia[i] - uu * uu.transpose() * inv_d;
             let pa = self.pa[i] + ia * self.c[i] + uu * (u / d);
             let x = &self.x_up[i];
             let p = bodies[i].parent.map_or(0, |b| b.index());
@@ -409,6 +413,67 @@ mod tests {
         }
         println!("congruence vs dense Xᵀ I X: worst relative difference {worst:.3e}");
         assert!(worst <= 1e-12, "{worst:e}");
+    }
+
+    /// Passes 2–3 exactly as before the reciprocal of `D_i` was shared (`U Uᵀ / D` entry by
+    /// entry), on the state of `aba` after `prepare` and the local terms.
+    fn solve_dividing(aba: &mut Aba, model: &Model, tau: &DVector<f64>, extra: &[f64], nudot: &mut DVector<f64>) {
+        let nb = model.bodies().len();
+        aba.ia.copy_from_slice(&aba.i_local);
+        aba.pa.copy_from_slice(&aba.p_local);
+        for i in (1..nb).rev() {
+            let s = aba.s[i];
+            let uu = aba.ia[i] * s;
+            let d = s.dot(&uu) + extra[i - 1];
+            let u = tau[6 + i - 1] - s.dot(&aba.pa[i]);
+            let ia = aba.ia[i] - uu * uu.transpose() / d;
+            let pa = aba.pa[i] + ia * aba.c[i] + uu * (u / d);
+            let p = model.bodies()[i].parent.map_or(0, |b| b.index());
+            aba.ia[p] += congruence(&aba.x_rot[i], &aba.x_trans[i], &ia);
+            aba.pa[p] += aba.x_up[i].transpose() * pa;
+            (aba.uu[i], aba.d[i], aba.u[i]) = (uu, d, u);
+        }
+        let rhs = Vector6::new(tau[0], tau[1], tau[2], tau[3], tau[4], tau[5]) - aba.pa[0];
+        aba.acc[0] = nalgebra::Cholesky::new(aba.ia[0]).unwrap().solve(&rhs);
+        for r in 0..6 {
+            nudot[r] = aba.acc[0][r];
+        }
+        for i in 1..nb {
+            let p = model.bodies()[i].parent.map_or(0, |b| b.index());
+            let a = aba.x_up[i] * aba.acc[p] + aba.c[i];
+            let qdd = (aba.u[i] - aba.uu[i].dot(&a)) / aba.d[i];
+            aba.acc[i] = a + aba.s[i] * qdd;
+            nudot[6 + i - 1] = qdd;
+        }
+    }
+
+    #[test]
+    fn one_reciprocal_per_body_matches_the_division_per_entry() {
+        // LOLA (the simulated robot) ≤ 1e-12 (4.4e-13 measured); the test robot (a light
+        // prismatic link carrying an added point mass of up to 3e5 kg) amplifies the one
+        // rounding per entry more (1.5e-12 measured), hence 1e-11 there.
+        for (model, bound) in [(lola(), 1e-12), (testbot(), 1e-11)] {
+            let mut rng = Rng::new(24);
+            let nv = model.nv();
+            let mut aba = Aba::new(&model);
+            let (mut fast, mut slow) = (DVector::zeros(nv), DVector::zeros(nv));
+            let mut worst: f64 = 0.0;
+            for _ in 0..50 {
+                let q = random_configuration(&model, &mut rng);
+                let nu = rng.dvec(nv, 2.0);
+                let tau = rng.dvec(nv, 50.0);
+                let extra: Vec<f64> = (0..model.n_joints()).map(|_| rng.uniform(0.0, 2.0)).collect();
+                aba.prepare(&model, &q, &nu).unwrap();
+                let b = rng.uniform(0.0, model.bodies().len() as f64 - 1e-9) as usize;
+                let lam = Matrix3::from_diagonal(&Vector3::new(rng.uniform(0.0, 30.0), rng.uniform(0.0, 30.0), rng.uniform(0.0, 3e5)));
+                aba.add_point_implicit(b, &rng.vec3(0.2), &rng.vec3(100.0), &lam).unwrap();
+                aba.solve(&model, &tau, &extra, &mut fast).unwrap();
+                solve_dividing(&mut aba.clone(), &model, &tau, &extra, &mut slow);
+                worst = worst.max(rel_err(&fast, &slow));
+            }
+            println!("{}: reciprocal vs division per entry, worst relative difference {worst:.3e}", model.name());
+            assert!(worst <= bound, "{}: {worst:e} > {bound:e}", model.name());
+        }
     }
 
     #[test]
