@@ -55,7 +55,14 @@
 //! `comfort_pose_rad` (overrides by joint name), `joint_weights` (diagonal of `W` by joint
 //! name, default 1), `base_weight` (1), `null_gain_per_s` α (2), `comfort_weight` k_c (1),
 //! `limit_weight` k_l (1), `sigma_min` ε (0.01), `max_damping` λ_max (0.05),
-//! `max_iterations` (2), `init_iterations` (200), `tolerance` (1e-10), `max_step_rad` (0.2).
+//! `max_iterations` (2), `init_iterations` (200), `tolerance` (1e-7), `max_step_rad` (0.2).
+//!
+//! Tolerance: 1e-7 (m, rad) is far below what the robot can resolve (one encoder count of
+//! Table 3.1's 11520 counts/rev behind a gear of 100 is 5.5e-6 rad at the joint), and with it
+//! about three of four ticks stop after the first iteration, i.e. evaluate (3.5) once per tick as
+//! the thesis does. Measured on graphs/push_in_place_full.ron and push_in_place.ron over 14 s:
+//! max task error 1.0e-7 with this default, 1.3e-7 with `max_iterations: 1`, 1e-10 with the former
+//! `tolerance: 1e-10` (which ran the second iteration every tick).
 
 use super::JointVector;
 use crate::model::{BodyId, Configuration, FrameId, JointId, Kinematics, Model};
@@ -119,7 +126,7 @@ impl Default for IkParams {
             max_damping: 0.05,
             max_iterations: 2,
             init_iterations: 200,
-            tolerance: 1e-10,
+            tolerance: 1e-7,
             max_step_rad: 0.2,
         }
     }
