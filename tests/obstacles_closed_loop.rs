@@ -54,13 +54,15 @@ struct Run {
     projected_ticks: usize,
     projected_steps: u64,
     touch_downs: Vec<TouchDown>,
+    /// The largest time by which a touch-down came before its planned time, s.
+    max_early_by_s: f64,
     summary: String,
 }
 
 fn run(sets: &[&str]) -> Run {
     let mut sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     sets.push(
-        "record=Only([\"monitor.*\", \"safe.projected\", \"safe.projected_steps\", \"adapt.modification\", \"safe.valid_modification\", \"robot.base_position_m\", \"robot.base_orientation_xyzw\", \"robot.q\", \"robot.contact_switch\"])"
+        "record=Only([\"monitor.*\", \"safe.projected\", \"safe.projected_steps\", \"adapt.modification\", \"safe.valid_modification\", \"robot.base_position_m\", \"robot.base_orientation_xyzw\", \"robot.q\", \"robot.contact_switch\", \"fsm.state\"])"
             .into(),
     );
     let spec = load_file(&root().join("graphs/obstacle_push.ron"), &sets).unwrap_or_else(|e| panic!("{e}"));
@@ -140,6 +142,7 @@ fn run(sets: &[&str]) -> Run {
         projected_ticks: series("/safe/projected").iter().filter(|(_, v)| v.as_bool() == Some(true)).count(),
         projected_steps: last("/safe/projected_steps").as_u64().unwrap(),
         touch_downs,
+        max_early_by_s: series("/fsm/state").iter().map(|(_, v)| v["early_by_s"].as_f64().unwrap()).fold(0.0, f64::max),
         summary: report.summaries.iter().map(|(b, s)| format!("{b}: {s}")).collect::<Vec<_>>().join("\n"),
     }
 }
@@ -216,20 +219,35 @@ fn obstacle_constrained_footholds_keep_the_feet_off_the_obstacle() {
     assert!(worst <= 0.0, "a constrained touch-down lies {worst:+.3} m inside the invalid area");
 }
 
-/// The stubbed toe of graphs/sweeps/obstacles.ron (seed 1, 10 N s from behind at 5.8 s): the
-/// toes stand 0–0.02 m from the box, and in the swing at 8.5–8.85 s the left toe rubs the
-/// box's front face (measured foot force ≈ (−34, −4, 27) N, friction μ = 0.8 on a vertical
-/// face) with its contact switch closed. Taken for an early touch-down, the pattern continues
-/// from a foot in the air, Problem A's lateral prediction runs to its bound and the robot
-/// falls (at 10.7 s, measured). The state machine's contact plausibility check
-/// (‖F_xy‖ ≤ F_z) rejects that contact; switched off (ratio 1e9), the fall comes back.
+/// The stubbed toe of graphs/sweeps/obstacles.ron (10 N s from behind). The toes stand
+/// 0–0.02 m from the box; in some swings a toe rubs the box's front face with its contact
+/// switch closed (recorded: foot force ≈ (−34, −4, 27) N, friction μ = 0.8 on a vertical face).
+/// Taken for an early touch-down — 0.3 s before the planned one, mid-swing — the pattern
+/// continues from a foot in the air and the robot falls (measured for both scenarios below with
+/// the check off: falls at 13.1 s and 11.5 s). The state machine's contact plausibility check
+/// (‖F_xy‖ ≤ F_z, on both paths in obstacle_push.ron) rejects such contacts. Which swings
+/// stub depends on the exact course of a run, so the test takes two scenarios that did and
+/// asserts the mechanism: without the check at least one mid-swing "touch-down" (early by
+/// more than 0.2 s; a regular touch-down here is early by at most 0.06 s); with it none, and
+/// no fall.
 #[test]
 fn a_stubbed_toe_is_not_taken_for_a_touch_down() {
-    let push = "blocks.robot.params.pushes=[(start_s: 5.8, duration_s: 0.2244, peak_force_n: 69.999836309933, direction_rad: 0.0, height_m: 1.2, profile: HalfSine)]";
-    let checked = run(&[push, "seed=1"]);
-    report("obstacle_push.ron, 10 N s, seed 1, contact plausibility check on", &checked);
-    let unchecked = run(&[push, "seed=1", "blocks.fsm.params.contact_max_tangential_ratio=1e9"]);
-    report("obstacle_push.ron, 10 N s, seed 1, contact plausibility check off", &unchecked);
-    assert!(checked.fell_at_s < 0.0, "fell at {:.3} s with the check on: {}", checked.fell_at_s, checked.summary);
-    assert!(unchecked.fell_at_s > 0.0, "without the check the stubbed toe no longer makes the robot fall: {}", unchecked.summary);
+    let scenarios = [("6.2", "2"), ("6.4", "1")];
+    let (mut worst_unchecked, mut worst_checked) = (0.0f64, 0.0f64);
+    for (start, seed) in scenarios {
+        let push = format!(
+            "blocks.robot.params.pushes=[(start_s: {start}, duration_s: 0.2244, peak_force_n: 69.999836309933, direction_rad: 0.0, height_m: 1.2, profile: HalfSine)]"
+        );
+        let seed = format!("seed={seed}");
+        let checked = run(&[&push, &seed]);
+        report(&format!("obstacle_push.ron, 10 N s at {start} s, {seed}, contact check on"), &checked);
+        let unchecked = run(&[&push, &seed, "blocks.fsm.params.contact_max_tangential_ratio=1e9"]);
+        report(&format!("obstacle_push.ron, 10 N s at {start} s, {seed}, contact check off"), &unchecked);
+        eprintln!("  largest early_by: check on {:.3} s, off {:.3} s", checked.max_early_by_s, unchecked.max_early_by_s);
+        assert!(checked.fell_at_s < 0.0, "fell at {:.3} s with the check on: {}", checked.fell_at_s, checked.summary);
+        worst_checked = worst_checked.max(checked.max_early_by_s);
+        worst_unchecked = worst_unchecked.max(unchecked.max_early_by_s);
+    }
+    assert!(worst_unchecked > 0.2, "no mid-swing contact without the check (largest early_by {worst_unchecked:.3} s)");
+    assert!(worst_checked <= 0.2, "a mid-swing contact counted with the check on (early_by {worst_checked:.3} s)");
 }
