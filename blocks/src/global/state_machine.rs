@@ -472,7 +472,17 @@ mod tests {
     /// Runs the machine at 1 kHz from `t = 0` for `n` ticks with contacts from `sense(t)`;
     /// returns (tick, events) for every tick with an event, and the final state.
     fn run(plan: &StepPlan, n: u64, sense: impl Fn(f64) -> ContactSense) -> (Vec<(u64, FsmEvents)>, WalkingState) {
-        let mut m = WalkingStateMachine::new(StateMachineParams::default()).unwrap_or_else(|e| panic!("{e}"));
+        run_with(StateMachineParams::default(), plan, n, sense)
+    }
+
+    /// `run` with the given params.
+    fn run_with(
+        params: StateMachineParams,
+        plan: &StepPlan,
+        n: u64,
+        sense: impl Fn(f64) -> ContactSense,
+    ) -> (Vec<(u64, FsmEvents)>, WalkingState) {
+        let mut m = WalkingStateMachine::new(params).unwrap_or_else(|e| panic!("{e}"));
         let mut out = Vec::new();
         for k in 0..n {
             let t = k as f64 * 1e-3;
@@ -482,6 +492,11 @@ mod tests {
             }
         }
         (out, *m.state())
+    }
+
+    /// (tick, early contact) of the first touch-down among `ev`.
+    fn first_touch_down(ev: &[(u64, FsmEvents)]) -> Option<(u64, bool)> {
+        ev.iter().find_map(|(k, e)| e.touch_down.map(|t| (*k, t.early_contact)))
     }
 
     fn phases(ev: &[(u64, FsmEvents)]) -> Vec<(u64, WalkingPhase)> {
@@ -560,7 +575,7 @@ mod tests {
             ..Default::default()
         };
         let (ev, end) = run(&plan_from(1), 1500, sense);
-        let td = ev.iter().find_map(|(k, e)| e.touch_down.map(|t| (*k, t.early_contact)));
+        let td = first_touch_down(&ev);
         assert_eq!(td, Some((1441, false)));
         assert!(end.late_contact, "sensors wired, no contact at the planned touch-down");
     }
@@ -569,7 +584,7 @@ mod tests {
     fn contact_switch_counts_as_contact() {
         let sense = |t: f64| ContactSense { force_z_n: [0.0; 2], switch_closed: [t >= 1.2, true], ..Default::default() };
         let (ev, _) = run(&plan_from(1), 1500, sense);
-        let td = ev.iter().find_map(|(k, e)| e.touch_down.map(|t| (*k, t.early_contact)));
+        let td = first_touch_down(&ev);
         assert_eq!(td, Some((1200, true)));
     }
 
@@ -591,45 +606,35 @@ mod tests {
     fn a_toe_against_a_wall_is_not_a_touch_down() {
         let wall = Vector3::new(-34.1, -3.7, 26.8);
         let (ev, end) = run(&plan_from(1), 1500, sensed_from_1200(wall));
-        let td = ev.iter().find_map(|(k, e)| e.touch_down.map(|t| (*k, t.early_contact)));
+        let td = first_touch_down(&ev);
         assert_eq!(td, Some((1441, false)), "the SS phase runs to its planned end");
         assert!(end.late_contact, "no plausible contact at the planned touch-down");
         // The same reading on the ground (force turned towards the sole normal) counts.
         let ground = Vector3::new(-26.8, -3.7, 34.1);
         let (ev, _) = run(&plan_from(1), 1500, sensed_from_1200(ground));
-        let td = ev.iter().find_map(|(k, e)| e.touch_down.map(|t| (*k, t.early_contact)));
+        let td = first_touch_down(&ev);
         assert_eq!(td, Some((1200, true)));
         // A vertical load above the threshold counts at once, whatever the tangential force:
         // the first millisecond of a ground impact (recorded: (62, 202, 185) N).
         let impact = Vector3::new(61.6, 202.2, 185.1);
         let (ev, _) = run(&plan_from(1), 1500, sensed_from_1200(impact));
-        let td = ev.iter().find_map(|(k, e)| e.touch_down.map(|t| (*k, t.early_contact)));
+        let td = first_touch_down(&ev);
         assert_eq!(td, Some((1200, true)));
         // Unless the force path is checked too (`check_force_contacts`): then the impact
         // counts a tick later, when the tangential force has fallen below F_z.
         let p = StateMachineParams { check_force_contacts: true, ..Default::default() };
-        let mut m = WalkingStateMachine::new(p).unwrap_or_else(|e| panic!("{e}"));
-        let plan = plan_from(1);
-        let mut first = None;
-        for k in 0..1500u64 {
-            let t = k as f64 * 1e-3;
-            let f = if k == 1200 {
-                impact
-            } else if k > 1200 {
-                Vector3::new(21.7, 64.6, 258.7)
-            } else {
-                Vector3::zeros()
-            };
-            let ev = m.step(t, 1e-3, &plan, &sensed_from_1200(f)(t));
-            if let (None, Some(td)) = (first, ev.touch_down) {
-                first = Some((k, td.early_contact));
-            }
-        }
+        let settling = |t: f64| {
+            let k = (t * 1e3).round() as u64;
+            let f = if k == 1200 { impact } else { Vector3::new(21.7, 64.6, 258.7) };
+            sensed_from_1200(f)(t)
+        };
+        let (ev, _) = run_with(p, &plan_from(1), 1500, settling);
+        let first = first_touch_down(&ev);
         assert_eq!(first, Some((1201, true)));
         // Without a (finite) force the switch alone decides, as before.
         let unknown = Vector3::new(f64::NAN, 0.0, 0.0);
         let (ev, _) = run(&plan_from(1), 1500, sensed_from_1200(unknown));
-        let td = ev.iter().find_map(|(k, e)| e.touch_down.map(|t| (*k, t.early_contact)));
+        let td = first_touch_down(&ev);
         assert_eq!(td, Some((1200, true)));
     }
 
