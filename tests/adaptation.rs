@@ -20,10 +20,11 @@ fn footstep_adaptation_against_adaptation_off_on_a_20_ns_push() {
     // cannot. Measured before this issue: 10 N s is survived without adaptation, 20 and 30 N s
     // topple it (tests/closed_loop.rs). Same push (20 N s from behind at 5.8 s), same seeds.
     //
-    // What honestly holds (release CLI, 14 s, seeds 1-8): adaptation_off falls in 8 of 8 at
-    // 8.16-8.20 s; the adapted stack stays upright in 2 of 8 (seeds 3, 8) and otherwise falls
-    // 0.9-3.5 s later (9.1-11.7 s) — after recovering from the push it settles into a backward
-    // lean of ≈ 0.1 rad that the footstep optimisation does not remove. The outcome flips with
+    // What honestly holds (release CLI, 14 s, seeds 1-8, main of 2026-12-13): adaptation_off
+    // falls in 8 of 8 at 8.16-8.20 s; the adapted stack stays upright in 2 of 8 (seeds 3, 8)
+    // and otherwise falls 0.87-3.0 s later (9.03-11.19 s) — after recovering from the push it
+    // settles into a lean of ≈ 0.08 rad that the footstep optimisation does not remove, and
+    // then falls, mostly sideways. The outcome flips with
     // tiny numerical differences (this test profile keeps seed 1 upright, the release build
     // does not), so the assertion is "later or never", not "never".
     let mut upright = 0;
@@ -64,5 +65,28 @@ fn footstep_adaptation_keeps_walking_in_place_and_survives_10_ns() {
     for ns in [25.0, 30.0] {
         let v = run("push_in_place_adapt.ron", &[push(ns)], 14.0);
         print(&format!("push_in_place_adapt, {ns} N s"), &v);
+    }
+}
+
+#[test]
+fn the_full_stack_recovers_from_a_19_ns_push_that_topples_adaptation_off() {
+    // Issue 7's closed-loop claim on the full stack (Problem A fed by the EKF,
+    // graphs/push_in_place_full.ron): a push that makes adaptation_off fall, same push, same
+    // seed. Measured (release CLI, 14 s, 19 N s from behind at 5.8 s, seeds 1-8):
+    // adaptation_off falls 8 of 8 (9.4-10.1 s), push_in_place_full stays upright 8 of 8, as do
+    // Problem A on the IMU, the coupled Problem A and the capture-point peer. The window is
+    // narrow: adaptation_off survives 17 N s (4 of 4 seeds) and falls at 18.5 N s with 6 of 8;
+    // at 19.5 N s the full stack falls too (8 of 8, 9.3-9.9 s, sideways: max |φx| 0.07 rad),
+    // and at 20 N s 8 of 8 (8.9-9.3 s). A change that moves either edge past 19 N s fails
+    // here on purpose: it changed how much push the stack takes.
+    for seed in [1, 2, 3, 4] {
+        let sets = [push(19.0), format!("seed={seed}")];
+        let off = run("ablation/adaptation_off.ron", &sets, 14.0);
+        print(&format!("adaptation_off, 19 N s, seed {seed}"), &off);
+        let full = run("push_in_place_full.ron", &sets, 14.0);
+        print(&format!("push_in_place_full, 19 N s, seed {seed}"), &full);
+        assert!(off.fell_at_s > 5.8, "seed {seed}: adaptation_off survived 19 N s:\n{}", off.summary);
+        assert!(full.fell_at_s < 0.0, "seed {seed}: the full stack fell:\n{}", full.summary);
+        assert!(!full.summary.contains(" 0 modified steps"), "{}", full.summary);
     }
 }
