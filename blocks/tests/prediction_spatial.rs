@@ -29,6 +29,12 @@
 //!   along 267-step trajectories and at 4000 random states and 3-D inputs.
 //! - `grid_rows_equal_the_row_per_step`: the index-based Euler path on a `SpatialGrid`'s
 //!   precomputed rows against the row computed from the input at every step: bitwise.
+//! - `lane_kernel_equals_the_previous_implementation`: the lane-wise right-hand side (issue 5's
+//!   speed work: pairs of the same operations in the two lanes of a register) against the
+//!   previous scalar implementation kept as `SpatialModel::derivative_reference`: bitwise, at
+//!   4000 random states and 3-D inputs and along 267-step Euler trajectories (standing,
+//!   swaying, on a wall, large lateral, walking in place on the grid), for the SIMD lanes
+//!   (AVX-512, AVX or SSE2 as the processor has them, and SSE2 alone) and the portable lanes.
 //! - `grid_from_a_planned_motion`: `SpatialGrid::fill_from` against `SpatialInput::from_sample`
 //!   of `local_sample_at` (equal) and its interpolation between grid points.
 //!
@@ -36,7 +42,7 @@
 
 use gaitflow_blocks::prediction::spatial::{
     SpatialGrid, SpatialInput, SpatialModel, SpatialMotion, SpatialParams, SpatialState, WallContact, a_it, euler_step, integrate_euler,
-    integrate_euler_without_avx,
+    integrate_euler_portable, integrate_euler_reference, integrate_euler_without_avx,
 };
 use gaitflow_blocks::signals::{Kin3, MotionSample};
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
@@ -843,4 +849,121 @@ fn walking_with_and_without_avx_are_bitwise_equal() {
         }
     }
     println!("walking in place: {compared} states bitwise equal with and without AVX");
+}
+
+/// The lane-wise kernel (`integrate_euler` with the SIMD lanes, on the grid's rows and per
+/// step from the input; `integrate_euler_without_avx`; `integrate_euler_portable` with the
+/// scalar lanes) against the previous scalar implementation (`integrate_euler_reference`, the
+/// input looked up by time and `derivative_reference`): bitwise equal states along 267 Euler
+/// steps of 3 ms for the benchmark's cases and more, and bitwise equal derivatives at random
+/// states (the same random inputs as `closed_form_matches_the_matrix_reference_at_random_states`,
+/// contacts open and closed, both branches of the fast `sin_cos`, wall contact).
+#[test]
+fn lane_kernel_equals_the_previous_implementation() {
+    let bits = |s: &SpatialState| [s.q.x, s.q.y, s.q.z, s.qd.x, s.qd.y, s.qd.z].map(f64::to_bits);
+    let (with_wall, on_wall) = leaning_on_a_wall();
+    let sway = swaying(&SpatialParams::default());
+    let stand = standing(&SpatialParams::default());
+    let walk_motion = prediction_support::walking_in_place();
+    let mut walk = SpatialGrid::with_capacity(300);
+    walk.fill_from(&SpatialModel::default(), &walk_motion, walk_motion.t0_s, 0.8, 3e-3);
+    let walk_t0 = walk_motion.t0_s;
+    type Case<'a> = (&'a str, SpatialParams, Box<dyn Fn(f64) -> SpatialInput + 'a>, [f64; 2], [f64; 2]);
+    let cases: Vec<Case> = vec![
+        ("standing", SpatialParams::default(), Box::new(move |_| stand), [0.05, -0.03], [0.0, 0.0]),
+        ("standing, moving", SpatialParams::default(), Box::new(move |_| stand), [-0.02, 0.04], [0.3, -0.2]),
+        ("swaying", SpatialParams::default(), sway, [0.02, 0.01], [0.1, 0.1]),
+        ("leaning on a wall", with_wall, Box::new(move |_| on_wall), [0.3, 0.0], [0.0, 0.0]),
+        ("large lateral", SpatialParams::default(), Box::new(move |_| stand), [0.0, 0.2], [0.0, 0.5]),
+        ("falling", SpatialParams::default(), Box::new(move |_| stand), [0.3, -0.1], [0.5, 0.0]),
+    ];
+    let (dt, n) = (3e-3, 267);
+    let mut compared = 0;
+    for (name, params, motion, phi, phid) in &cases {
+        let model = SpatialModel::new(*params);
+        let z = model.equilibrium_height(phi[0], phi[1], &motion(0.0)).expect("a foot touches");
+        let z0 = SpatialState { q: Vector3::new(phi[0], phi[1], z), qd: Vector3::new(phid[0], phid[1], 0.0) };
+        let m = |t: f64| motion(t);
+        let (mut a, mut b, mut c, mut d) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        integrate_euler_reference(&model, 0.0, z0, &m, dt, n, |_, _, z| a.push(bits(z)));
+        integrate_euler(&model, 0.0, z0, &m, dt, n, |_, _, z| b.push(bits(z)));
+        integrate_euler_without_avx(&model, 0.0, z0, &m, dt, n, |_, _, z| c.push(bits(z)));
+        integrate_euler_portable(&model, 0.0, z0, &m, dt, n, |_, _, z| d.push(bits(z)));
+        assert!(a.len() > 10, "{name}");
+        assert_eq!(a, b, "{name}: lanes vs reference");
+        assert_eq!(a, c, "{name}: SSE2 lanes vs reference");
+        assert_eq!(a, d, "{name}: portable lanes vs reference");
+        // On a grid of the same inputs (rows precomputed, the index-based loop).
+        let mut grid = SpatialGrid::with_capacity(300);
+        grid.fill_with(&model, 0.0, dt, n + 1, &m);
+        let (mut e, mut f, mut g) = (Vec::new(), Vec::new(), Vec::new());
+        integrate_euler(&model, 0.0, z0, &grid, dt, n, |_, _, z| e.push(bits(z)));
+        integrate_euler_without_avx(&model, 0.0, z0, &grid, dt, n, |_, _, z| f.push(bits(z)));
+        integrate_euler_portable(&model, 0.0, z0, &grid, dt, n, |_, _, z| g.push(bits(z)));
+        assert_eq!(a, e, "{name}: grid vs reference");
+        assert_eq!(a, f, "{name}: grid, SSE2 lanes vs reference");
+        assert_eq!(a, g, "{name}: grid, portable lanes vs reference");
+        compared += a.len();
+    }
+    // Walking in place on the 3 ms grid (the benchmark's `spatial3w`) from several states.
+    let model = SpatialModel::default();
+    for (phi, phid) in [([0.03, 0.02], [0.1, -0.1]), ([0.0, 0.0], [0.0, 0.0]), ([0.2, -0.1], [1.0, 0.5])] {
+        let z = model.equilibrium_height(phi[0], phi[1], &walk.inputs()[0]).expect("a foot touches");
+        let z0 = SpatialState { q: Vector3::new(phi[0], phi[1], z), qd: Vector3::new(phid[0], phid[1], 0.0) };
+        let (mut a, mut b, mut c) = (Vec::new(), Vec::new(), Vec::new());
+        integrate_euler_reference(&model, walk_t0, z0, &walk, 3e-3, 267, |_, _, z| a.push(bits(z)));
+        integrate_euler(&model, walk_t0, z0, &walk, 3e-3, 267, |_, _, z| b.push(bits(z)));
+        integrate_euler_portable(&model, walk_t0, z0, &walk, 3e-3, 267, |_, _, z| c.push(bits(z)));
+        assert_eq!(a.len(), 268);
+        assert_eq!(a, b, "walking {phi:?}: lanes vs reference");
+        assert_eq!(a, c, "walking {phi:?}: portable lanes vs reference");
+        compared += a.len();
+    }
+    // Random states and inputs.
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut rnd = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    };
+    let wall = WallContact {
+        normal: Vector3::new(-1.0, 0.2, 0.0),
+        neutral_point_m: Vector3::new(0.4, 0.0, 0.0),
+        stiffness_n_per_m: 5000.0,
+        damping_n_s_per_m: 500.0,
+    };
+    let mut contacts = 0;
+    for k in 0..4000 {
+        let params = if k % 4 == 3 { SpatialParams { wall: Some(wall), ..Default::default() } } else { SpatialParams::default() };
+        let model = SpatialModel::new(params);
+        let mut kin = |x: f64, y: f64, z: f64| Kin3 {
+            p: Vector3::new(x + 0.1 * rnd(), y + 0.05 * rnd(), z + 0.05 * rnd()),
+            v: Vector3::new(rnd(), 0.5 * rnd(), 0.5 * rnd()),
+            a: Vector3::new(5.0 * rnd(), 3.0 * rnd(), 4.0 * rnd()),
+        };
+        let mut u = standing(&params);
+        u.body = kin(0.02, 0.0, 0.9);
+        u.feet = [kin(0.1, -0.1, 0.02), kin(-0.1, 0.1, 0.02)];
+        u.hand = (k % 4 == 3).then(|| kin(0.35, 0.0, 1.1));
+        u.t_id_nm = [30.0 * rnd(), 20.0 * rnd()];
+        u.inclination_d_rad = [0.02 * rnd(), 0.02 * rnd()];
+        let q = Vector3::new(0.6 * rnd(), 0.6 * rnd(), 0.0);
+        let z_eq = model.equilibrium_height(q[0], q[1], &u).unwrap_or(0.0);
+        let st = SpatialState {
+            q: Vector3::new(q[0], q[1], z_eq + 0.002 * rnd() - 0.001),
+            qd: Vector3::new(3.0 * rnd(), 3.0 * rnd(), 0.3 * rnd()),
+        };
+        let (want, ws) = model.derivative_reference(&st, &u);
+        let (got, gs) = model.derivative(&st, &u);
+        let e = model.eval(&st, &u);
+        contacts += e.contact_force_n.iter().filter(|f| **f > 0.0).count();
+        assert_eq!(bits(&got), bits(&want), "state {k}: {got:?} vs {want:?}");
+        assert_eq!(gs, ws);
+        compared += 1;
+    }
+    assert!(contacts > 1000, "too few closed contacts: {contacts}");
+    println!(
+        "lane-wise kernel vs previous implementation: {compared} states / derivatives bitwise equal ({contacts} closed contacts at the random states)"
+    );
 }

@@ -37,6 +37,7 @@ pub mod gradient;
 pub mod init;
 pub mod input;
 pub mod integrate;
+pub(crate) mod lanes;
 pub mod lipm;
 pub mod modification;
 pub mod params;

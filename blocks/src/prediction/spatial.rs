@@ -59,6 +59,7 @@
 //! its grid step `integrate_euler` reads the precomputed rows by index.
 
 use super::integrate::InputGrid;
+use super::lanes::{Fast, Lane2};
 use crate::signals::{Kin3, MotionSample};
 use nalgebra::{Matrix3, Vector3};
 
@@ -230,36 +231,133 @@ pub struct RowGrid<'a> {
     pub masses_kg: [f64; 2],
 }
 
-/// The state-independent terms of the spatial model at one instant (thesis 6.4.1: what does
-/// not depend on the state is evaluated for the horizon in advance): the mass moments of the
-/// three point masses `j` in `T` that `M_s` and `h_s` of (4.66) consist of
-/// ([`SpatialModel::row`]; the closed form is in the doc of the private `mass_and_bias_row`), the feet for (4.65),
-/// the inputs of (4.20) and the hand for (4.56).
+/// The mass moments of the three point masses `j` in `T` that `M_s` and `h_s` of (4.66)
+/// consist of (the closed form is in the doc of `mass_and_bias_row`), the feet for (4.65), the
+/// inputs of (4.20) and the hand for (4.56): what [`SpatialRow`] is made of, in the layout of
+/// the previous implementation, which is kept as the reference of the lane-wise evaluation
+/// ([`SpatialModel::derivative_reference`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct SpatialRow {
+struct MomentRow {
     /// `Σ m_j p_j`, `Σ m_j ṗ_j`, `Σ m_j p̈_j` (`p_j = T r_j`).
-    pub p: [f64; 3],
-    pub v: [f64; 3],
-    pub a: [f64; 3],
+    p: [f64; 3],
+    v: [f64; 3],
+    a: [f64; 3],
     /// `Σ m_j p_j p_jᵀ` as `[xx, yy, zz, xy, xz, yz]`.
-    pub s: [f64; 6],
+    s: [f64; 6],
     /// `c[i][k] = Σ m_j p_j,i ṗ_j,k`.
-    pub c: [[f64; 3]; 3],
+    c: [[f64; 3]; 3],
     /// `Σ m_j (z_j ẍ_j − x_j z̈_j)`.
-    pub d_zx_xz: f64,
+    d_zx_xz: f64,
     /// `Σ m_j (y_j z̈_j − z_j ÿ_j)`.
-    pub d_yz_zy: f64,
+    d_yz_zy: f64,
     /// `Σ m_j x_j ÿ_j`, `Σ m_j y_j ẍ_j`, `Σ m_j z_j z̈_j`.
-    pub d_xy: f64,
-    pub d_yx: f64,
-    pub d_zz: f64,
+    d_xy: f64,
+    d_yx: f64,
+    d_zz: f64,
     /// Feet `[x, y, z, ẋ, ẏ, ż]` in `T`.
-    pub feet: [[f64; 6]; 2],
+    feet: [[f64; 6]; 2],
     /// As [`SpatialInput`].
+    t_id_nm: [f64; 2],
+    inclination_d_rad: [f64; 2],
+    torque_limits_nm: [[f64; 2]; 2],
+    hand: Option<Kin3>,
+}
+
+/// The state-independent terms of the spatial model at one instant (thesis 6.4.1: what does
+/// not depend on the state is evaluated for the horizon in advance), laid out for the
+/// lane-wise evaluation of (4.66)–(4.67) ([`SpatialModel::row`]): pairs `[a, b]` are loaded
+/// into the two lanes of one register ([`lanes`](super::lanes)), some entries negated or
+/// doubled (exact operations) so that the evaluation needs neither the negation nor the
+/// factor 2. With the mass moments `P = Σ m p`, `V = Σ m ṗ`, `A = Σ m p̈`, `S = Σ m p pᵀ`,
+/// `C = Σ m p ṗᵀ` and the `D` terms of `mass_and_bias_row` (sums over the body and the feet,
+/// `p = T r_j`).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[repr(C, align(16))]
+pub struct SpatialRow {
+    /// `[Sxx, Syy]`.
+    pub s_diag: [f64; 2],
+    /// `[Sxz, −Syz]`.
+    pub s_xz_nyz: [f64; 2],
+    /// `[−Px, Py]`.
+    pub np: [f64; 2],
+    /// `[Px, −Py]`.
+    pub pn: [f64; 2],
+    /// `[−Ax, Ay]`.
+    pub na: [f64; 2],
+    /// `[2 Vx, −2 Vy]`.
+    pub v2: [f64; 2],
+    /// `[Dzx − Dxz, Dyz − Dzy]`.
+    pub d1: [f64; 2],
+    /// `[Dxy, Dyx]`.
+    pub d2: [f64; 2],
+    /// `2 [Cxx, Cyy]`, `2 [Cxz, Czx]`, `2 [Czy, Cyz]`, `2 [Cxy, Cyx]`.
+    pub c_diag2: [f64; 2],
+    pub c_a2: [f64; 2],
+    pub c_b2: [f64; 2],
+    pub c_c2: [f64; 2],
+    /// The feet (lanes: foot 1, foot 2) in `T`: `−x`, `y`, `z`, `−ẋ`, `ẏ`, `ż`.
+    pub feet_nx: [f64; 2],
+    pub feet_y: [f64; 2],
+    pub feet_z: [f64; 2],
+    pub feet_nvx: [f64; 2],
+    pub feet_vy: [f64; 2],
+    pub feet_vz: [f64; 2],
+    /// As [`SpatialInput`], lanes `[φx, φy]`: `T_id`, `φ_d`, `T_min`, `T_max` (4.20).
     pub t_id_nm: [f64; 2],
     pub inclination_d_rad: [f64; 2],
-    pub torque_limits_nm: [[f64; 2]; 2],
+    pub torque_min_nm: [f64; 2],
+    pub torque_max_nm: [f64; 2],
+    /// `Szz`, `Sxy`, `Pz`, `Az`, `2 Vz`, `Dzz`, `2 Czz`.
+    pub szz: f64,
+    pub sxy: f64,
+    pub pz: f64,
+    pub az: f64,
+    pub vz2: f64,
+    pub dzz: f64,
+    pub czz2: f64,
+    /// Hand `T r_a` for the wall contact (4.56).
     pub hand: Option<Kin3>,
+}
+
+impl SpatialRow {
+    /// The lane layout of the moments `m` (negations and doublings only: exact).
+    fn from_moments(m: &MomentRow) -> SpatialRow {
+        let [sxx, syy, szz, sxy, sxz, syz] = m.s;
+        let (c, f) = (&m.c, &m.feet);
+        let lim = &m.torque_limits_nm;
+        SpatialRow {
+            s_diag: [sxx, syy],
+            s_xz_nyz: [sxz, -syz],
+            np: [-m.p[0], m.p[1]],
+            pn: [m.p[0], -m.p[1]],
+            na: [-m.a[0], m.a[1]],
+            v2: [2.0 * m.v[0], -2.0 * m.v[1]],
+            d1: [m.d_zx_xz, m.d_yz_zy],
+            d2: [m.d_xy, m.d_yx],
+            c_diag2: [2.0 * c[0][0], 2.0 * c[1][1]],
+            c_a2: [2.0 * c[0][2], 2.0 * c[2][0]],
+            c_b2: [2.0 * c[2][1], 2.0 * c[1][2]],
+            c_c2: [2.0 * c[0][1], 2.0 * c[1][0]],
+            feet_nx: [-f[0][0], -f[1][0]],
+            feet_y: [f[0][1], f[1][1]],
+            feet_z: [f[0][2], f[1][2]],
+            feet_nvx: [-f[0][3], -f[1][3]],
+            feet_vy: [f[0][4], f[1][4]],
+            feet_vz: [f[0][5], f[1][5]],
+            t_id_nm: m.t_id_nm,
+            inclination_d_rad: m.inclination_d_rad,
+            torque_min_nm: [lim[0][0], lim[1][0]],
+            torque_max_nm: [lim[0][1], lim[1][1]],
+            szz,
+            sxy,
+            pz: m.p[2],
+            az: m.a[2],
+            vz2: 2.0 * m.v[2],
+            dzz: m.d_zz,
+            czz2: 2.0 * c[2][2],
+            hand: m.hand,
+        }
+    }
 }
 
 /// A planned motion sampled on a grid (thesis 6.4.1) with its [`SpatialRow`]s precomputed for
@@ -466,6 +564,11 @@ impl Rot {
     fn new(phi_x: f64, phi_y: f64) -> Rot {
         let (sx, cx) = super::eom::sin_cos(phi_x);
         let (sy, cy) = super::eom::sin_cos(phi_y);
+        Self::from_sin_cos(sx, cx, sy, cy)
+    }
+
+    #[inline(always)]
+    fn from_sin_cos(sx: f64, cx: f64, sy: f64, cy: f64) -> Rot {
         Rot { sx, cx, sy, cy, cxcy: cx * cy, sxcy: sx * cy, cxsy: cx * sy, sxsy: sx * sy }
     }
 
@@ -502,6 +605,80 @@ impl Rot {
     fn rotational_inertia(&self, p: &SpatialParams) -> [f64; 2] {
         [p.theta_yy_kg_m2 * self.cy * self.cy, p.theta_xx_kg_m2 * self.cx * self.cx]
     }
+}
+
+/// [`sin_cos`](super::eom::sin_cos) of both lanes: the same polynomial lane-wise when both
+/// `|φ| ≤ 0.5`, otherwise `sin_cos` per lane (bitwise `sin_cos` of each lane either way).
+#[inline(always)]
+fn sin_cos2<V: Lane2>(phi: V) -> (V, V) {
+    if phi.both_le_half() {
+        let x = phi;
+        let y = x * x;
+        let y2 = y * y;
+        let y4 = y2 * y2;
+        let c = V::splat;
+        let p = (c(-1.0 / 6.0) + y * c(1.0 / 120.0))
+            + y2 * (c(-1.0 / 5040.0) + y * c(1.0 / 362_880.0))
+            + y4 * ((c(-1.0 / 39_916_800.0) + y * c(1.0 / 6_227_020_800.0)) + y2 * c(-1.0 / 1_307_674_368_000.0));
+        let q = (c(-0.5) + y * c(1.0 / 24.0))
+            + y2 * (c(-1.0 / 720.0) + y * c(1.0 / 40_320.0))
+            + y4 * ((c(-1.0 / 3_628_800.0) + y * c(1.0 / 479_001_600.0))
+                + y2 * (c(-1.0 / 87_178_291_200.0) + y * c(1.0 / 20_922_789_888_000.0)));
+        (x + x * y * p, c(1.0) + y * q)
+    } else {
+        let (sx, cx) = super::eom::sin_cos(phi.lo());
+        let (sy, cy) = super::eom::sin_cos(phi.hi());
+        (V::new(sx, sy), V::new(cx, cy))
+    }
+}
+
+/// The parameters as the lane-wise kernel reads them (once per integration).
+#[derive(Clone, Copy)]
+struct Consts<V> {
+    /// `[Θyy, Θxx]`, `[Θxx, Θyy]`.
+    th_rev: V,
+    th: V,
+    g: V,
+    /// `M22 = m` and `m g`.
+    m22: f64,
+    m22g: f64,
+    /// `−k`, `d`, `z0` of the contacts; `K_p`, `K_d` of (4.20).
+    nk: V,
+    d: V,
+    z0: V,
+    kp: V,
+    kd: V,
+}
+
+impl<V: Lane2> Consts<V> {
+    #[inline(always)]
+    fn new(p: &SpatialParams) -> Self {
+        let m22 = p.body_mass_kg + 2.0 * p.foot_mass_kg;
+        Consts {
+            th_rev: V::new(p.theta_yy_kg_m2, p.theta_xx_kg_m2),
+            th: V::new(p.theta_xx_kg_m2, p.theta_yy_kg_m2),
+            g: V::splat(p.gravity_m_per_s2),
+            m22,
+            m22g: m22 * p.gravity_m_per_s2,
+            nk: V::splat(-p.contact_stiffness_n_per_m),
+            d: V::splat(p.contact_damping_n_s_per_m),
+            z0: V::splat(p.z0_m),
+            kp: V::new(p.kp_nm_per_rad[0], p.kp_nm_per_rad[1]),
+            kd: V::new(p.kd_nm_s_per_rad[0], p.kd_nm_s_per_rad[1]),
+        }
+    }
+}
+
+/// What the lane-wise kernel computes: `[φ̈x, φ̈y]`, `z̈`, singular `M_s`, and the by-products
+/// of [`SpatialEval`] (lanes: feet resp. inclinations).
+struct KernelOut<V> {
+    qdd: V,
+    zdd: f64,
+    singular: bool,
+    dz: V,
+    force: V,
+    t_stab: V,
+    wall_force: Vector3<f64>,
 }
 
 /// Everything the right-hand side computes at one instant.
@@ -568,6 +745,12 @@ impl SpatialModel {
     /// stabilisation (4.20) read.
     #[inline]
     pub fn row(&self, u: &SpatialInput) -> SpatialRow {
+        SpatialRow::from_moments(&self.moments(u))
+    }
+
+    /// The mass moments of [`row`](Self::row) in the layout of the reference evaluation.
+    #[inline]
+    fn moments(&self, u: &SpatialInput) -> MomentRow {
         let (mb, mf) = (self.params.body_mass_kg, self.params.foot_mass_kg);
         // Body, then the two feet summed before their common mass (as `MassSums`).
         let (b, f1, f2) = (&u.body, &u.feet[0], &u.feet[1]);
@@ -578,7 +761,7 @@ impl SpatialModel {
             }};
         }
         let foot = |k: &Kin3| [k.p.x, k.p.y, k.p.z, k.v.x, k.v.y, k.v.z];
-        SpatialRow {
+        MomentRow {
             p: [w!(|k| k.p.x), w!(|k| k.p.y), w!(|k| k.p.z)],
             v: [w!(|k| k.v.x), w!(|k| k.v.y), w!(|k| k.v.z)],
             a: [w!(|k| k.a.x), w!(|k| k.a.y), w!(|k| k.a.z)],
@@ -640,7 +823,7 @@ impl SpatialModel {
     /// against the point-mass matrix form with an LU solve to 1e-12 relative
     /// (`blocks/tests/prediction_spatial.rs`).
     #[inline(always)]
-    fn mass_and_bias_row(&self, rot: &Rot, z: &SpatialState, r: &SpatialRow) -> ([f64; 6], Vector3<f64>) {
+    fn mass_and_bias_row(&self, rot: &Rot, z: &SpatialState, r: &MomentRow) -> ([f64; 6], Vector3<f64>) {
         let p = &self.params;
         let g = p.gravity_m_per_s2;
         let (wx, wy) = (z.qd[0], z.qd[1]);
@@ -707,8 +890,10 @@ impl SpatialModel {
         (out.derivative, out.singular)
     }
 
-    #[inline(always)]
-    fn eval_into(&self, r: &SpatialRow, z: &SpatialState, out: &mut SpatialEval) {
+    /// The previous implementation of [`eval_row`](Self::eval_row) (scalar, on the mass
+    /// moments): the reference the lane-wise evaluation is tested against, bitwise
+    /// (`blocks/tests/prediction_spatial.rs`).
+    fn eval_reference_into(&self, r: &MomentRow, z: &SpatialState, out: &mut SpatialEval) {
         let p = &self.params;
         let rot = Rot::new(z.q[0], z.q[1]);
         let (m, h) = self.mass_and_bias_row(&rot, z, r);
@@ -770,6 +955,156 @@ impl SpatialModel {
         out.derivative = SpatialState { q: z.qd, qd: qdd };
     }
 
+    /// `ż_s` (4.67) for state `z` from a precomputed row by the reference implementation
+    /// (`eval_reference_into`, the scalar evaluation on the mass moments this model used before
+    /// the lane-wise one) and whether `M_s` was singular: the test reference of
+    /// [`derivative`](Self::derivative), which must equal it bitwise.
+    #[doc(hidden)]
+    pub fn derivative_reference(&self, z: &SpatialState, u: &SpatialInput) -> (SpatialState, bool) {
+        let mut out = SpatialEval::default();
+        self.eval_reference_into(&self.moments(u), z, &mut out);
+        (out.derivative, out.singular)
+    }
+
+    /// `ż_s` from a row with the lanes `V` (the general path of the Euler loop).
+    #[inline(always)]
+    fn derivative_lanes<V: Lane2>(&self, r: &SpatialRow, z: &SpatialState) -> SpatialState {
+        let mut out = SpatialEval::default();
+        self.eval_lanes_into::<V>(r, z, &mut out);
+        out.derivative
+    }
+
+    #[inline(always)]
+    fn eval_into(&self, r: &SpatialRow, z: &SpatialState, out: &mut SpatialEval) {
+        self.eval_lanes_into::<Fast>(r, z, out)
+    }
+
+    /// [`eval_row`](Self::eval_row) with the lanes `V` (the same result for every `V`).
+    #[inline(always)]
+    fn eval_lanes_into<V: Lane2>(&self, r: &SpatialRow, z: &SpatialState, out: &mut SpatialEval) {
+        let k = Consts::<V>::new(&self.params);
+        let (phi, w) = (V::new(z.q[0], z.q[1]), V::new(z.qd[0], z.qd[1]));
+        let e = self.kernel(&k, r, phi, z.q[2], w, z.qd[2]);
+        out.contact_distance_m = [e.dz.lo(), e.dz.hi()];
+        out.contact_force_n = [e.force.lo(), e.force.hi()];
+        out.t_stab_nm = [e.t_stab.lo(), e.t_stab.hi()];
+        out.wall_force_n = e.wall_force;
+        out.singular = e.singular;
+        out.derivative = SpatialState { q: z.qd, qd: Vector3::new(e.qdd.lo(), e.qdd.hi(), e.zdd) };
+    }
+
+    /// The right-hand side (4.66)–(4.67) lane-wise: `M_s`, `h_s` in the closed form of
+    /// `mass_and_bias_row`, the contacts (4.65), the stabilisation (4.20), the wall (4.56)–
+    /// (4.58) and the adjugate solve of `solve_symmetric3`, with the same IEEE operations in
+    /// the same order as that reference, pairs of them packed into the lanes of `V`: the
+    /// inclinations `[φx, φy]` and rates `W = [φ̇x, φ̇y]` (and their sines and cosines, the
+    /// diagonal `[M00, M11]`, the column `[M02, M12]`, `[h0, h1]`, the torques), the two feet
+    /// (distances, rates, forces) and the cofactors. Products that are the same in both lanes
+    /// come for free: `c ⊙ swap(c) = [cx cy, cy cx]` is `cx cy` in both. Bitwise
+    /// [`derivative_reference`](Self::derivative_reference)
+    /// (`blocks/tests/prediction_spatial.rs`; the only possible difference, the sign of an
+    /// exact zero, e.g. `−(a + b)` against `(−a) − b`, does not change a non-zero result).
+    #[inline(always)]
+    fn kernel<V: Lane2>(&self, k: &Consts<V>, r: &SpatialRow, phi: V, z: f64, w: V, zd: f64) -> KernelOut<V> {
+        let (s, c) = sin_cos2(phi);
+        let cc = c * c;
+        let sc = s * c.swap(); // [sx cy, sy cx]
+        let scs = sc.swap(); // [cx sy, sx cy]
+        let cxcy = c * c.swap(); // cx cy in both lanes
+        let sxsy = s * s.swap(); // sx sy in both lanes
+        let cxcy2 = cxcy * cxcy;
+        let kk = s * s + cxcy2; // [k00, k11]
+        let k01 = -(cxcy * sxsy);
+        let szz = V::splat(r.szz);
+        let sxy = V::splat(r.sxy);
+        // M_s (4.66): [M00, M11], M01, [M02, M12]; M22 = m.
+        let md = (V::load(&r.s_diag) + szz * kk) + k.th_rev * cc.swap();
+        let s2 = V::load(&r.s_xz_nyz);
+        let m01 = (s2 * s.swap()).hsum() + (szz * k01 - sxy * cxcy).lo();
+        let mo = V::load(&r.np) * c - V::splat(r.pz) * sc;
+        // h_s (4.66): [h0, h1] as the sum of four pairs, h2.
+        let ww = w * w;
+        let wws = ww.swap();
+        let wxy = w * w.swap();
+        let w2 = ww + wws;
+        let e = szz * (sxsy * w2 - (cxcy + cxcy) * wxy) - sxsy * V::splat(r.dzz);
+        let gg = (k.th * c) * s; // [Θxx cx sx, Θyy cy sy]
+        let t1 = ((c.swap() * V::load(&r.d1) - scs * V::load(&r.d2)) + k.g * mo) + scs * e;
+        let t2 = wws * (s2 * c.swap() + sxy * scs);
+        let (sx, sy) = (s.dup_lo(), s.dup_hi());
+        let t3 = (w * V::load(&r.c_diag2) + V::splat(r.czz2) * (w * kk + w.swap() * k01))
+            + w.swap() * ((V::load(&r.c_a2) * sy - V::load(&r.c_b2) * sx) - V::load(&r.c_c2) * cxcy);
+        let t4 = gg * wws - gg.swap() * (wxy + wxy);
+        let h = ((t1 + t2) + t3) + t4;
+        let h2 = ((k.m22g + (V::load(&r.na) * s).hsum()) + r.az * cxcy.lo())
+            + ((V::load(&r.pn) * s * ww).hsum() - r.pz * (cxcy * w2 - (sxsy + sxsy) * wxy).lo())
+            - ((V::load(&r.v2) * c * w).hsum() + r.vz2 * (sc * w).hsum());
+        let mut r01 = -h;
+        let mut r2 = -h2;
+        // Point-foot contacts (4.65), lanes = feet: distance, gradient rows `∂Δz/∂[φx, φy]`,
+        // rate, force (zero where open: `Δz ≥ 0` or pulling).
+        let (fnx, fy, fz) = (V::load(&r.feet_nx), V::load(&r.feet_y), V::load(&r.feet_z));
+        let dz = (V::splat(z) + ((sy * fy + sx * fnx) + cxcy * fz)) - k.z0;
+        let g0 = c.dup_lo() * fnx - sc.dup_lo() * fz;
+        let g1 = c.dup_hi() * fy - sc.dup_hi() * fz;
+        let rate = ((g0 * w.dup_lo() + g1 * w.dup_hi()) + V::splat(zd))
+            + ((sy * V::load(&r.feet_vy) + sx * V::load(&r.feet_nvx)) + cxcy * V::load(&r.feet_vz));
+        let force = (k.nk * dz - k.d * rate).pos_where_neg(dz);
+        let (p0, p1) = (g0 * force, g1 * force);
+        r01 = (r01 + p0.unpack_lo(p1)) + p0.unpack_hi(p1);
+        r2 = (r2 + force.lo()) + force.hi();
+        // Stabilisation torque (4.20) per inclination.
+        let raw = (V::load(&r.t_id_nm) + k.kp * (V::load(&r.inclination_d_rad) - phi)) - k.kd * w;
+        let t_stab = raw.clamp_lh(V::load(&r.torque_min_nm), V::load(&r.torque_max_nm));
+        r01 = r01 + t_stab;
+        // Arm/wall contact (4.56)–(4.58).
+        let mut wall_force = Vector3::zeros();
+        if let (Some(wl), Some(hand)) = (self.params.wall, r.hand) {
+            let nn = wl.normal.norm_squared();
+            if nn > 0.0 {
+                let rot = Rot::from_sin_cos(s.lo(), c.lo(), s.hi(), c.hi());
+                let j = rot.jacobian(&hand.p);
+                let qd = Vector3::new(w.lo(), w.hi(), zd);
+                let pos = Vector3::new(0.0, 0.0, z) + rot.a(&hand.p);
+                let v = j * qd + rot.a(&hand.v);
+                let d = wl.normal.dot(&(pos - wl.neutral_point_m));
+                if d < 0.0 {
+                    let mag = -(wl.stiffness_n_per_m * d + wl.damping_n_s_per_m * wl.normal.dot(&v));
+                    if mag > 0.0 {
+                        let f = wl.normal * (mag / nn);
+                        wall_force = f;
+                        let jf = j.transpose() * f; // (4.57)
+                        r01 = r01 + V::new(jf.x, jf.y);
+                        r2 += jf.z;
+                    }
+                }
+            }
+        }
+        // The adjugate solve of `solve_symmetric3` with M = [[a, b, c], [b, d, e], [c, e, f]].
+        let (a, d) = (md.lo(), md.hi());
+        let b = m01;
+        let (cm, em) = (mo.lo(), mo.hi());
+        let fm = k.m22;
+        let x1 = md * V::splat(fm) - mo * mo; // [c11, c00]
+        let x2 = V::splat(b) * mo - mo.swap() * md; // [c12, c02]
+        let c01 = cm * em - b * fm;
+        let c22 = a * d - b * b;
+        let (c00, c02, c12) = (x1.hi(), x2.hi(), x2.lo());
+        let det = (a * c00 + b * c01) + cm * c02;
+        let scale = a.abs() * d.abs() * fm.abs();
+        let (qdd, zdd, singular) = if det.is_finite() && det.abs() > 1e-12 * scale && scale > 0.0 {
+            let inv = 1.0 / det;
+            let cc01 = V::splat(c01);
+            let (x1s, x2s) = (x1.swap(), x2.swap()); // [c00, c11], [c02, c12]
+            let xy = ((x1s.unpack_lo(cc01) * r01.dup_lo() + cc01.unpack_hi(x1s) * r01.dup_hi()) + x2s * V::splat(r2)) * V::splat(inv);
+            let zz = ((c02 * r01.lo() + c12 * r01.hi()) + c22 * r2) * inv;
+            (xy, zz, false)
+        } else {
+            (V::splat(0.0), 0.0, true)
+        };
+        KernelOut { qdd, zdd, singular, dz, force, t_stab, wall_force }
+    }
+
     /// `ż_s = f_s(z_s, t)` (4.67) with the planned motion evaluated at `t`.
     #[inline]
     pub fn rhs<M: SpatialMotion + ?Sized>(&self, t: f64, z: &SpatialState, motion: &M) -> SpatialState {
@@ -788,7 +1123,7 @@ impl SpatialModel {
 
     /// Mass matrix `M_s(q_s, t)` of (4.66).
     pub fn mass_matrix(&self, z: &SpatialState, u: &SpatialInput) -> Matrix3<f64> {
-        let [a, b, c, d, e, f] = self.mass_and_bias_row(&Rot::new(z.q[0], z.q[1]), z, &self.row(u)).0;
+        let [a, b, c, d, e, f] = self.mass_and_bias_row(&Rot::new(z.q[0], z.q[1]), z, &self.moments(u)).0;
         Matrix3::new(a, b, c, b, d, e, c, e, f)
     }
 
@@ -884,11 +1219,12 @@ pub fn euler_step<M: SpatialMotion + ?Sized>(model: &SpatialModel, t: f64, z: &S
 /// operations on the same row as [`SpatialModel::rhs`] at the grid times, so bitwise the same
 /// states (`blocks/tests/prediction_spatial.rs`).
 ///
-/// On x86-64 processors with AVX the loop (with the right-hand side inlined) is compiled with
-/// AVX: the same IEEE operations in the same order (no fused multiply-add: Rust never
-/// contracts), so bitwise the states of [`integrate_euler_without_avx`]
-/// (`blocks/tests/prediction_spatial.rs`); the three-operand VEX forms save the register
-/// copies of the two-operand SSE2 forms of the baseline target.
+/// On x86-64 the loop (with the right-hand side inlined) is compiled three times and chosen
+/// at run time: with AVX-512 (F, VL, DQ: 32 vector registers, fewer spills of the lane-wise
+/// kernel's ~40 live pairs), with AVX (three-operand VEX forms), or for the baseline target.
+/// All three perform the same IEEE operations in the same order (no fused multiply-add: Rust
+/// never contracts), so bitwise the states of [`integrate_euler_without_avx`] and of the
+/// portable lanes, [`integrate_euler_portable`] (`blocks/tests/prediction_spatial.rs`).
 pub fn integrate_euler<M: SpatialMotion + ?Sized>(
     model: &SpatialModel,
     t0: f64,
@@ -899,15 +1235,24 @@ pub fn integrate_euler<M: SpatialMotion + ?Sized>(
     observe: impl FnMut(usize, f64, &SpatialState),
 ) -> SpatialState {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx") {
-        // SAFETY: the processor has AVX (checked just above).
-        return unsafe { integrate_euler_avx(model, t0, z0, motion, dt, n, observe) };
+    {
+        if std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+            && std::arch::is_x86_feature_detected!("avx512dq")
+        {
+            // SAFETY: the processor has AVX-512 F, VL and DQ (checked just above).
+            return unsafe { integrate_euler_avx512(model, t0, z0, motion, dt, n, observe) };
+        }
+        if std::arch::is_x86_feature_detected!("avx") {
+            // SAFETY: the processor has AVX (checked just above).
+            return unsafe { integrate_euler_avx(model, t0, z0, motion, dt, n, observe) };
+        }
     }
-    integrate_euler_body(model, t0, z0, motion, dt, n, observe)
+    integrate_euler_body::<Fast, M>(model, t0, z0, motion, dt, n, observe)
 }
 
-/// [`integrate_euler`] compiled for the baseline target only (no AVX): the reference its AVX
-/// path is tested against.
+/// [`integrate_euler`] compiled for the baseline target only (no AVX): the reference its
+/// AVX and AVX-512 paths are tested against.
 #[doc(hidden)]
 pub fn integrate_euler_without_avx<M: SpatialMotion + ?Sized>(
     model: &SpatialModel,
@@ -918,7 +1263,53 @@ pub fn integrate_euler_without_avx<M: SpatialMotion + ?Sized>(
     n: usize,
     observe: impl FnMut(usize, f64, &SpatialState),
 ) -> SpatialState {
-    integrate_euler_body(model, t0, z0, motion, dt, n, observe)
+    integrate_euler_body::<Fast, M>(model, t0, z0, motion, dt, n, observe)
+}
+
+/// [`integrate_euler`] with the portable scalar lanes ([`Scalar2`](super::lanes::Scalar2), what
+/// targets without SSE2 run): the reference the SIMD lanes are tested against.
+#[doc(hidden)]
+pub fn integrate_euler_portable<M: SpatialMotion + ?Sized>(
+    model: &SpatialModel,
+    t0: f64,
+    z0: SpatialState,
+    motion: &M,
+    dt: f64,
+    n: usize,
+    observe: impl FnMut(usize, f64, &SpatialState),
+) -> SpatialState {
+    integrate_euler_body::<super::lanes::Scalar2, M>(model, t0, z0, motion, dt, n, observe)
+}
+
+/// The Euler loop of [`integrate_euler`] with the input looked up by time at every step and
+/// the previous, scalar implementation of the right-hand side
+/// ([`SpatialModel::derivative_reference`]): the reference of the lane-wise kernel.
+#[doc(hidden)]
+pub fn integrate_euler_reference<M: SpatialMotion + ?Sized>(
+    model: &SpatialModel,
+    t0: f64,
+    z0: SpatialState,
+    motion: &M,
+    dt: f64,
+    n: usize,
+    mut observe: impl FnMut(usize, f64, &SpatialState),
+) -> SpatialState {
+    let mut z = z0;
+    observe(0, t0, &z);
+    for k in 0..n {
+        let t = t0 + dt * k as f64;
+        let d = match motion.input_ref(t) {
+            Some(u) => model.derivative_reference(&z, u).0,
+            None => model.derivative_reference(&z, &motion.input_at(t)).0,
+        };
+        let next = z.add_scaled(&d, dt);
+        if !next.is_finite() {
+            break;
+        }
+        z = next;
+        observe(k + 1, t0 + dt * (k + 1) as f64, &z);
+    }
+    z
 }
 
 /// [`integrate_euler_body`] compiled with AVX.
@@ -933,11 +1324,26 @@ fn integrate_euler_avx<M: SpatialMotion + ?Sized>(
     n: usize,
     observe: impl FnMut(usize, f64, &SpatialState),
 ) -> SpatialState {
-    integrate_euler_body(model, t0, z0, motion, dt, n, observe)
+    integrate_euler_body::<Fast, M>(model, t0, z0, motion, dt, n, observe)
+}
+
+/// [`integrate_euler_body`] compiled with AVX-512 F, VL and DQ.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx,avx2,avx512f,avx512vl,avx512dq")]
+fn integrate_euler_avx512<M: SpatialMotion + ?Sized>(
+    model: &SpatialModel,
+    t0: f64,
+    z0: SpatialState,
+    motion: &M,
+    dt: f64,
+    n: usize,
+    observe: impl FnMut(usize, f64, &SpatialState),
+) -> SpatialState {
+    integrate_euler_body::<Fast, M>(model, t0, z0, motion, dt, n, observe)
 }
 
 #[inline(always)]
-fn integrate_euler_body<M: SpatialMotion + ?Sized>(
+fn integrate_euler_body<V: Lane2, M: SpatialMotion + ?Sized>(
     model: &SpatialModel,
     t0: f64,
     z0: SpatialState,
@@ -954,21 +1360,35 @@ fn integrate_euler_body<M: SpatialMotion + ?Sized>(
         .filter(|g| model.same_masses(g.masses_kg))
         .and_then(|g| Some((g, if g.rows.len() == 1 { 0 } else { g.grid.euler_offset(t0, dt)? })));
     if let Some((g, j0)) = on_grid {
+        // The state as lanes `[φx, φy]`, `[φ̇x, φ̇y]` and the scalars `z`, `ż`; the kernel of
+        // `derivative_row` and the update of `add_scaled`, operation for operation.
+        let k = Consts::<V>::new(&model.params);
+        let (mut phi, mut w) = (V::new(z.q[0], z.q[1]), V::new(z.qd[0], z.qd[1]));
+        let (mut zz, mut zd) = (z.q[2], z.qd[2]);
+        let (h, zero) = (V::splat(dt), V::splat(0.0));
         let last = (g.rows.len() - 1) as i64;
-        for k in 0..n {
-            let r = &g.rows[(j0 + k as i64).clamp(0, last) as usize];
-            let next = z.add_scaled(&model.derivative_row(r, &z).0, dt);
-            if !next.is_finite() {
+        for k1 in 0..n {
+            let r = &g.rows[(j0 + k1 as i64).clamp(0, last) as usize];
+            let e = model.kernel(&k, r, phi, zz, w, zd);
+            let (phi1, w1) = (phi + w * h, w + e.qdd * h);
+            let (z1, zd1) = (zz + zd * dt, zd + e.zdd * dt);
+            // `SpatialState::is_finite`: `0 · v` is ±0 for every finite entry, NaN otherwise.
+            if (zero * phi1 + zero * w1).hsum() + (0.0 * z1 + 0.0 * zd1) != 0.0 {
                 break;
             }
-            z = next;
-            observe(k + 1, t0 + dt * (k + 1) as f64, &z);
+            (phi, w, zz, zd) = (phi1, w1, z1, zd1);
+            z = SpatialState { q: Vector3::new(phi.lo(), phi.hi(), zz), qd: Vector3::new(w.lo(), w.hi(), zd) };
+            observe(k1 + 1, t0 + dt * (k1 + 1) as f64, &z);
         }
         return z;
     }
     for k in 0..n {
         let t = t0 + dt * k as f64;
-        let next = euler_step(model, t, &z, motion, dt);
+        let d = match motion.input_ref(t) {
+            Some(u) => model.derivative_lanes::<V>(&model.row(u), &z),
+            None => model.derivative_lanes::<V>(&model.row(&motion.input_at(t)), &z),
+        };
+        let next = z.add_scaled(&d, dt);
         if !next.is_finite() {
             break;
         }
