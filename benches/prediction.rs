@@ -294,6 +294,22 @@ fn bench(c: &mut Criterion) {
         let ns = util::mean_ns(key);
         println!("  {label}: {:.2} us, {:.1} ns per point, {:.2}x the LIPM prediction", ns / 1e3, ns / 268.0, ns / base);
     }
+    #[cfg(target_arch = "x86_64")]
+    let simd = if std::arch::is_x86_feature_detected!("avx512f")
+        && std::arch::is_x86_feature_detected!("avx512vl")
+        && std::arch::is_x86_feature_detected!("avx512dq")
+    {
+        "AVX-512"
+    } else if std::arch::is_x86_feature_detected!("avx") {
+        "AVX"
+    } else {
+        "baseline SSE2"
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let simd = "portable";
+    println!(
+        "  spatial Euler loop compiled for {simd} on this processor (run-time choice; under valgrind, whose CPUID has no AVX-512, the AVX one); the grid/row fill is not in the \"rows precomputed\" times (see \"grid filled + prediction\" and the SpatialGrid::fill_from line)"
+    );
     println!(
         "  issue 5 targets (10x the thesis's i7-3770K): reduced Euler 3 ms <= 8 us: {:.2} us (rows precomputed; {:.2} us with the rows filled, {:.2} us computed per step); spatial Euler 3 ms <= 15 us: {:.2} us (rows precomputed, walking; {:.2} us with the grid filled, {:.2} us standing with the row computed per step)",
         util::mean_ns("red3r") / 1e3,

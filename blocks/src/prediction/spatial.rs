@@ -1092,7 +1092,10 @@ impl SpatialModel {
         let (c00, c02, c12) = (x1.hi(), x2.hi(), x2.lo());
         let det = (a * c00 + b * c01) + cm * c02;
         let scale = a.abs() * d.abs() * fm.abs();
-        let (qdd, zdd, singular) = if det.is_finite() && det.abs() > 1e-12 * scale && scale > 0.0 {
+        // `det.is_finite() && |det| > 1e-12 scale && scale > 0` of `solve_symmetric3`
+        // (`|det| < ∞` is `is_finite`: false for ±∞ and NaN).
+        let adet = det.abs();
+        let (qdd, zdd, singular) = if adet < f64::INFINITY && adet > 1e-12 * scale && scale > 0.0 {
             let inv = 1.0 / det;
             let cc01 = V::splat(c01);
             let (x1s, x2s) = (x1.swap(), x2.swap()); // [c00, c11], [c02, c12]
@@ -1360,27 +1363,16 @@ fn integrate_euler_body<V: Lane2, M: SpatialMotion + ?Sized>(
         .filter(|g| model.same_masses(g.masses_kg))
         .and_then(|g| Some((g, if g.rows.len() == 1 { 0 } else { g.grid.euler_offset(t0, dt)? })));
     if let Some((g, j0)) = on_grid {
-        // The state as lanes `[φx, φy]`, `[φ̇x, φ̇y]` and the scalars `z`, `ż`; the kernel of
-        // `derivative_row` and the update of `add_scaled`, operation for operation.
         let k = Consts::<V>::new(&model.params);
-        let (mut phi, mut w) = (V::new(z.q[0], z.q[1]), V::new(z.qd[0], z.qd[1]));
-        let (mut zz, mut zd) = (z.q[2], z.qd[2]);
-        let (h, zero) = (V::splat(dt), V::splat(0.0));
-        let last = (g.rows.len() - 1) as i64;
-        for k1 in 0..n {
-            let r = &g.rows[(j0 + k1 as i64).clamp(0, last) as usize];
-            let e = model.kernel(&k, r, phi, zz, w, zd);
-            let (phi1, w1) = (phi + w * h, w + e.qdd * h);
-            let (z1, zd1) = (zz + zd * dt, zd + e.zdd * dt);
-            // `SpatialState::is_finite`: `0 · v` is ±0 for every finite entry, NaN otherwise.
-            if (zero * phi1 + zero * w1).hsum() + (0.0 * z1 + 0.0 * zd1) != 0.0 {
-                break;
+        return match usize::try_from(j0).ok().and_then(|j| g.rows.get(j..j.checked_add(n)?)) {
+            // Every step inside the grid (the usual case): the rows in order, no clamping.
+            Some(rows) => euler_on_rows(model, &k, rows.iter(), t0, z, dt, &mut observe),
+            None => {
+                let last = (g.rows.len() - 1) as i64;
+                let rows = (0..n).map(|k1| &g.rows[(j0 + k1 as i64).clamp(0, last) as usize]);
+                euler_on_rows(model, &k, rows, t0, z, dt, &mut observe)
             }
-            (phi, w, zz, zd) = (phi1, w1, z1, zd1);
-            z = SpatialState { q: Vector3::new(phi.lo(), phi.hi(), zz), qd: Vector3::new(w.lo(), w.hi(), zd) };
-            observe(k1 + 1, t0 + dt * (k1 + 1) as f64, &z);
-        }
-        return z;
+        };
     }
     for k in 0..n {
         let t = t0 + dt * k as f64;
@@ -1394,6 +1386,38 @@ fn integrate_euler_body<V: Lane2, M: SpatialMotion + ?Sized>(
         }
         z = next;
         observe(k + 1, t0 + dt * (k + 1) as f64, &z);
+    }
+    z
+}
+
+/// The index-based Euler loop of [`integrate_euler`]: one step per row of `rows`, the state as
+/// lanes `[φx, φy]`, `[φ̇x, φ̇y]`, `[z, ż]`, the kernel of `derivative_row` and the update of
+/// `add_scaled`, operation for operation.
+#[inline(always)]
+fn euler_on_rows<'a, V: Lane2>(
+    model: &SpatialModel,
+    k: &Consts<V>,
+    rows: impl Iterator<Item = &'a SpatialRow>,
+    t0: f64,
+    z0: SpatialState,
+    dt: f64,
+    observe: &mut impl FnMut(usize, f64, &SpatialState),
+) -> SpatialState {
+    let mut z = z0;
+    let (mut phi, mut w, mut zz) = (V::new(z.q[0], z.q[1]), V::new(z.qd[0], z.qd[1]), V::new(z.q[2], z.qd[2]));
+    let (h, zero) = (V::splat(dt), V::splat(0.0));
+    for (k1, r) in rows.enumerate() {
+        let e = model.kernel(k, r, phi, zz.lo(), w, zz.hi());
+        let (phi1, w1) = (phi + w * h, w + e.qdd * h);
+        // `[z + ż h, ż + z̈ h]`.
+        let zz1 = zz + zz.unpack_hi(V::splat(e.zdd)) * h;
+        // `SpatialState::is_finite`: `0 · v` is ±0 for every finite entry, NaN otherwise.
+        if ((zero * phi1 + zero * w1) + zero * zz1).hsum() != 0.0 {
+            break;
+        }
+        (phi, w, zz) = (phi1, w1, zz1);
+        z = SpatialState { q: Vector3::new(phi.lo(), phi.hi(), zz.lo()), qd: Vector3::new(w.lo(), w.hi(), zz.hi()) };
+        observe(k1 + 1, t0 + dt * (k1 + 1) as f64, &z);
     }
     z
 }
