@@ -65,10 +65,11 @@
 //! `tolerance: 1e-10` (which ran the second iteration every tick).
 
 use super::JointVector;
+use crate::model::spatial::skew;
 use crate::model::{BodyId, Configuration, FrameId, JointId, Kinematics, Model};
 use crate::signals::{TaskSpace, TaskSpaceSample};
 use gaitflow_framework::prelude::*;
-use nalgebra::{DVector, Isometry3, Matrix3, Matrix3xX, Matrix6xX, Rotation3, SVector, Vector3};
+use nalgebra::{DVector, Isometry3, Matrix3, Rotation3, SVector, Vector3};
 use std::collections::BTreeMap;
 
 /// Task-space dimension (thesis 3.2.3).
@@ -219,48 +220,85 @@ pub struct IkStatus {
     pub reason: Option<&'static str>,
 }
 
-/// Row length of [`TaskRows`]: the 30 coordinates padded with zeros to a multiple of 4.
-const NP: usize = 32;
-/// Rows 0–14 of the task Jacobian are stored and multiplied as full rows (module doc of
-/// [`TaskRows`]); rows 15–17 have the base rotation columns only, rows 18–21 one joint each.
-const NG: usize = 15;
+/// Rows of the reduced system: task rows 0–14 (module doc of [`TaskRows`]).
+const NR: usize = 15;
+/// Core columns: the joints other than the four of task rows 18–21.
+const NC: usize = NJ - 4;
+/// Eliminated columns: the base rotation `ω_b` (3) and the joints of task rows 18–21 (4).
+const NE: usize = 7;
 
-/// The task Jacobian `J` (22 × 30) stored row by row, `J W⁻¹`, and the lower triangles of
-/// `A = J W⁻¹ Jᵀ` and of its Cholesky factor. The structure of `J` is fixed by the model:
-/// rows 0–5 and 12–14 (feet relative to the CoG, CoG) are dense because `J_G` is; rows 6–11
-/// (foot orientation relative to the upper body) only have the columns of the joints between
-/// the base and the foot (the base columns cancel exactly); rows 15–17 only the three base
-/// rotation columns; rows 18–21 a single 1 in the column of their joint. Rows 0–14 are
-/// multiplied as full (zero-padded) rows with four partial sums, which the compiler
-/// vectorises; rows 15–21 by their three or one entries. The results equal the dense
-/// 22 × 30 products up to summation order (`blocks/tests/local_ik_reference.rs`).
+/// The task Jacobian `J` (22 × 30) in the form the solver uses, and the Cholesky factor of
+/// the reduced system that gives `(J W⁻¹ Jᵀ + λ² E)⁻¹` of (3.5).
+///
+/// Structure of `J` (fixed by the model): rows 15–17 (upper-body orientation) are `R_T` on
+/// the three base rotation columns and zero elsewhere; rows 18–21 (toe, pan/tilt) a single 1
+/// in the column of their joint; rows 6–11 (foot orientation relative to the upper body) only
+/// have the columns of the joints between the base and the foot; rows 0–5 (feet relative to
+/// the CoG) are `J_foot,lin − J_G`, whose base translation columns cancel (`R − R`).
+///
+/// Block elimination of rows 15–21. With `y = (J W⁻¹ Jᵀ + λ² E)⁻¹ b` split into `y_r` (rows
+/// 0–14), `y_b` (15–17), `y_u` (18–21), and the columns into the core `C` (base translation
+/// and the 20 other joints), `ω` (base rotation, `W_ω = w_ω E` since the base weight is one
+/// scalar) and `U` (the joints of rows 18–21), the blocks of `A = J W⁻¹ Jᵀ + λ² E` are
+/// `A_bb = (w_ω⁻¹ + λ²) E` (`R_T R_Tᵀ = E`), `A_uu = W_U⁻¹ + λ² E` (diagonal), `A_bu = 0`,
+/// `A_rb = w_ω⁻¹ J_rω R_Tᵀ`, `A_ru = J_rU W_U⁻¹`. The Schur complement of the diagonal blocks
+/// is
+///
+/// ```text
+/// S = J_rC W_C⁻¹ J_rCᵀ + Σ_{c ∈ ω, U} J_rc w̃_c J_rcᵀ + λ² E,   w̃_c = w_c⁻¹ λ² / (w_c⁻¹ + λ²)
+/// ```
+///
+/// (15 × 15; without damping only the core columns remain: rows 15–21 fix `ω_b` and the four
+/// joint rates exactly), and
+///
+/// ```text
+/// S y_r = b_r − J_rω f_ω R_Tᵀ b_b − J_rU F_U b_u,        f_c = w_c⁻¹ / (w_c⁻¹ + λ²)
+/// y_b = (b_b − w_ω⁻¹ R_T J_rωᵀ y_r) / (w_ω⁻¹ + λ²),   y_u = (b_u − W_U⁻¹ J_rUᵀ y_r) ⊘ (w_U⁻¹ + λ²).
+/// ```
+///
+/// This is the same `y` as the 22 × 22 system in exact arithmetic (round-off differs:
+/// `blocks/tests/local_ik_reference.rs` keeps the dense first implementation and compares
+/// every tick). `J_rC` is stored with the foot rows absolute (`J_foot,lin` instead of
+/// `J_foot,lin − J_G`): there they only have the columns of their leg, and the core columns
+/// are ordered (foot-0-only joints, joints shared by both legs, foot-1-only joints, the rest)
+/// so that each row's non-zero columns lie in one range `range[row]`. `S` follows from the
+/// Gram matrix of these rows by `T⁻¹ (·) T⁻ᵀ` (`T`: foot rows plus the CoG rows), plus the
+/// base translation columns, which only the CoG rows have. Products with `J` and `Jᵀ` use the
+/// same storage.
 #[derive(Debug, Clone)]
 struct TaskRows {
-    /// `J`, row-major, zero-padded; entries outside the structure above stay zero.
-    j: [[f64; NP]; NT],
-    /// `J W⁻¹`.
-    jw: [[f64; NP]; NT],
-    /// Column of the joint of rows 18–21.
+    /// Joint index of each core column.
+    core: [usize; NC],
+    /// Joint index of the joints of rows 18–21.
     unit: [usize; 4],
-    /// The leg-joint columns (the non-zero ones of rows 6–8 and 9–11): `leg[f][..leg_len[f]]`.
-    leg: [[usize; NP]; 2],
-    leg_len: [usize; 2],
-    /// Lower triangle of `A = J W⁻¹ Jᵀ` (`a[i][k]`, `k <= i`).
-    a: [[f64; NT]; NT],
-    /// Lower triangle of the Cholesky factor `L` of `A + λ² E` (`L Lᵀ`).
-    l: [[f64; NT]; NT],
-}
-
-/// `Σ a_k b_k` over whole padded rows, four partial sums.
-#[inline]
-fn dot_row(a: &[f64; NP], b: &[f64; NP]) -> f64 {
-    let mut s = [0.0; 4];
-    for (x, y) in a.chunks_exact(4).zip(b.chunks_exact(4)) {
-        for r in 0..4 {
-            s[r] += x[r] * y[r];
-        }
-    }
-    (s[0] + s[1]) + (s[2] + s[3])
+    /// `[lo, hi)`: the core columns where row `r` of `ja` can be non-zero.
+    range: [(usize, usize); NR],
+    /// The core columns of each leg (`chain[f][..chain_len[f]]`).
+    chain: [[usize; NC]; 2],
+    chain_len: [usize; 2],
+    /// A joint of rows 18–21 moves foot `f` (then it appears in the foot rows).
+    unit_in_chain: [[bool; 4]; 2],
+    /// Rows 0–14 over the core joint columns, rows 0–5 as `J_foot,lin` (absolute).
+    ja: [[f64; NC]; NR],
+    /// `ja W_C⁻¹`.
+    jwa: [[f64; NC]; NR],
+    /// Rows 0–14 (as in the task, rows 0–5 relative to the CoG) over the eliminated columns
+    /// `[ω_b; joints of rows 18–21]`.
+    je: [[f64; NE]; NR],
+    /// `R_T`: rows 15–17 over `ω_b`, and the CoG rows over the base translation columns.
+    rb: Matrix3<f64>,
+    /// `W⁻¹` of the core joint columns, of the eliminated columns and of the base translation.
+    w_core: [f64; NC],
+    w_elim: [f64; NE],
+    w_v: [f64; 3],
+    /// Lower triangle of the undamped `S₀ = J_rC W_C⁻¹ J_rCᵀ`.
+    s0: [[f64; NR]; NR],
+    /// Lower triangle of the damped `S` (when `l2 > 0`).
+    a: [[f64; NR]; NR],
+    /// Lower triangle of the Cholesky factor `L` of `S` (`L Lᵀ`).
+    l: [[f64; NR]; NR],
+    /// `λ²` of the factor in `l`.
+    l2: f64,
 }
 
 /// `Σ a_k b_k` (equal lengths), four partial sums.
@@ -281,134 +319,212 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     t
 }
 
-#[allow(clippy::needless_range_loop)] // row/column indices mirror J, J W⁻¹ Jᵀ and L
+/// The CoG row of the same component for a foot row (rows 0–5) of the task.
+#[inline]
+fn cog_row(r: usize) -> Option<usize> {
+    if r < 6 { Some(12 + r % 3) } else { None }
+}
+
+#[allow(clippy::needless_range_loop)] // row/column indices mirror J, S and L
 impl TaskRows {
-    /// `unit`: the joint columns of rows 18–21 (their 1s are set here); `leg`: the columns of
-    /// the joints between the base and each foot.
-    fn new(unit: [usize; 4], leg: &[Vec<usize>; 2]) -> TaskRows {
-        let mut rows = TaskRows {
-            j: [[0.0; NP]; NT],
-            jw: [[0.0; NP]; NT],
-            unit,
-            leg: [[0; NP]; 2],
-            leg_len: [leg[0].len(), leg[1].len()],
-            a: [[0.0; NT]; NT],
-            l: [[0.0; NT]; NT],
-        };
-        for (u, &c) in unit.iter().enumerate() {
-            rows.j[18 + u][c] = 1.0;
+    /// `core`: the core joints in the order of the type doc; `n`: how many of them are
+    /// foot-0-only, shared, foot-1-only; `unit`: the joints of rows 18–21; `chain`: the joints
+    /// moving each foot; `winv`: the diagonal of `W⁻¹`.
+    fn new(core: [usize; NC], n: [usize; 3], unit: [usize; 4], chain: &[Vec<usize>; 2], winv: &VV) -> TaskRows {
+        let (a, b) = ((0, n[0] + n[1]), (n[0], n[0] + n[1] + n[2]));
+        let mut range = [(0, NC); NR];
+        for r in 0..3 {
+            range[r] = a;
+            range[6 + r] = a;
+            range[3 + r] = b;
+            range[9 + r] = b;
         }
+        let mut rows = TaskRows {
+            core,
+            unit,
+            range,
+            chain: [[0; NC]; 2],
+            chain_len: [0; 2],
+            unit_in_chain: [[false; 4]; 2],
+            ja: [[0.0; NC]; NR],
+            jwa: [[0.0; NC]; NR],
+            je: [[0.0; NE]; NR],
+            rb: Matrix3::identity(),
+            w_core: std::array::from_fn(|c| winv[6 + core[c]]),
+            w_elim: std::array::from_fn(|e| if e < 3 { winv[e] } else { winv[6 + unit[e - 3]] }),
+            w_v: [winv[3], winv[4], winv[5]],
+            s0: [[0.0; NR]; NR],
+            a: [[0.0; NR]; NR],
+            l: [[0.0; NR]; NR],
+            l2: 0.0,
+        };
         for f in 0..2 {
-            rows.leg[f][..leg[f].len()].copy_from_slice(&leg[f]);
+            for &k in &chain[f] {
+                if let Some(u) = unit.iter().position(|&x| x == k) {
+                    rows.unit_in_chain[f][u] = true;
+                } else {
+                    let c = core.iter().position(|&x| x == k).expect("chain joint is a core joint");
+                    debug_assert!((range[3 * f].0..range[3 * f].1).contains(&c));
+                    rows.chain[f][rows.chain_len[f]] = c;
+                    rows.chain_len[f] += 1;
+                }
+            }
         }
         rows
     }
 
-    /// The leg columns if row `i` is a foot orientation row (6–11).
+    /// `jwa = ja W_C⁻¹`.
+    fn weight(&mut self) {
+        for r in 0..NR {
+            let (lo, hi) = self.range[r];
+            for c in lo..hi {
+                self.jwa[r][c] = self.ja[r][c] * self.w_core[c];
+            }
+        }
+    }
+
+    /// The 3 × 3 block `Σ_c jwa[3 i + a][c] ja[3 k + b][c]` of the Gram matrix of the
+    /// stored rows for the row groups `i`, `k` (three rows each, one range), over their common
+    /// range.
     #[inline]
-    fn leg_of_row(&self, i: usize) -> Option<&[usize]> {
-        match i {
-            6..=8 => Some(&self.leg[0][..self.leg_len[0]]),
-            9..=11 => Some(&self.leg[1][..self.leg_len[1]]),
-            _ => None,
+    fn block(&self, i: usize, k: usize) -> [[f64; 3]; 3] {
+        let ((li, hi), (lk, hk)) = (self.range[3 * i], self.range[3 * k]);
+        let (lo, up) = (li.max(lk), hi.min(hk));
+        let mut m = [[0.0; 3]; 3];
+        if lo >= up {
+            return m;
         }
-    }
-
-    /// `jw = J W⁻¹` (`winv` zero-padded).
-    fn weight(&mut self, winv: &[f64; NP]) {
-        for i in 0..NG {
-            for (w, (j, d)) in self.jw[i].iter_mut().zip(self.j[i].iter().zip(winv)) {
-                *w = j * d;
+        let w = [&self.jwa[3 * i][lo..up], &self.jwa[3 * i + 1][lo..up], &self.jwa[3 * i + 2][lo..up]];
+        let j = [&self.ja[3 * k][lo..up], &self.ja[3 * k + 1][lo..up], &self.ja[3 * k + 2][lo..up]];
+        for c in 0..up - lo {
+            let (wc, jc) = ([w[0][c], w[1][c], w[2][c]], [j[0][c], j[1][c], j[2][c]]);
+            for a in 0..3 {
+                for b in 0..3 {
+                    m[a][b] += wc[a] * jc[b];
+                }
             }
         }
-        for i in 15..18 {
-            for c in 0..3 {
-                self.jw[i][c] = self.j[i][c] * winv[c];
-            }
-        }
-        for (u, &c) in self.unit.iter().enumerate() {
-            self.jw[18 + u][c] = self.j[18 + u][c] * winv[c];
-        }
+        m
     }
 
-    /// Lower triangle of `A = J W⁻¹ Jᵀ`, `A_ik = Σ_c (J W⁻¹)_ic J_kc` (`k <= i`), over the
-    /// non-zero columns of row `i`.
+    /// `S₀` (lower triangle): the Gram matrix of the stored rows by 3 × 3 blocks of the row
+    /// groups (feet absolute, foot orientations, CoG), turned to the task's relative foot rows
+    /// (`T⁻¹ (·) T⁻ᵀ`), plus the base translation columns (CoG rows only).
     fn gram(&mut self) {
-        for i in 0..NG {
+        const G: usize = NR / 3;
+        let mut b = [[[[0.0; 3]; 3]; G]; G];
+        for i in 0..G {
             for k in 0..=i {
-                self.a[i][k] = match self.leg_of_row(i).or(self.leg_of_row(k)) {
-                    // A foot orientation row: only its leg columns (a superset of the
-                    // columns where both rows are non-zero; `& (NP - 1)` keeps the index
-                    // provably in range, all columns are < NV).
-                    Some(cols) => {
-                        let (w, j) = (&self.jw[i], &self.j[k]);
-                        cols.iter().fold(0.0, |s, &c| s + w[c & (NP - 1)] * j[c & (NP - 1)])
+                b[i][k] = self.block(i, k);
+            }
+        }
+        // Block (i, k) for any order, entry (a, b).
+        let blk = |i: usize, k: usize, x: usize, y: usize| if k <= i { b[i][k][x][y] } else { b[k][i][y][x] };
+        let lin = |g: usize| g < 2;
+        for i in 0..G {
+            for k in 0..=i {
+                for x in 0..3 {
+                    for y in 0..if i == k { x + 1 } else { 3 } {
+                        let mut v = blk(i, k, x, y);
+                        if lin(k) {
+                            v -= blk(i, 4, x, y);
+                        }
+                        if lin(i) {
+                            v -= blk(4, k, x, y);
+                            if lin(k) {
+                                v += blk(4, 4, x, y);
+                            }
+                        }
+                        self.s0[3 * i + x][3 * k + y] = v;
                     }
-                    None => dot_row(&self.jw[i], &self.j[k]),
-                };
+                }
             }
         }
-        for i in 15..18 {
+        let rb = &self.rb;
+        for i in 0..3 {
             for k in 0..=i {
-                let (w, j) = (&self.jw[i], &self.j[k]);
-                self.a[i][k] = w[0] * j[0] + w[1] * j[1] + w[2] * j[2];
-            }
-        }
-        for (u, &c) in self.unit.iter().enumerate() {
-            let i = 18 + u;
-            for k in 0..=i {
-                self.a[i][k] = self.jw[i][c] * self.j[k][c];
+                self.s0[12 + i][12 + k] +=
+                    rb[(i, 0)] * self.w_v[0] * rb[(k, 0)] + rb[(i, 1)] * self.w_v[1] * rb[(k, 1)] + rb[(i, 2)] * self.w_v[2] * rb[(k, 2)];
             }
         }
     }
 
-    /// `L Lᵀ = A + shift E` (Cholesky–Banachiewicz on the lower triangle). False if a pivot
-    /// is not positive (or NaN): not positive definite.
-    fn cholesky(&mut self, shift: f64) -> bool {
-        for i in 0..NT {
-            for k in 0..i {
-                let s = self.a[i][k] - dot(&self.l[i][..k], &self.l[k][..k]);
-                self.l[i][k] = s / self.l[k][k];
+    /// `L Lᵀ = S` for damping `λ² = l2` (Cholesky–Banachiewicz on the lower triangle). False
+    /// if a pivot is not positive (or NaN): not positive definite.
+    fn cholesky(&mut self, l2: f64) -> bool {
+        self.l2 = l2;
+        let a = if l2 == 0.0 {
+            &self.s0
+        } else {
+            let wt: [f64; NE] = std::array::from_fn(|e| self.w_elim[e] * l2 / (self.w_elim[e] + l2));
+            for i in 0..NR {
+                for k in 0..=i {
+                    let mut x = self.s0[i][k];
+                    for e in 0..NE {
+                        x += self.je[i][e] * wt[e] * self.je[k][e];
+                    }
+                    self.a[i][k] = x;
+                }
+                self.a[i][i] += l2;
             }
-            let d = self.a[i][i] + shift - dot(&self.l[i][..i], &self.l[i][..i]);
+            &self.a
+        };
+        let l = &mut self.l;
+        for i in 0..NR {
+            for k in 0..i {
+                let s = a[i][k] - dot(&l[i][..k], &l[k][..k]);
+                l[i][k] = s / l[k][k];
+            }
+            let d = a[i][i] - dot(&l[i][..i], &l[i][..i]);
             if d.is_nan() || d <= 0.0 {
                 return false;
             }
-            self.l[i][i] = d.sqrt();
+            l[i][i] = d.sqrt();
         }
         true
     }
 
-    /// `(L Lᵀ)⁻¹ b` by forward and back substitution.
-    fn solve(&self, b: &VT) -> VT {
-        let mut y = [0.0; NT];
-        for i in 0..NT {
-            y[i] = (b[i] - dot(&self.l[i][..i], &y[..i])) / self.l[i][i];
-        }
-        // Lᵀ x = y, row by row of L from the bottom (contiguous reads).
-        for i in (0..NT).rev() {
-            let x = y[i] / self.l[i][i];
-            y[i] = x;
-            for (ym, lm) in y[..i].iter_mut().zip(&self.l[i][..i]) {
-                *ym -= lm * x;
+    /// `t_e = Σ_r je[r][e] y_r` (`J_re ᵀ y_r`).
+    #[inline]
+    fn je_t(&self, y: &[f64; NT]) -> [f64; NE] {
+        let mut t = [0.0; NE];
+        for r in 0..NR {
+            for e in 0..NE {
+                t[e] += self.je[r][e] * y[r];
             }
         }
-        VT::from(y)
+        t
     }
 
-    /// `(L Lᵀ)⁻¹ b_k` for `K` right-hand sides in one sweep over `L`. Every column goes
-    /// through exactly the operations of [`Self::solve`] in the same order, so the results are
-    /// bitwise those of `K` calls of `solve`; sharing the sweep lets the `K` independent
-    /// substitution chains (each row waits for its division) overlap, and reads `L` once.
+    /// `(J W⁻¹ Jᵀ + λ² E)⁻¹ b` for the factor in `l` (type doc).
+    fn solve(&self, b: &VT) -> VT {
+        let [y] = self.solve_many([b]);
+        y
+    }
+
+    /// `(J W⁻¹ Jᵀ + λ² E)⁻¹ b_k` for `K` right-hand sides in one sweep over `L`: each column
+    /// goes through the operations of [`Self::solve`] in the same order (bitwise equal); the
+    /// `K` independent substitution chains overlap.
     fn solve_many<const K: usize>(&self, b: [&VT; K]) -> [VT; K] {
+        let l2 = self.l2;
+        let f: [f64; NE] = std::array::from_fn(|e| self.w_elim[e] / (self.w_elim[e] + l2));
+        let rbt = self.rb.transpose();
         let mut y = [[0.0; NT]; K];
-        for i in 0..NT {
-            let (li, d) = (&self.l[i][..i], self.l[i][i]);
-            for k in 0..K {
-                y[k][i] = (b[k][i] - dot(li, &y[k][..i])) / d;
+        for (yk, bk) in y.iter_mut().zip(&b) {
+            let om = rbt * Vector3::new(bk[15], bk[16], bk[17]);
+            let beta = [om.x * f[0], om.y * f[1], om.z * f[2], bk[18] * f[3], bk[19] * f[4], bk[20] * f[5], bk[21] * f[6]];
+            for r in 0..NR {
+                yk[r] = bk[r] - dot(&self.je[r], &beta);
             }
         }
-        for i in (0..NT).rev() {
+        for i in 0..NR {
+            let (li, d) = (&self.l[i][..i], self.l[i][i]);
+            for yk in y.iter_mut() {
+                yk[i] = (yk[i] - dot(li, &yk[..i])) / d;
+            }
+        }
+        // Lᵀ x = y, row by row of L from the bottom (contiguous reads).
+        for i in (0..NR).rev() {
             let (li, d) = (&self.l[i][..i], self.l[i][i]);
             for yk in y.iter_mut() {
                 let x = yk[i] / d;
@@ -418,76 +534,107 @@ impl TaskRows {
                 }
             }
         }
+        let (wo, ro) = (self.w_elim[0], self.w_elim[0] + l2);
+        for (yk, bk) in y.iter_mut().zip(&b) {
+            let t = self.je_t(yk);
+            let tw = self.rb * Vector3::new(t[0], t[1], t[2]);
+            for r in 0..3 {
+                yk[15 + r] = (bk[15 + r] - wo * tw[r]) / ro;
+            }
+            for u in 0..4 {
+                let w = self.w_elim[3 + u];
+                yk[18 + u] = (bk[18 + u] - w * t[3 + u]) / (w + l2);
+            }
+        }
         y.map(VT::from)
     }
 
-    /// `(J W⁻¹)ᵀ y_k` for `K` vectors in one pass over `J W⁻¹`, each column with exactly the
-    /// operations of [`Self::jw_t`] in the same order (bitwise equal).
+    /// `W⁻¹ Jᵀ y_k` for `K` vectors, each with the operations of [`Self::jw_t`] (bitwise
+    /// equal).
     fn jw_t_many<const K: usize>(&self, y: [&VT; K]) -> [VV; K] {
-        let mut out = [[0.0; NP]; K];
-        for i in 0..NG {
-            for (o, yk) in out.iter_mut().zip(&y) {
-                let yi = yk[i];
-                for (o, w) in o.iter_mut().zip(&self.jw[i]) {
-                    *o += w * yi;
+        let rbt = self.rb.transpose();
+        y.map(|yk| {
+            let ya: [f64; NT] = (*yk).into();
+            let t = self.je_t(&ya);
+            let mut x = VV::zeros();
+            let xo = rbt * Vector3::new(yk[15], yk[16], yk[17]);
+            let xv = rbt * Vector3::new(yk[12], yk[13], yk[14]);
+            for r in 0..3 {
+                x[r] = self.w_elim[r] * (t[r] + xo[r]);
+                x[3 + r] = self.w_v[r] * xv[r];
+            }
+            // The CoG rows' coefficient for the absolute foot rows of `ja` (`T⁻ᵀ y`).
+            let mut yp = [0.0; NR];
+            yp.copy_from_slice(&ya[..NR]);
+            for r in 0..3 {
+                yp[12 + r] = ya[12 + r] - ya[r] - ya[3 + r];
+            }
+            let mut xc = [0.0; NC];
+            for r in 0..NR {
+                let (lo, hi) = self.range[r];
+                let c = yp[r];
+                for (o, w) in xc[lo..hi].iter_mut().zip(&self.jwa[r][lo..hi]) {
+                    *o += w * c;
                 }
             }
-        }
-        for (o, yk) in out.iter_mut().zip(&y) {
-            for i in 15..18 {
-                for c in 0..3 {
-                    o[c] += self.jw[i][c] * yk[i];
-                }
+            for (c, &k) in self.core.iter().enumerate() {
+                x[6 + k] = xc[c];
             }
-            for (u, &c) in self.unit.iter().enumerate() {
-                o[c] += self.jw[18 + u][c] * yk[18 + u];
+            for (u, &k) in self.unit.iter().enumerate() {
+                x[6 + k] = self.w_elim[3 + u] * (t[3 + u] + yk[18 + u]);
             }
-        }
-        out.map(|o| VV::from_fn(|c, _| o[c]))
+            x
+        })
     }
 
-    /// `W⁻¹ Jᵀ y = (J W⁻¹)ᵀ y`.
+    /// `W⁻¹ Jᵀ y`.
     fn jw_t(&self, y: &VT) -> VV {
-        let mut out = [0.0; NP];
-        for i in 0..NG {
-            let yi = y[i];
-            for (o, w) in out.iter_mut().zip(&self.jw[i]) {
-                *o += w * yi;
+        let [x] = self.jw_t_many([y]);
+        x
+    }
+
+    /// Rows `from..15` of `J x` (`NR` entries; the rows before `from` are zero). `from` is 0
+    /// or 12 (the CoG rows).
+    fn rows_mul(&self, x: &VV, from: usize) -> [f64; NR] {
+        let xc: [f64; NC] = std::array::from_fn(|c| x[6 + self.core[c]]);
+        let xe = [x[0], x[1], x[2], x[6 + self.unit[0]], x[6 + self.unit[1]], x[6 + self.unit[2]], x[6 + self.unit[3]]];
+        let mut abs = [0.0; NR];
+        for r in from..NR {
+            let (lo, hi) = self.range[r];
+            abs[r] = dot(&self.ja[r][lo..hi], &xc[lo..hi]);
+        }
+        let xv = self.rb * Vector3::new(x[3], x[4], x[5]);
+        let mut out = [0.0; NR];
+        for r in from..NR {
+            let mut v = abs[r] + dot(&self.je[r], &xe);
+            if let Some(g) = cog_row(r) {
+                v -= abs[g];
             }
-        }
-        for i in 15..18 {
-            for c in 0..3 {
-                out[c] += self.jw[i][c] * y[i];
+            if r >= 12 {
+                v += xv[r - 12];
             }
+            out[r] = v;
         }
-        for (u, &c) in self.unit.iter().enumerate() {
-            out[c] += self.jw[18 + u][c] * y[18 + u];
-        }
-        VV::from_fn(|c, _| out[c])
+        out
     }
 
     /// `J x`.
     fn j_mul(&self, x: &VV) -> VT {
-        let mut xp = [0.0; NP];
-        xp[..NV].copy_from_slice(x.as_slice());
-        let mut out = [0.0; NT];
-        for i in 0..NG {
-            out[i] = dot_row(&self.j[i], &xp);
+        let r = self.rows_mul(x, 0);
+        let xo = self.rb * Vector3::new(x[0], x[1], x[2]);
+        let mut out = VT::zeros();
+        out.fixed_rows_mut::<NR>(0).copy_from_slice(&r);
+        out.fixed_rows_mut::<3>(15).copy_from(&xo);
+        for (u, &k) in self.unit.iter().enumerate() {
+            out[18 + u] = x[6 + k];
         }
-        for i in 15..18 {
-            out[i] = self.j[i][0] * xp[0] + self.j[i][1] * xp[1] + self.j[i][2] * xp[2];
-        }
-        for (u, &c) in self.unit.iter().enumerate() {
-            out[18 + u] = self.j[18 + u][c] * xp[c];
-        }
-        VT::from(out)
+        out
     }
 
     /// Rows 12–14 of `J x` (the CoG velocity).
     fn cog_rows(&self, x: &VV) -> Vector3<f64> {
-        let mut xp = [0.0; NP];
-        xp[..NV].copy_from_slice(x.as_slice());
-        Vector3::new(dot_row(&self.j[12], &xp), dot_row(&self.j[13], &xp), dot_row(&self.j[14], &xp))
+        let r = self.rows_mul(x, 12);
+        Vector3::new(r[12], r[13], r[14])
     }
 }
 
@@ -497,18 +644,11 @@ pub struct InverseKinematics {
     model: Model,
     kin: Kinematics,
     feet: [FrameId; 2],
-    foot_body: [BodyId; 2],
     /// World poses of the two foot frames for the current forward kinematics.
     foot_pose: [Isometry3<f64>; 2],
     toe: [usize; 2],
     pan_tilt: [usize; 2],
-    jac6: Matrix6xX<f64>,
-    jac_g: Matrix3xX<f64>,
     rows: Box<TaskRows>,
-    /// Columns of the joints between the base and each foot.
-    leg_cols: [Vec<usize>; 2],
-    /// `winv` zero-padded to [`NP`].
-    winv_p: [f64; NP],
     q: Configuration,
     good: Configuration,
     dnu: DVector<f64>,
@@ -605,24 +745,33 @@ impl InverseKinematics {
         q.joints.copy_from_slice(comfort.as_slice());
         let nv = model.nv();
         let foot_body = [model.frame(feet[0]).body, model.frame(feet[1]).body];
-        // The leg joints (the non-zero columns of the foot orientation rows, see `TaskRows`).
-        let chain = |b: BodyId| -> Vec<usize> { (0..NJ).filter(|&k| model.joint_moves_body(JointId(k), b)).map(|k| 6 + k).collect() };
-        let leg_cols = [chain(foot_body[0]), chain(foot_body[1])];
-        let rows = Box::new(TaskRows::new([6 + toe[0], 6 + toe[1], 6 + pan_tilt[0], 6 + pan_tilt[1]], &leg_cols));
-        let mut winv_p = [0.0; NP];
-        winv_p[..NV].copy_from_slice(winv.as_slice());
+        // The leg joints (the non-zero columns of the foot rows, see `TaskRows`), and the core
+        // joints ordered foot-0-only, shared, foot-1-only, the rest.
+        let chain = |b: BodyId| -> Vec<usize> { (0..NJ).filter(|&k| model.joint_moves_body(JointId(k), b)).collect() };
+        let legs = [chain(foot_body[0]), chain(foot_body[1])];
+        let unit = [toe[0], toe[1], pan_tilt[0], pan_tilt[1]];
+        let class = |k: usize| match (legs[0].contains(&k), legs[1].contains(&k)) {
+            (true, false) => 0,
+            (true, true) => 1,
+            (false, true) => 2,
+            (false, false) => 3,
+        };
+        let mut core_v: Vec<usize> = (0..NJ).filter(|k| !unit.contains(k)).collect();
+        if core_v.len() != NC {
+            return Err("the toe and pan/tilt joints must be four different joints".into());
+        }
+        core_v.sort_by_key(|&k| class(k));
+        let mut core = [0; NC];
+        core.copy_from_slice(&core_v);
+        let n = [0, 1, 2].map(|c| core.iter().filter(|&&k| class(k) == c).count());
+        let rows = Box::new(TaskRows::new(core, n, unit, &legs, &winv));
         Ok(InverseKinematics {
             kin: Kinematics::new(&model),
             feet,
-            foot_body,
             foot_pose: [Isometry3::identity(); 2],
             toe,
             pan_tilt,
-            jac6: Matrix6xX::zeros(nv),
-            jac_g: Matrix3xX::zeros(nv),
             rows,
-            leg_cols,
-            winv_p,
             good: q.clone(),
             q,
             dnu: DVector::zeros(nv),
@@ -800,45 +949,66 @@ impl InverseKinematics {
         v
     }
 
-    /// Fills the non-zero entries of `J` (rows in the order of the task vector) and `J W⁻¹`
-    /// at `self.kin`. Rows 18–21 are constant (set at construction).
-    fn jacobian(&mut self) -> Result<(), String> {
+    /// Fills `J` at `self.kin` in the storage of [`TaskRows`] (rows 18–21 are constant).
+    fn jacobian(&mut self) {
         let m = &self.model;
+        let kin = &self.kin;
         let rows = &mut *self.rows;
-        self.kin.com_jacobian(m, &mut self.jac_g).map_err(|e| e.to_string())?;
-        let rb = *self.kin.body_rotation(BodyId::BASE);
+        let rb = *kin.body_rotation(BodyId::BASE);
+        let pb = *kin.body_position(BodyId::BASE);
         let rbt = rb.transpose();
+        rows.rb = rb;
+        // CoG rows: J_G (core and eliminated columns; the base translation columns are R_T).
+        let gcross = -skew(&(kin.com() - pb)) * rb;
+        for (c, &k) in rows.core.iter().enumerate() {
+            let col = kin.com_jacobian_column(m, k);
+            for r in 0..3 {
+                rows.ja[12 + r][c] = col[r];
+            }
+        }
+        let gu = rows.unit.map(|k| kin.com_jacobian_column(m, k));
+        for r in 0..3 {
+            for e in 0..3 {
+                rows.je[12 + r][e] = gcross[(r, e)];
+            }
+            for u in 0..4 {
+                rows.je[12 + r][3 + u] = gu[u][r];
+            }
+        }
         for i in 0..2 {
             let p = self.foot_pose[i].translation.vector;
-            self.kin.point_jacobian(m, self.foot_body[i], &p, &mut self.jac6).map_err(|e| e.to_string())?;
-            // Feet relative to the CoG: J_sole,lin − J_G (dense).
-            for c in 0..NV {
-                for r in 0..3 {
-                    rows.j[3 * i + r][c] = self.jac6[(3 + r, c)] - self.jac_g[(r, c)];
+            // Feet: J_sole,lin (absolute, core columns of the leg) and, relative to the CoG,
+            // J_sole,lin − J_G on the eliminated columns. Foot orientation relative to the
+            // upper body: R_Tᵀ (J_foot,ang − J_T,ang); the base columns of J_foot,ang and
+            // J_T,ang are both R_T, so only the leg's joint columns are non-zero.
+            let fcross = -skew(&(p - pb)) * rb;
+            for r in 0..3 {
+                for e in 0..3 {
+                    rows.je[3 * i + r][e] = fcross[(r, e)] - gcross[(r, e)];
                 }
             }
-            // Foot orientation relative to the upper body: R_Tᵀ (J_foot,ang − J_T,ang). The
-            // base columns of J_foot,ang and J_T,ang are both R_T (angular) and 0 (linear), so
-            // only the leg's joint columns are non-zero.
-            for &c in &self.leg_cols[i] {
-                let ang = rbt * Vector3::new(self.jac6[(0, c)], self.jac6[(1, c)], self.jac6[(2, c)]);
+            for u in 0..4 {
+                let (ang, lin) = if rows.unit_in_chain[i][u] {
+                    kin.point_jacobian_column(m, rows.unit[u], &p)
+                } else {
+                    (Vector3::zeros(), Vector3::zeros())
+                };
+                let ang = rbt * ang;
                 for r in 0..3 {
-                    rows.j[6 + 3 * i + r][c] = ang[r];
+                    rows.je[3 * i + r][3 + u] = lin[r] - gu[u][r];
+                    rows.je[6 + 3 * i + r][3 + u] = ang[r];
+                }
+            }
+            for &c in &rows.chain[i][..rows.chain_len[i]] {
+                let (ang, lin) = kin.point_jacobian_column(m, rows.core[c], &p);
+                let ang = rbt * ang;
+                for r in 0..3 {
+                    rows.ja[3 * i + r][c] = lin[r];
+                    rows.ja[6 + 3 * i + r][c] = ang[r];
                 }
             }
         }
-        for c in 0..NV {
-            for r in 0..3 {
-                rows.j[12 + r][c] = self.jac_g[(r, c)];
-            }
-        }
-        for c in 0..3 {
-            for r in 0..3 {
-                rows.j[15 + r][c] = rb[(r, c)];
-            }
-        }
-        rows.weight(&self.winv_p);
-        Ok(())
+        rows.weight();
     }
 
     /// The W-weighted (damped) pseudo-inverse factor: with `J W⁻¹` filled by
@@ -962,7 +1132,7 @@ impl InverseKinematics {
             if it >= iters || (it >= 1 && en <= self.tol) {
                 break;
             }
-            self.jacobian().map_err(|_| "Jacobian failed")?;
+            self.jacobian();
             let (sigma, damped) = self.factor().ok_or("singular task Jacobian")?;
             self.status.sigma_min = sigma;
             self.status.damped |= damped;
@@ -1104,7 +1274,7 @@ mod tests {
             let q = random_configuration(ik.model(), &mut rng);
             copy_config(&mut ik.q, &q);
             ik.forward_kinematics().expect("fk");
-            ik.jacobian().expect("jacobian");
+            ik.jacobian();
             ik.rows.gram();
             if !ik.rows.cholesky(if case % 2 == 0 { 0.0 } else { 1e-3 }) {
                 continue;

@@ -101,6 +101,24 @@ pub(crate) fn joint_relative(model: &Model, i: usize, q: f64) -> (Matrix3<f64>, 
     }
 }
 
+/// `Some(a)` if body `i >= 1` hangs on a revolute (or continuous) joint about the unit
+/// coordinate axis `e_a` with an identity origin rotation. Then `X_tree_rot Rot(e_a, q)` has
+/// exact zeros and ones outside the plane of rotation (nalgebra's Rodrigues formula with
+/// `u = e_a`, and `E · M = M` exactly), so column `a` of `R_p Rot(e_a, q)` is column `a` of
+/// `R_p` and the others are `R_p,u cos q + R_p,v sin q` and `R_p,u (−sin q) + R_p,v cos q`
+/// (`(u, v)` the cyclic successors of `a`), in the operation order of nalgebra's 3 × 3
+/// product (`((A_0 b_0 + A_1 b_1) + A_2 b_2)`, the zero terms adding ±0) — bitwise the
+/// general product up to the sign of exact zeros (`Kinematics::compute`'s test).
+#[inline]
+fn principal_axis(model: &Model, i: usize) -> Option<usize> {
+    let j = &model.joints[i - 1];
+    if !matches!(j.kind, JointKind::Revolute | JointKind::Continuous) || model.bodies[i].tree_rot != Matrix3::identity() {
+        return None;
+    }
+    let a = j.axis.into_inner();
+    (0..3).find(|&k| a == Vector3::ith(k, 1.0))
+}
+
 /// Forward-kinematics results for one configuration, with reusable buffers.
 ///
 /// [`Kinematics::update`] computes the world pose of every body and frame, the world joint
@@ -194,10 +212,27 @@ impl Kinematics {
         self.body_pos[0] = self.base_pos;
         for i in 1..model.bodies.len() {
             let p = model.parent_index(i);
-            let (r, t) = joint_relative(model, i, q.joints[i - 1]);
-            self.body_pos[i] = self.body_pos[p] + self.body_rot[p] * t;
-            self.body_rot[i] = self.body_rot[p] * r;
-            self.axis_world[i - 1] = self.body_rot[i] * model.joints[i - 1].axis.into_inner();
+            if let Some(ax) = principal_axis(model, i) {
+                // Revolute about a unit coordinate axis with no origin rotation (every joint
+                // of LOLA): the two columns of `R_p Rot(axis, q)` that change, bit for bit the
+                // general path below (`principal_axis` doc).
+                let b = &model.bodies[i];
+                let (s, c) = q.joints[i - 1].sin_cos();
+                let rp = self.body_rot[p];
+                self.body_pos[i] = self.body_pos[p] + rp * b.tree_pos;
+                let (u, v) = ((ax + 1) % 3, (ax + 2) % 3);
+                let (cu, cv) = (rp.column(u).into_owned(), rp.column(v).into_owned());
+                let r = &mut self.body_rot[i];
+                r.set_column(ax, &rp.column(ax));
+                r.set_column(u, &(cu * c + cv * s));
+                r.set_column(v, &(cu * -s + cv * c));
+                self.axis_world[i - 1] = rp.column(ax).into_owned();
+            } else {
+                let (r, t) = joint_relative(model, i, q.joints[i - 1]);
+                self.body_pos[i] = self.body_pos[p] + self.body_rot[p] * t;
+                self.body_rot[i] = self.body_rot[p] * r;
+                self.axis_world[i - 1] = self.body_rot[i] * model.joints[i - 1].axis.into_inner();
+            }
         }
         if poses {
             for i in 0..model.bodies.len() {
@@ -336,20 +371,25 @@ impl Kinematics {
         let mut i = b.0;
         while i != 0 {
             let k = i - 1;
-            let a = self.axis_world[k];
-            match model.joints[k].kind {
-                JointKind::Revolute | JointKind::Continuous => {
-                    let lin = a.cross(&(point - self.body_pos[i]));
-                    jac.fixed_view_mut::<3, 1>(0, 6 + k).copy_from(&a);
-                    jac.fixed_view_mut::<3, 1>(3, 6 + k).copy_from(&lin);
-                }
-                JointKind::Prismatic => {
-                    jac.fixed_view_mut::<3, 1>(3, 6 + k).copy_from(&a);
-                }
-            }
+            let (ang, lin) = self.point_jacobian_column(model, k, point);
+            jac.fixed_view_mut::<3, 1>(0, 6 + k).copy_from(&ang);
+            jac.fixed_view_mut::<3, 1>(3, 6 + k).copy_from(&lin);
             i = model.parent_index(i);
         }
         Ok(())
+    }
+
+    /// Column `6 + k` of [`Kinematics::point_jacobian`] (angular, linear) for a point with
+    /// world position `point` on a body that joint `k` moves (`Model::joint_moves_body`; for
+    /// other bodies the column is zero, which is not checked here). Bit for bit the column
+    /// `point_jacobian` writes. Panics if `k >= n_joints`.
+    #[inline]
+    pub fn point_jacobian_column(&self, model: &Model, k: usize, point: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+        let a = self.axis_world[k];
+        match model.joints[k].kind {
+            JointKind::Revolute | JointKind::Continuous => (a, a.cross(&(point - self.body_pos[k + 1]))),
+            JointKind::Prismatic => (Vector3::zeros(), a),
+        }
     }
 
     /// World-aligned 6 × (6+n) Jacobian of frame `f` (module doc): `[ω_f; ṗ_f] = J ν`.
@@ -374,20 +414,28 @@ impl Kinematics {
         let cross = -super::spatial::skew(&(c - self.base_pos)) * r;
         jac.fixed_view_mut::<3, 3>(0, 0).copy_from(&cross);
         jac.fixed_view_mut::<3, 3>(0, 3).copy_from(r);
-        for i in 1..model.bodies.len() {
-            let k = i - 1;
-            let a = self.axis_world[k];
-            let ms = self.subtree_mass[i];
-            let col = match model.joints[k].kind {
-                JointKind::Revolute | JointKind::Continuous => {
-                    // (m_sub/m) a × (c_sub − o) = a × (Σmc − m_sub o) / m
-                    a.cross(&(self.subtree_moment[i] - self.body_pos[i] * ms)) / m
-                }
-                JointKind::Prismatic => a * (ms / m),
-            };
+        for k in 0..model.bodies.len() - 1 {
+            let col = self.com_jacobian_column(model, k);
             jac.fixed_view_mut::<3, 1>(0, 6 + k).copy_from(&col);
         }
         Ok(())
+    }
+
+    /// Column `6 + k` of [`Kinematics::com_jacobian`], bit for bit. Panics if
+    /// `k >= n_joints`.
+    #[inline]
+    pub fn com_jacobian_column(&self, model: &Model, k: usize) -> Vector3<f64> {
+        let i = k + 1;
+        let m = self.subtree_mass[0];
+        let a = self.axis_world[k];
+        let ms = self.subtree_mass[i];
+        match model.joints[k].kind {
+            JointKind::Revolute | JointKind::Continuous => {
+                // (m_sub/m) a × (c_sub − o) = a × (Σmc − m_sub o) / m
+                a.cross(&(self.subtree_moment[i] - self.body_pos[i] * ms)) / m
+            }
+            JointKind::Prismatic => a * (ms / m),
+        }
     }
 }
 
@@ -549,6 +597,43 @@ mod tests {
         // All link frames are parallel to the world in the zero configuration.
         for p in kin.frame_poses() {
             assert!(p.rotation.angle() < 1e-12);
+        }
+    }
+
+    /// The principal-axis path of `compute` is bitwise the general `R_p (X_tree Rot(axis, q))`
+    /// product (`principal_axis`), including exactly zero joint angles.
+    #[test]
+    fn principal_axis_fast_path_is_bitwise_the_general_product() {
+        // LOLA: every joint takes the fast path; testbot (prismatic, continuous, rotated
+        // origins): some do not.
+        for (model, all_fast) in [(lola(), true), (testbot(), false)] {
+            let n = model.bodies.len();
+            let fast = (1..n).filter(|&i| principal_axis(&model, i).is_some()).count();
+            assert_eq!(fast == n - 1, all_fast, "{fast} fast joints of {}", n - 1);
+            let mut rng = Rng::new(8);
+            let mut kin = Kinematics::new(&model);
+            for case in 0..20 {
+                let mut q = random_configuration(&model, &mut rng);
+                if case % 4 == 0 {
+                    for k in (0..q.joints.len()).step_by(3) {
+                        q.joints[k] = 0.0;
+                    }
+                }
+                kin.update_bodies(&model, &q).unwrap();
+                let (mut rot, mut pos, mut axis) = (vec![Matrix3::identity(); n], vec![Vector3::zeros(); n], vec![Vector3::zeros(); n - 1]);
+                rot[0] = q.base_orientation.to_rotation_matrix().into_inner();
+                pos[0] = q.base_position;
+                for i in 1..n {
+                    let p = model.parent_index(i);
+                    let (r, t) = joint_relative(&model, i, q.joints[i - 1]);
+                    pos[i] = pos[p] + rot[p] * t;
+                    rot[i] = rot[p] * r;
+                    axis[i - 1] = rot[i] * model.joints[i - 1].axis.into_inner();
+                }
+                assert_eq!(kin.body_rot, rot, "case {case}");
+                assert_eq!(kin.body_pos, pos, "case {case}");
+                assert_eq!(kin.axis_world, axis, "case {case}");
+            }
         }
     }
 
