@@ -36,12 +36,15 @@
 //! clamped to the URDF limits. A non-finite input or result holds the last good `q_d`
 //! (velocities zero) and raises `fault`. All buffers are allocated at construction.
 //!
-//! Cost (one 1 kHz tick, two iterations): three forward kinematics without the frame poses
-//! (`Kinematics::update_bodies`), two Jacobians, two factorisations of `J W⁻¹ Jᵀ` and ten
-//! triangular solve pairs. `J` is stored row by row with its fixed sparsity (`TaskRows`), and
-//! `J W⁻¹ Jᵀ`, its Cholesky factor and the products with `J` skip the structural zeros; the
-//! result equals the dense formulation up to round-off (≤ 3e-12 over the scenarios of
+//! Cost (one 1 kHz tick; about three of four stop after one iteration): one forward kinematics
+//! without the frame poses per iteration (`Kinematics::update_bodies`; the first is the previous
+//! tick's last), one Jacobian and one or two Cholesky factorisations per iteration. Rows 15–21
+//! of (3.5)'s 22 × 22 system `J W⁻¹ Jᵀ + λ² E` are eliminated by their Schur complement
+//! (`TaskRows`: they fix `ω_b` and four joint rates), so only a 15 × 15 system is factored, its
+//! Gram matrix built from the feet's absolute rows, which only have their leg's columns. The
+//! result equals the dense formulation up to round-off (≤ 4e-12 over the scenarios of
 //! `blocks/tests/local_ik_reference.rs`, which keeps the dense first implementation).
+//! Callgrind, push_in_place_full.ron over 14 s: 99.2k → 60.9k instructions per tick.
 //!
 //! Joint → motor: `θ = i q`, `θ̇ = i q̇` with Table 3.1 gear ratios (URDF comments): hip
 //! flexion 50, knee 72 and ankle 70 (the maxima of their nonlinear kinematics, used as
@@ -950,6 +953,7 @@ impl InverseKinematics {
     }
 
     /// Fills `J` at `self.kin` in the storage of [`TaskRows`] (rows 18–21 are constant).
+    #[allow(clippy::needless_range_loop)] // row/column indices mirror J
     fn jacobian(&mut self) {
         let m = &self.model;
         let kin = &self.kin;
