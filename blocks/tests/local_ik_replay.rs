@@ -7,6 +7,7 @@
 //! gaitflow run graphs/push_in_place_full.ron --duration 14 -q --no-profile --record /tmp/r/full.mcap
 //! gaitflow echo /tmp/r/full.mcap /force/w_mod > /tmp/r/w_mod.csv
 //! gaitflow echo /tmp/r/full.mcap /ik/q_d > /tmp/r/q_d.csv
+//! gaitflow echo /tmp/r/full.mcap /ik/fault > /tmp/r/fault.csv
 //! GAITFLOW_IK_REPLAY=/tmp/r cargo test --release -p gaitflow-blocks --test local_ik_replay -- --ignored --nocapture
 //! ```
 
@@ -82,6 +83,16 @@ fn recorded_q_d(dir: &Path) -> Option<Vec<JointVector>> {
     Some(rows.iter().map(|r| JointVector::from_fn(|i, _| r[1 + i].parse().expect("number"))).collect())
 }
 
+/// The number of ticks with `/ik/fault` set in the recording, if `fault.csv` is there.
+fn recorded_faults(dir: &Path) -> Option<usize> {
+    let p = dir.join("fault.csv");
+    if !p.exists() {
+        return None;
+    }
+    let (_, rows) = read_csv(&p);
+    Some(rows.iter().filter(|r| r[1] == "1" || r[1] == "true").count())
+}
+
 fn replay_dir() -> PathBuf {
     PathBuf::from(std::env::var("GAITFLOW_IK_REPLAY").expect("set GAITFLOW_IK_REPLAY to the folder with w_mod.csv (module doc)"))
 }
@@ -122,5 +133,12 @@ fn replay_recorded_targets() {
         el.as_secs_f64() * 1e6 / ws.len() as f64,
         if rec.is_some() { format!("{max_diff:e}") } else { "(no q_d.csv)".into() }
     );
-    assert_eq!(faults, 0);
+    // The replay must reproduce the recorded run: the same faults (a singular target is not
+    // a replay error) and the same joint targets up to round-off.
+    if let Some(n) = recorded_faults(&dir) {
+        assert_eq!(faults, n, "faults in the replay vs /ik/fault of the recording");
+    }
+    if rec.is_some() {
+        assert!(max_diff <= 1e-9, "max |q_d - recorded| = {max_diff:e}");
+    }
 }
