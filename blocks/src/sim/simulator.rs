@@ -24,8 +24,8 @@ use super::aba::Aba;
 use super::contact::{ContactKind, ContactParams, ContactPoint, ContactSpec};
 use super::servo::{LIMIT_DAMPING_NMS_PER_RAD, LIMIT_STIFFNESS_NM_PER_RAD, ServoParams};
 use super::terrain::Terrain;
-use crate::model::{Configuration, Model};
-use nalgebra::{DVector, Matrix3, Vector3};
+use crate::model::{Configuration, FrameId, Model};
+use nalgebra::{DVector, Isometry3, Matrix3, Vector3};
 
 /// Maximal number of ABA solves per step (saturation / unilateral release rounds).
 pub const MAX_ROUNDS: usize = 6;
@@ -158,6 +158,10 @@ pub struct Simulator {
     tau_ff: DVector<f64>,
     servo_enabled: bool,
     time_s: f64,
+    /// ABA pass 1 holds the current state `(q, ν)` (set by [`Simulator::bodies`] and the
+    /// step's own pass 1, cleared whenever `q` or `ν` change), so that the pass 1 that a
+    /// reader of the body poses triggers after a step is the next step's pass 1.
+    prepared: bool,
 }
 
 impl Simulator {
@@ -249,6 +253,7 @@ impl Simulator {
             tau_ff: DVector::zeros(n),
             servo_enabled: true,
             time_s: 0.0,
+            prepared: false,
             model,
             params,
             servo,
@@ -262,7 +267,7 @@ impl Simulator {
     /// anchors. [`Simulator::new`] does this for the zero configuration on the flat floor
     /// (for LOLA: standing straight, base 1.1 m above the soles).
     pub fn place_on_floor(&mut self) -> Result<(), SimError> {
-        self.aba.prepare(&self.model, &self.q, &self.nu)?;
+        self.ensure_prepared()?;
         let mut lowest = f64::INFINITY;
         for c in &self.contacts {
             let p = self.aba.point_position(c.body, &c.r_body)?;
@@ -270,6 +275,7 @@ impl Simulator {
         }
         if lowest.is_finite() {
             self.q.base_position.z -= lowest;
+            self.prepared = false;
         }
         self.release_contacts();
         Ok(())
@@ -372,6 +378,7 @@ impl Simulator {
         self.q.base_orientation = q.base_orientation;
         self.q.joints.copy_from(&q.joints);
         self.nu.copy_from(nu);
+        self.prepared = false;
         self.release_contacts();
         Ok(())
     }
@@ -438,14 +445,14 @@ impl Simulator {
     /// gravitational potential (at the state after the last step's integration; computed by an
     /// extra ABA pass 1). Contact springs and servo springs are not included.
     pub fn mechanical_energy(&mut self) -> Result<f64, SimError> {
-        self.aba.prepare(&self.model, &self.q, &self.nu)?;
+        self.ensure_prepared()?;
         let rotor: f64 = (0..self.model.n_joints()).map(|k| 0.5 * self.servo.motor_inertia_kgm2[k] * self.nu[6 + k].powi(2)).sum();
         Ok(self.aba.kinetic_energy() + rotor + self.aba.potential_energy(&self.model))
     }
 
     /// World spatial momentum `(L about the origin, P)` of the rigid bodies at the current state.
     pub fn world_momentum(&mut self) -> Result<(Vector3<f64>, Vector3<f64>), SimError> {
-        self.aba.prepare(&self.model, &self.q, &self.nu)?;
+        self.ensure_prepared()?;
         Ok(self.aba.world_momentum())
     }
 
@@ -459,11 +466,46 @@ impl Simulator {
         self.contacts.iter().filter(|c| c.kind == kind).fold(Vector3::zeros(), |a, c| a + c.force)
     }
 
+    /// ABA pass 1 at the current state unless it is there already (it depends on `q` and `ν`
+    /// only: the model, gravity and mass scale do not change after construction).
+    fn ensure_prepared(&mut self) -> Result<(), SimError> {
+        if !self.prepared {
+            self.aba.prepare(&self.model, &self.q, &self.nu)?;
+            self.prepared = true;
+        }
+        Ok(())
+    }
+
+    /// Body poses and velocities at the current state (ABA pass 1: [`Aba::body_rotation`],
+    /// [`Aba::body_position`], [`Aba::body_velocity`], [`Aba::frame_pose`], point positions
+    /// and velocities). Computed at most once per state: the next [`Simulator::step`] starts
+    /// from this pass 1 instead of repeating it, so reading the bodies after a step costs no
+    /// extra forward kinematics.
+    pub fn bodies(&mut self) -> Result<&Aba, SimError> {
+        self.ensure_prepared()?;
+        Ok(&self.aba)
+    }
+
+    /// World pose of frame `f` at the current state ([`Aba::frame_pose`] on the pass 1 of
+    /// [`Simulator::bodies`]).
+    pub fn frame_pose(&mut self, f: FrameId) -> Result<Isometry3<f64>, SimError> {
+        self.ensure_prepared()?;
+        self.aba.frame_pose(&self.model, f)
+    }
+
+    /// Centre of gravity and its velocity (world) at the current state, from the same pass 1
+    /// as [`Simulator::bodies`] ([`Aba::com_and_velocity`]: the model's masses, i.e. without
+    /// [`SimParams::mass_scale`], which does not move the CoG).
+    pub fn com_and_velocity(&mut self) -> Result<(Vector3<f64>, Vector3<f64>), SimError> {
+        self.ensure_prepared()?;
+        Ok(self.aba.com_and_velocity(&self.model))
+    }
+
     /// Advances the state by one step `h` (module doc).
     pub fn step(&mut self) -> Result<(), SimError> {
         let h = self.params.step_s;
         let n = self.model.n_joints();
-        self.aba.prepare(&self.model, &self.q, &self.nu)?;
+        self.ensure_prepared()?;
         // Contacts.
         for c in self.contacts.iter_mut() {
             let p = self.aba.point_position(c.body, &c.r_body)?;
@@ -620,6 +662,7 @@ impl Simulator {
         if !nu_ok {
             return Err(SimError::NonFinite { what: "generalized velocity", time_s: self.time_s });
         }
+        self.prepared = false;
         self.nu.axpy(h, &self.nudot, 1.0);
         self.q.integrate(&self.nu, h)?;
         if !self.q.base_position.iter().all(|x| x.is_finite())
@@ -630,5 +673,91 @@ impl Simulator {
         }
         self.time_s += h;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::local::ik::{IkParams, InverseKinematics};
+    use crate::model::test_util::lola;
+
+    /// Worst relative differences of one step of `fast` against the dense reference ABA from
+    /// the same state: `(ν̇, contact forces, joint torques)`, and whether the contact sets agree.
+    fn step_against_reference(fast: &mut Simulator) -> (f64, f64, f64) {
+        let mut dense = fast.clone();
+        dense.aba.dense_reference = true;
+        dense.prepared = false;
+        fast.step().unwrap();
+        dense.step().unwrap();
+        let rel = |a: &DVector<f64>, b: &DVector<f64>| (a - b).norm() / b.norm().max(1.0);
+        let mut df: f64 = 0.0;
+        let mut fsum: f64 = 0.0;
+        for (a, b) in fast.contacts().iter().zip(dense.contacts()) {
+            assert_eq!((a.active, a.sliding), (b.active, b.sliding), "contact {} changed state", a.name);
+            df += (a.force - b.force).norm();
+            fsum += b.force.norm();
+        }
+        (rel(fast.acceleration(), dense.acceleration()), df / fsum.max(1.0), rel(fast.joint_torques(), dense.joint_torques()))
+    }
+
+    /// One second of closed-loop simulation from the tests' standing fixture (the IK's comfort
+    /// pose of `blocks/tests/sim_block.rs`, set down on the floor): ankle servo targets fed back
+    /// from the upper-body inclination, a hip-roll weight shift, a 60 N push on the trunk at
+    /// 0.3–0.6 s (soles unload, slide and touch down again); then one second of a fall with the
+    /// servos off (body contacts on the floor). At every step the structured ABA (RBDA section
+    /// 2.8) and the dense 6 × 6 reference start from the same state: ν̇, contact forces and
+    /// joint torques agree to ≤ 1e-12 relative.
+    #[test]
+    fn structured_aba_matches_the_dense_reference_over_one_second_closed_loop() {
+        let model = lola();
+        let ik = InverseKinematics::new(model.clone(), &IkParams::default()).unwrap();
+        let pose = ik.configuration().joints.clone();
+        let mut sim = Simulator::lola(model.clone()).unwrap();
+        let mut q = sim.configuration().clone();
+        q.joints.copy_from(&pose);
+        sim.set_state(&q, &DVector::zeros(model.nv())).unwrap();
+        sim.place_on_floor().unwrap();
+        let n = model.n_joints();
+        let joint = |name: &str| model.joint_id(name).unwrap().index();
+        let (la, ra, lr, rr) = (joint("l_ankle_flex"), joint("r_ankle_flex"), joint("l_hip_add"), joint("r_hip_add"));
+        let (zero, mut q_d) = (DVector::zeros(n), pose.clone());
+        let mut worst = (0.0_f64, 0.0_f64, 0.0_f64);
+        let mut touched = (0usize, 0usize);
+        for k in 0..2000 {
+            let t = k as f64 * 1e-3;
+            if k < 1000 {
+                // Closed loop: ankle pitch against the trunk's pitch (rate), weight shift.
+                let r = sim.configuration().base_orientation.to_rotation_matrix().into_inner();
+                let pitch = r[(0, 2)];
+                let rate = sim.velocity()[1];
+                for j in [la, ra] {
+                    q_d[j] = pose[j] + 0.8 * pitch + 0.05 * rate;
+                }
+                let shift = 0.04 * (std::f64::consts::TAU * 1.5 * t).sin();
+                q_d[lr] = pose[lr] + shift;
+                q_d[rr] = pose[rr] + shift;
+                sim.set_servo_targets(&q_d, &zero, &zero).unwrap();
+                let push = if (0.3..0.6).contains(&t) { Vector3::new(60.0, 25.0, 0.0) } else { Vector3::zeros() };
+                sim.set_external_force("upper_body", &Vector3::new(0.0, 0.0, 0.3), &push).unwrap();
+            } else if k == 1000 {
+                sim.set_servo_enabled(false);
+                sim.set_external_force("upper_body", &Vector3::new(0.0, 0.0, 0.3), &Vector3::new(0.0, 0.0, 0.0)).unwrap();
+                let mut nu = sim.velocity().clone();
+                nu[1] += 1.5; // tip it over forwards
+                let q = sim.configuration().clone();
+                sim.set_state(&q, &nu).unwrap();
+            }
+            let (a, f, tq) = step_against_reference(&mut sim);
+            worst = (worst.0.max(a), worst.1.max(f), worst.2.max(tq));
+            touched.0 += sim.contacts().iter().filter(|c| c.active && c.kind == ContactKind::Sole).count().min(1);
+            touched.1 += sim.contacts().iter().filter(|c| c.active && c.kind == ContactKind::Body).count().min(1);
+        }
+        println!(
+            "structured vs dense ABA over 2 x 1 s (closed loop, then a fall): worst relative difference ν̇ {:.3e}, contact forces {:.3e}, joint torques {:.3e}; steps with sole contact {}, with body contact {}",
+            worst.0, worst.1, worst.2, touched.0, touched.1
+        );
+        assert!(touched.1 > 0, "the fall never reached the body contacts");
+        assert!(worst.0 <= 1e-12 && worst.1 <= 1e-12 && worst.2 <= 1e-12, "{worst:?}");
     }
 }
