@@ -61,9 +61,9 @@ use super::sensors::{
 use crate::local::JointVector;
 use crate::local::ik::gear_ratio;
 use crate::local::stabilization::inclinations_from_rotation;
-use crate::model::{Configuration, FrameId, Kinematics, Model};
+use crate::model::{Configuration, FrameId, Model};
 use gaitflow_framework::prelude::*;
-use nalgebra::{DVector, Isometry3, Matrix3, Matrix3xX, Vector2, Vector3, Vector4};
+use nalgebra::{DVector, Isometry3, Matrix3, Vector2, Vector3, Vector4};
 
 use crate::local::FootWrenches;
 
@@ -306,12 +306,10 @@ pub struct SimulatedRobot {
     /// The simulator as built (restored by `reset`).
     sim0: Simulator,
     params: SimulatedRobotParams,
-    kin: Kinematics,
-    com_jac: Matrix3xX<f64>,
     gear: JointVector,
     soles: [FrameId; 2],
-    /// World poses of the sole frames for `kin` (the forward kinematics of each tick skips
-    /// the poses of all other frames: `Kinematics::update_bodies`).
+    /// World poses of the sole frames, from the simulator's body poses
+    /// ([`Simulator::bodies`]: the pass 1 of the next step, no forward kinematics of its own).
     sole_pose: [Isometry3<f64>; 2],
     imu: FrameId,
     /// Foot of each contact point (0 right, 1 left), `None` for body points.
@@ -466,8 +464,6 @@ impl BlockKind for SimulatedRobot {
         if model.frame(imu).body.index() != 0 {
             return Err("frame `imu` must be fixed to the base body (upper body)".into());
         }
-        let mut kin = Kinematics::new(&model);
-        let com_jac = Matrix3xX::zeros(model.nv());
         let mut servo = super::ServoParams::lola(&model);
         let sm = &p.servo;
         if ![sm.position_gain_per_s, sm.velocity_gain_nms_per_rad, sm.tracking_error_gain_s].iter().all(|v| v.is_finite() && *v >= 0.0) {
@@ -544,14 +540,11 @@ impl BlockKind for SimulatedRobot {
         let sensors = Sensors::new(&p, &gear, dt)?;
         let initial = sim.configuration().clone();
         let n = sim.model().n_joints();
-        kin.update(sim.model(), &initial).map_err(|e| e.to_string())?;
-        let sole_pose = [*kin.frame_pose(soles[0]), *kin.frame_pose(soles[1])];
+        let sole_pose = [sim.frame_pose(soles[0]).map_err(|e| e.to_string())?, sim.frame_pose(soles[1]).map_err(|e| e.to_string())?];
         b.no_direct_feedthrough();
         Ok(SimulatedRobot {
             sim0: sim.clone(),
             params: p,
-            kin,
-            com_jac,
             gear,
             soles,
             sole_pose,
@@ -622,17 +615,13 @@ impl Block for SimulatedRobot {
             push = self.apply_push(cx.time_s())?;
             self.sim.step().map_err(|e| Fault::new(format!("simulation: {e}")))?;
         }
-        let q = self.sim.configuration();
-        self.kin.update_bodies(self.sim.model(), q).map_err(|e| Fault::new(e.to_string()))?;
+        // Body poses at the new state: the simulator's pass 1 of the next step (computed once).
         for i in 0..2 {
-            self.sole_pose[i] = self.kin.compute_frame_pose(self.sim.model(), self.soles[i]).map_err(|e| Fault::new(e.to_string()))?;
+            self.sole_pose[i] = self.sim.frame_pose(self.soles[i]).map_err(|e| Fault::new(e.to_string()))?;
         }
         let body = self.body_truth();
         let feet = self.foot_wrenches();
-        let cog = self.kin.com();
-        self.kin.com_jacobian(self.sim.model(), &mut self.com_jac).map_err(|e| Fault::new(e.to_string()))?;
-        let mut cog_vel = Vector3::zeros();
-        self.com_jac.mul_to(self.sim.velocity(), &mut cog_vel);
+        let (cog, cog_vel) = self.sim.com_and_velocity().map_err(|e| Fault::new(e.to_string()))?;
         let q = self.sim.configuration();
         let mut joints = JointVector::zeros();
         let mut theta = JointVector::zeros();
