@@ -43,6 +43,66 @@ use nalgebra::{DVector, Isometry3, Matrix3, Matrix6, Translation3, UnitQuaternio
 struct JointAxis {
     revolute: bool,
     a: Vector3<f64>,
+    /// A revolute joint about the coordinate axis `e_k` of a body whose tree rotation is the
+    /// identity (all LOLA joints): `(k, a, b)` with `(a, b)` the rotated plane. Then
+    /// `E = R_k(q)ᵀ` (exact zeros and one from `Rotation3::from_axis_angle`) is applied as a
+    /// plane rotation: [`Planar`].
+    planar: Option<Planar>,
+}
+
+/// The transform rotation `E = R_k(q)ᵀ` of a revolute joint about the coordinate axis `e_k`
+/// (tree rotation identity): only the plane `(a, b) = (k + 1, k + 2) mod 3` turns, with
+/// `c = E_aa = cos q`, `s = E_ab = sin q` read from the stored `E`. Algebraically identical to
+/// the 3 × 3 products (≈ ½ the multiplications); tested against the dense reference.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Planar {
+    k: usize,
+    a: usize,
+    b: usize,
+}
+
+impl Planar {
+    #[inline(always)]
+    fn cs(&self, e: &Matrix3<f64>) -> (f64, f64) {
+        (e[(self.a, self.a)], e[(self.a, self.b)])
+    }
+
+    /// `E v`.
+    #[inline(always)]
+    fn mul(&self, c: f64, s: f64, v: &Vector3<f64>) -> Vector3<f64> {
+        let mut o = *v;
+        o[self.a] = c * v[self.a] + s * v[self.b];
+        o[self.b] = c * v[self.b] - s * v[self.a];
+        o
+    }
+
+    /// `Eᵀ v`.
+    #[inline(always)]
+    fn tr_mul(&self, c: f64, s: f64, v: &Vector3<f64>) -> Vector3<f64> {
+        let mut o = *v;
+        o[self.a] = c * v[self.a] - s * v[self.b];
+        o[self.b] = s * v[self.a] + c * v[self.b];
+        o
+    }
+
+    /// `Eᵀ M E` (rows, then columns of the plane).
+    #[inline(always)]
+    fn congruence(&self, c: f64, s: f64, m: &Matrix3<f64>) -> Matrix3<f64> {
+        let (a, b) = (self.a, self.b);
+        let mut t = *m;
+        for j in 0..3 {
+            let (x, y) = (m[(a, j)], m[(b, j)]);
+            t[(a, j)] = c * x - s * y;
+            t[(b, j)] = s * x + c * y;
+        }
+        let mut o = t;
+        for i in 0..3 {
+            let (x, y) = (t[(i, a)], t[(i, b)]);
+            o[(i, a)] = c * x - s * y;
+            o[(i, b)] = s * x + c * y;
+        }
+        o
+    }
 }
 
 /// Work buffers of the ABA for one model.
@@ -136,9 +196,24 @@ fn add_congruence(e: &Matrix3<f64>, r: &Vector3<f64>, i: &Matrix6<f64>, out: &mu
     let a = Matrix3::from_fn(|p, q| i[(p, q)]);
     let b = Matrix3::from_fn(|p, q| i[(p, 3 + q)]);
     let c = Matrix3::from_fn(|p, q| i[(3 + p, 3 + q)]);
-    let a1 = rotate_symmetric(e, &a);
-    let b1 = tr_mul3(e, &mul3(&b, e));
-    let c1 = rotate_symmetric(e, &c);
+    add_shifted(&rotate_symmetric(e, &a), &tr_mul3(e, &mul3(&b, e)), &rotate_symmetric(e, &c), r, out);
+}
+
+/// [`add_congruence`] for a plane rotation `E` ([`Planar`]).
+#[inline(always)]
+fn add_congruence_planar(pl: &Planar, e: &Matrix3<f64>, r: &Vector3<f64>, i: &Matrix6<f64>, out: &mut Matrix6<f64>) {
+    let (cs, sn) = pl.cs(e);
+    let a = Matrix3::from_fn(|p, q| i[(p, q)]);
+    let b = Matrix3::from_fn(|p, q| i[(p, 3 + q)]);
+    let c = Matrix3::from_fn(|p, q| i[(3 + p, 3 + q)]);
+    let sym = |m: Matrix3<f64>| Matrix3::from_fn(|p, q| if p <= q { m[(p, q)] } else { m[(q, p)] });
+    add_shifted(&sym(pl.congruence(cs, sn, &a)), &pl.congruence(cs, sn, &b), &sym(pl.congruence(cs, sn, &c)), r, out);
+}
+
+/// The shift part of [`add_congruence`]: `out += [A' + r× B'ᵀ − T r×  T; Tᵀ  C']` for the
+/// rotated blocks (`A'`, `C'` symmetric).
+#[inline(always)]
+fn add_shifted(a1: &Matrix3<f64>, b1: &Matrix3<f64>, c1: &Matrix3<f64>, r: &Vector3<f64>, out: &mut Matrix6<f64>) {
     // T = B' + r× C' (row p of r× C' is a combination of the rows of C').
     let t = Matrix3::from_fn(|p, q| {
         let rxc = match p {
@@ -193,6 +268,26 @@ fn apply_motion(e: &Matrix3<f64>, r: &Vector3<f64>, m: &Vector6<f64>) -> Vector6
     Vector6::new(ew.x, ew.y, ew.z, ev.x, ev.y, ev.z)
 }
 
+/// [`apply_motion`] for a plane rotation `E` ([`Planar`]).
+#[inline(always)]
+fn apply_motion_planar(pl: &Planar, e: &Matrix3<f64>, r: &Vector3<f64>, m: &Vector6<f64>) -> Vector6<f64> {
+    let (c, s) = pl.cs(e);
+    let w = Vector3::new(m[0], m[1], m[2]);
+    let v = Vector3::new(m[3], m[4], m[5]) - cross(r, &w);
+    let ew = pl.mul(c, s, &w);
+    let ev = pl.mul(c, s, &v);
+    Vector6::new(ew.x, ew.y, ew.z, ev.x, ev.y, ev.z)
+}
+
+/// [`apply_transpose_force`] for a plane rotation `E` ([`Planar`]).
+#[inline(always)]
+fn apply_transpose_force_planar(pl: &Planar, e: &Matrix3<f64>, r: &Vector3<f64>, f: &Vector6<f64>) -> Vector6<f64> {
+    let (c, s) = pl.cs(e);
+    let lin = pl.tr_mul(c, s, &Vector3::new(f[3], f[4], f[5]));
+    let ang = pl.tr_mul(c, s, &Vector3::new(f[0], f[1], f[2])) + cross(r, &lin);
+    Vector6::new(ang.x, ang.y, ang.z, lin.x, lin.y, lin.z)
+}
+
 /// `Xᵀ f = [Eᵀ n + r × Eᵀ f; Eᵀ f]` for `f = [n; f]` (the force back to the parent).
 #[inline(always)]
 fn apply_transpose_force(e: &Matrix3<f64>, r: &Vector3<f64>, f: &Vector6<f64>) -> Vector6<f64> {
@@ -231,13 +326,21 @@ impl Aba {
         let axis = (0..nb)
             .map(|i| {
                 if i == 0 {
-                    return JointAxis { revolute: true, a: Vector3::zeros() };
+                    return JointAxis { revolute: true, a: Vector3::zeros(), planar: None };
                 }
                 let j = &model.joints()[i - 1];
                 let a = j.axis.into_inner();
                 match j.kind {
-                    JointKind::Revolute | JointKind::Continuous => JointAxis { revolute: true, a },
-                    JointKind::Prismatic => JointAxis { revolute: false, a },
+                    JointKind::Revolute | JointKind::Continuous => {
+                        let k = (0..3).find(|&k| a == Vector3::ith(k, 1.0));
+                        let planar = k.filter(|_| model.bodies()[i].tree_rot == Matrix3::identity()).map(|k| Planar {
+                            k,
+                            a: (k + 1) % 3,
+                            b: (k + 2) % 3,
+                        });
+                        JointAxis { revolute: true, a, planar }
+                    }
+                    JointKind::Prismatic => JointAxis { revolute: false, a, planar: None },
                 }
             })
             .collect();
@@ -322,8 +425,11 @@ impl Aba {
                 self.pos[i] = self.pos[p] + self.rot[p] * t;
                 self.rot[i] = self.rot[p] * r;
                 // v = X v_λ + S q̇ (RBDA eq. 2.25 for X), c = v × S q̇ (RBDA eq. 2.31).
-                let mut v = apply_motion(&e, &t, &self.vel[p]);
                 let ax = self.axis[i];
+                let mut v = match &ax.planar {
+                    Some(pl) => apply_motion_planar(pl, &e, &t, &self.vel[p]),
+                    None => apply_motion(&e, &t, &self.vel[p]),
+                };
                 let sq = ax.a * nu[6 + i - 1];
                 let w = Vector3::new(v[0], v[1], v[2]);
                 let lin = Vector3::new(v[3], v[4], v[5]);
@@ -559,12 +665,20 @@ impl Aba {
         let bodies = model.bodies();
         for i in (1..nb).rev() {
             let ax = self.axis[i];
-            let uu = ax.column(&self.ia[i]);
-            let d = ax.dot(&uu) + joint_extra[i - 1];
+            // S = e_k: U is column k, D and u read entry k (the same values as the products).
+            let (uu, d, u) = match &ax.planar {
+                Some(pl) => {
+                    let uu = Vector6::from_fn(|r, _| self.ia[i][(r, pl.k)]);
+                    (uu, uu[pl.k] + joint_extra[i - 1], tau[6 + i - 1] - self.pa[i][pl.k])
+                }
+                None => {
+                    let uu = ax.column(&self.ia[i]);
+                    (uu, ax.dot(&uu) + joint_extra[i - 1], tau[6 + i - 1] - ax.dot(&self.pa[i]))
+                }
+            };
             if !(d > 0.0 && d.is_finite()) {
                 return Err(SimError::Singular { what: model.joints()[i - 1].name.clone() });
             }
-            let u = tau[6 + i - 1] - ax.dot(&self.pa[i]);
             // `I^A − U Uᵀ / D` with one division per body instead of 36: `(U Uᵀ) D⁻¹` is
             // exactly symmetric like `U Uᵀ / D` and equal to it up to one rounding per entry
             // (test `one_reciprocal_per_body_matches_the_division_per_entry`).
@@ -579,8 +693,16 @@ impl Aba {
             }
             let pa = self.pa[i] + ia * self.c[i] + uu * (u / d);
             let p = bodies[i].parent.map_or(0, |b| b.index());
-            add_congruence(&self.x_rot[i], &self.x_trans[i], &ia, &mut self.ia[p]);
-            self.pa[p] += apply_transpose_force(&self.x_rot[i], &self.x_trans[i], &pa);
+            match &ax.planar {
+                Some(pl) => {
+                    add_congruence_planar(pl, &self.x_rot[i], &self.x_trans[i], &ia, &mut self.ia[p]);
+                    self.pa[p] += apply_transpose_force_planar(pl, &self.x_rot[i], &self.x_trans[i], &pa);
+                }
+                None => {
+                    add_congruence(&self.x_rot[i], &self.x_trans[i], &ia, &mut self.ia[p]);
+                    self.pa[p] += apply_transpose_force(&self.x_rot[i], &self.x_trans[i], &pa);
+                }
+            }
             self.uu[i] = uu;
             self.d[i] = d;
             self.u[i] = u;
@@ -593,9 +715,12 @@ impl Aba {
         }
         for i in 1..nb {
             let p = bodies[i].parent.map_or(0, |b| b.index());
-            let a = apply_motion(&self.x_rot[i], &self.x_trans[i], &self.acc[p]) + self.c[i];
-            let qdd = (self.u[i] - self.uu[i].dot(&a)) / self.d[i];
             let ax = self.axis[i];
+            let a = match &ax.planar {
+                Some(pl) => apply_motion_planar(pl, &self.x_rot[i], &self.x_trans[i], &self.acc[p]),
+                None => apply_motion(&self.x_rot[i], &self.x_trans[i], &self.acc[p]),
+            } + self.c[i];
+            let qdd = (self.u[i] - self.uu[i].dot(&a)) / self.d[i];
             let mut acc = a;
             let o = if ax.revolute { 0 } else { 3 };
             acc[o] += ax.a.x * qdd;
@@ -849,8 +974,32 @@ mod tests {
             assert!(rel_err6(&apply_motion(&e, &r, &m), &(x * m)) < 1e-14);
             assert!(rel_err6(&apply_transpose_force(&e, &r, &m), &(x.transpose() * m)) < 1e-14);
             let i = Matrix6::from_fn(|_, _| rng.uniform(-5.0, 5.0));
+            for k in 0..3 {
+                // The joint rotation about e_k as `joint_relative` makes it: exact zeros and one.
+                let q = rng.uniform(-3.0, 3.0);
+                let ek = nalgebra::Unit::new_unchecked(Vector3::ith(k, 1.0));
+                let e = nalgebra::Rotation3::from_axis_angle(&ek, q).matrix().transpose();
+                let pl = Planar { k, a: (k + 1) % 3, b: (k + 2) % 3 };
+                assert_eq!(e[(k, k)], 1.0);
+                for j in 0..3 {
+                    if j != k {
+                        assert_eq!((e[(k, j)], e[(j, k)]), (0.0, 0.0));
+                    }
+                }
+                let (c, sn) = pl.cs(&e);
+                assert_eq!((c, sn), (q.cos(), q.sin()));
+                let x = SpatialTransform::new(e, r).to_matrix();
+                assert!(rel_err6(&apply_motion_planar(&pl, &e, &r, &m), &(x * m)) < 1e-14);
+                assert!(rel_err6(&apply_transpose_force_planar(&pl, &e, &r, &m), &(x.transpose() * m)) < 1e-14);
+                let sym = i + i.transpose();
+                let (mut fast, mut general) = (Matrix6::zeros(), Matrix6::zeros());
+                add_congruence_planar(&pl, &e, &r, &sym, &mut fast);
+                add_congruence(&e, &r, &sym, &mut general);
+                let dense = x.transpose() * sym * x;
+                assert!((fast - dense).amax() <= 1e-13 * dense.amax() && fast == fast.transpose(), "{}", (fast - general).amax());
+            }
             for revolute in [true, false] {
-                let ax = JointAxis { revolute, a: rng.vec3(1.0).normalize() };
+                let ax = JointAxis { revolute, a: rng.vec3(1.0).normalize(), planar: None };
                 let s = ax.to_vector6();
                 assert!(rel_err6(&ax.column(&i), &(i * s)) < 1e-14);
                 assert!((ax.dot(&m) - s.dot(&m)).abs() < 1e-14 * m.norm());
