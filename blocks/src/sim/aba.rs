@@ -518,8 +518,8 @@ impl Aba {
     pub fn com_and_velocity(&mut self, model: &Model) -> (Vector3<f64>, Vector3<f64>) {
         let bodies = model.bodies();
         let mut momentum = Vector3::zeros();
-        for i in 0..bodies.len() {
-            let inertia = &bodies[i].inertia;
+        for (i, body) in bodies.iter().enumerate() {
+            let inertia = &body.inertia;
             self.subtree_mass[i] = inertia.mass;
             self.subtree_moment[i] = self.pos[i] * inertia.mass + self.rot[i] * inertia.h;
             let v = &self.vel[i];
