@@ -226,13 +226,15 @@ fn obstacle_constrained_footholds_keep_the_feet_off_the_obstacle() {
 /// continues from a foot in the air and the robot falls (measured for both scenarios below with
 /// the check off: falls at 13.1 s and 11.5 s). The state machine's contact plausibility check
 /// (‖F_xy‖ ≤ F_z, on both paths in obstacle_push.ron) rejects such contacts. Which swings
-/// stub depends on the exact course of a run, so the test takes two scenarios that did and
-/// asserts the mechanism: without the check at least one mid-swing "touch-down" (early by
-/// more than 0.2 s; a regular touch-down here is early by at most 0.06 s); with it none, and
-/// no fall.
+/// stub depends on the exact course of a run: round-off-sized changes elsewhere (the IK
+/// tolerance, the structured ABA) moved them twice. So the test takes four scenarios, of
+/// which 4 stubbed at the time of writing (a scan of pushes at 5.8-6.6 s, seeds 1-4, found 9
+/// of 20 that stub), and asserts the mechanism: without the check at least one mid-swing
+/// "touch-down" (early by more than 0.2 s; a regular touch-down here is early by at most
+/// 0.06 s); with it none, and no fall.
 #[test]
 fn a_stubbed_toe_is_not_taken_for_a_touch_down() {
-    let scenarios = [("6.2", "2"), ("6.4", "1")];
+    let scenarios = [("5.8", "1"), ("6.0", "4"), ("6.2", "3"), ("6.4", "3")];
     let (mut worst_unchecked, mut worst_checked) = (0.0f64, 0.0f64);
     for (start, seed) in scenarios {
         let push = format!(
