@@ -10,8 +10,9 @@
 //! Thesis value compared with: none — the two paths must give the same trajectories (to 1e-12
 //! relative, in fact bitwise) and the same reports.
 //!
-//! Also compared, bitwise: `predict` (compiled with AVX where the processor has it) against
-//! `predict_without_avx` (the baseline target), and both against [`reference_euler`], the
+//! Also compared, bitwise: `predict` (compiled with AVX-512, or AVX, where the processor has
+//! it) against `predict_avx_only` (the AVX build, the path of processors without AVX-512) and
+//! `predict_without_avx` (the baseline target), and against [`reference_euler`], the
 //! explicit-Euler loop and fall monitor of `predict` as they were before the loop was
 //! streamlined (report counters in locals, `f64::min`/`max` replaced by comparisons, the
 //! monitor's common case first, the output time carried): the streamlined loop must take
@@ -21,7 +22,7 @@
 
 mod prediction_support;
 
-use gaitflow_blocks::prediction::integrate::predict_without_avx;
+use gaitflow_blocks::prediction::integrate::{predict_avx_only, predict_without_avx};
 use gaitflow_blocks::prediction::{FallCause, IntegratorSetup};
 use gaitflow_blocks::prediction::{
     FallCriteria, FullModel, Integrator, Lipm, LipmVariant, ModelParams, OdeSystem, Plane, PredictionInput, PredictionReport, ReducedModel,
@@ -209,6 +210,9 @@ impl Tally {
         let mut c = Trajectory::<N>::new(dt_out, 1300);
         let rc = predict_without_avx(sys, x0, t0, horizon, &integ, fall, &mut c);
         assert_bitwise(label, "predict vs predict_without_avx", &a, &ra, &c, &rc);
+        let mut e = Trajectory::<N>::new(dt_out, 1300);
+        let re = predict_avx_only(sys, x0, t0, horizon, &integ, fall, &mut e);
+        assert_bitwise(label, "predict vs predict_avx_only", &a, &ra, &e, &re);
         let mut d = Trajectory::<N>::new(dt_out, 1300);
         let rd = reference_euler(sys, x0, t0, horizon, h, fall, &mut d);
         assert_bitwise(label, "predict vs the reference Euler loop", &a, &ra, &d, &rd);
@@ -344,9 +348,12 @@ fn streamlined_euler_equals_the_reference_at_the_monitor_edges() {
                     let (mut a, mut b, mut c) = (Trajectory::new(dt_out, 500), Trajectory::new(dt_out, 500), Trajectory::new(dt_out, 500));
                     let ra = predict(&sys, xr, t0, 0.8, &integ, fall, &mut a);
                     let rb = predict_without_avx(&sys, xr, t0, 0.8, &integ, fall, &mut b);
+                    let mut e = Trajectory::new(dt_out, 500);
+                    let re = predict_avx_only(&sys, xr, t0, 0.8, &integ, fall, &mut e);
                     let rc = reference_euler(&reduced.system(&input), xr, t0, 0.8, 3e-3, fall, &mut c);
                     let l = format!("reduced rows {what} {label}");
                     assert_bitwise(&l, "predict vs predict_without_avx", &a, &ra, &b, &rb);
+                    assert_bitwise(&l, "predict vs predict_avx_only", &a, &ra, &e, &re);
                     assert_bitwise(&l, "predict vs the reference Euler loop", &a, &ra, &c, &rc);
                     causes.insert(format!("{:?}", ra.cause));
                     cases += 1;
@@ -354,9 +361,12 @@ fn streamlined_euler_equals_the_reference_at_the_monitor_edges() {
                     let (mut a, mut b, mut c) = (Trajectory::new(dt_out, 500), Trajectory::new(dt_out, 500), Trajectory::new(dt_out, 500));
                     let ra = predict(&sys, xf, t0, 0.8, &integ, fall, &mut a);
                     let rb = predict_without_avx(&sys, xf, t0, 0.8, &integ, fall, &mut b);
+                    let mut e = Trajectory::new(dt_out, 500);
+                    let re = predict_avx_only(&sys, xf, t0, 0.8, &integ, fall, &mut e);
                     let rc = reference_euler(&sys, xf, t0, 0.8, 3e-3, fall, &mut c);
                     let l = format!("full {what} {label}");
                     assert_bitwise(&l, "predict vs predict_without_avx", &a, &ra, &b, &rb);
+                    assert_bitwise(&l, "predict vs predict_avx_only", &a, &ra, &e, &re);
                     assert_bitwise(&l, "predict vs the reference Euler loop", &a, &ra, &c, &rc);
                     causes.insert(format!("{:?}", ra.cause));
                     cases += 1;
@@ -370,8 +380,8 @@ fn streamlined_euler_equals_the_reference_at_the_monitor_edges() {
     }
 }
 
-/// The adaptive RK23 setups of 4.3.5 through `predict` (AVX where present) and
-/// `predict_without_avx`: bitwise the same trajectories and reports.
+/// The adaptive RK23 setups of 4.3.5 through `predict` (AVX-512 or AVX where present),
+/// `predict_avx_only` and `predict_without_avx`: bitwise the same trajectories and reports.
 #[test]
 fn rk23_with_and_without_avx_are_bitwise_equal() {
     let m = prediction_support::walking_in_place();
@@ -393,11 +403,17 @@ fn rk23_with_and_without_avx_are_bitwise_equal() {
                 let ra = predict(&reduced.system(&input), xr, input.t0_s, 0.8, &integ, &fall, &mut a);
                 let rb = predict_without_avx(&reduced.system(&input), xr, input.t0_s, 0.8, &integ, &fall, &mut b);
                 assert_bitwise(&format!("reduced {label}"), "predict vs predict_without_avx", &a, &ra, &b, &rb);
+                let mut e = Trajectory::new(3e-3, 400);
+                let re = predict_avx_only(&reduced.system(&input), xr, input.t0_s, 0.8, &integ, &fall, &mut e);
+                assert_bitwise(&format!("reduced {label}"), "predict vs predict_avx_only", &a, &ra, &e, &re);
                 let (xf, _) = init_full(&full, &s0, phi0, phid0);
                 let (mut a, mut b) = (Trajectory::new(3e-3, 400), Trajectory::new(3e-3, 400));
                 let ra = predict(&full.system(&input), xf, input.t0_s, 0.8, &integ, &fall, &mut a);
                 let rb = predict_without_avx(&full.system(&input), xf, input.t0_s, 0.8, &integ, &fall, &mut b);
                 assert_bitwise(&format!("full {label}"), "predict vs predict_without_avx", &a, &ra, &b, &rb);
+                let mut e = Trajectory::new(3e-3, 400);
+                let re = predict_avx_only(&full.system(&input), xf, input.t0_s, 0.8, &integ, &fall, &mut e);
+                assert_bitwise(&format!("full {label}"), "predict vs predict_avx_only", &a, &ra, &e, &re);
                 n += 2;
             }
         }

@@ -30,6 +30,40 @@ use super::input::PlanarSample;
 /// `blocks/tests/prediction_models.rs`.
 #[inline]
 pub fn sin_cos(x: f64) -> (f64, f64) {
+    sin_cos_lanes::<super::lanes::Fast>(x)
+}
+
+/// [`sin_cos`] with the two polynomials `P` (sine) and `Q` (cosine) evaluated side by side in
+/// the lanes of `V`: the same IEEE operations in the same order per lane as the scalar
+/// Estrin scheme (`P` has one coefficient fewer; its lane computes `c + y·0 = c`, exact for
+/// the finite `y = x² ≥ 0` of this branch), so bitwise the same values for every `V`
+/// (`blocks/tests/prediction_models.rs`: against [`sin_cos_scalar`]).
+#[inline(always)]
+pub fn sin_cos_lanes<V: super::lanes::Lane2>(x: f64) -> (f64, f64) {
+    if x.abs() <= 0.5 {
+        let y = x * x;
+        let y2 = y * y;
+        let y4 = y2 * y2;
+        let (vy, vy2, vy4) = (V::splat(y), V::splat(y2), V::splat(y4));
+        let c = V::new;
+        // Lanes [P, Q]: sin x = x + x y P(y), cos x = 1 + y Q(y) as in `sin_cos_scalar`.
+        let pq = (c(-1.0 / 6.0, -0.5) + vy * c(1.0 / 120.0, 1.0 / 24.0))
+            + vy2 * (c(-1.0 / 5040.0, -1.0 / 720.0) + vy * c(1.0 / 362_880.0, 1.0 / 40_320.0))
+            + vy4
+                * ((c(-1.0 / 39_916_800.0, -1.0 / 3_628_800.0) + vy * c(1.0 / 6_227_020_800.0, 1.0 / 479_001_600.0))
+                    + vy2 * (c(-1.0 / 1_307_674_368_000.0, -1.0 / 87_178_291_200.0) + vy * c(0.0, 1.0 / 20_922_789_888_000.0)));
+        // [x, 1] ⊙ [y, y] = [x y, y] (exactly), then [x, 1] + [x y P, y Q].
+        let x1 = c(x, 1.0);
+        let sc = x1 + (x1 * vy) * pq;
+        (sc.lo(), sc.hi())
+    } else {
+        x.sin_cos()
+    }
+}
+
+/// The scalar form of [`sin_cos`], the reference its lane form is tested against.
+#[doc(hidden)]
+pub fn sin_cos_scalar(x: f64) -> (f64, f64) {
     if x.abs() <= 0.5 {
         let y = x * x;
         let y2 = y * y;
@@ -200,4 +234,38 @@ pub fn mechanical_energy(s: &PlanarSample, mb: f64, mf: f64, theta: f64, g: f64,
         e += 0.5 * m * (vx * vx + vz * vz) + m * g * zi;
     }
     e
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::lanes::{Fast, Scalar2};
+    use super::{sin_cos, sin_cos_lanes, sin_cos_scalar};
+
+    /// The lane form of `sin_cos` (SSE2 on x86-64, and the portable lanes) equals the scalar
+    /// Estrin scheme bitwise: on a dense grid across the polynomial's range and its edges
+    /// (±0.5, where the library branch takes over), at ±0, subnormal and tiny arguments, and
+    /// past the range (the library branch, the same call in both).
+    #[test]
+    fn lane_sin_cos_equals_the_scalar_scheme_bitwise() {
+        let mut xs: Vec<f64> = (-60_000..=60_000).map(|i| i as f64 * 1e-5).collect();
+        for x in [0.5, -0.5, 0.5f64.next_up(), (-0.5f64).next_down(), 0.0, -0.0, 5e-324, -5e-324, 1e-300, 1e-8, 3.0, -40.0] {
+            xs.push(x);
+        }
+        for &x in &xs {
+            let want = sin_cos_scalar(x);
+            for (what, got) in
+                [("sin_cos", sin_cos(x)), ("Fast lanes", sin_cos_lanes::<Fast>(x)), ("portable lanes", sin_cos_lanes::<Scalar2>(x))]
+            {
+                assert_eq!(
+                    (got.0.to_bits(), got.1.to_bits()),
+                    (want.0.to_bits(), want.1.to_bits()),
+                    "{what} at x = {x:e}: {got:?}, scalar {want:?}"
+                );
+            }
+        }
+        for x in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let (s, c) = sin_cos(x);
+            assert!(s.is_nan() && c.is_nan(), "sin_cos({x}) = ({s}, {c}): NaN expected");
+        }
+    }
 }

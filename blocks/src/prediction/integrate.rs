@@ -438,11 +438,13 @@ impl<const N: usize> Euler<N> {
 /// `out`'s grid (`out.dt_s`, set by the caller; `out.states` is cleared first) and returning
 /// the report (also stored in `out.report`).
 ///
-/// On x86-64 processors with AVX the integration (with the model's right-hand side inlined
-/// into it) is compiled with AVX: the same IEEE operations in the same order (Rust never
-/// contracts a multiply and an add into a fused multiply-add), so bitwise the results of
-/// [`predict_without_avx`] (`blocks/tests/prediction_euler_grid.rs`); the three-operand VEX
-/// forms save the register copies of the two-operand SSE2 forms of the baseline target.
+/// On x86-64 processors with AVX-512 (F, VL, DQ) resp. AVX the integration (with the model's
+/// right-hand side inlined into it) is compiled for them, chosen at run time: the same IEEE
+/// operations in the same order (Rust never contracts a multiply and an add into a fused
+/// multiply-add), so bitwise the results of [`predict_avx_only`] and [`predict_without_avx`]
+/// (`blocks/tests/prediction_euler_grid.rs`); the three-operand VEX forms save the register
+/// copies of the two-operand SSE2 forms of the baseline target, and EVEX addresses 32 vector
+/// registers instead of 16.
 pub fn predict<const N: usize, S: OdeSystem<N>>(
     sys: &S,
     x0: SVector<f64, N>,
@@ -453,9 +455,18 @@ pub fn predict<const N: usize, S: OdeSystem<N>>(
     out: &mut Trajectory<N>,
 ) -> PredictionReport {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx") {
-        // SAFETY: the processor has AVX (checked just above).
-        return unsafe { predict_avx(sys, x0, t0_s, horizon_s, integ, fall, out) };
+    {
+        if std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+            && std::arch::is_x86_feature_detected!("avx512dq")
+        {
+            // SAFETY: the processor has AVX-512 F, VL and DQ (checked just above).
+            return unsafe { predict_avx512(sys, x0, t0_s, horizon_s, integ, fall, out) };
+        }
+        if std::arch::is_x86_feature_detected!("avx") {
+            // SAFETY: the processor has AVX (checked just above).
+            return unsafe { predict_avx(sys, x0, t0_s, horizon_s, integ, fall, out) };
+        }
     }
     predict_body(sys, x0, t0_s, horizon_s, integ, fall, out)
 }
@@ -487,6 +498,43 @@ fn predict_avx<const N: usize, S: OdeSystem<N>>(
     fall: &FallCriteria,
     out: &mut Trajectory<N>,
 ) -> PredictionReport {
+    predict_body(sys, x0, t0_s, horizon_s, integ, fall, out)
+}
+
+/// [`predict_body`] compiled with AVX-512 F, VL and DQ: the EVEX encodings address 32 vector
+/// registers instead of 16, fewer of the loop's carried values are spilled to the stack. Still
+/// no fused multiply-add: bitwise the results of the other builds.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx,avx2,avx512f,avx512vl,avx512dq")]
+fn predict_avx512<const N: usize, S: OdeSystem<N>>(
+    sys: &S,
+    x0: SVector<f64, N>,
+    t0_s: f64,
+    horizon_s: f64,
+    integ: &Integrator,
+    fall: &FallCriteria,
+    out: &mut Trajectory<N>,
+) -> PredictionReport {
+    predict_body(sys, x0, t0_s, horizon_s, integ, fall, out)
+}
+
+/// [`predict`] compiled with AVX only (the path of processors without AVX-512; where AVX is
+/// missing, [`predict_without_avx`]): the test reference of the AVX-512 path.
+#[doc(hidden)]
+pub fn predict_avx_only<const N: usize, S: OdeSystem<N>>(
+    sys: &S,
+    x0: SVector<f64, N>,
+    t0_s: f64,
+    horizon_s: f64,
+    integ: &Integrator,
+    fall: &FallCriteria,
+    out: &mut Trajectory<N>,
+) -> PredictionReport {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx") {
+        // SAFETY: the processor has AVX (checked just above).
+        return unsafe { predict_avx(sys, x0, t0_s, horizon_s, integ, fall, out) };
+    }
     predict_body(sys, x0, t0_s, horizon_s, integ, fall, out)
 }
 
