@@ -21,6 +21,22 @@
 
 use super::input::PlanarSample;
 
+/// The coefficients of [`sin_cos`]'s polynomials in `y = x²`: `sin x = x + x y P(y)` with
+/// `P = Σ_{k=0..6} (−1)^{k+1} y^k / (2k+3)!`, and `cos x = 1 + y Q(y)` with
+/// `Q = Σ_{k=0..7} (−1)^{k+1} y^k / (2k+2)!` (shared with the spatial model's pairwise form).
+pub(crate) const SIN_P: [f64; 7] =
+    [-1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0, 1.0 / 362_880.0, -1.0 / 39_916_800.0, 1.0 / 6_227_020_800.0, -1.0 / 1_307_674_368_000.0];
+pub(crate) const COS_Q: [f64; 8] = [
+    -0.5,
+    1.0 / 24.0,
+    -1.0 / 720.0,
+    1.0 / 40_320.0,
+    -1.0 / 3_628_800.0,
+    1.0 / 479_001_600.0,
+    -1.0 / 87_178_291_200.0,
+    1.0 / 20_922_789_888_000.0,
+];
+
 /// `(sin x, cos x)` on the models' hot paths. For `|x| ≤ 0.5` rad (every inclination short
 /// of a fall: [`FallCriteria`](super::integrate::FallCriteria) stops at 0.3 rad by default) by
 /// the Taylor polynomials through `x¹⁵` resp. `x¹⁴` in Estrin's scheme (truncation below
@@ -37,7 +53,7 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
 /// the lanes of `V`: the same IEEE operations in the same order per lane as the scalar
 /// Estrin scheme (`P` has one coefficient fewer; its lane computes `c + y·0 = c`, exact for
 /// the finite `y = x² ≥ 0` of this branch), so bitwise the same values for every `V`
-/// (`blocks/tests/prediction_models.rs`: against [`sin_cos_scalar`]).
+/// (`eom::tests`: against [`sin_cos_scalar`]).
 #[inline(always)]
 pub fn sin_cos_lanes<V: super::lanes::Lane2>(x: f64) -> (f64, f64) {
     if x.abs() <= 0.5 {
@@ -46,12 +62,11 @@ pub fn sin_cos_lanes<V: super::lanes::Lane2>(x: f64) -> (f64, f64) {
         let y4 = y2 * y2;
         let (vy, vy2, vy4) = (V::splat(y), V::splat(y2), V::splat(y4));
         let c = V::new;
+        let (p, q) = (&SIN_P, &COS_Q);
         // Lanes [P, Q]: sin x = x + x y P(y), cos x = 1 + y Q(y) as in `sin_cos_scalar`.
-        let pq = (c(-1.0 / 6.0, -0.5) + vy * c(1.0 / 120.0, 1.0 / 24.0))
-            + vy2 * (c(-1.0 / 5040.0, -1.0 / 720.0) + vy * c(1.0 / 362_880.0, 1.0 / 40_320.0))
-            + vy4
-                * ((c(-1.0 / 39_916_800.0, -1.0 / 3_628_800.0) + vy * c(1.0 / 6_227_020_800.0, 1.0 / 479_001_600.0))
-                    + vy2 * (c(-1.0 / 1_307_674_368_000.0, -1.0 / 87_178_291_200.0) + vy * c(0.0, 1.0 / 20_922_789_888_000.0)));
+        let pq = (c(p[0], q[0]) + vy * c(p[1], q[1]))
+            + vy2 * (c(p[2], q[2]) + vy * c(p[3], q[3]))
+            + vy4 * ((c(p[4], q[4]) + vy * c(p[5], q[5])) + vy2 * (c(p[6], q[6]) + vy * c(0.0, q[7])));
         // [x, 1] ⊙ [y, y] = [x y, y] (exactly), then [x, 1] + [x y P, y Q].
         let x1 = c(x, 1.0);
         let sc = x1 + (x1 * vy) * pq;
@@ -68,14 +83,9 @@ pub fn sin_cos_scalar(x: f64) -> (f64, f64) {
         let y = x * x;
         let y2 = y * y;
         let y4 = y2 * y2;
-        // sin x = x + x y P(y), P = Σ_{k=0..6} (−1)^{k+1} y^k / (2k+3)!
-        let p = (-1.0 / 6.0 + y * (1.0 / 120.0))
-            + y2 * (-1.0 / 5040.0 + y * (1.0 / 362_880.0))
-            + y4 * ((-1.0 / 39_916_800.0 + y * (1.0 / 6_227_020_800.0)) + y2 * (-1.0 / 1_307_674_368_000.0));
-        // cos x = 1 + y Q(y), Q = Σ_{k=0..7} (−1)^{k+1} y^k / (2k+2)!
-        let q = (-0.5 + y * (1.0 / 24.0))
-            + y2 * (-1.0 / 720.0 + y * (1.0 / 40_320.0))
-            + y4 * ((-1.0 / 3_628_800.0 + y * (1.0 / 479_001_600.0)) + y2 * (-1.0 / 87_178_291_200.0 + y * (1.0 / 20_922_789_888_000.0)));
+        let (pc, qc) = (&SIN_P, &COS_Q);
+        let p = (pc[0] + y * pc[1]) + y2 * (pc[2] + y * pc[3]) + y4 * ((pc[4] + y * pc[5]) + y2 * pc[6]);
+        let q = (qc[0] + y * qc[1]) + y2 * (qc[2] + y * qc[3]) + y4 * ((qc[4] + y * qc[5]) + y2 * (qc[6] + y * qc[7]));
         (x + x * y * p, 1.0 + y * q)
     } else {
         x.sin_cos()

@@ -455,20 +455,11 @@ pub fn predict<const N: usize, S: OdeSystem<N>>(
     out: &mut Trajectory<N>,
 ) -> PredictionReport {
     #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512vl")
-            && std::arch::is_x86_feature_detected!("avx512dq")
-        {
-            // SAFETY: the processor has AVX-512 F, VL and DQ (checked just above).
-            return unsafe { predict_avx512(sys, x0, t0_s, horizon_s, integ, fall, out) };
-        }
-        if std::arch::is_x86_feature_detected!("avx") {
-            // SAFETY: the processor has AVX (checked just above).
-            return unsafe { predict_avx(sys, x0, t0_s, horizon_s, integ, fall, out) };
-        }
+    if super::lanes::has_avx512() {
+        // SAFETY: the processor has AVX-512 F, VL and DQ (checked just above).
+        return unsafe { predict_avx512(sys, x0, t0_s, horizon_s, integ, fall, out) };
     }
-    predict_body(sys, x0, t0_s, horizon_s, integ, fall, out)
+    predict_avx_only(sys, x0, t0_s, horizon_s, integ, fall, out)
 }
 
 /// [`predict`] compiled for the baseline target only (no AVX): the reference its AVX path is
@@ -518,9 +509,11 @@ fn predict_avx512<const N: usize, S: OdeSystem<N>>(
     predict_body(sys, x0, t0_s, horizon_s, integ, fall, out)
 }
 
-/// [`predict`] compiled with AVX only (the path of processors without AVX-512; where AVX is
-/// missing, [`predict_without_avx`]): the test reference of the AVX-512 path.
+/// [`predict`] without its AVX-512 build: AVX where the processor has it, else the baseline
+/// target ([`predict_without_avx`]). What [`predict`] runs on processors without AVX-512, and
+/// the test reference of its AVX-512 path.
 #[doc(hidden)]
+#[inline]
 pub fn predict_avx_only<const N: usize, S: OdeSystem<N>>(
     sys: &S,
     x0: SVector<f64, N>,

@@ -259,6 +259,17 @@ mod sse {
 }
 
 /// The lanes of the hot path on this target.
+/// Whether the processor has the AVX-512 subsets (F, VL, DQ) the AVX-512 builds of the
+/// prediction loops ([`predict`](super::integrate::predict),
+/// [`integrate_euler`](super::spatial::integrate_euler)) are compiled for.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+pub fn has_avx512() -> bool {
+    std::arch::is_x86_feature_detected!("avx512f")
+        && std::arch::is_x86_feature_detected!("avx512vl")
+        && std::arch::is_x86_feature_detected!("avx512dq")
+}
+
 #[cfg(target_arch = "x86_64")]
 pub type Fast = Sse2;
 /// The lanes of the hot path on this target.

@@ -617,13 +617,10 @@ fn sin_cos2<V: Lane2>(phi: V) -> (V, V) {
         let y2 = y * y;
         let y4 = y2 * y2;
         let c = V::splat;
-        let p = (c(-1.0 / 6.0) + y * c(1.0 / 120.0))
-            + y2 * (c(-1.0 / 5040.0) + y * c(1.0 / 362_880.0))
-            + y4 * ((c(-1.0 / 39_916_800.0) + y * c(1.0 / 6_227_020_800.0)) + y2 * c(-1.0 / 1_307_674_368_000.0));
-        let q = (c(-0.5) + y * c(1.0 / 24.0))
-            + y2 * (c(-1.0 / 720.0) + y * c(1.0 / 40_320.0))
-            + y4 * ((c(-1.0 / 3_628_800.0) + y * c(1.0 / 479_001_600.0))
-                + y2 * (c(-1.0 / 87_178_291_200.0) + y * c(1.0 / 20_922_789_888_000.0)));
+        let (pc, qc) = (&super::eom::SIN_P, &super::eom::COS_Q);
+        let p = (c(pc[0]) + y * c(pc[1])) + y2 * (c(pc[2]) + y * c(pc[3])) + y4 * ((c(pc[4]) + y * c(pc[5])) + y2 * c(pc[6]));
+        let q =
+            (c(qc[0]) + y * c(qc[1])) + y2 * (c(qc[2]) + y * c(qc[3])) + y4 * ((c(qc[4]) + y * c(qc[5])) + y2 * (c(qc[6]) + y * c(qc[7])));
         (x + x * y * p, c(1.0) + y * q)
     } else {
         let (sx, cx) = super::eom::sin_cos(phi.lo());
@@ -1239,10 +1236,7 @@ pub fn integrate_euler<M: SpatialMotion + ?Sized>(
 ) -> SpatialState {
     #[cfg(target_arch = "x86_64")]
     {
-        if std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512vl")
-            && std::arch::is_x86_feature_detected!("avx512dq")
-        {
+        if super::lanes::has_avx512() {
             // SAFETY: the processor has AVX-512 F, VL and DQ (checked just above).
             return unsafe { integrate_euler_avx512(model, t0, z0, motion, dt, n, observe) };
         }
