@@ -7,6 +7,13 @@
 //! `x_i = [z, roll, pitch]` (entries of `TaskSpace::foot_rel_cog_m[i].z` and
 //! `foot_orient_rad[i].x/.y`). Everything else stays under position control.
 //!
+//! Frames: `lambda_feet` (Λ_mod) and `measured` (Λ) are in the planning frame P (moments about
+//! P's axes, at the sole reference points). The foot roll and pitch of the task space are
+//! relative to the upper body about the foot's own axes, so each foot's moments are turned into
+//! that foot's heading frame first: `T_foot = R_z(ψ_i)ᵀ T_P` with the planned foot heading
+//! `ψ_i = body_orient_rad.z + foot_orient_rad[i].z` of `w_d`. (Without that turn a foot facing
+//! +y answered a pitch-moment error with roll, and the robot fell once it had turned ≈ 1 rad.)
+//!
 //! Contact model (decoupled point contacts with linear stiffness, eq. (2.2), lumped per foot):
 //! moving the foot down by `dz` raises `F_z` by `c_z dz`; rolling it by `dα` about +x lifts
 //! the +y edge and loads the −y edge, so `T_x` changes by `−c_x dα`; pitching by `dβ` about +y
@@ -120,9 +127,20 @@ impl ForceControlParams {
     }
 }
 
-/// The controlled components `[F_z, T_x, T_y]` of a foot wrench.
-fn controlled(w: &FootWrenches, i: usize) -> Vector3<f64> {
-    Vector3::new(w.force_n[i].z, w.torque_nm[i].x, w.torque_nm[i].y)
+/// The controlled components `[F_z, T_x, T_y]` of foot `i`'s wrench (given in the planning
+/// frame P), with the moments turned into the foot's heading frame: `T_foot = R_z(ψ_i)ᵀ T_P`,
+/// `ψ_i` the foot's planned heading in P. At `ψ_i = 0` the turn is exact (c = 1, s = 0).
+fn controlled(w: &FootWrenches, i: usize, heading_rad: f64) -> Vector3<f64> {
+    let (s, c) = heading_rad.sin_cos();
+    let t = &w.torque_nm[i];
+    Vector3::new(w.force_n[i].z, c * t.x + s * t.y, c * t.y - s * t.x)
+}
+
+/// Planned heading of foot `i` in the planning frame P: the upper-body heading plus the foot's
+/// heading relative to the upper body (`TaskSpace::foot_orient_rad[i].z`); 0 if not finite.
+fn foot_heading(w_d: &TaskSpaceSample, i: usize) -> f64 {
+    let psi = w_d.pos.body_orient_rad.z + w_d.pos.foot_orient_rad[i].z;
+    if psi.is_finite() { psi } else { 0.0 }
 }
 
 /// State of the hybrid position/force control (the integrated offsets `w_stab`).
@@ -192,7 +210,8 @@ impl HybridForceController {
     ) {
         let p = &self.params;
         self.fault = false;
-        let tgt = [controlled(target, 0), controlled(target, 1)];
+        let heading = [foot_heading(w_d, 0), foot_heading(w_d, 1)];
+        let tgt = [controlled(target, 0, heading[0]), controlled(target, 1, heading[1])];
         let tgt_ok = tgt.iter().all(|v| v.iter().all(|x| x.is_finite()));
         let rate = match (&self.last_target, p.force_rate_feedforward && tgt_ok && dt_s > 0.0) {
             (Some(last), true) => [(tgt[0] - last[0]) / dt_s, (tgt[1] - last[1]) / dt_s],
@@ -203,7 +222,7 @@ impl HybridForceController {
         }
         let dt = if dt_s.is_finite() && dt_s > 0.0 { dt_s } else { 0.0 };
         for i in 0..2 {
-            let meas = controlled(measured, i);
+            let meas = controlled(measured, i, heading[i]);
             let meas_ok = meas.iter().all(|x| x.is_finite());
             let r = rho.rho[i];
             let mut s = if rho.planned_contact[i] && r.is_finite() { (r / p.rho_full).clamp(0.0, 1.0) } else { 0.0 };

@@ -5,8 +5,16 @@
 //! T_y,stab = K_p,y (φx − φx,d) + K_d,y (φ̇x − φ̇x,d)
 //! T_x,stab = K_p,x (φy,d − φy) + K_d,x (φ̇y,d − φ̇y)          (3.1)
 //! F_z,stab = K_p,z Δz_CoG + K_d,z Δż_CoG,   Δz_CoG = z_CoG,d − z_CoG,IK
-//! λ_mod = λ_d + λ_stab,   Λ_mod = [ρ_f1 λ_mod, ρ_f2 λ_mod]
+//! λ_mod = λ_d + R_z(ψ) λ_stab,   Λ_mod = [ρ_f1 λ_mod, ρ_f2 λ_mod]
 //! ```
+//!
+//! Frames: the inclinations are body-frame quantities (invariant under a yaw of the robot), so
+//! `T_x,stab` and `T_y,stab` are moments about the x and y axes of the heading frame — the
+//! planning frame P turned by the planned upper-body heading `ψ = w_d.pos.body_orient_rad.z`
+//! (the thesis's frame T of section 3.2.4 "rotates with the robot"). `λ_d`, `λ_mod` and
+//! `Λ_mod` are in P, so `λ_stab` is turned by `R_z(ψ)` before it is added. Without that turn
+//! a robot facing +y corrected a forward lean with a roll moment: turning on the spot at
+//! 0.2 rad per step fell once the heading had passed ≈ 1 rad.
 //!
 //! Inclination convention: φx, φy are the inclinations of eqs. (3.9)–(3.10),
 //! `φx = π/2 − ∠(Ie_z, Te_x)`, `φy = π/2 − ∠(Ie_z, Te_y)` with (3.6)–(3.7); for an upper-body
@@ -35,7 +43,7 @@
 //! convention above; optional, default upright and at rest), optional `cog_ik_m`, `cog_ik_velocity_m_per_s` (Vector3, CoG of the IK
 //! output; only with `cog_feedback: true`, then the block has no direct feedthrough).
 //! Outputs `lambda_mod` (`ContactWrench`), `feet` (`gaitflow::FootWrenches`, Λ_mod),
-//! `stab` (Vector3 `[T_x, T_y, F_z]` of λ_stab) and `fault` (bool: a measurement was not
+//! `stab` (Vector3 `[T_x, T_y, F_z]` of λ_stab, heading frame) and `fault` (bool: a measurement was not
 //! finite; λ_stab is then zero).
 //!
 //! Inclination sensor fault: the optional input `imu_fault` (bool, default false; wire it from
@@ -150,6 +158,10 @@ pub struct StabilizationInput {
     /// Weight `s ∈ [0, 1]` of the inclination moments `T_x`, `T_y` (1: eq. (3.1) as it is; less
     /// while the inclination measurement is faulty, see the module doc).
     pub imu_weight: f64,
+    /// Planned upper-body heading ψ (yaw of the heading frame in the planning frame P,
+    /// `w_d.pos.body_orient_rad.z`), rad: `T_x`, `T_y` of (3.1) are about the heading axes and
+    /// are turned by ψ into P before they are added to `λ_d`.
+    pub heading_rad: f64,
 }
 
 impl Default for StabilizationInput {
@@ -162,6 +174,7 @@ impl Default for StabilizationInput {
             dz_cog: 0.0,
             dz_cog_rate: 0.0,
             imu_weight: 1.0,
+            heading_rad: 0.0,
         }
     }
 }
@@ -215,8 +228,8 @@ impl InertialStabilizer {
         InertialStabilizer { gains }
     }
 
-    /// `λ_stab = [T_x, T_y, F_z]` of eq. (3.1), saturated; zero (and `false`) if an input is
-    /// not finite.
+    /// `λ_stab = [T_x, T_y, F_z]` of eq. (3.1), saturated, in the heading frame (moments about
+    /// the heading's x and y axes); zero (and `false`) if an input is not finite.
     pub fn stabilizing_wrench(&self, s: &StabilizationInput) -> (Vector3<f64>, bool) {
         let g = &self.gains;
         let fz = g.kp_z_n_per_m * s.dz_cog + g.kd_z_ns_per_m * s.dz_cog_rate;
@@ -241,8 +254,10 @@ impl InertialStabilizer {
         (Vector3::new(tx.clamp(-t, t), ty.clamp(-t, t), fz.clamp(-g.max_force_n, g.max_force_n)), true)
     }
 
-    /// One step: (3.1), `λ_mod = λ_d + λ_stab`, `Λ_mod = [ρ_f1 λ_mod, ρ_f2 λ_mod]`.
-    /// A non-finite `λ_d` or ρ is replaced by zero wrench / equal load sharing and flagged.
+    /// One step: (3.1), `λ_mod = λ_d + R_z(ψ) λ_stab`, `Λ_mod = [ρ_f1 λ_mod, ρ_f2 λ_mod]`,
+    /// with `λ_d`, `λ_mod` and `Λ_mod` in the planning frame P and `λ_stab` in the heading frame
+    /// of `s.heading_rad`. A non-finite `λ_d`, ρ or heading is replaced by zero wrench / equal
+    /// load sharing / heading 0 and flagged.
     pub fn step(&self, lambda_d: &ContactWrench, rho: &ForceDistribution, s: &StabilizationInput) -> StabilizationOutput {
         let (stab, ok) = self.stabilizing_wrench(s);
         let mut fault = !ok;
@@ -252,8 +267,17 @@ impl InertialStabilizer {
             lm = ContactWrench::default();
             fault = true;
         }
-        lm.torque_nm.x += stab.x;
-        lm.torque_nm.y += stab.y;
+        // The moments of (3.1) are about the heading axes (the inclinations are body-frame
+        // quantities); λ_d is in P. At ψ = 0 the rotation is exact (c = 1, s = 0).
+        let psi = if s.heading_rad.is_finite() {
+            s.heading_rad
+        } else {
+            fault = true;
+            0.0
+        };
+        let (sn, cs) = psi.sin_cos();
+        lm.torque_nm.x += cs * stab.x - sn * stab.y;
+        lm.torque_nm.y += sn * stab.x + cs * stab.y;
         lm.force_n.z += stab.z;
         let mut r = rho.rho;
         if !(r[0].is_finite() && r[1].is_finite()) {
@@ -337,6 +361,7 @@ impl Block for InertialStabilization {
             dz_cog: 0.0,
             dz_cog_rate: 0.0,
             imu_weight: self.fade.update(*cx.get(&self.imu_fault), cx.dt_s()),
+            heading_rad: w.pos.body_orient_rad.z,
         };
         if let Some((c, cv)) = &self.cog {
             s.dz_cog = w.pos.cog_m.z - cx.get(c).z;
