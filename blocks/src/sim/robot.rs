@@ -29,7 +29,8 @@
 //!   derivative `φ̇ = Ṙ_2j / √(1 − R_2j²)` with `Ṙ = R [ω]×`), body angular velocity and
 //!   specific force at the IMU (body coordinates).
 //! - Foot wrenches: force and moment of the sole contact points of each foot about its sole
-//!   reference point (`r_sole`, `l_sole`), world-aligned — the FTS reading after the
+//!   reference point (`r_sole`, `l_sole`), aligned with the scenario frame (the world turned by
+//!   `start_yaw_rad`; the controller's planning frame P) — the FTS reading after the
 //!   transformation to the sole that the local control performs (the sole plate below the
 //!   sensor is massless in the model, so the sensor wrench equals the contact wrench).
 //! - Vertical foot forces and per-foot contact switches (any sole element loaded), motor
@@ -46,7 +47,8 @@
 //! Ports: inputs `theta_d` (required), `theta_dot_ff` (optional, default 0), both
 //! `Vector24<f64>` in URDF joint order. Outputs as listed above.
 //! Params: `urdf` (relative to the graph folder, default `robots/lola.urdf`), `release_s`
-//! (0.1), `fall` (`min_cog_height_m` 0.5, `max_inclination_rad` 0.7), `terrain` (list of
+//! (0.1), `start_yaw_rad` (0: the yaw of the whole scenario — robot, terrain, pushes — in the
+//! world; the controller's inputs do not change with it, the simulation does), `fall` (`min_cog_height_m` 0.5, `max_inclination_rad` 0.7), `terrain` (list of
 //! `Board(..)`, `Incline(..)`, `HeightField(..)`, `Rough(seed, extent, cell_m, amplitude_m)`,
 //! see [`crate::sim::terrain`]), `pushes` (list of `(start_s, duration_s, peak_force_n,
 //! direction_rad, height_m: 1.2, profile: Rectangle | HalfSine)`), `mass_scale` (1.0),
@@ -63,7 +65,7 @@ use crate::local::ik::gear_ratio;
 use crate::local::stabilization::inclinations_from_rotation;
 use crate::model::{Configuration, FrameId, Model};
 use gaitflow_framework::prelude::*;
-use nalgebra::{DVector, Isometry3, Matrix3, Vector2, Vector3, Vector4};
+use nalgebra::{DVector, Isometry3, Matrix3, Rotation3, UnitQuaternion, Vector2, Vector3, Vector4};
 
 use crate::local::FootWrenches;
 
@@ -196,6 +198,13 @@ pub struct SimulatedRobotParams {
     pub urdf: String,
     /// Time at which the robot is set down from the hoist \[s\].
     pub release_s: f64,
+    /// Yaw of the whole scenario about the world z axis through the origin \[rad\]: the robot
+    /// hangs and is set down facing this heading, and `terrain` and `pushes` are given in the
+    /// scenario frame (the world turned by this yaw), so one value turns robot, terrain and
+    /// pushes together. The `feet` output is in the scenario frame too — the frame the
+    /// controller plans in — while the TRUTH outputs (CoG, base pose, push force) are in the
+    /// world. 0 (the default) is the world itself.
+    pub start_yaw_rad: f64,
     /// Fall detection.
     pub fall: FallCriteria,
     /// Terrain features on the floor `z = 0`.
@@ -224,6 +233,7 @@ impl Default for SimulatedRobotParams {
         Self {
             urdf: "robots/lola.urdf".into(),
             release_s: 0.1,
+            start_yaw_rad: 0.0,
             fall: FallCriteria::default(),
             terrain: Vec::new(),
             pushes: Vec::new(),
@@ -322,6 +332,8 @@ pub struct SimulatedRobot {
     pushes: Vec<Push>,
     next_push: usize,
     push_point: Option<Vector3<f64>>,
+    /// `R_z(−start_yaw_rad)` (world → scenario frame); `None` at yaw 0.
+    world_to_scenario: Option<Matrix3<f64>>,
     released: bool,
     fallen: bool,
     q_d: DVector<f64>,
@@ -391,7 +403,8 @@ impl SimulatedRobot {
             let world = Vector3::new(q.base_position.x, q.base_position.y, p.height_m);
             q.base_orientation.inverse_transform_vector(&(world - q.base_position))
         });
-        let force = Vector3::new(p.direction_rad.cos(), p.direction_rad.sin(), 0.0) * f;
+        let dir = p.direction_rad + self.params.start_yaw_rad;
+        let force = Vector3::new(dir.cos(), dir.sin(), 0.0) * f;
         self.sim.set_external_force_on_body(0, &point, &force).map_err(|e| Fault::new(e.to_string()))?;
         Ok(force)
     }
@@ -455,6 +468,9 @@ impl BlockKind for SimulatedRobot {
         if !(p.release_s >= 0.0 && p.release_s.is_finite()) {
             return Err(format!("release_s: expected a finite time >= 0, found {}", p.release_s));
         }
+        if !p.start_yaw_rad.is_finite() {
+            return Err(format!("start_yaw_rad: expected a finite angle, found {}", p.start_yaw_rad));
+        }
         let mut gear = JointVector::zeros();
         for (k, j) in model.joints().iter().enumerate() {
             gear[k] = gear_ratio(&j.name);
@@ -494,7 +510,7 @@ impl BlockKind for SimulatedRobot {
             };
             terrain = terrain.with(f);
         }
-        sim.set_terrain(terrain).map_err(|e| format!("terrain: {e}"))?;
+        sim.set_terrain(terrain.turned(p.start_yaw_rad)).map_err(|e| format!("terrain: {e}"))?;
         let mut pushes = p.pushes.clone();
         pushes.sort_by(|a, b| a.start_s.total_cmp(&b.start_s));
         for (i, q) in pushes.iter().enumerate() {
@@ -538,9 +554,17 @@ impl BlockKind for SimulatedRobot {
             return Err(format!("expected {SOLE_ELEMENTS} sole contact points, found {k}"));
         }
         let sensors = Sensors::new(&p, &gear, dt)?;
-        let initial = sim.configuration().clone();
+        let mut initial = sim.configuration().clone();
+        if p.start_yaw_rad != 0.0 {
+            let turn = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), p.start_yaw_rad);
+            initial.base_position = turn * initial.base_position;
+            initial.base_orientation = turn * initial.base_orientation;
+            sim.set_state(&initial, &DVector::zeros(sim.model().nv())).map_err(|e| e.to_string())?;
+        }
         let n = sim.model().n_joints();
         let sole_pose = [sim.frame_pose(soles[0]).map_err(|e| e.to_string())?, sim.frame_pose(soles[1]).map_err(|e| e.to_string())?];
+        let world_to_scenario =
+            (p.start_yaw_rad != 0.0).then(|| *Rotation3::from_axis_angle(&Vector3::z_axis(), -p.start_yaw_rad).matrix());
         b.no_direct_feedthrough();
         Ok(SimulatedRobot {
             sim0: sim.clone(),
@@ -556,6 +580,7 @@ impl BlockKind for SimulatedRobot {
             pushes,
             next_push: 0,
             push_point: None,
+            world_to_scenario,
             released: false,
             fallen: false,
             q_d: DVector::zeros(n),
@@ -567,7 +592,7 @@ impl BlockKind for SimulatedRobot {
             o_incl_rate: b.output("inclination_rate_rad_per_s", "IMU inclination rate, rad/s"),
             o_gyro: b.output("angular_velocity_rad_per_s", "IMU angular velocity (IMU frame), rad/s"),
             o_acc: b.output("acceleration_m_per_s2", "IMU specific force (IMU frame), m/s²"),
-            o_feet: b.output("feet", "measured foot wrenches at the sole reference points [right, left], world-aligned"),
+            o_feet: b.output("feet", "measured foot wrenches at the sole reference points [right, left], scenario-frame aligned"),
             o_fz: b.output("foot_force_z_n", "measured vertical foot forces [right, left], N"),
             o_switch: b.output("contact_switch", "sole contact switches [right, left] (any element of the foot closed)"),
             o_elements: b.output(
@@ -657,11 +682,15 @@ impl Block for SimulatedRobot {
         let mut measured = FootWrenches::default();
         for i in 0..2 {
             // The FTS measures in its own (sole) frame; its reading is rotated back with the
-            // foot orientation.
+            // foot orientation into the scenario frame (`start_yaw_rad`).
             let r = self.sole_pose[i].rotation.to_rotation_matrix().into_inner();
             let m = self.sensors.fts[i].update(rng, &Wrench::new(r.transpose() * feet.force_n[i], r.transpose() * feet.torque_nm[i]));
-            measured.force_n[i] = r * m.wrench.force_n;
-            measured.torque_nm[i] = r * m.wrench.torque_nm;
+            let r_s = match &self.world_to_scenario {
+                Some(t) => t * r,
+                None => r,
+            };
+            measured.force_n[i] = r_s * m.wrench.force_n;
+            measured.torque_nm[i] = r_s * m.wrench.torque_nm;
         }
         let elements = self.sensors.switches.update(&normal);
         let half = SOLE_ELEMENTS / 2;

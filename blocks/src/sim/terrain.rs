@@ -106,6 +106,12 @@ pub struct Terrain {
     /// Features on the floor.
     #[serde(default)]
     pub features: Vec<TerrainFeature>,
+    /// Yaw of the features' frame in the world, about the world z axis through the origin
+    /// \[rad\]: the features are given in that frame (`p_world = R_z(yaw) p_features`). 0 (the
+    /// default) places them in world coordinates; a scenario turned as a whole (the simulated
+    /// robot's `start_yaw_rad`) turns its terrain with it.
+    #[serde(default)]
+    pub yaw_rad: f64,
 }
 
 impl HeightField {
@@ -201,6 +207,9 @@ impl Terrain {
     /// Checks every feature's parameters.
     pub fn check(&self) -> Result<(), SimError> {
         let bad = |what: String, problem: String| Err(SimError::InvalidParameter { what, problem });
+        if !self.yaw_rad.is_finite() {
+            return bad("terrain yaw_rad".into(), format!("need a finite yaw, found {}", self.yaw_rad));
+        }
         for (k, f) in self.features.iter().enumerate() {
             match f {
                 TerrainFeature::Board(b) => {
@@ -251,9 +260,52 @@ impl Terrain {
         self.features.iter().any(|f| matches!(f, TerrainFeature::HeightField(hf) if hf.inside(x, y)))
     }
 
-    /// The top surface at `(x, y)`: `(height, unit normal)` of the highest of floor and
-    /// features there.
+    /// Turns the features' frame to `yaw_rad` (builder style; see [`Terrain::yaw_rad`]).
+    pub fn turned(mut self, yaw_rad: f64) -> Self {
+        self.yaw_rad = yaw_rad;
+        self
+    }
+
+    /// `R_z(−yaw) v` (world → features frame); `None` at yaw 0, where nothing is turned.
+    fn to_features(&self, x: f64, y: f64) -> Option<(f64, f64)> {
+        (self.yaw_rad != 0.0).then(|| {
+            let (s, c) = self.yaw_rad.sin_cos();
+            (c * x + s * y, c * y - s * x)
+        })
+    }
+
+    /// `R_z(yaw) n` (features frame → world).
+    fn to_world(&self, n: Vector3<f64>) -> Vector3<f64> {
+        let (s, c) = self.yaw_rad.sin_cos();
+        Vector3::new(c * n.x - s * n.y, s * n.x + c * n.y, n.z)
+    }
+
+    /// The top surface at the world point `(x, y)`: `(height, unit normal)` (normal in world
+    /// coordinates) of the highest of floor and features there.
     pub fn surface(&self, x: f64, y: f64) -> (f64, Vector3<f64>) {
+        match self.to_features(x, y) {
+            None => self.surface_local(x, y),
+            Some((xl, yl)) => {
+                let (h, n) = self.surface_local(xl, yl);
+                (h, self.to_world(n))
+            }
+        }
+    }
+
+    /// Penetration `δ` of the world point `p` along the local unit normal `n` (world
+    /// coordinates); see [`Terrain::penetration_local`].
+    pub fn penetration(&self, p: &Vector3<f64>) -> (f64, Vector3<f64>) {
+        match self.to_features(p.x, p.y) {
+            None => self.penetration_local(p),
+            Some((xl, yl)) => {
+                let (d, n) = self.penetration_local(&Vector3::new(xl, yl, p.z));
+                (d, self.to_world(n))
+            }
+        }
+    }
+
+    /// [`Terrain::surface`] in the features' frame.
+    fn surface_local(&self, x: f64, y: f64) -> (f64, Vector3<f64>) {
         let mut best = if self.floor_replaced(x, y) { (f64::NEG_INFINITY, Vector3::z()) } else { (0.0, Vector3::z()) };
         for f in &self.features {
             let cand = match f {
@@ -274,10 +326,10 @@ impl Terrain {
         best
     }
 
-    /// Penetration `δ` of the world point `p` along the local unit normal `n` (module doc);
-    /// `δ < 0` is a clearance (for the floor and inclines the exact distance, otherwise a
-    /// lower bound of it is not guaranteed — only `δ > 0` means contact).
-    pub fn penetration(&self, p: &Vector3<f64>) -> (f64, Vector3<f64>) {
+    /// Penetration `δ` of the point `p` (features' frame) along the local unit normal `n`
+    /// (module doc); `δ < 0` is a clearance (for the floor and inclines the exact distance,
+    /// otherwise a lower bound of it is not guaranteed — only `δ > 0` means contact).
+    fn penetration_local(&self, p: &Vector3<f64>) -> (f64, Vector3<f64>) {
         let mut best = if self.floor_replaced(p.x, p.y) { (f64::NEG_INFINITY, Vector3::z()) } else { (-p.z, Vector3::z()) };
         for f in &self.features {
             let cand = match f {
