@@ -32,9 +32,16 @@
 //! the reflected inertia `I_m = J_rotor N²` (gear ratio `N`) to the joint:
 //! `(M + diag(I_m)) ν̇ + h = τ` (the gyroscopic coupling of the rotors is neglected).
 //!
-//! Velocity limit: `v_cmd` is clamped to `±limits.velocity` of the URDF (only for servos with
-//! a velocity loop, `D_ff > 0`; `G_p = K/D_ff`). When clamped the position term is constant:
-//! `τ = D_ff (±v_max) − D q̇ + τ_ff`.
+//! Velocity limit: the URDF's `limits.velocity` is the joint's top speed `v_max` (Table 3.1).
+//! The velocity command is clamped so that the joint itself is limited to it: a clamped
+//! command `v_c` gives `τ = D_ff v_c − D q̇ + τ_ff`, which settles (unloaded) at
+//! `q̇ = D_ff v_c / D`, so `v_cmd` is clamped to `±v_max D / D_ff` (only for servos with a
+//! velocity loop, `D_ff > 0`; `G_p = K/D_ff`; `D/D_ff = 2.25` for LOLA's defaults, the same
+//! factor as the feedforward filter `Ĝ_e` of (3.13)). Clamping the command itself at `v_max`
+//! held the joint to `v_max D_ff / D` — 4.7 rad/s for the knee's 10.68 rad/s — and the swing
+//! knee of 0.6 m steps in 0.8 s (planned peak 7.7 rad/s, commanded 2.25 times that) lagged
+//! 0.12 rad at touch-down. When clamped the position term is constant:
+//! `τ = D_ff (±v_max D / D_ff) − D q̇ + τ_ff`.
 //!
 //! # Implicit form (derivation)
 //!
@@ -102,8 +109,8 @@ pub struct ServoParams {
     pub motor_inertia_kgm2: Vec<f64>,
     /// Torque limit `τ_max` \[N m\] (URDF effort limit = Table 3.1 peak load).
     pub effort_limit_nm: Vec<f64>,
-    /// Limit of the commanded velocity `v_cmd` \[rad/s\] (URDF velocity limit = Table 3.1 top
-    /// speed; `f64::INFINITY` for none).
+    /// Top speed of the joint \[rad/s\] (URDF velocity limit = Table 3.1 top speed;
+    /// `f64::INFINITY` for none); the command is clamped at `v_max D / D_ff` (module doc).
     pub velocity_limit_rad_per_s: Vec<f64>,
 }
 

@@ -526,7 +526,10 @@ impl Simulator {
             if self.servo_enabled {
                 let (kp, kd, kff) =
                     (self.servo.stiffness_nm_per_rad[k], self.servo.damping_nms_per_rad[k], self.servo.feedforward_nms_per_rad[k]);
-                let vmax = self.servo.velocity_limit_rad_per_s[k];
+                // The joint's top speed v_max limits the joint: under a clamped command v_c the
+                // joint settles where D_ff v_c = D q̇, so the command is clamped at
+                // v_max D / D_ff (servo module doc, "Velocity limit").
+                let vmax = self.servo.velocity_limit_rad_per_s[k] * (kd / kff).max(1.0);
                 let mut clamp = None;
                 if kff > 0.0 && vmax.is_finite() {
                     let v_cmd = self.qd_ff[k] + (kp / kff) * (self.q_d[k] - q - h * qd);
