@@ -523,6 +523,12 @@ pub struct MotionSample {
     pub feet: [Kin3; 2],
     /// Foot headings `[right, left]`, rad (rad/s, rad/s²).
     pub feet_yaw: [Kin1; 2],
+    /// Foot roll `[right, left]` about the foot's own x axis, rad (`R_foot = R_z(yaw) R_y(pitch)
+    /// R_x(roll)`; zero on level ground). Interpolated linearly between grid samples.
+    pub feet_roll: [Kin1; 2],
+    /// Foot pitch `[right, left]` about the foot's y axis, rad (positive: toes down).
+    /// Interpolated linearly between grid samples.
+    pub feet_pitch: [Kin1; 2],
     /// Upper-body heading, rad.
     pub body_yaw: Kin1,
     /// Planned ZMP (including the modification of eq. (2.13)), m.

@@ -35,7 +35,7 @@ fn at_rest(mut s: MotionSample) -> MotionSample {
         k.v = Vector3::zeros();
         k.a = Vector3::zeros();
     }
-    for k in s.feet_yaw.iter_mut().chain([&mut s.body_yaw]) {
+    for k in s.feet_yaw.iter_mut().chain(s.feet_roll.iter_mut()).chain(s.feet_pitch.iter_mut()).chain([&mut s.body_yaw]) {
         k.v = 0.0;
         k.a = 0.0;
     }
@@ -51,6 +51,8 @@ pub fn interpolate(a: &MotionSample, b: &MotionSample, h: f64, tau: f64) -> Moti
         body: kin3(&a.body, &b.body, h, tau),
         feet: [kin3(&a.feet[0], &b.feet[0], h, tau), kin3(&a.feet[1], &b.feet[1], h, tau)],
         feet_yaw: [kin1(&a.feet_yaw[0], &b.feet_yaw[0], h, tau), kin1(&a.feet_yaw[1], &b.feet_yaw[1], h, tau)],
+        feet_roll: [lerp1(&a.feet_roll[0], &b.feet_roll[0], s), lerp1(&a.feet_roll[1], &b.feet_roll[1], s)],
+        feet_pitch: [lerp1(&a.feet_pitch[0], &b.feet_pitch[0], s), lerp1(&a.feet_pitch[1], &b.feet_pitch[1], s)],
         body_yaw: kin1(&a.body_yaw, &b.body_yaw, h, tau),
         zmp_m: l2(&a.zmp_m, &b.zmp_m),
         rho: [lerp(a.rho[0], b.rho[0], s), lerp(a.rho[1], b.rho[1], s)],
@@ -107,7 +109,15 @@ fn eval_segment(c: &[[f64; 6]; HERMITE_COORDS], a: &MotionSample, b: &MotionSamp
     out.force_n = a.force_n + (b.force_n - a.force_n) * s;
     out.t_id_nm = l2(&a.t_id_nm, &b.t_id_nm);
     out.inclination_d_rad = l2(&a.inclination_d_rad, &b.inclination_d_rad);
+    out.feet_roll = [lerp1(&a.feet_roll[0], &b.feet_roll[0], s), lerp1(&a.feet_roll[1], &b.feet_roll[1], s)];
+    out.feet_pitch = [lerp1(&a.feet_pitch[0], &b.feet_pitch[0], s), lerp1(&a.feet_pitch[1], &b.feet_pitch[1], s)];
     out.contact = a.contact;
+}
+
+/// Linear interpolation of a value with its derivatives (the foot tilt: it changes slowly, a
+/// quintic over a whole swing, so its 5 ms grid needs no Hermite interpolation).
+fn lerp1(a: &Kin1, b: &Kin1, s: f64) -> Kin1 {
+    Kin1 { p: lerp(a.p, b.p, s), v: lerp(a.v, b.v, s), a: lerp(a.a, b.a, s) }
 }
 
 /// Outcome of evaluating a motion at a time.
@@ -245,7 +255,7 @@ fn to_local_sc(s: &mut MotionSample, o: &Pose2, sn: f64, cs: f64) {
         k.v = rot(&k.v);
         k.a = rot(&k.a);
     }
-    for k in s.feet_yaw.iter_mut().chain([&mut s.body_yaw]) {
+    for k in s.feet_yaw.iter_mut().chain(s.feet_roll.iter_mut()).chain(s.feet_pitch.iter_mut()).chain([&mut s.body_yaw]) {
         k.p -= o.yaw_rad;
     }
     s.zmp_m = rot2(&(s.zmp_m - Vector2::new(o.x_m, o.y_m)));
@@ -259,12 +269,27 @@ fn to_local_sc(s: &mut MotionSample, o: &Pose2, sn: f64, cs: f64) {
 /// rotational inertia neglected, summed over the masses as in the three-mass model of 3.2.3).
 /// `None` if the vertical force vanishes (flight).
 pub fn three_mass_zmp(body: &Kin3, feet: &[Kin3; 2], body_mass_kg: f64, foot_mass_kg: f64, g: f64) -> Option<Vector2<f64>> {
+    three_mass_zmp_on(body, feet, body_mass_kg, foot_mass_kg, g, 0.0)
+}
+
+/// [`three_mass_zmp`] on the horizontal plane `z = z_plane` instead of `z = 0` (the heights
+/// enter as `z − z_plane`): the ZMP on raised or sloped ground, where the support is not at
+/// `z = 0`. `z_plane = 0` is bitwise [`three_mass_zmp`].
+pub fn three_mass_zmp_on(
+    body: &Kin3,
+    feet: &[Kin3; 2],
+    body_mass_kg: f64,
+    foot_mass_kg: f64,
+    g: f64,
+    z_plane: f64,
+) -> Option<Vector2<f64>> {
     let mut num = Vector2::zeros();
     let mut den = 0.0;
     for (k, m) in [(body, body_mass_kg), (&feet[0], foot_mass_kg), (&feet[1], foot_mass_kg)] {
         let fz = m * (g + k.a[2]);
-        num[0] += k.p[0] * fz - m * k.p[2] * k.a[0];
-        num[1] += k.p[1] * fz - m * k.p[2] * k.a[1];
+        let h = k.p[2] - z_plane;
+        num[0] += k.p[0] * fz - m * h * k.a[0];
+        num[1] += k.p[1] * fz - m * h * k.a[1];
         den += fz;
     }
     (den > 1e-9 && num.iter().all(|v: &f64| v.is_finite())).then(|| num / den)

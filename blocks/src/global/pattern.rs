@@ -25,7 +25,11 @@
 //!   timesteps"); walking continues from where it landed, and the ZMP stays on the old stance
 //!   foot until the planned touch-down (the state machine lengthens that DS by as much), so
 //!   the rest of the plan keeps its timing. Footholds follow the step parameters relative to
-//!   the actual stance foot (`Step` doc).
+//!   the actual stance foot (`Step` doc). With a `known_terrain` each foothold lies on it: its
+//!   height is the terrain's there (plus the step's `height_z_m`) and the foot lands turned to
+//!   the surface (roll and pitch from the normal in the foot's heading, reached `swing_lead_s`
+//!   before the touch-down like the heading); without one the ground is taken as flat at the
+//!   stance foot's height and the feet stay level.
 //! - **Vertical body motion**: a quintic to the step's CoG height during its DS.
 //! - **Ideal ZMP** `p_id(t)`: at the stance-foot centre (plus `zmp_offset_x/y_m`) during SS,
 //!   linear from foot to foot during DS, to the middle of the feet when stopping; it starts at
@@ -76,7 +80,7 @@
 //! `preview_start_hold_s` (0.6 s: the ideal ZMP waits this long in the start DS so the preview
 //! sees the change coming; estimate).
 
-use super::motion::{Lookup, three_mass_zmp};
+use super::motion::{Lookup, three_mass_zmp_on};
 use super::preview::PreviewController;
 use super::quintic::Track;
 use super::step_planner::foothold;
@@ -86,6 +90,7 @@ use crate::signals::{
     Foot, Kin1, Kin3, MAX_PHASES, MotionSample, PhaseInterval, PlannedMotion, Pose2, Step, StepEvent, StepKind, StepPlan, WalkingPhase,
     WalkingState,
 };
+use crate::sim::terrain::{Terrain, TerrainFeature};
 use gaitflow_framework::prelude::*;
 use nalgebra::{Vector2, Vector3};
 
@@ -134,6 +139,11 @@ pub struct PatternParams {
     /// Preview generator only: the ideal ZMP stays put for this long at the start of the start
     /// DS (at most 3/4 of it) before it moves to the first stance foot, s.
     pub preview_start_hold_s: f64,
+    /// Terrain known to the planner, in the planning frame (the features of the simulated
+    /// robot's `terrain`: `Board`, `Incline`, `HeightField`; empty, the default = unknown flat
+    /// ground). Each foothold is then placed on its surface: height from the terrain (plus the
+    /// step's `height_z_m`), foot roll and pitch from the surface normal in the foot's heading.
+    pub known_terrain: Vec<TerrainFeature>,
 }
 
 impl Default for PatternParams {
@@ -160,6 +170,7 @@ impl Default for PatternParams {
             preview_weight_zmp: 1.0,
             preview_weight_jerk: 1e-4,
             preview_start_hold_s: 0.6,
+            known_terrain: Vec::new(),
         }
     }
 }
@@ -205,6 +216,7 @@ impl PatternParams {
         if 2.0 * self.foot_mass_kg >= 0.5 * self.total_mass_kg {
             return Err(format!("foot_mass_kg ({}) must be well below half the total mass ({})", self.foot_mass_kg, self.total_mass_kg));
         }
+        Terrain { features: self.known_terrain.clone(), yaw_rad: 0.0 }.check().map_err(|e| format!("known_terrain: {e}"))?;
         if !(1e-4..=0.05).contains(&self.grid_step_s) {
             return Err(format!("grid_step_s must be in [0.0001, 0.05] s, found {}", self.grid_step_s));
         }
@@ -257,8 +269,12 @@ pub struct PlanReport {
 pub(super) struct Node {
     feet: [Kin3; 2],
     feet_yaw: [Kin1; 2],
+    feet_roll: [Kin1; 2],
+    feet_pitch: [Kin1; 2],
     body_z: Kin1,
     body_yaw: Kin1,
+    /// Height of the plane the ZMP is planned on (ρ-weighted foot height; 0 on flat ground).
+    z_support: f64,
     contact: [bool; 2],
     p_id: Vector2<f64>,
     b: [f64; 2],
@@ -286,7 +302,7 @@ const MAX_TIMELINE_PHASES: usize = 32;
 
 /// Everything built from the step sequence before gridding.
 struct Timeline {
-    feet: [[Track; 4]; 2], // per foot: x, y, z, yaw
+    feet: [[Track; 6]; 2], // per foot: x, y, z, yaw, roll, pitch
     body_z: Track,
     body_yaw: Track,
     knots: [(f64, Vector2<f64>); MAX_KNOTS],
@@ -352,6 +368,29 @@ impl Timeline {
     }
 }
 
+/// Where a sole (`sole`, centred on the foothold `at`, turned to its heading) rests on the
+/// terrain: the plane fitted to the terrain's height under its four corners (least squares:
+/// slopes `s_x`, `s_y` along the foot's axes), raised until no corner is below the terrain —
+/// so on a kink (a slope meeting the flat) the sole bridges it instead of sinking a corner into
+/// the ground. Returns the height of the sole centre and the foot's `(roll, pitch)` for the
+/// plane's normal `n ∝ (−s_x, −s_y, 1)` (`roll = −asin n_y`, `pitch = atan2(n_x, n_z)`: a
+/// slope rising along the heading gives `pitch = −α`, toes up); no tilt on level ground, so flat
+/// terrain plans exactly as without it.
+fn sole_on_terrain(terrain: &Terrain, at: &Pose2, sole: &Sole) -> (f64, Option<(f64, f64)>) {
+    let (a, b) = (0.5 * sole.length_m, 0.5 * sole.width_m);
+    let (s, c) = at.yaw_rad.sin_cos();
+    let corners = [(a, b), (a, -b), (-a, b), (-a, -b)];
+    let z = corners.map(|(x, y)| terrain.surface(at.x_m + c * x - s * y, at.y_m + s * x + c * y).0);
+    let sx = ((z[0] + z[1]) - (z[2] + z[3])) / (4.0 * a);
+    let sy = ((z[0] + z[2]) - (z[1] + z[3])) / (4.0 * b);
+    let h = corners.iter().zip(&z).map(|((x, y), zk)| zk - sx * x - sy * y).fold(f64::NEG_INFINITY, f64::max);
+    if sx == 0.0 && sy == 0.0 {
+        return (h, None);
+    }
+    let n = Vector3::new(-sx, -sy, 1.0).normalize();
+    (h, Some((-n.y.clamp(-1.0, 1.0).asin(), n.x.atan2(n.z))))
+}
+
 fn sin2_bump(t: f64, (a, b): (f64, f64)) -> f64 {
     if t <= a || t >= b {
         0.0
@@ -365,6 +404,8 @@ fn sin2_bump(t: f64, (a, b): (f64, f64)) -> f64 {
 #[derive(Clone, Debug)]
 pub struct PatternGenerator {
     p: PatternParams,
+    /// `p.known_terrain` as a terrain (None when it is empty).
+    known: Option<Terrain>,
     method: CogMethod,
     nodes: Vec<Node>,
     max_nodes: usize,
@@ -405,7 +446,8 @@ impl PatternGenerator {
         // Touch the whole buffer once so the first plans do not page-fault in the control loop.
         let mut nodes = vec![Node::default(); max_nodes];
         nodes.clear();
-        Ok(PatternGenerator { p, method, nodes, max_nodes, max_samples })
+        let known = (!p.known_terrain.is_empty()).then(|| Terrain { features: p.known_terrain.clone(), yaw_rad: 0.0 });
+        Ok(PatternGenerator { p, known, method, nodes, max_nodes, max_samples })
     }
 
     pub fn params(&self) -> &PatternParams {
@@ -440,7 +482,7 @@ impl PatternGenerator {
     /// Builds tracks, ZMP knots and phases for the step sequence starting at `t0`.
     fn timeline(&self, t0: f64, s0: &MotionSample, p_now: Vector2<f64>, early_hold: f64, first: Option<Step>, future: &[Step]) -> Timeline {
         let mut tl = Timeline {
-            feet: [[Track::default(); 4]; 2],
+            feet: [[Track::default(); 6]; 2],
             body_z: Track::start(t0, s0.body.p[2], s0.body.v[2], s0.body.a[2]),
             body_yaw: Track::start(t0, s0.body_yaw.p, s0.body_yaw.v, s0.body_yaw.a),
             knots: [(0.0, Vector2::zeros()); MAX_KNOTS],
@@ -465,8 +507,11 @@ impl PatternGenerator {
                 Track::start(t0, f.p[1], f.v[1], f.a[1]),
                 Track::start(t0, f.p[2], f.v[2], f.a[2]),
                 Track::start(t0, y.p, y.v, y.a),
+                Track::start(t0, s0.feet_roll[i].p, s0.feet_roll[i].v, s0.feet_roll[i].a),
+                Track::start(t0, s0.feet_pitch[i].p, s0.feet_pitch[i].v, s0.feet_pitch[i].a),
             ];
-            let moving = f.v.norm() > 1e-9 || f.a.norm() > 1e-9 || y.v.abs() > 1e-9 || y.a.abs() > 1e-9;
+            let tilting = [&s0.feet_roll[i], &s0.feet_pitch[i]].iter().any(|k| k.v.abs() > 1e-9 || k.a.abs() > 1e-9);
+            let moving = f.v.norm() > 1e-9 || f.a.norm() > 1e-9 || y.v.abs() > 1e-9 || y.a.abs() > 1e-9 || tilting;
             if moving {
                 for tr in tl.feet[i].iter_mut() {
                     tr.hold_until(t_stop);
@@ -495,7 +540,13 @@ impl PatternGenerator {
                         tl.origin = st_pose;
                     }
                     let target = foothold(st_pose, step);
-                    let z_target = st_z + step.height_z_m;
+                    let (z_target, tilt) = match &self.known {
+                        Some(terrain) => {
+                            let (h, tilt) = sole_on_terrain(terrain, &target, &self.p.sole());
+                            (h + step.height_z_m, tilt)
+                        }
+                        None => (st_z + step.height_z_m, None),
+                    };
                     let t_lift = t + step.ds_duration_s;
                     let t_td = t_lift + step.ss_duration_s;
                     let ds_phase = if step.kind == StepKind::Start { WalkingPhase::StartWalking } else { WalkingPhase::DoubleSupport };
@@ -540,6 +591,10 @@ impl PatternGenerator {
                     f[0].rest_at(t_td - lead, target.x_m);
                     f[1].rest_at(t_td - lead, target.y_m);
                     f[3].rest_at(t_td - lead, target.yaw_rad);
+                    if let Some((roll, pitch)) = tilt {
+                        f[4].rest_at(t_td - lead, roll);
+                        f[5].rest_at(t_td - lead, pitch);
+                    }
                     f[2].move_to(t_mid, apex, 0.0, -24.0 * rise / (ss * ss));
                     f[2].rest_at(t_td, z_target);
                     for tr in tl.feet.iter_mut().flatten() {
@@ -668,7 +723,7 @@ impl PatternGenerator {
                 f.p += d;
             }
         }
-        let p_now = three_mass_zmp(&s0.body, &s0.feet, mb, mf, g).unwrap_or(s0.zmp_m);
+        let p_now = three_mass_zmp_on(&s0.body, &s0.feet, mb, mf, g, support_height(&s0.rho, &s0.feet)).unwrap_or(s0.zmp_m);
         let esum0 = if out.samples.is_empty() || out.dt_s <= 0.0 {
             Vector2::zeros()
         } else {
@@ -717,6 +772,9 @@ impl PatternGenerator {
                 let (x, y, z, yaw) = (tr[0].eval(t), tr[1].eval(t), tr[2].eval(t), tr[3].eval(t));
                 nd.feet[f] = Kin3 { p: Vector3::new(x.0, y.0, z.0), v: Vector3::new(x.1, y.1, z.1), a: Vector3::new(x.2, y.2, z.2) };
                 nd.feet_yaw[f] = Kin1 { p: yaw.0, v: yaw.1, a: yaw.2 };
+                let (r, q) = (tr[4].eval(t), tr[5].eval(t));
+                nd.feet_roll[f] = Kin1 { p: r.0, v: r.1, a: r.2 };
+                nd.feet_pitch[f] = Kin1 { p: q.0, v: q.1, a: q.2 };
             }
             let (bz, bzv, bza) = tl.body_z.eval(t);
             nd.body_z = Kin1 { p: bz, v: bzv, a: bza };
@@ -728,6 +786,11 @@ impl PatternGenerator {
                 nd.b[j] = sin2_bump(t, tl.bumps[j]);
             }
             let gzb = g + bza;
+            // The ZMP is planned on the plane of the support (the ρ-weighted foot height of the
+            // ideal ZMP): on flat ground z = 0, on known raised or sloped ground the heights
+            // above it enter the three-mass dynamics.
+            nd.z_support = support_height(&rho_of(&nd.p_id, &nd.feet, nd.contact), &nd.feet);
+            let bz = bz - nd.z_support;
             if !(bz > 0.05 && gzb > 0.1) {
                 fault = true;
             }
@@ -737,8 +800,8 @@ impl PatternGenerator {
             for k in &nd.feet {
                 let gzf = g + k.a[2];
                 mz += mf * gzf;
-                ff[0] += mf * (k.p[0] * gzf - k.p[2] * k.a[0]);
-                ff[1] += mf * (k.p[1] * gzf - k.p[2] * k.a[1]);
+                ff[0] += mf * (k.p[0] * gzf - (k.p[2] - nd.z_support) * k.a[0]);
+                ff[1] += mf * (k.p[1] * gzf - (k.p[2] - nd.z_support) * k.a[1]);
             }
             nd.alpha = mz / (mb * gzb);
             nd.beta = -ff / (mb * gzb);
@@ -791,7 +854,7 @@ impl PatternGenerator {
                 v: (body.v * mb + (nd.feet[0].v + nd.feet[1].v) * mf) / m,
                 a: (body.a * mb + (nd.feet[0].a + nd.feet[1].a) * mf) / m,
             };
-            let zmp = three_mass_zmp(&body, &nd.feet, mb, mf, g).unwrap_or(nd.p_id);
+            let zmp = three_mass_zmp_on(&body, &nd.feet, mb, mf, g, nd.z_support).unwrap_or(nd.p_id);
             // The load factors follow the ZMP of the final motion (with the modification of
             // (2.13)), not the ideal one: in DS the moment about the ρ-weighted foot point is
             // then (nearly) zero, so no foot is asked for a moment beyond its sole.
@@ -806,6 +869,8 @@ impl PatternGenerator {
                 body,
                 feet: nd.feet,
                 feet_yaw: nd.feet_yaw,
+                feet_roll: nd.feet_roll,
+                feet_pitch: nd.feet_pitch,
                 body_yaw: nd.body_yaw,
                 zmp_m: zmp,
                 rho,
@@ -838,6 +903,11 @@ impl PatternGenerator {
 
 /// Load factors from the ideal ZMP: in DS its relative position on the segment from the right
 /// to the left foot centre (clamped to [0, 1]); in SS 1 for the stance foot.
+/// The ρ-weighted height of the feet: the plane of the support.
+fn support_height(rho: &[f64; 2], feet: &[Kin3; 2]) -> f64 {
+    rho[0] * feet[0].p[2] + rho[1] * feet[1].p[2]
+}
+
 fn rho_of(p: &Vector2<f64>, feet: &[Kin3; 2], contact: [bool; 2]) -> [f64; 2] {
     match contact {
         [true, false] => [1.0, 0.0],
@@ -1187,5 +1257,53 @@ mod tests {
         let before = h.get(&motion);
         h.step();
         assert_eq!(h.get(&motion), before, "planned once per step");
+    }
+}
+
+#[cfg(test)]
+mod known_terrain {
+    use super::*;
+    use crate::sim::terrain::{HeightField, Incline};
+
+    fn sole() -> Sole {
+        Sole { length_m: 0.24, width_m: 0.11 }
+    }
+
+    #[test]
+    fn a_sole_on_a_uniform_incline_lies_in_it() {
+        let a = 0.087;
+        let t = Terrain {
+            features: vec![TerrainFeature::Incline(Incline { angle_rad: a, direction: [1.0, 0.0], start: [0.5, 0.0] })],
+            yaw_rad: 0.0,
+        };
+        // Facing up the slope: toes up by α, no roll, the centre on the surface.
+        let (h, tilt) = sole_on_terrain(&t, &Pose2 { x_m: 1.5, y_m: 0.2, yaw_rad: 0.0 }, &sole());
+        let (roll, pitch) = tilt.expect("tilted");
+        assert!((h - a.tan()).abs() < 1e-12 && roll.abs() < 1e-12 && (pitch + a).abs() < 1e-12, "{h} {roll} {pitch}");
+        // Facing along the contour (+y): the slope rises to the foot's right (its −y side), a
+        // roll of −α about the foot's x axis.
+        let (h, tilt) = sole_on_terrain(&t, &Pose2 { x_m: 1.5, y_m: 0.2, yaw_rad: std::f64::consts::FRAC_PI_2 }, &sole());
+        let (roll, pitch) = tilt.expect("tilted");
+        assert!((h - a.tan()).abs() < 1e-12 && (roll + a).abs() < 1e-12 && pitch.abs() < 1e-12, "{h} {roll} {pitch}");
+    }
+
+    #[test]
+    fn a_sole_bridges_a_kink_and_stays_level_on_flat_ground() {
+        // Flat ground: exactly as without terrain.
+        let flat = Terrain::flat();
+        assert_eq!(sole_on_terrain(&flat, &Pose2 { x_m: 0.3, y_m: -0.1, yaw_rad: 0.4 }, &sole()), (0.0, None));
+        // A slope down to the flat floor, the sole centred on the kink at x = 1: no corner
+        // below the terrain, the heel corners on it.
+        let s = 0.1_f64;
+        let xs: Vec<f64> = (0..5).map(|i| 0.5 * i as f64).collect();
+        let row: Vec<f64> = xs.iter().map(|x| ((1.0 - x) * s).max(0.0)).collect();
+        let hf = HeightField { origin: [0.0, -1.0], cell_m: 0.5, nx: 5, ny: 5, heights: row.iter().cycle().take(25).copied().collect() };
+        let t = Terrain { features: vec![TerrainFeature::HeightField(hf)], yaw_rad: 0.0 };
+        let at = Pose2 { x_m: 1.0, y_m: 0.0, yaw_rad: 0.0 };
+        let (h, tilt) = sole_on_terrain(&t, &at, &sole());
+        let (_, pitch) = tilt.expect("tilted");
+        // Heel at x = 0.88 (terrain 0.012), toe at 1.12 (0): the fitted plane through them.
+        assert!((pitch - (0.012f64 / 0.24).atan()).abs() < 1e-9, "pitch {pitch}");
+        assert!((h - 0.006).abs() < 1e-9, "centre height {h}");
     }
 }

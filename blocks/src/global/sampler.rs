@@ -63,7 +63,10 @@ pub fn task_space(s: &MotionSample) -> (TaskSpace, TaskSpace, TaskSpace) {
         let cog = pick(&s.cog);
         for i in 0..2 {
             t.foot_rel_cog_m[i] = pick(&s.feet[i]) - cog;
-            t.foot_orient_rad[i] = Vector3::new(0.0, 0.0, pick1(&s.feet_yaw[i]) - pick1(&s.body_yaw));
+            // The upper body is planned upright, so the foot's roll and pitch relative to it
+            // are its own: R_Tᵀ R_foot = R_z(yaw_f − yaw_T) R_y(pitch) R_x(roll).
+            t.foot_orient_rad[i] =
+                Vector3::new(pick1(&s.feet_roll[i]), pick1(&s.feet_pitch[i]), pick1(&s.feet_yaw[i]) - pick1(&s.body_yaw));
         }
         t.cog_m = cog;
         let incl = if k == 0 { s.inclination_d_rad } else { Vector2::zeros() };
