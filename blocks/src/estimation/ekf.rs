@@ -32,9 +32,19 @@
 //! `TaskSpaceDelay` (one tick), which is exactly `u_{k−1}`.
 //!
 //! Model-error compensation (5.26), param `model_error_compensation`: the input
-//! `model_error_nm` (`[ΔT_x, ΔT_y]`, world moments, from `ModelErrorCompensation`, one control
-//! cycle late as in the thesis) enters each plane as the generalised torque
-//! `Plane::model_torque` (`ΔT_y` sagittal, `−ΔT_x` lateral).
+//! `model_error_nm` (`[ΔT_x, ΔT_y]`, planning-frame moments, from `ModelErrorCompensation`, one
+//! control cycle late as in the thesis) is rotated into `H` and enters each plane as the
+//! generalised torque `Plane::model_torque` (`ΔT_y` sagittal, `−ΔT_x` lateral, in `H`).
+//!
+//! Frames: the x and the y filter are the sagittal and the lateral plane of the heading frame
+//! `H` (the planning frame `P` rotated by the planned heading `ψ = w_mod.pos.body_orient_rad.z`,
+//! thesis 3.2.4, 4.5), in which the IMU inclinations `[φx, φy]` (body-frame, (3.6)–(3.10)) are
+//! the plane angles. Inputs: `inclination_rad`, `inclination_rate_rad_per_s`: body frame;
+//! `acceleration_m_per_s2`: IMU frame; `w_mod`: `P` (rotated into `H` by
+//! [`AxisInput::from_task_space`]); `model_error_nm`: `P` (rotated into `H` by `−ψ`). Outputs:
+//! `estimated_inclination*`: body frame; `z_m`, `z_rate_m_per_s`, `trace_p`: per plane of `H`;
+//! `external_force_n`: `P` (the `H` estimates rotated back by `ψ`). All rotations are exact
+//! at `ψ = 0`.
 //!
 //! Divergence guard (→ `fault`, fallback output = 10 Hz Butterworth of the IMU rates and the raw
 //! inclination): a non-finite input, a stale IMU sample (inclination and rate bit-identical
@@ -368,6 +378,9 @@ impl EkfFilter {
             return self.give_up(out);
         }
         let mut inputs = [AxisInput::default(); 2];
+        // Heading of the planes (module doc): P → H for ΔT, H → P for f̂_ext.
+        let (hs, hc) = m.w_mod.pos.body_orient_rad.z.sin_cos();
+        let dt_h = [hc * m.model_error_nm.x + hs * m.model_error_nm.y, hc * m.model_error_nm.y - hs * m.model_error_nm.x];
         for (i, plane) in PLANES.into_iter().enumerate() {
             let Some(mut u) = AxisInput::from_task_space(m.w_mod, plane, &self.models[i].p) else {
                 // No pattern yet (or a non-finite one, which is a fault).
@@ -375,7 +388,7 @@ impl EkfFilter {
                 return self.give_up(out);
             };
             if self.p.model_error_compensation {
-                u.delta_t_nm = plane.model_torque([m.model_error_nm.x, m.model_error_nm.y]);
+                u.delta_t_nm = plane.model_torque(dt_h);
             }
             inputs[i] = u;
         }
@@ -415,7 +428,8 @@ impl EkfFilter {
         }
         out.z_m = Vector2::new(axes[0].x[0], axes[1].x[0]);
         out.z_rate_m_per_s = Vector2::new(axes[0].x[2], axes[1].x[2]);
-        out.external_force_n = Vector2::new(axes[0].x[4], axes[1].x[4]);
+        let (fx, fy) = (axes[0].x[4], axes[1].x[4]);
+        out.external_force_n = Vector2::new(hc * fx - hs * fy, hs * fx + hc * fy);
         out.trace_p = trace;
         if rejected {
             out.fault = true;

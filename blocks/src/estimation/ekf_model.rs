@@ -37,7 +37,15 @@
 //! compression is ≈ 1 mm), `ε_F = 2 N` (estimates).
 //!
 //! The input of one plane, [`AxisInput`], is built from a `w_mod` sample by
-//! [`AxisInput::from_task_space`]: feet `r_fi = r_CoG + r_CoG,Fi`, body mass
+//! [`AxisInput::from_task_space`]. Frames: `w_mod` is in the planning frame `P`; the two
+//! planes are the sagittal and lateral planes of the heading frame `H` (`P` rotated about `z`
+//! by the planned heading `ψ = w_mod.pos.body_orient_rad.z`, the frame `T` that "rotates
+//! with the robot", thesis 3.2.4, 4.5), in which the measured inclinations `φx`, `φy`
+//! (body-frame quantities, (3.6)–(3.10)) are the plane angles. So every horizontal position,
+//! velocity and acceleration of `w_mod` is rotated by `−ψ` (the current `ψ`; the frame is
+//! re-anchored every tick, its rotation rate neglected as its translation rate is); the foot
+//! angles (relative to the upper body) and inclinations are not rotated. Feet
+//! `r_fi = r_CoG + r_CoG,Fi`, body mass
 //! `r_b = (m r_CoG − m_f (r_f1 + r_f2)) / m_b` (footnote 1 of 4.3.1), positions relative to
 //! the midpoint between the feet of the current tick (the frame `T` "does not translate in the
 //! horizontal plane": its horizontal origin is re-anchored every tick, velocities and
@@ -253,15 +261,22 @@ impl AxisInput {
         if !w.valid {
             return None;
         }
-        let h = plane.horizontal_index();
         let (m, mf) = (p.total_mass_kg, p.foot_mass_kg);
         let mb = p.body_mass_kg();
+        // `w` is in the planning frame P; the plane is one of the heading frame H (P rotated by
+        // the planned heading ψ, module doc): the plane's horizontal coordinate of a P vector
+        // `v` is `c v_x + s v_y` (sagittal) or `−s v_x + c v_y` (lateral). Exact at ψ = 0.
+        let (s, c) = w.pos.body_orient_rad.z.sin_cos();
+        let hor = |v: &nalgebra::Vector3<f64>| match plane {
+            Plane::Sagittal => c * v.x + s * v.y,
+            Plane::Lateral => c * v.y - s * v.x,
+        };
         let kin = |pos: nalgebra::Vector3<f64>, vel: nalgebra::Vector3<f64>, acc: nalgebra::Vector3<f64>| PlanarKin {
-            x: pos[h],
+            x: hor(&pos),
             z: pos.z,
-            xd: vel[h],
+            xd: hor(&vel),
             zd: vel.z,
-            xdd: acc[h],
+            xdd: hor(&acc),
             zdd: acc.z,
         };
         let cog = kin(w.pos.cog_m, w.vel.cog_m, w.acc.cog_m);

@@ -86,3 +86,6 @@ pub(crate) fn all_positive(name: &str, values: &[f64]) -> Result<(), String> {
 pub(crate) fn finite2(v: &nalgebra::Vector2<f64>) -> bool {
     v.x.is_finite() && v.y.is_finite()
 }
+
+#[cfg(test)]
+mod yaw_invariance;

@@ -30,6 +30,8 @@ pub mod sampler;
 pub mod state_machine;
 pub mod step_planner;
 pub mod support;
+#[cfg(test)]
+pub(crate) mod yaw_support;
 
 pub use command::WalkingCommandSchedule;
 pub use pattern::{IdealPatternGenerator, PatternGenerator, PatternParams};
