@@ -24,7 +24,6 @@
 //! Params: `cutoff_hz` (10, thesis section 5.5.2), `order` (2, the only one supported; thesis).
 
 use super::{aux_inputs, finite2};
-use crate::local::{FootWrenches, JointVector};
 use gaitflow_framework::prelude::*;
 use nalgebra::Vector2;
 
@@ -176,7 +175,7 @@ pub struct Butterworth {
     last_incl: Vector2<f64>,
     incl: In<Vector2<f64>>,
     rate: In<Vector2<f64>>,
-    _aux: (In<FootWrenches>, In<JointVector>, In<JointVector>),
+    _aux: super::AuxInputs,
     o_incl: Out<Vector2<f64>>,
     o_rate: Out<Vector2<f64>>,
     fault: Out<bool>,

@@ -78,7 +78,6 @@
 use super::butterworth::RateLowPass;
 use super::ekf_model::{AxisInput, EkfModel};
 use super::{all_positive, aux_inputs, finite2, positive};
-use crate::local::{FootWrenches, JointVector};
 use crate::prediction::{ModelParams, Plane};
 use crate::signals::TaskSpaceSample;
 use gaitflow_framework::prelude::*;
@@ -461,7 +460,7 @@ pub struct Ekf {
     kf: EkfFilter,
     incl: In<Vector2<f64>>,
     rate: In<Vector2<f64>>,
-    _aux: (In<FootWrenches>, In<JointVector>, In<JointVector>),
+    _aux: super::AuxInputs,
     acc: In<Vector3<f64>>,
     w_mod: In<TaskSpaceSample>,
     model_error: In<Vector2<f64>>,

@@ -18,9 +18,16 @@
 //! `p_st` (the "anchor", world, `z = 0`) is fixed while it is the stance foot; when the other
 //! foot takes over, the anchor moves to that foot's current estimated position
 //! `p_st + A_IT (s_T,new − s_T,old)` with `z = 0`, so the world CoG is continuous across the
-//! switch. The heading is not measured by the inclinations: the planning frame's yaw is taken
-//! as zero (the robot walks in place or straight ahead along x). `∂A_IT/∂φ` is a central
-//! difference (step 1e-6 rad). All buffers are allocated at construction.
+//! switch. The heading is not measured by the inclinations: [`LegOdometry::update_at_heading`]
+//! takes the planned heading `ψ` (and its rate) and rotates the heading-frame results into the
+//! planning frame's axes (`⁰r_c = p_st + R_z(ψ) A_IT r_T`); [`LegOdometry::update`] is the
+//! same at `ψ = 0` (the robot facing `x`). `∂A_IT/∂φ` is a central difference (step 1e-6 rad).
+//! All buffers are allocated at construction.
+//!
+//! Frames of [`OdometrySample`]: `soles_m`, `cog_m`, `cog_velocity_m_per_s`, `cog_upright_m`:
+//! world, axes of the planning frame `P`, origin the first stance sole (not `P`'s origin);
+//! `cog_t_m`, `cog_t_velocity_m_per_s`, `dcog_dphi_m`: heading frame `H` (upper body upright,
+//! heading 0), in which `φx`, `φy` (body frame) act.
 
 use crate::local::JointVector;
 use crate::local::ik::{body_rotation, gear_ratio};
@@ -42,7 +49,8 @@ pub struct OdometrySample {
     pub cog_t_velocity_m_per_s: Vector3<f64>,
     /// The CoG world position if the body were upright (`p_st + r_T`), m.
     pub cog_upright_m: Vector3<f64>,
-    /// Sensitivities `[∂x_c/∂φx, ∂y_c/∂φy]` of (5.33) (≈ −CoG height), m/rad.
+    /// Sensitivities `[∂x_c/∂φx, ∂y_c/∂φy]` of (5.33) in the heading frame (≈ −CoG height),
+    /// m/rad.
     pub dcog_dphi_m: Vector2<f64>,
     /// Stance foot (0 right, 1 left).
     pub stance: usize,
@@ -106,8 +114,11 @@ impl LegOdometry {
     }
 
     /// One update from motor angles/rates, the measured inclination and its rate, and the
-    /// measured vertical foot forces `[right, left]`. `None` if an input or the result is not
-    /// finite (the state is then unchanged).
+    /// measured vertical foot forces `[right, left]`, at heading 0 ([`update_at_heading`]
+    /// with `ψ = ψ̇ = 0`: the robot faces the planning frame's `x`). `None` if an input or the
+    /// result is not finite (the state is then unchanged).
+    ///
+    /// [`update_at_heading`]: Self::update_at_heading
     pub fn update(
         &mut self,
         theta: &JointVector,
@@ -116,11 +127,40 @@ impl LegOdometry {
         incl_rate: &Vector2<f64>,
         fz: [f64; 2],
     ) -> Option<OdometrySample> {
-        let finite =
-            theta.iter().chain(theta_dot.iter()).chain(incl.iter()).chain(incl_rate.iter()).chain(fz.iter()).all(|x| x.is_finite());
+        self.update_at_heading(theta, theta_dot, incl, incl_rate, fz, 0.0, 0.0)
+    }
+
+    /// [`update`](Self::update) with the upper body's heading `ψ` in the planning frame and
+    /// its rate `ψ̇` (the planned ones: the inclinations do not measure the heading). The
+    /// world-aligned results (`soles_m`, `cog_m`, `cog_velocity_m_per_s`, `cog_upright_m`) are
+    /// rotated by `ψ` (`A_IT` of (5.33) with the heading, `R_z(ψ) A_IT(φ)`), the velocity gets
+    /// the heading rate's `ψ̇ e_z × (⁰r_c − p_st)`; `cog_t_*` and `dcog_dphi_m` stay in the
+    /// heading frame. Bitwise [`update`](Self::update) at `ψ = ψ̇ = 0`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn update_at_heading(
+        &mut self,
+        theta: &JointVector,
+        theta_dot: &JointVector,
+        incl: &Vector2<f64>,
+        incl_rate: &Vector2<f64>,
+        fz: [f64; 2],
+        heading_rad: f64,
+        heading_rate_rad_per_s: f64,
+    ) -> Option<OdometrySample> {
+        let finite = theta
+            .iter()
+            .chain(theta_dot.iter())
+            .chain(incl.iter())
+            .chain(incl_rate.iter())
+            .chain(fz.iter())
+            .chain([heading_rad, heading_rate_rad_per_s].iter())
+            .all(|x| x.is_finite());
         if !finite {
             return None;
         }
+        // Heading frame H (upper body upright, heading 0) → planning-frame-aligned world.
+        let (hs, hc) = heading_rad.sin_cos();
+        let yaw = |v: Vector3<f64>| Vector3::new(hc * v.x - hs * v.y, hs * v.x + hc * v.y, v.z);
         for k in 0..24 {
             self.q.joints[k] = theta[k] / self.gear[k];
         }
@@ -134,7 +174,7 @@ impl LegOdometry {
             self.anchor = Vector3::zeros();
             self.started = true;
         } else if new_stance != self.stance {
-            let mut a = self.anchor + r * (s[new_stance] - s[self.stance]);
+            let mut a = self.anchor + yaw(r * (s[new_stance] - s[self.stance]));
             a.z = 0.0;
             self.anchor = a;
             self.stance = new_stance;
@@ -157,13 +197,18 @@ impl LegOdometry {
             (body_rotation(incl.x, incl.y + H, 0.0).into_inner() - body_rotation(incl.x, incl.y - H, 0.0).into_inner()) / (2.0 * H);
         let gx = d_dx * r_t;
         let gy = d_dy * r_t;
+        let rel = yaw(r * r_t);
+        let mut vel = yaw(gx * incl_rate.x + gy * incl_rate.y + r * rd_t);
+        if heading_rate_rad_per_s != 0.0 {
+            vel += Vector3::new(-heading_rate_rad_per_s * rel.y, heading_rate_rad_per_s * rel.x, 0.0);
+        }
         let out = OdometrySample {
-            soles_m: [self.anchor + r * (s[0] - s[st]), self.anchor + r * (s[1] - s[st])],
-            cog_m: self.anchor + r * r_t,
-            cog_velocity_m_per_s: gx * incl_rate.x + gy * incl_rate.y + r * rd_t,
+            soles_m: [self.anchor + yaw(r * (s[0] - s[st])), self.anchor + yaw(r * (s[1] - s[st]))],
+            cog_m: self.anchor + rel,
+            cog_velocity_m_per_s: vel,
             cog_t_m: r_t,
             cog_t_velocity_m_per_s: rd_t,
-            cog_upright_m: self.anchor + r_t,
+            cog_upright_m: self.anchor + yaw(r_t),
             dcog_dphi_m: Vector2::new(gx.x, gy.y),
             stance: st,
         };

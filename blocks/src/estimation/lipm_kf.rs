@@ -28,6 +28,15 @@
 //! [`super::zmp::zmp_from_wrenches`]. The CoG and ZMP live in the odometry's world frame (the
 //! stance sole is the anchor); only `x_c − x_zmp` enters the dynamics.
 //!
+//! Frames: `feet` (wrenches) are planning-frame-aligned; the odometry turns the body-frame
+//! kinematics into the same axes with the planned heading `ψ` (input `w_d`,
+//! `w_d.pos.body_orient_rad.z`, default 0), so both filters run along the planning frame's `x`
+//! and `y` (the LIPM is isotropic: `Q`, `R` are the same in x and y). `cog_m`, `zmp_m`,
+//! `external_force_n` are in those axes (origin: the first stance sole). The inclinations
+//! `[φx, φy]` (in and out) are body-frame: the CoG-state difference below is rotated by `−ψ`
+//! into the heading frame, where `∂x_c/∂φx`, `∂y_c/∂φy` act. (The innovation gate is per axis,
+//! so it is the one part that depends on the heading.)
+//!
 //! Back to inclinations (the thesis "transforms the CoG state back to a CoG state error"):
 //! to first order the CoG moves by `∂x_c/∂φx ≈ −z_T` per rad of φx (and `∂y_c/∂φy` per rad
 //! of φy), so the difference between the estimated and the measured CoG state is an
@@ -71,7 +80,6 @@ use super::butterworth::RateLowPass;
 use super::kinematics::{LegOdometry, OdometrySample};
 use super::zmp::zmp_from_wrenches;
 use super::{all_positive, aux_inputs, finite2, positive};
-use crate::local::{FootWrenches, JointVector};
 use crate::model::Model;
 use gaitflow_framework::prelude::*;
 use nalgebra::{Matrix2, Matrix2x3, Matrix3, Matrix3x2, Vector2, Vector3};
@@ -185,9 +193,9 @@ pub struct LipmEstimate {
     pub fault: bool,
     /// The Kalman estimate (not the fallback) is the output.
     pub active: bool,
-    /// `[x̂_c, ŷ_c]`.
+    /// `[x̂_c, ŷ_c]`, world (planning-frame axes, module doc).
     pub cog_m: Vector2<f64>,
-    /// `[f̂_x, f̂_y]`.
+    /// `[f̂_x, f̂_y]`, planning-frame axes.
     pub external_force_n: Vector2<f64>,
     /// `tr P` (x plus y).
     pub trace_p: f64,
@@ -251,6 +259,24 @@ impl LipmKalmanFilter {
         zmp: Option<Vector2<f64>>,
         inputs_finite: bool,
     ) -> LipmEstimate {
+        self.step_at_heading(incl, rate, odo, zmp, inputs_finite, 0.0)
+    }
+
+    /// [`step`](Self::step) with the planned heading `ψ` of the upper body in the planning
+    /// frame: the filters run along the world (planning-frame) axes of `odo` and `zmp`; the
+    /// CoG-state difference is rotated by `−ψ` into the heading frame before it becomes the
+    /// inclination correction (module doc). Bitwise `step` at `ψ = 0`.
+    pub fn step_at_heading(
+        &mut self,
+        incl: &Vector2<f64>,
+        rate: &Vector2<f64>,
+        odo: Option<&OdometrySample>,
+        zmp: Option<Vector2<f64>>,
+        inputs_finite: bool,
+        heading_rad: f64,
+    ) -> LipmEstimate {
+        let (hs, hc) = if heading_rad.is_finite() { heading_rad.sin_cos() } else { (0.0, 1.0) };
+        let to_h = |x: f64, y: f64| Vector2::new(hc * x + hs * y, hc * y - hs * x);
         let (fb_rate, rate_ok) = self.fallback.step(rate);
         let incl_ok = finite2(incl);
         if incl_ok {
@@ -307,8 +333,9 @@ impl LipmKalmanFilter {
         if self.settle > 0 {
             self.settle -= 1;
         } else {
-            let dphi = Vector2::new((axes[0].z.x - y[0].x) / d.x, (axes[1].z.x - y[1].x) / d.y);
-            let dphid = Vector2::new((axes[0].z.y - y[0].y) / d.x, (axes[1].z.y - y[1].y) / d.y);
+            let (ep, ev) = (to_h(axes[0].z.x - y[0].x, axes[1].z.x - y[1].x), to_h(axes[0].z.y - y[0].y, axes[1].z.y - y[1].y));
+            let dphi = Vector2::new(ep.x / d.x, ep.y / d.y);
+            let dphid = Vector2::new(ev.x / d.x, ev.y / d.y);
             let est = (incl + dphi, rate + dphid);
             if finite2(&est.0) && finite2(&est.1) {
                 out.inclination_rad = est.0;
@@ -328,7 +355,7 @@ pub struct LipmKalman {
     last_zmp: Vector2<f64>,
     incl: In<Vector2<f64>>,
     rate: In<Vector2<f64>>,
-    aux: (In<FootWrenches>, In<JointVector>, In<JointVector>),
+    aux: super::AuxInputs,
     o_incl: Out<Vector2<f64>>,
     o_rate: Out<Vector2<f64>>,
     o_fault: Out<bool>,
@@ -376,12 +403,13 @@ impl Block for LipmKalman {
         let theta = cx.get(&self.aux.1);
         let theta_dot = cx.get(&self.aux.2);
         let feet_ok = feet.force_n.iter().chain(feet.torque_nm.iter()).all(|v| v.iter().all(|x| x.is_finite()));
-        let odo = self.odo.update(theta, theta_dot, &incl, &rate, [feet.force_n[0].z, feet.force_n[1].z]);
+        let (psi, psi_d) = super::planned_heading(cx.get(&self.aux.3));
+        let odo = self.odo.update_at_heading(theta, theta_dot, &incl, &rate, [feet.force_n[0].z, feet.force_n[1].z], psi, psi_d);
         let zmp = odo.as_ref().and_then(|o| zmp_from_wrenches(&feet, &o.soles_m, 0.0, self.kf.params().min_force_n));
         if let Some(z) = zmp {
             self.last_zmp = z;
         }
-        let e = self.kf.step(&incl, &rate, odo.as_ref(), zmp, feet_ok);
+        let e = self.kf.step_at_heading(&incl, &rate, odo.as_ref(), zmp, feet_ok, psi);
         cx.set(&self.o_incl, e.inclination_rad);
         cx.set(&self.o_rate, e.inclination_rate_rad_per_s);
         cx.set(&self.o_fault, e.fault);

@@ -19,7 +19,10 @@
 //! names, so a graph swaps them with one `--set blocks.est.kind=...`: inputs
 //! `inclination_rad`, `inclination_rate_rad_per_s` (Vector2, IMU) and the optional inputs
 //! `feet` (`gaitflow::FootWrenches`, measured at the sole points, world-aligned), `theta`,
-//! `theta_dot` (motor encoders, 24-vectors; joint = θ / gear ratio); outputs
+//! `theta_dot` (motor encoders, 24-vectors; joint = θ / gear ratio), `w_d`
+//! (`gaitflow::TaskSpaceSample`, the planned task space, e.g. `sampler.w_d`: its heading turns
+//! the leg odometry of the model-based estimators into the world axes; default heading 0);
+//! outputs
 //! `estimated_inclination_rad`, `estimated_inclination_rate_rad_per_s` (Vector2) and `fault`
 //! (bool). (The framework keeps inputs and outputs in one port namespace, so the outputs
 //! cannot reuse the input names.)
@@ -28,6 +31,12 @@
 //! `Ekf` has the same ports plus the optional inputs `acceleration_m_per_s2` (IMU),
 //! `w_mod` (the previous tick's task space of the local control) and `model_error_nm`; without
 //! `w_mod` it stays in its Butterworth fallback. `graphs/ablation/estimator_ekf.ron` wires them.
+//!
+//! Frames (thesis 3.2.4, 4.5): the inclinations `[φx, φy]` and their rates, in and out, are
+//! body-frame quantities (invariant under a yaw of the scene); `feet` and `w_d`/`w_mod` are in
+//! the planning frame `P`; the planar filters (`Ekf`'s x/y models, the inclination corrections
+//! of `LipmKalman`) work in the heading frame `H` = `P` rotated by the planned heading. Each
+//! block's doc lists its outputs' frames; `yaw_invariance.rs` tests them.
 //! No estimator allocates in `step()`; none outputs a NaN (the last good value is held and
 //! `fault` raised).
 
@@ -53,6 +62,7 @@ pub use task_space_delay::TaskSpaceDelay;
 pub use zmp::{FootZmp, zmp_from_wrenches};
 
 use crate::local::{FootWrenches, JointVector};
+use crate::signals::TaskSpaceSample;
 use gaitflow_framework::prelude::*;
 
 /// Registers the estimation block kinds.
@@ -62,13 +72,27 @@ pub fn register(r: &mut gaitflow_framework::Registry) {
 }
 
 /// The optional inputs every inclination estimator declares (module doc), so that the kinds
-/// can be swapped in one graph. Returns `(feet, theta, theta_dot)`.
-pub(crate) fn aux_inputs(b: &mut Build<'_>) -> (In<FootWrenches>, In<JointVector>, In<JointVector>) {
+/// can be swapped in one graph. Returns `(feet, theta, theta_dot, w_d)`.
+pub(crate) fn aux_inputs(b: &mut Build<'_>) -> AuxInputs {
     (
         b.input_or("feet", FootWrenches::default(), "measured foot wrenches at the sole points, world-aligned"),
         b.input_or("theta", JointVector::zeros(), "motor encoder angles θ, rad (joint = θ / gear ratio)"),
         b.input_or("theta_dot", JointVector::zeros(), "motor encoder rates θ̇, rad/s"),
+        b.input_or("w_d", TaskSpaceSample::default(), W_D_DOC),
     )
+}
+
+/// The optional inputs of [`aux_inputs`]: `(feet, theta, theta_dot, w_d)`.
+pub(crate) type AuxInputs = (In<FootWrenches>, In<JointVector>, In<JointVector>, In<TaskSpaceSample>);
+
+/// Doc of the optional `w_d` input (module doc).
+pub(crate) const W_D_DOC: &str = "planned task space (sampler.w_d): its heading ψ = pos.body_orient_rad.z turns the leg odometry into the world axes (default 0)";
+
+/// The planned heading `ψ` and its rate `ψ̇` of a task-space target (`body_orient_rad.z` of
+/// its position and velocity), `(0, 0)` where not finite.
+pub(crate) fn planned_heading(w: &TaskSpaceSample) -> (f64, f64) {
+    let (psi, rate) = (w.pos.body_orient_rad.z, w.vel.body_orient_rad.z);
+    if psi.is_finite() && rate.is_finite() { (psi, rate) } else { (0.0, 0.0) }
 }
 
 /// `Ok` if `v` is finite and positive, else an error naming the parameter (shared by the

@@ -8,7 +8,6 @@
 //! `estimated_inclination_rate_rad_per_s`, `fault` (bool). No params.
 
 use super::{aux_inputs, finite2};
-use crate::local::{FootWrenches, JointVector};
 use gaitflow_framework::prelude::*;
 use nalgebra::Vector2;
 
@@ -22,7 +21,7 @@ pub struct PassThrough {
     last: [Vector2<f64>; 2],
     incl: In<Vector2<f64>>,
     rate: In<Vector2<f64>>,
-    _aux: (In<FootWrenches>, In<JointVector>, In<JointVector>),
+    _aux: super::AuxInputs,
     o_incl: Out<Vector2<f64>>,
     o_rate: Out<Vector2<f64>>,
     fault: Out<bool>,

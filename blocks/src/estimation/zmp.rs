@@ -16,8 +16,15 @@
 //! The ZMP is not valid (`valid = false`, the last valid ZMP is held) when the total vertical
 //! force is below `min_force_n`.
 //!
+//! [`zmp_from_wrenches`] itself takes any common horizontal axes (rotating the wrenches and sole
+//! points rotates the ZMP). Frames of the block: `feet` planning-frame-aligned; the odometry's
+//! soles are put into the same axes with the planned heading (input `w_d`, its
+//! `pos.body_orient_rad.z`; default 0 = facing `x`), so `zmp_m` and `stance_sole_m` are
+//! world points in the planning frame's axes (origin: the first stance sole).
+//!
 //! Ports: inputs `feet` (`gaitflow::FootWrenches`), `theta` (motor angles, 24-vector),
-//! `inclination_rad` (Vector2, IMU). Outputs `zmp_m` (Vector2, world x, y), `valid` (bool),
+//! `inclination_rad` (Vector2, IMU), `w_d` (`gaitflow::TaskSpaceSample`, optional: the planned
+//! heading). Outputs `zmp_m` (Vector2, world x, y), `valid` (bool),
 //! `stance_sole_m` (Vector3, the stance sole point), `fault` (bool: an input
 //! was not finite).
 //! Params: `urdf` (relative to the graph folder, default `robots/lola.urdf`), `min_force_n`
@@ -27,6 +34,7 @@ use super::finite2;
 use super::kinematics::LegOdometry;
 use crate::local::{FootWrenches, JointVector};
 use crate::model::Model;
+use crate::signals::TaskSpaceSample;
 use gaitflow_framework::prelude::*;
 use nalgebra::{Vector2, Vector3};
 
@@ -71,6 +79,7 @@ pub struct FootZmp {
     feet: In<FootWrenches>,
     theta: In<JointVector>,
     incl: In<Vector2<f64>>,
+    w_d: In<TaskSpaceSample>,
     o_zmp: Out<Vector2<f64>>,
     o_valid: Out<bool>,
     o_stance: Out<Vector3<f64>>,
@@ -95,6 +104,7 @@ impl BlockKind for FootZmp {
             feet: b.input("feet", "measured foot wrenches at the sole points [right, left], world-aligned"),
             theta: b.input("theta", "motor encoder angles θ, rad (joint = θ / gear ratio)"),
             incl: b.input("inclination_rad", "IMU inclination [φx, φy], rad"),
+            w_d: b.input_or("w_d", TaskSpaceSample::default(), super::W_D_DOC),
             o_zmp: b.output("zmp_m", "ZMP [x, y] (world, stance-sole odometry), m; last valid one held"),
             o_valid: b.output("valid", "the total vertical force is above min_force_n"),
             o_stance: b.output("stance_sole_m", "stance sole point (world, z = 0), m"),
@@ -107,7 +117,8 @@ impl Block for FootZmp {
     fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
         let feet = *cx.get(&self.feet);
         let fz = [feet.force_n[0].z, feet.force_n[1].z];
-        let odo = self.odo.update(cx.get(&self.theta), &JointVector::zeros(), cx.get(&self.incl), &Vector2::zeros(), fz);
+        let (psi, _) = super::planned_heading(cx.get(&self.w_d));
+        let odo = self.odo.update_at_heading(cx.get(&self.theta), &JointVector::zeros(), cx.get(&self.incl), &Vector2::zeros(), fz, psi, 0.0);
         let (mut valid, fault) = (false, odo.is_none());
         if let Some(o) = &odo {
             if let Some(z) = zmp_from_wrenches(&feet, &o.soles_m, 0.0, self.min_force_n) {
