@@ -240,3 +240,6 @@ pub fn register(r: &mut gaitflow_framework::Registry) {
     r.add::<FootstepOptimizer>().add::<FootTrajectoryModifier>().add::<FootholdOffsetDelay>().add::<CapturePointStepper>();
     r.add::<CogOptimizerMpc>().add::<CogTrajectoryModifier>();
 }
+
+#[cfg(test)]
+mod yaw_invariance;

@@ -31,6 +31,8 @@ pub mod state_machine;
 pub mod step_planner;
 pub mod support;
 #[cfg(test)]
+mod yaw_invariance;
+#[cfg(test)]
 pub(crate) mod yaw_support;
 
 pub use command::WalkingCommandSchedule;

@@ -227,8 +227,10 @@ impl PlannedMotion {
     }
 }
 
-/// Rewrites the positions, velocities, accelerations, ZMP and moments of `s` from the planning
-/// frame into the frame `o` (rotation about z by `o.yaw_rad`, origin at `(o.x_m, o.y_m, 0)`).
+/// Rewrites the positions, velocities, accelerations, ZMP, force and moments of `s` from the
+/// planning frame into the frame `o` (rotation about z by `o.yaw_rad`, origin at
+/// `(o.x_m, o.y_m, 0)`; headings minus `o.yaw_rad`). The body-frame `inclination_d_rad` and
+/// the scalars (ρ, contact) are unchanged.
 pub fn to_local(s: &mut MotionSample, o: &Pose2) {
     let (sn, cs) = o.yaw_rad.sin_cos();
     to_local_sc(s, o, sn, cs);
@@ -251,7 +253,9 @@ fn to_local_sc(s: &mut MotionSample, o: &Pose2, sn: f64, cs: f64) {
     s.zmp_m = rot2(&(s.zmp_m - Vector2::new(o.x_m, o.y_m)));
     s.force_n = rot(&s.force_n);
     s.t_id_nm = rot2(&s.t_id_nm);
-    s.inclination_d_rad = rot2(&s.inclination_d_rad);
+    // `inclination_d_rad` `[φx, φy]` is a body-frame quantity (inclinations (3.6)–(3.10) are
+    // leans in the sagittal/lateral plane of the heading): a change of the horizontal frame
+    // leaves it unchanged. (Rotating it as a vector swapped φx and φy at a heading of 90°.)
 }
 
 /// The ZMP of the three-mass model (body + two point-mass feet) on the plane `z = 0`:

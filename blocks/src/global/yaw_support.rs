@@ -9,8 +9,8 @@
 //! change.
 
 use crate::signals::{
-    CommandMode, Kin3, MotionSample, PlannedMotion, Pose2, StepKind, StepPlan, TaskSpace, TaskSpaceSample, WalkingCommand,
-    WalkingState,
+    CommandMode, Kin3, MotionSample, PlannedMotion, Pose2, StepEvent, StepKind, StepPlan, TaskSpace, TaskSpaceSample,
+    WalkingCommand, WalkingState,
 };
 use nalgebra::{Vector2, Vector3};
 
@@ -114,11 +114,18 @@ pub fn assert_close_n(a: &[f64], b: &[f64], tol: f64, what: &str) {
     }
 }
 
-/// The motions planned at every step start of the plain-Rust global control (state machine
-/// 1 kHz, step planner 50 Hz with the graphs' one-period delays, ideal pattern generator),
-/// walking with step length `lx` and heading change `turn_rad` per step (0.8 s steps) from
-/// t = 0, for `seconds`, with the kind of the step each starts.
-pub fn walking_motions(lx: f64, turn_rad: f64, seconds: f64) -> Vec<(StepKind, PlannedMotion)> {
+/// Runs the plain-Rust global control (state machine 1 kHz, step planner 50 Hz with the
+/// graphs' one-period delays, ideal pattern generator at every step start), walking with step
+/// length `lx` and heading change `turn_rad` per step (0.8 s steps) from t = 0 for `seconds`.
+/// At every step start `before_plan(generator, t, event, state, plan, previous motion)` is
+/// called before the generator plans; returns the planned motions with the kind of the step
+/// each starts.
+pub fn walk(
+    lx: f64,
+    turn_rad: f64,
+    seconds: f64,
+    mut before_plan: impl FnMut(&super::PatternGenerator, f64, &StepEvent, &WalkingState, &StepPlan, &PlannedMotion),
+) -> Vec<(StepKind, PlannedMotion)> {
     use super::state_machine::{ContactSense, StateMachineParams};
     use super::step_planner::StepPlannerParams;
     use super::{PatternGenerator, PatternParams, StepSequencePlanner, WalkingStateMachine};
@@ -151,6 +158,7 @@ pub fn walking_motions(lx: f64, turn_rad: f64, seconds: f64) -> Vec<(StepKind, P
         let ev = fsm.step(t, DT, &plan_visible, &ContactSense::default());
         if let Some(e) = ev.step_start {
             let state = *fsm.state();
+            before_plan(&generator, t, &e, &state, &plan_visible, &motion);
             generator.plan(t, &e, &state, &plan_visible, &mut motion);
             assert!(!motion.fault, "pattern fault at t = {t}");
             out.push((e.kind, motion.clone()));
@@ -158,6 +166,11 @@ pub fn walking_motions(lx: f64, turn_rad: f64, seconds: f64) -> Vec<(StepKind, P
         seen = *fsm.state();
     }
     out
+}
+
+/// [`walk`] without a hook.
+pub fn walking_motions(lx: f64, turn_rad: f64, seconds: f64) -> Vec<(StepKind, PlannedMotion)> {
+    walk(lx, turn_rad, seconds, |_, _, _, _, _, _| {})
 }
 
 /// A motion of steady walking (the one planned at the start of the fourth walking step),
