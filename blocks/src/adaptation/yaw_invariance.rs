@@ -66,7 +66,41 @@ fn footstep_optimisation_is_invariant_under_a_yaw_of_the_scene() {
         for psi in YAWS {
             let mut core = FootstepOptimizerCore::new(p.clone()).unwrap_or_else(|e| panic!("{e}"));
             let g = core.update(&rotate_motion(psi, &m), t0, incl, rate);
-            assert_same_gamma(&base, &g, psi, 1e-7, &format!("{mode:?}, ψ = {psi}"));
+            assert_same_gamma(&base, &g, psi, 1e-9, &format!("{mode:?}, ψ = {psi}"));
+        }
+    }
+}
+
+/// Problem A with an obstacle (6.6: scene and regions of the step in the planning frame, the
+/// penalty (6.91)–(6.92) in the coupled mode, the projection of the result): a triangle of
+/// radius 0 on the unconstrained optimum, rotated with the scene.
+#[test]
+fn footstep_optimisation_with_an_obstacle_is_invariant_under_a_yaw_of_the_scene() {
+    use crate::obstacles::{SafeFootholdsParams, Ssv, SsvShape};
+    let (m, t0, incl, rate) = case();
+    let free = FootstepOptimizerCore::new(OptimizerParams::default()).unwrap_or_else(|e| panic!("{e}")).update(&m, t0, incl, rate);
+    let w = super::footstep::StepWindows::find(&m, t0).unwrap_or_else(|| panic!("a swing"));
+    let (s1, _) = m.sample_at(w.t1_s);
+    let dl = rot2(free.origin_yaw_rad, free.dl_m);
+    let c = [s1.feet[w.swing_foot].p.x + dl[0], s1.feet[w.swing_foot].p.y + dl[1]];
+    let tri = |psi: f64| {
+        let r = |x: f64, y: f64| {
+            let q = rot2(psi, [c[0] + x, c[1] + y]);
+            [q[0], q[1], 0.02]
+        };
+        Ssv { shape: SsvShape::Triangle(r(-0.03, -0.04), r(0.05, -0.02), r(0.0, 0.05)), radius_m: 0.0 }
+    };
+    for mode in [ProblemAMode::Decoupled, ProblemAMode::Coupled] {
+        let params = |psi: f64| OptimizerParams {
+            mode,
+            obstacles: Some(SafeFootholdsParams { obstacles: vec![tri(psi)], ..Default::default() }),
+            ..Default::default()
+        };
+        let base = FootstepOptimizerCore::new(params(0.0)).unwrap_or_else(|e| panic!("{e}")).update(&m, t0, incl, rate);
+        assert!(base.valid && (base.dl_m[0] - free.dl_m[0]).hypot(base.dl_m[1] - free.dl_m[1]) > 0.01, "{mode:?}: the obstacle moves the step: {base:?} vs {free:?}");
+        for psi in YAWS {
+            let g = FootstepOptimizerCore::new(params(psi)).unwrap_or_else(|e| panic!("{e}")).update(&rotate_motion(psi, &m), t0, incl, rate);
+            assert_same_gamma(&base, &g, psi, 1e-9, &format!("{mode:?} with an obstacle, ψ = {psi}"));
         }
     }
 }

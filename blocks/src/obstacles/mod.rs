@@ -28,3 +28,6 @@ pub use ssv::{Ssv, SsvShape};
 pub fn register(r: &mut gaitflow_framework::Registry) {
     r.add::<SafeFootholds>();
 }
+
+#[cfg(test)]
+mod yaw_invariance;
