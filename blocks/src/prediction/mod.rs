@@ -59,3 +59,6 @@ pub fn register(r: &mut gaitflow_framework::Registry) {
     r.add_signal::<PredictionSummary>();
     r.add::<Predictor>();
 }
+
+#[cfg(test)]
+mod yaw_invariance;
