@@ -12,8 +12,13 @@
 //! velocity (`Δẋ_b`) and acceleration (`u`); the feet keep their place, so the same amount is
 //! subtracted from `foot_rel_cog_m` of both feet (the task space holds the feet relative to
 //! the CoG). The leg modification `Δw_legs` is `FootTrajectoryModifier`'s (upstream).
-//! `Δx_b` is clamped to `max_offset_m`, `Δẋ_b` to `max_velocity_m_per_s` (kinematic limits,
+//! `Δx_b` is clamped to `max_offset_m`, `Δẋ_b` to `max_velocity_m_per_s` per direction of the
+//! step frame `T` (the heading `origin_yaw_rad` of the last valid solution; a box along the
+//! planning frame's axes made the limit depend on the walking direction) (kinematic limits,
 //! estimates); a non-finite value holds the last good state and raises `fault`. No allocation.
+//!
+//! Frames: `w_d`, `w_adapted`, `cog_state`, `delta_cog_m`: planning frame `P`; `cog.u`: step
+//! frame `T` (rotated into `P` by `cog.origin_yaw_rad`).
 //!
 //! Ports: inputs `w_d` (`gaitflow::TaskSpaceSample`, required), `cog`
 //! (`gaitflow::CogModification`, default none). Outputs `w_adapted`, `cog_state` (`Vector4`
@@ -68,12 +73,26 @@ impl CogIntegrator {
         if u.iter().all(|v| v.is_finite()) { u } else { [0.0; 2] }
     }
 
-    /// One tick of length `t_c`; returns the applied input and false if it had to hold.
+    /// One tick of length `t_c` with the limits along the planning frame's axes
+    /// ([`step_in_heading`](Self::step_in_heading) at heading 0).
     pub fn step(&mut self, u: [f64; 2], t_c: f64) -> ([f64; 2], bool) {
+        self.step_in_heading(u, t_c, 0.0)
+    }
+
+    /// One tick of length `t_c` with the planning-frame input `u`; the per-direction limits
+    /// `max_offset_m`, `max_velocity_m_per_s` act along the axes of the step frame `T` of
+    /// heading `yaw_rad` (the directions of Problem B), not along the planning frame's axes.
+    /// Returns the applied input (planning frame) and false if it had to hold. At `yaw_rad = 0`
+    /// this is bitwise the planning-frame integration.
+    pub fn step_in_heading(&mut self, u: [f64; 2], t_c: f64, yaw_rad: f64) -> ([f64; 2], bool) {
+        let (sn, cs) = if yaw_rad.is_finite() { yaw_rad.sin_cos() } else { (0.0, 1.0) };
+        let to_t = |v: [f64; 2]| [cs * v[0] + sn * v[1], cs * v[1] - sn * v[0]];
+        let to_p = |v: [f64; 2]| [cs * v[0] - sn * v[1], sn * v[0] + cs * v[1]];
         let (lp, lv) = (self.params.max_offset_m, self.params.max_velocity_m_per_s);
-        let mut vel = self.vel;
-        let mut pos = self.pos;
-        let mut applied = u;
+        let mut vel = to_t(self.vel);
+        let mut pos = to_t(self.pos);
+        let mut applied = to_t(u);
+        let u = applied;
         for d in 0..2 {
             vel[d] += t_c * u[d];
             if vel[d].abs() > lv {
@@ -88,9 +107,9 @@ impl CogIntegrator {
         }
         let ok = pos.iter().chain(&vel).all(|v| v.is_finite());
         if ok {
-            self.pos = pos;
-            self.vel = vel;
-            (applied, true)
+            self.pos = to_p(pos);
+            self.vel = to_p(vel);
+            (to_p(applied), true)
         } else {
             ([0.0; 2], false)
         }
@@ -122,6 +141,8 @@ pub struct CogTrajectoryModifier {
     o_fault: Out<bool>,
     faults: u64,
     max_offset: f64,
+    /// Heading of the step frame of the last valid solution (the frame of the limits), rad.
+    yaw: f64,
 }
 
 impl BlockKind for CogTrajectoryModifier {
@@ -145,6 +166,7 @@ impl BlockKind for CogTrajectoryModifier {
             o_fault: b.output("fault", "a non-finite modification (last good one held)"),
             faults: 0,
             max_offset: 0.0,
+            yaw: 0.0,
         })
     }
 }
@@ -153,8 +175,12 @@ impl Block for CogTrajectoryModifier {
     fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
         let now = cx.time_s();
         let t_c = cx.dt_s();
-        let u = CogIntegrator::input_at(cx.get(&self.cog), now);
-        let (a, ok) = self.core.step(u, t_c);
+        let m = cx.get(&self.cog);
+        if m.valid && m.origin_yaw_rad.is_finite() {
+            self.yaw = m.origin_yaw_rad;
+        }
+        let u = CogIntegrator::input_at(m, now);
+        let (a, ok) = self.core.step_in_heading(u, t_c, self.yaw);
         if !ok {
             self.faults += 1;
         }
@@ -180,5 +206,6 @@ impl Block for CogTrajectoryModifier {
         self.core.vel = [0.0; 2];
         self.faults = 0;
         self.max_offset = 0.0;
+        self.yaw = 0.0;
     }
 }

@@ -185,11 +185,12 @@ fn leg_modification_rotates_with_the_scene() {
 /// capturing a `CogModification` here hit a compiler ICE, rustc 1.95 "broken MIR").
 fn cog_run(cm: &CogModification, m: &PlannedMotion, psi: f64) -> Vec<TaskSpaceSample> {
     let c = CogModification { origin_yaw_rad: cm.origin_yaw_rad + psi, ..*cm };
-    let mut integ = CogIntegrator { params: CogModifierParams::default(), ..Default::default() };
+    let params = CogModifierParams { max_velocity_m_per_s: 0.05, ..Default::default() };
+    let mut integ = CogIntegrator { params, ..Default::default() };
     let mut out = Vec::new();
     for k in 0..60 {
         let t = 1.0 + k as f64 * 1e-3;
-        let (a, ok) = integ.step(CogIntegrator::input_at(&c, t), 1e-3);
+        let (a, ok) = integ.step_in_heading(CogIntegrator::input_at(&c, t), 1e-3, c.origin_yaw_rad);
         assert!(ok);
         let mut w = rotate_task_space_sample(psi, &w_d(m, m.t0_s + 0.3));
         integ.apply(a, &mut w);
@@ -198,9 +199,8 @@ fn cog_run(cm: &CogModification, m: &PlannedMotion, psi: f64) -> Vec<TaskSpaceSa
     out
 }
 
-/// `CogTrajectoryModifier` (6.82)–(6.84): `u` in `T` → `Δx_b` in the planning frame.
-/// (Within the clamp limits: the clamp is a box in the planning frame's axes, see the
-/// module doc of `cog_modifier`.)
+/// `CogTrajectoryModifier` (6.82)–(6.84): `u` in `T` → `Δx_b` in the planning frame; the
+/// limits (`max_velocity_m_per_s` = 0.05 m/s is reached here) act along `T`'s axes.
 #[test]
 fn cog_modification_rotates_with_the_scene() {
     let mut cm = CogModification { valid: true, time_s: 1.0, dt_s: 4e-3, origin_yaw_rad: 0.3, ..Default::default() };

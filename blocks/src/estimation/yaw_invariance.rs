@@ -208,3 +208,43 @@ fn lipm_kalman_is_invariant_under_a_yaw_of_the_scene() {
         }
     }
 }
+
+/// `ModelErrorCompensation` (5.24)–(5.27): the planned momentum of `w_mod` (P) and the moment
+/// error against `λ_d` (P) rotate with the scene (the joint targets are body-relative).
+/// Tolerance of `L_G` and `ΔT` 1e-4 relative: `PlannedMomentum` takes the base angular
+/// velocity from a central difference of rotations 2·10⁻⁵ s apart (`scaled_axis` of a
+/// near-identity rotation), whose rounding depends on the heading (measured 7e-6).
+#[test]
+fn model_error_rotates_with_the_scene() {
+    use super::model_error::{PlannedMomentum, model_error};
+    use crate::global::yaw_support::rot_v3;
+    use crate::signals::ContactWrench;
+    let mut mom = PlannedMomentum::new(lola());
+    let mut q = crate::local::JointVector::zeros();
+    let mut qd = crate::local::JointVector::zeros();
+    for k in 0..24 {
+        q[k] = 0.1 * (k as f64).sin();
+        qd[k] = 0.3 * (2.0 * k as f64).cos();
+    }
+    let mut w = w_mod(0.1, 0.4);
+    w.vel.body_orient_rad = Vector3::new(0.02, -0.01, 0.1);
+    let ideal = ContactWrench {
+        force_n: Vector3::new(3.0, -2.0, 590.0),
+        torque_nm: Vector3::new(1.5, -4.0, 0.2),
+        point_m: Vector3::new(0.03, 0.02, 0.0),
+    };
+    let base = mom.compute(&q, &qd, &w).unwrap_or_else(|| panic!("momentum"));
+    let acc = Vector3::new(0.2, -0.1, 0.05);
+    let e0 = model_error(60.0, 9.81, &base.cog_m, &acc, &base.angular_momentum_nms, &ideal);
+    assert!(base.angular_momentum_nms.norm() > 1e-3, "{base:?}");
+    for psi in YAWS {
+        let r = |v: &Vector3<f64>| rot_v3(psi, v);
+        let m = mom.compute(&q, &qd, &rotate_task_space_sample(psi, &w)).unwrap_or_else(|| panic!("momentum"));
+        let what = format!("ψ = {psi}");
+        assert_close_n(r(&base.cog_m).as_slice(), m.cog_m.as_slice(), 1e-9, &format!("{what}: CoG"));
+        assert_close_n(r(&base.angular_momentum_nms).as_slice(), m.angular_momentum_nms.as_slice(), 1e-4, &format!("{what}: L_G"));
+        let ri = ContactWrench { force_n: r(&ideal.force_n), torque_nm: r(&ideal.torque_nm), point_m: r(&ideal.point_m) };
+        let e = model_error(60.0, 9.81, &m.cog_m, &r(&acc), &m.angular_momentum_nms, &ri);
+        assert_close_n(rot_v2(psi, &e0.model_error_nm).as_slice(), e.model_error_nm.as_slice(), 1e-4, &format!("{what}: ΔT"));
+    }
+}
