@@ -57,14 +57,19 @@ fn closest_valid_foothold_rotates_with_the_scene() {
                 (v, e, penalty(&scene, &regions, &t, 1000.0), scene.is_valid(&t))
             })
             .collect();
-        (out, regions.regions().len(), scene.obstacles().len())
+        let mut areas: Vec<f64> = regions.regions().iter().map(|r| r.area()).collect();
+        // The seeds tried: the grid's size in the stance foot's frame does not depend on ψ.
+        areas.push(regions.seeds_tried as f64);
+        (out, areas, scene.obstacles().len())
     };
-    let (base, n_regions, n_obstacles) = solve(0.0);
+    let (base, areas, n_obstacles) = solve(0.0);
+    let n_regions = areas.len();
     assert!(n_obstacles == 2 && n_regions > 2, "{n_obstacles} obstacles, {n_regions} regions");
     assert!(base.iter().any(|b| !b.3), "some targets are invalid");
     for psi in YAWS {
-        let (out, n, _) = solve(psi);
-        assert_eq!(n, n_regions, "ψ = {psi}: regions");
+        let (out, a, _) = solve(psi);
+        // The same regions, found in the same order (their areas), from the same seeds.
+        assert_close_n(&areas, &a, 1e-9, &format!("ψ = {psi}: region areas"));
         for (k, (b, o)) in base.iter().zip(&out).enumerate() {
             let what = format!("ψ = {psi}, target {k}");
             assert_eq!(b.3, o.3, "{what}: validity");
