@@ -26,6 +26,12 @@
 //! by logical execution time) → `FootTrajectoryModifier` between `sampler.w_d` and the local
 //! control (`stab.w_d`, `force.w_d`).
 //!
+//! Frames: `motion` in the planning frame `P` (sampled in the step frame `T` of its origin);
+//! `inclination_rad`, `inclination_rate_rad_per_s` body-frame; Γ ([`FootModification`]): `ΔL`,
+//! `Δc_φ`, `Δz_sw` in `T`, `origin_yaw_rad` its heading in `P`; [`CogModification`]: `u`, `p`
+//! in `T`; the modifiers' outputs (`w_adapted`, [`FootholdOffset`], `delta_*`, `cog_state`) in
+//! `P`. `yaw_invariance.rs` checks every core against a yaw of the scene.
+//!
 //! **The modified footstep persists** as the new stance position: when the next step starts,
 //! the ideal pattern generator plans the new step from the feet where they actually are
 //! (thesis 3.2.3: trajectories "continue from the current state"; Fig. 2.9, 7.8: after a

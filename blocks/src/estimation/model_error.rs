@@ -24,6 +24,10 @@
 //! `L̇_G = A(q) q̈ + Ȧ(q) q̇`, this is the same derivative including its velocity-product
 //! terms, filtered with the same `G(s)`, and avoids a 30-dimensional inverse dynamics.
 //!
+//! Frames: `w_mod` (CoG, heading) and `lambda_d` are in the planning frame `P`; `q_d`, `q_dot_d`
+//! are joint-space; all outputs (`model_error_nm`, `contact_moment_nm`, `momentum_rate_nm`)
+//! are `P` vectors (the EKF rotates `ΔT` into its heading-frame planes).
+//!
 //! Timing: the block declares no direct feedthrough, so it reads the IK output, `w_mod` and
 //! `λ_d` of the previous tick — the "time delay of one control cycle" of the thesis.
 //!

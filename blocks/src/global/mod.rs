@@ -15,6 +15,13 @@
 //! Helpers without blocks: [`quintic`] (fifth-order polynomials), [`motion`] (evaluating a
 //! `PlannedMotion`, three-mass ZMP), [`support`] (support polygon, ZMP margin).
 //!
+//! Frames (signals module doc): the `WalkingCommand` and the `Step` parameters are relative to
+//! the robot (heading frame: `Lx` along the heading, `Ly` to the left, rotations); the state
+//! machine's inputs are scalars (vertical forces, contact switches); footholds, the
+//! `PlannedMotion`, `w_d`, `λ_d` and the ZMP are in the planning frame `P`; the desired
+//! inclination is body-frame. `yaw_invariance.rs` checks the planning-frame algorithms
+//! (`to_local`, `foothold`, the sampler, the BVP pattern generator) against a yaw of the scene.
+//!
 //! Data flow: `command → StepSequencePlanner → plan → WalkingStateMachine (+ contact sensors)
 //! → state, step_start → pattern generator → motion → PatternSampler → w_d, λ_d, ρ`. The planner
 //! sees the state one 50 Hz period late and its plan reaches the 1 kHz blocks one period later

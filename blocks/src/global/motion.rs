@@ -5,6 +5,13 @@
 //! exact wherever the planned trajectory is itself a quintic between the grid points (all foot
 //! and vertical trajectories when their breakpoints lie on the grid). ZMP, load factors,
 //! moments and force are interpolated linearly; contact flags come from the phase table.
+//!
+//! Frames: a [`PlannedMotion`] and [`PlannedMotion::sample_at`] are in the planning frame `P`
+//! (positions, velocities, accelerations, ZMP, `F_0`, `T_id`; headings `feet_yaw`, `body_yaw`
+//! relative to `P`'s `x`); `inclination_d_rad` is body-frame. [`PlannedMotion::local_sample_at`],
+//! [`PlannedMotion::local_samples`] and [`to_local`] express a sample in the step frame `T`
+//! (origin and heading `PlannedMotion::origin`); the body-frame inclination stays as it is.
+//! [`three_mass_zmp`]: any horizontal frame (the ZMP is in the frame of its inputs).
 
 use super::quintic::{eval_coefficients, hermite5, quintic_coefficients};
 use crate::signals::{Kin1, Kin3, MotionSample, PhaseInterval, PlannedMotion, Pose2};

@@ -10,6 +10,13 @@
 //! | [`foothold`] | closest valid foothold (best projection onto the regions, 6.6.2), penalty (6.92), exact reference | — |
 //! | [`safe_footholds`] | per step: scene and regions; at 50 Hz: a proposed footstep modification ΔL → the closest valid one (6.85), "restrict optimization result" of 6.6.3 | `SafeFootholds` |
 
+//! Frames: obstacles (SSVs), the scene, the regions, footholds and `ΔL*` of `valid_modification_m`
+//! are in the planning frame `P`; the kinematic limits (6.89) are given in the stance foot's
+//! frame and turned by its heading; Γ's `ΔL` (`modification`, `valid_modification`) is in the
+//! step frame `T` of its `origin_yaw_rad`. A sphere's ground projection is an octagon of fixed
+//! orientation in `P` (`ssv`): an approximation that, unlike the rest, does not turn with the
+//! scene.
+
 pub mod foothold;
 pub mod polygon;
 pub mod regions;

@@ -31,6 +31,14 @@
 //! [`input`]). Deviations from the printed equations and resolved ambiguities are listed in
 //! each file's doc (notably the sign of `m̄x z̈` in (4.14), see [`eom`]).
 
+//! Frames: the planned motion arrives in the planning frame `P` and is sampled in the step
+//! frame `T` (origin and heading of the stance foot, `PlannedMotion::origin`); the sagittal and
+//! lateral models are its x–z and y–z planes. The measured inclinations `[φx, φy]` are
+//! body-frame (leans in the sagittal/lateral plane of the upper body's heading) and are used as
+//! the planes' angles directly: the upper body's planned heading differs from `T`'s by at most
+//! half a step's rotation (the thesis's `T` rotates with the robot, 3.2.4, 4.5), which is
+//! neglected. Outputs (`PredictionSummary`, trajectories) are per plane of `T`.
+
 pub mod eom;
 pub mod full;
 pub mod gradient;
