@@ -30,6 +30,10 @@ fn rot_ssv(psi: f64, o: &Ssv) -> Ssv {
     Ssv { shape, ..*o }
 }
 
+/// Seed grid step: not a divisor of the kinematic polygon's 1.1 m × 0.31 m extent, so that the
+/// number of grid lines (a `floor`) does not flip with the rounding of the rotated scene.
+const GRID_M: f64 = 0.047;
+
 /// Scene (6.86)–(6.90), Algorithm 4 regions (seed grid in the stance foot's frame) and the
 /// closest valid foothold; tolerance 1e-9 m (the regions are exact polygon operations).
 #[test]
@@ -47,7 +51,7 @@ fn closest_valid_foothold_rotates_with_the_scene() {
         let scene = Scene::build(&params, rot(psi, &stance), stance_yaw + psi, SwingSide::Left, swing_yaw + psi, &obs)
             .unwrap_or_else(|e| panic!("{e}"));
         let mut regions = SafeRegions::default();
-        find_convex_regions(&scene, &rot(psi, &ideal), 0.05, &mut regions);
+        find_convex_regions(&scene, &rot(psi, &ideal), GRID_M, &mut regions);
         let out: Vec<_> = targets
             .iter()
             .map(|t| {
