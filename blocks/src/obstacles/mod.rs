@@ -13,9 +13,9 @@
 //! Frames: obstacles (SSVs), the scene, the regions, footholds and `ΔL*` of `valid_modification_m`
 //! are in the planning frame `P`; the kinematic limits (6.89) are given in the stance foot's
 //! frame and turned by its heading; Γ's `ΔL` (`modification`, `valid_modification`) is in the
-//! step frame `T` of its `origin_yaw_rad`. A sphere's ground projection is an octagon of fixed
-//! orientation in `P` (`ssv`): an approximation that, unlike the rest, does not turn with the
-//! scene.
+//! step frame `T` of its `origin_yaw_rad`. Two parts do not turn with the scene: a sphere's
+//! ground projection is an octagon of fixed orientation in `P` (`ssv`, an approximation), and
+//! Algorithm 4's interior seed grid lies along `P`'s axes (`regions`).
 
 pub mod foothold;
 pub mod polygon;

@@ -6,8 +6,12 @@
 //! Seeds: the ideal footstep location first ("valid per definition"), then points along every
 //! boundary of `Ā_S` (obstacle edges just outside the obstacle, kinematic edges just inside,
 //! every `grid_step_m` and at the corners), then a grid over the reachable area `A` (the
-//! kinematic polygon's bounding box in the stance foot's frame, `Scene::heading_rad`: a grid
-//! along the planning frame's axes made the regions depend on the walking direction). Corners where two boundaries cross get a seed on the
+//! kinematic polygon's bounding box). Frame: the scene and the regions are in the planning
+//! frame `P`, and so is this interior grid (along `P`'s axes, not the stance foot's): which
+//! seeds are tried, and possibly which regions are found, depends on the walking direction.
+//! The boundary seeds turn with the scene; in the tested scene (`yaw_invariance.rs`) the
+//! regions and the closest valid footholds did too, but the seed count did not.
+//! `blocks/tests/obstacles_footholds.rs` pins this grid bit for bit against its reference. Corners where two boundaries cross get a seed on the
 //! bisector of their valid sides. The boundary and corner seeds are our addition: the closest valid
 //! point to an infeasible foothold always lies on such a boundary, and an interior grid alone
 //! leaves thin uncovered slivers along the obstacles (measured on random scenes: the best
@@ -124,11 +128,7 @@ pub fn find_convex_regions(scene: &Scene, ideal: &Vector2<f64>, grid_step_m: f64
             }
         }
     }
-    // The grid lies in the stance foot's frame (the frame of the kinematic limits), not along
-    // the planning frame's axes, so that the regions turn with the step (exact at heading 0).
-    let psi = if scene.heading_rad().is_finite() { scene.heading_rad() } else { 0.0 };
-    let (sn, cs) = psi.sin_cos();
-    let Some((lo, hi)) = scene.kinematic.transformed(-psi, &Vector2::zeros()).bounds() else { return };
+    let Some((lo, hi)) = scene.kinematic.bounds() else { return };
     let nx = (((hi.x - lo.x) / grid_step_m).floor() as usize).min(1000);
     let ny = (((hi.y - lo.y) / grid_step_m).floor() as usize).min(1000);
     for i in 0..=nx {
@@ -137,8 +137,7 @@ pub fn find_convex_regions(scene: &Scene, ideal: &Vector2<f64>, grid_step_m: f64
                 out.truncated = true;
                 return;
             }
-            let h = Vector2::new(lo.x + (i as f64 + 0.5) * grid_step_m, lo.y + (j as f64 + 0.5) * grid_step_m);
-            let seed = Vector2::new(cs * h.x - sn * h.y, sn * h.x + cs * h.y);
+            let seed = Vector2::new(lo.x + (i as f64 + 0.5) * grid_step_m, lo.y + (j as f64 + 0.5) * grid_step_m);
             grow_from(&seed, out, &mut hint);
         }
     }

@@ -103,8 +103,6 @@ pub struct Scene {
     pub kinematic: ConvexPolygon,
     obstacles: [ConvexPolygon; MAX_OBSTACLES],
     count: usize,
-    /// Heading of the stance foot (the frame of the kinematic limits), rad.
-    heading_rad: f64,
 }
 
 impl Scene {
@@ -151,7 +149,7 @@ impl Scene {
         // The foot occupies L + R(α) F; it touches obstacle O iff L ∈ O ⊕ (−R(α) F) = O ⊕ R(α) F
         // (the rectangle is symmetric about the foothold).
         let foot = ConvexPolygon::rectangle(-hl, hl, -hw, hw).transformed(swing_yaw_rad, &Vector2::zeros());
-        let mut scene = Scene { kinematic, heading_rad: stance_yaw_rad, ..Default::default() };
+        let mut scene = Scene { kinematic, ..Default::default() };
         let mut relevant = 0;
         for (index, ssv) in ssvs.iter().enumerate() {
             let err = |reason: String| SceneError::Obstacle { index, reason };
@@ -175,13 +173,6 @@ impl Scene {
             return Err(SceneError::TooMany(relevant));
         }
         Ok(scene)
-    }
-
-    /// Heading of the stance foot in the planning frame, rad: the kinematic limits (6.89) are
-    /// given in the stance foot's frame, and [`super::find_convex_regions`] lays its seed grid
-    /// in it.
-    pub fn heading_rad(&self) -> f64 {
-        self.heading_rad
     }
 
     /// The enlarged obstacles inside the reachable area.

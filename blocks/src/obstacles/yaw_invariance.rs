@@ -30,12 +30,11 @@ fn rot_ssv(psi: f64, o: &Ssv) -> Ssv {
     Ssv { shape, ..*o }
 }
 
-/// Seed grid step: not a divisor of the kinematic polygon's 1.1 m × 0.31 m extent, so that the
-/// number of grid lines (a `floor`) does not flip with the rounding of the rotated scene.
+/// Seed grid step (a non-divisor of the kinematic polygon's 1.1 m × 0.31 m extent).
 const GRID_M: f64 = 0.047;
 
-/// Scene (6.86)–(6.90), Algorithm 4 regions (seed grid in the stance foot's frame) and the
-/// closest valid foothold; tolerance 1e-9 m (the regions are exact polygon operations).
+/// Scene (6.86)–(6.90), Algorithm 4 regions and the closest valid foothold; tolerance 1e-9 m
+/// (the regions are exact polygon operations).
 #[test]
 fn closest_valid_foothold_rotates_with_the_scene() {
     let (stance, stance_yaw, swing_yaw) = (Vector2::new(0.4, -0.2), 0.35, 0.45);
@@ -61,9 +60,7 @@ fn closest_valid_foothold_rotates_with_the_scene() {
                 (v, e, penalty(&scene, &regions, &t, 1000.0), scene.is_valid(&t))
             })
             .collect();
-        let mut areas: Vec<f64> = regions.regions().iter().map(|r| r.area()).collect();
-        // The seeds tried: the grid's size in the stance foot's frame does not depend on ψ.
-        areas.push(regions.seeds_tried as f64);
+        let areas: Vec<f64> = regions.regions().iter().map(|r| r.area()).collect();
         (out, areas, scene.obstacles().len())
     };
     let (base, areas, n_obstacles) = solve(0.0);
@@ -72,7 +69,8 @@ fn closest_valid_foothold_rotates_with_the_scene() {
     assert!(base.iter().any(|b| !b.3), "some targets are invalid");
     for psi in YAWS {
         let (out, a, _) = solve(psi);
-        // The same regions, found in the same order (their areas), from the same seeds.
+        // The same regions, found in the same order (their areas). (Not the same seeds: the
+        // interior seed grid is along the planning frame's axes, see `regions`.)
         assert_close_n(&areas, &a, 1e-9, &format!("ψ = {psi}: region areas"));
         for (k, (b, o)) in base.iter().zip(&out).enumerate() {
             let what = format!("ψ = {psi}, target {k}");
