@@ -10,7 +10,9 @@ use super::cog_mpc::{CogMpcCore, CogMpcParams};
 use super::modifier::{LegModifier, ModifierParams};
 use super::optimizer::{FootstepOptimizerCore, OptimizerParams, ProblemAMode};
 use super::{CogModification, FootModification};
-use crate::global::yaw_support::{YAWS, assert_close, assert_close_n, rot2, rot_v3, rotate_motion, rotate_task_space_sample, walking_motion};
+use crate::global::yaw_support::{
+    YAWS, assert_close, assert_close_n, rot_v3, rot2, rotate_motion, rotate_task_space_sample, walking_motion,
+};
 use crate::signals::{PlannedMotion, TaskSpaceSample};
 use std::f64::consts::PI;
 
@@ -31,7 +33,11 @@ fn gamma_values(g: &FootModification) -> Vec<f64> {
 
 #[track_caller]
 fn assert_same_gamma(a: &FootModification, b: &FootModification, psi: f64, tol: f64, what: &str) {
-    assert_eq!((a.valid, a.fault, a.fall_predicted, a.step_index, a.swing_foot), (b.valid, b.fault, b.fall_predicted, b.step_index, b.swing_foot), "{what}");
+    assert_eq!(
+        (a.valid, a.fault, a.fall_predicted, a.step_index, a.swing_foot),
+        (b.valid, b.fault, b.fall_predicted, b.step_index, b.swing_foot),
+        "{what}"
+    );
     assert_eq!((a.iterations, a.evaluations), (b.iterations, b.evaluations), "{what}: iterations, evaluations");
     assert_close_n(&gamma_values(a), &gamma_values(b), tol, &format!("{what}: Γ in T"));
     // The heading of T rotates with the scene (compared modulo 2π).
@@ -97,9 +103,13 @@ fn footstep_optimisation_with_an_obstacle_is_invariant_under_a_yaw_of_the_scene(
             ..Default::default()
         };
         let base = FootstepOptimizerCore::new(params(0.0)).unwrap_or_else(|e| panic!("{e}")).update(&m, t0, incl, rate);
-        assert!(base.valid && (base.dl_m[0] - free.dl_m[0]).hypot(base.dl_m[1] - free.dl_m[1]) > 0.01, "{mode:?}: the obstacle moves the step: {base:?} vs {free:?}");
+        assert!(
+            base.valid && (base.dl_m[0] - free.dl_m[0]).hypot(base.dl_m[1] - free.dl_m[1]) > 0.01,
+            "{mode:?}: the obstacle moves the step: {base:?} vs {free:?}"
+        );
         for psi in YAWS {
-            let g = FootstepOptimizerCore::new(params(psi)).unwrap_or_else(|e| panic!("{e}")).update(&rotate_motion(psi, &m), t0, incl, rate);
+            let g =
+                FootstepOptimizerCore::new(params(psi)).unwrap_or_else(|e| panic!("{e}")).update(&rotate_motion(psi, &m), t0, incl, rate);
             assert_same_gamma(&base, &g, psi, 1e-9, &format!("{mode:?} with an obstacle, ψ = {psi}"));
         }
     }
@@ -119,7 +129,8 @@ fn cog_mpc_is_invariant_under_a_yaw_of_the_scene() {
     let (bc, bf) = CogMpcCore::new(p.clone()).unwrap_or_else(|e| panic!("{e}")).update(&m, t0, incl, rate, cs);
     assert!(bc.valid && !bc.fault && bc.u[0].iter().any(|u| u.abs() > 1e-3), "{bc:?}");
     for psi in YAWS {
-        let (c, f) = CogMpcCore::new(p.clone()).unwrap_or_else(|e| panic!("{e}")).update(&rotate_motion(psi, &m), t0, incl, rate, rot4(psi));
+        let (c, f) =
+            CogMpcCore::new(p.clone()).unwrap_or_else(|e| panic!("{e}")).update(&rotate_motion(psi, &m), t0, incl, rate, rot4(psi));
         let what = format!("ψ = {psi}");
         assert_eq!((c.valid, c.fault, c.iterations, c.evaluations), (bc.valid, bc.fault, bc.iterations, bc.evaluations), "{what}");
         for d in 0..2 {

@@ -86,7 +86,8 @@ pub(crate) fn aux_inputs(b: &mut Build<'_>) -> AuxInputs {
 pub(crate) type AuxInputs = (In<FootWrenches>, In<JointVector>, In<JointVector>, In<TaskSpaceSample>);
 
 /// Doc of the optional `w_d` input (module doc).
-pub(crate) const W_D_DOC: &str = "planned task space (sampler.w_d): its heading ψ = pos.body_orient_rad.z turns the leg odometry into the world axes (default 0)";
+pub(crate) const W_D_DOC: &str =
+    "planned task space (sampler.w_d): its heading ψ = pos.body_orient_rad.z turns the leg odometry into the world axes (default 0)";
 
 /// The planned heading `ψ` and its rate `ψ̇` of a task-space target (`body_orient_rad.z` of
 /// its position and velocity), `(0, 0)` where not finite.

@@ -70,7 +70,8 @@ fn ekf_is_invariant_under_a_yaw_of_the_scene() {
 }
 
 fn lola() -> crate::model::Model {
-    crate::model::Model::from_urdf_file(concat!(env!("CARGO_MANIFEST_DIR"), "/../graphs/robots/lola.urdf")).unwrap_or_else(|e| panic!("{e}"))
+    crate::model::Model::from_urdf_file(concat!(env!("CARGO_MANIFEST_DIR"), "/../graphs/robots/lola.urdf"))
+        .unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// Motor angles and rates of a generic, moving leg configuration and alternating foot loads.
@@ -82,7 +83,7 @@ fn encoders(gear: &crate::local::JointVector, t: f64) -> (crate::local::JointVec
         th[k] = gear[k] * 0.08 * s;
         thd[k] = gear[k] * 0.16 * c;
     }
-    let fz = if (t * 5.0) as u64 % 2 == 0 { [400.0, 190.0] } else { [150.0, 440.0] };
+    let fz = if ((t * 5.0) as u64).is_multiple_of(2) { [400.0, 190.0] } else { [150.0, 440.0] };
     (th, thd, fz)
 }
 

@@ -118,7 +118,8 @@ impl Block for FootZmp {
         let feet = *cx.get(&self.feet);
         let fz = [feet.force_n[0].z, feet.force_n[1].z];
         let (psi, _) = super::planned_heading(cx.get(&self.w_d));
-        let odo = self.odo.update_at_heading(cx.get(&self.theta), &JointVector::zeros(), cx.get(&self.incl), &Vector2::zeros(), fz, psi, 0.0);
+        let odo =
+            self.odo.update_at_heading(cx.get(&self.theta), &JointVector::zeros(), cx.get(&self.incl), &Vector2::zeros(), fz, psi, 0.0);
         let (mut valid, fault) = (false, odo.is_none());
         if let Some(o) = &odo {
             if let Some(z) = zmp_from_wrenches(&feet, &o.soles_m, 0.0, self.min_force_n) {

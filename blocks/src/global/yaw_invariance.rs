@@ -62,14 +62,8 @@ fn the_step_frame_of_a_rotated_motion_is_the_same() {
 #[test]
 fn footholds_rotate_with_the_stance_foot() {
     let stance = Pose2 { x_m: 0.3, y_m: -0.12, yaw_rad: 0.25 };
-    let step = Step {
-        kind: StepKind::Walk,
-        swing_foot: Foot::Left,
-        length_x_m: 0.3,
-        length_y_m: 0.04,
-        rotation_rad: 0.1,
-        ..Default::default()
-    };
+    let step =
+        Step { kind: StepKind::Walk, swing_foot: Foot::Left, length_x_m: 0.3, length_y_m: 0.04, rotation_rad: 0.1, ..Default::default() };
     let base = foothold(stance, &step);
     for psi in YAWS {
         let f = foothold(rotate_pose(psi, &stance), &step);
@@ -120,8 +114,14 @@ fn sampler_outputs_rotate_with_the_motion() {
 /// relative: the BVP is a small linear solve per axis, well conditioned.
 #[test]
 fn pattern_generator_plans_the_rotated_motion_from_a_rotated_state() {
-    let mut cases: Vec<(super::PatternGenerator, f64, crate::signals::StepEvent, crate::signals::WalkingState, crate::signals::StepPlan, PlannedMotion)> =
-        Vec::new();
+    let mut cases: Vec<(
+        super::PatternGenerator,
+        f64,
+        crate::signals::StepEvent,
+        crate::signals::WalkingState,
+        crate::signals::StepPlan,
+        PlannedMotion,
+    )> = Vec::new();
     walk(0.2, 0.1, 4.5, |g, t, e, s, p, m| {
         if e.kind == StepKind::Walk && !m.samples.is_empty() {
             cases.push((g.clone(), t, *e, *s, *p, m.clone()));

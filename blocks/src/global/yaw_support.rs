@@ -9,8 +9,8 @@
 //! change.
 
 use crate::signals::{
-    CommandMode, Kin3, MotionSample, PlannedMotion, Pose2, StepEvent, StepKind, StepPlan, TaskSpace, TaskSpaceSample,
-    WalkingCommand, WalkingState,
+    CommandMode, Kin3, MotionSample, PlannedMotion, Pose2, StepEvent, StepKind, StepPlan, TaskSpace, TaskSpaceSample, WalkingCommand,
+    WalkingState,
 };
 use nalgebra::{Vector2, Vector3};
 

@@ -79,7 +79,11 @@ fn predictor_is_invariant_under_a_yaw_of_the_scene() {
         for psi in YAWS {
             for (k, (a, b)) in base.iter().zip(run(psi)).enumerate() {
                 let what = format!("{params}, ψ = {psi}, call {k}");
-                assert_eq!((a.valid, a.fell, a.cause, a.init_iterations, a.steps), (b.valid, b.fell, b.cause, b.init_iterations, b.steps), "{what}");
+                assert_eq!(
+                    (a.valid, a.fell, a.cause, a.init_iterations, a.steps),
+                    (b.valid, b.fell, b.cause, b.init_iterations, b.steps),
+                    "{what}"
+                );
                 assert_close_n(&summary_values(a), &summary_values(&b), 1e-9, &what);
             }
         }
