@@ -59,7 +59,7 @@
 //! outputs the fallback without `fault`. No output is ever NaN.
 //!
 //! Ports: the shared estimator ports (module `estimation`): inputs `inclination_rad`,
-//! `inclination_rate_rad_per_s`, `feet`, `theta`, `theta_dot` (the last three ignored);
+//! `inclination_rate_rad_per_s`, `feet`, `theta`, `theta_dot`, `w_d` (the last four ignored: the heading comes from `w_mod`);
 //! outputs `estimated_inclination_rad`, `estimated_inclination_rate_rad_per_s`, `fault`. Extra
 //! optional inputs: `acceleration_m_per_s2` (Vector3, IMU specific force in IMU coordinates,
 //! default `[0, 0, g]`), `w_mod` (`gaitflow::TaskSpaceSample`, the previous tick's `w_mod`;
