@@ -5,6 +5,13 @@
 //! exact wherever the planned trajectory is itself a quintic between the grid points (all foot
 //! and vertical trajectories when their breakpoints lie on the grid). ZMP, load factors,
 //! moments and force are interpolated linearly; contact flags come from the phase table.
+//!
+//! Frames: a [`PlannedMotion`] and [`PlannedMotion::sample_at`] are in the planning frame `P`
+//! (positions, velocities, accelerations, ZMP, `F_0`, `T_id`; headings `feet_yaw`, `body_yaw`
+//! relative to `P`'s `x`); `inclination_d_rad` is body-frame. [`PlannedMotion::local_sample_at`],
+//! [`PlannedMotion::local_samples`] and [`to_local`] express a sample in the step frame `T`
+//! (origin and heading `PlannedMotion::origin`); the body-frame inclination stays as it is.
+//! [`three_mass_zmp`]: any horizontal frame (the ZMP is in the frame of its inputs).
 
 use super::quintic::{eval_coefficients, hermite5, quintic_coefficients};
 use crate::signals::{Kin1, Kin3, MotionSample, PhaseInterval, PlannedMotion, Pose2};
@@ -237,8 +244,10 @@ impl PlannedMotion {
     }
 }
 
-/// Rewrites the positions, velocities, accelerations, ZMP and moments of `s` from the planning
-/// frame into the frame `o` (rotation about z by `o.yaw_rad`, origin at `(o.x_m, o.y_m, 0)`).
+/// Rewrites the positions, velocities, accelerations, ZMP, force and moments of `s` from the
+/// planning frame into the frame `o` (rotation about z by `o.yaw_rad`, origin at
+/// `(o.x_m, o.y_m, 0)`; headings minus `o.yaw_rad`). The body-frame `inclination_d_rad` and
+/// the scalars (ρ, contact) are unchanged.
 pub fn to_local(s: &mut MotionSample, o: &Pose2) {
     let (sn, cs) = o.yaw_rad.sin_cos();
     to_local_sc(s, o, sn, cs);
@@ -261,7 +270,9 @@ fn to_local_sc(s: &mut MotionSample, o: &Pose2, sn: f64, cs: f64) {
     s.zmp_m = rot2(&(s.zmp_m - Vector2::new(o.x_m, o.y_m)));
     s.force_n = rot(&s.force_n);
     s.t_id_nm = rot2(&s.t_id_nm);
-    s.inclination_d_rad = rot2(&s.inclination_d_rad);
+    // `inclination_d_rad` `[φx, φy]` is a body-frame quantity (inclinations (3.6)–(3.10) are
+    // leans in the sagittal/lateral plane of the heading): a change of the horizontal frame
+    // leaves it unchanged. (Rotating it as a vector swapped φx and φy at a heading of 90°.)
 }
 
 /// The ZMP of the three-mass model (body + two point-mass feet) on the plane `z = 0`:

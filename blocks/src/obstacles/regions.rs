@@ -6,7 +6,12 @@
 //! Seeds: the ideal footstep location first ("valid per definition"), then points along every
 //! boundary of `Ā_S` (obstacle edges just outside the obstacle, kinematic edges just inside,
 //! every `grid_step_m` and at the corners), then a grid over the reachable area `A` (the
-//! kinematic polygon's bounding box). Corners where two boundaries cross get a seed on the
+//! kinematic polygon's bounding box). Frame: the scene and the regions are in the planning
+//! frame `P`, and so is this interior grid (along `P`'s axes, not the stance foot's): which
+//! seeds are tried, and possibly which regions are found, depends on the walking direction.
+//! The boundary seeds turn with the scene; in the tested scene (`yaw_invariance.rs`) the
+//! regions and the closest valid footholds did too, but the seed count did not.
+//! `blocks/tests/obstacles_footholds.rs` pins this grid bit for bit against its reference. Corners where two boundaries cross get a seed on the
 //! bisector of their valid sides. The boundary and corner seeds are our addition: the closest valid
 //! point to an infeasible foothold always lies on such a boundary, and an interior grid alone
 //! leaves thin uncovered slivers along the obstacles (measured on random scenes: the best
