@@ -182,3 +182,18 @@ fn scenarios_turned_in_the_world_give_the_same_results() {
     eprintln!("{table}");
     assert!(failures.is_empty(), "{}\n{table}", failures.join("\n"));
 }
+
+#[test]
+fn walks_up_known_inclines_of_3_to_7_degrees() {
+    // slope_up.ron (5°) and its incline at 0.05 and 0.13 rad, known to the pattern generator.
+    // Measured max |φx|: 0.0037 (0.05 rad), 0.0062 (0.0873), 0.0174 (0.13); 7.60 m each. An
+    // unknown 5° incline falls (graphs/sweeps/envelope.ron, ground "up5deg").
+    for angle in [0.05, 0.0873, 0.13] {
+        let t = format!("[Incline((angle_rad: {angle}, direction: (1.0, 0.0), start: (0.5, 0.0)))]");
+        let sets = [format!("blocks.robot.params.terrain={t}"), format!("blocks.pattern.params.known_terrain={t}")];
+        let v = run_recording("slope_up.ron", &sets, 20.0, &["fsm.state"]);
+        upright(&v, 0.03);
+        assert!(v.distance_m[0] > 7.0, "{angle} rad: walked only {:.2} m:\n{}", v.distance_m[0], v.summary);
+        assert_eq!(last_phase(&v), "Standing", "{angle} rad: did not come to a stop on the slope:\n{}", v.summary);
+    }
+}

@@ -9,6 +9,11 @@
 //! - `feet_run<N>.{svg,png}`: top view of the ideal and modified foot paths of the runs in
 //!   `plots.footstep_runs` (Fig. 7.8/7.20).
 //! - `rmse_<metric>.{svg,png}`: RMSE bars per scenario (first axis) and variant (Fig. 5.12).
+//! - `verdicts.{svg,png}`: a map of the first axis (x) against the second (y): per cell a
+//!   disc coloured by the fraction of its runs (over every other axis, variant and seed) that
+//!   did not fall — green all walked, red all fell, orange some of each — with `k/n` beside it
+//!   (SVG). Drawn when the sweep has two axes and the `Fell` metric (e.g. the walking envelope,
+//!   `graphs/sweeps/envelope.ron`).
 
 use super::csv::Table;
 use super::run::Outcome;
@@ -207,6 +212,96 @@ pub fn survival_series(t: &Table) -> Vec<Series> {
     out
 }
 
+/// The verdict map's data: the first two label columns' names and levels (in first-seen order)
+/// and, per cell `[x][y]`, `(runs that did not fall, runs)`; `None` without two label axes or
+/// a `fell` column.
+pub fn verdict_grid(t: &Table) -> Option<(String, String, Vec<String>, Vec<String>, Vec<Vec<(usize, usize)>>)> {
+    let seed = t.col("seed")?;
+    t.col("fell")?;
+    if seed < 4 {
+        return None;
+    }
+    let (xn, yn) = (t.header[2].clone(), t.header[3].clone());
+    let (mut xs, mut ys): (Vec<String>, Vec<String>) = (Vec::new(), Vec::new());
+    for r in &t.rows {
+        let (x, y) = (t.get(r, &xn).to_string(), t.get(r, &yn).to_string());
+        if !xs.contains(&x) {
+            xs.push(x);
+        }
+        if !ys.contains(&y) {
+            ys.push(y);
+        }
+    }
+    let mut cells = vec![vec![(0, 0); ys.len()]; xs.len()];
+    for r in &t.rows {
+        let i = xs.iter().position(|x| x == t.get(r, &xn))?;
+        let j = ys.iter().position(|y| y == t.get(r, &yn))?;
+        let walked = t.get(r, "status") == "ok" && t.get(r, "fell") == "0";
+        cells[i][j].0 += usize::from(walked);
+        cells[i][j].1 += 1;
+    }
+    Some((xn, yn, xs, ys, cells))
+}
+
+/// The verdict map (module doc).
+fn verdict_map<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    (xn, yn, xs, ys, cells): &(String, String, Vec<String>, Vec<String>, Vec<Vec<(usize, usize)>>),
+    text: bool,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+    let (nx, ny) = (xs.len().max(1) as f64, ys.len().max(1) as f64);
+    let mut b = ChartBuilder::on(root);
+    b.margin(20);
+    if text {
+        b.caption(format!("walked (green) / fell (red): {xn} × {yn}"), ("sans-serif", 20)).x_label_area_size(60).y_label_area_size(110);
+    }
+    let mut chart = b.build_cartesian_2d(0.0..nx, 0.0..ny).map_err(|e| anyhow!("{e}"))?;
+    if text {
+        let (gx, gy) = (xs.clone(), ys.clone());
+        let label = |g: &[String], v: f64| {
+            let i = (v - 0.5).round();
+            if ((v - 0.5) - i).abs() < 1e-6 && i >= 0.0 { g.get(i as usize).cloned().unwrap_or_default() } else { String::new() }
+        };
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_labels(xs.len() * 2 + 1)
+            .y_labels(ys.len() * 2 + 1)
+            .x_label_formatter(&move |v: &f64| label(&gx, *v))
+            .y_label_formatter(&move |v: &f64| label(&gy, *v))
+            .x_desc(xn.as_str())
+            .y_desc(yn.as_str())
+            .draw()
+            .map_err(|e| anyhow!("{e}"))?;
+    }
+    for (i, col) in cells.iter().enumerate() {
+        for (j, &(k, n)) in col.iter().enumerate() {
+            if n == 0 {
+                continue;
+            }
+            let c = if k == n {
+                RGBColor(44, 160, 44)
+            } else if k == 0 {
+                RGBColor(214, 39, 40)
+            } else {
+                RGBColor(255, 127, 14)
+            };
+            let at = (i as f64 + 0.5, j as f64 + 0.5);
+            chart.draw_series(std::iter::once(Circle::new(at, 12, c.filled()))).map_err(|e| anyhow!("{e}"))?;
+            if text {
+                let t = Text::new(format!("{k}/{n}"), (at.0 + 0.12, at.1 + 0.12), ("sans-serif", 14));
+                chart.draw_series(std::iter::once(t)).map_err(|e| anyhow!("{e}"))?;
+            }
+        }
+    }
+    root.present().map_err(|e| anyhow!("{e}"))?;
+    Ok(())
+}
+
 /// Writes every plot that the data allow into `dir`; returns the files written.
 pub fn write_plots(dir: &Path, t: &Table, outcomes: &[Outcome], trace_wire: &str) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).map_err(|e| anyhow!("cannot create plot folder {}: {e}", dir.display()))?;
@@ -254,6 +349,9 @@ pub fn write_plots(dir: &Path, t: &Table, outcomes: &[Outcome], trace_wire: &str
             |r| lines(r, &title, "x [m]", "y [m]", &series, false, true),
             |r| lines(r, &title, "", "", &series, false, false),
         )?);
+    }
+    if let Some(grid) = verdict_grid(t) {
+        files.extend(both(dir, "verdicts", |r| verdict_map(r, &grid, true), |r| verdict_map(r, &grid, false))?);
     }
     // RMSE bars: x = first scenario label column, one bar per variant.
     let first_label = t.header.get(2).filter(|h| *h != "seed").cloned();
