@@ -13,7 +13,8 @@
 //!   disc coloured by the fraction of its runs (over every other axis, variant and seed) that
 //!   did not fall — green all walked, red all fell, orange some of each — with `k/n` beside it
 //!   (SVG). Drawn when the sweep has two axes and the `Fell` metric (e.g. the walking envelope,
-//!   `graphs/sweeps/envelope.ron`).
+//!   `graphs/sweeps/envelope.ron`); with a third axis also `verdicts_<level>.{svg,png}`, the
+//!   map of the runs at each of its levels.
 
 use super::csv::Table;
 use super::run::Outcome;
@@ -212,10 +213,14 @@ pub fn survival_series(t: &Table) -> Vec<Series> {
     out
 }
 
+/// Names and levels of the two axes and the `(walked, runs)` counts per cell (see
+/// [`verdict_grid`]).
+pub type VerdictGrid = (String, String, Vec<String>, Vec<String>, Vec<Vec<(usize, usize)>>);
+
 /// The verdict map's data: the first two label columns' names and levels (in first-seen order)
 /// and, per cell `[x][y]`, `(runs that did not fall, runs)`; `None` without two label axes or
 /// a `fell` column.
-pub fn verdict_grid(t: &Table) -> Option<(String, String, Vec<String>, Vec<String>, Vec<Vec<(usize, usize)>>)> {
+pub fn verdict_grid(t: &Table, only: Option<(&str, &str)>) -> Option<VerdictGrid> {
     let seed = t.col("seed")?;
     t.col("fell")?;
     if seed < 4 {
@@ -233,7 +238,7 @@ pub fn verdict_grid(t: &Table) -> Option<(String, String, Vec<String>, Vec<Strin
         }
     }
     let mut cells = vec![vec![(0, 0); ys.len()]; xs.len()];
-    for r in &t.rows {
+    for r in t.rows.iter().filter(|r| only.is_none_or(|(c, v)| t.get(r, c) == v)) {
         let i = xs.iter().position(|x| x == t.get(r, &xn))?;
         let j = ys.iter().position(|y| y == t.get(r, &yn))?;
         let walked = t.get(r, "status") == "ok" && t.get(r, "fell") == "0";
@@ -246,7 +251,8 @@ pub fn verdict_grid(t: &Table) -> Option<(String, String, Vec<String>, Vec<Strin
 /// The verdict map (module doc).
 fn verdict_map<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
-    (xn, yn, xs, ys, cells): &(String, String, Vec<String>, Vec<String>, Vec<Vec<(usize, usize)>>),
+    (xn, yn, xs, ys, cells): &VerdictGrid,
+    title: &str,
     text: bool,
 ) -> Result<()>
 where
@@ -257,7 +263,7 @@ where
     let mut b = ChartBuilder::on(root);
     b.margin(20);
     if text {
-        b.caption(format!("walked (green) / fell (red): {xn} × {yn}"), ("sans-serif", 20)).x_label_area_size(60).y_label_area_size(110);
+        b.caption(title, ("sans-serif", 20)).x_label_area_size(60).y_label_area_size(110);
     }
     let mut chart = b.build_cartesian_2d(0.0..nx, 0.0..ny).map_err(|e| anyhow!("{e}"))?;
     if text {
@@ -350,8 +356,25 @@ pub fn write_plots(dir: &Path, t: &Table, outcomes: &[Outcome], trace_wire: &str
             |r| lines(r, &title, "", "", &series, false, false),
         )?);
     }
-    if let Some(grid) = verdict_grid(t) {
-        files.extend(both(dir, "verdicts", |r| verdict_map(r, &grid, true), |r| verdict_map(r, &grid, false))?);
+    if let Some(grid) = verdict_grid(t, None) {
+        let title = format!("walked (green) / fell (red): {} × {}", grid.0, grid.1);
+        files.extend(both(dir, "verdicts", |r| verdict_map(r, &grid, &title, true), |r| verdict_map(r, &grid, &title, false))?);
+        // One map per level of a third axis.
+        if let (Some(seed), Some(third)) = (t.col("seed"), t.header.get(4)) {
+            let mut levels: Vec<String> = Vec::new();
+            for r in t.rows.iter().filter(|_| seed > 4) {
+                let l = t.get(r, third).to_string();
+                if !levels.contains(&l) {
+                    levels.push(l);
+                }
+            }
+            for l in &levels {
+                let Some(g) = verdict_grid(t, Some((third, l))) else { continue };
+                let title = format!("walked (green) / fell (red) at {third} = {l}");
+                let stem = format!("verdicts_{}", l.chars().map(|c| if c.is_ascii_alphanumeric() { c } else { '_' }).collect::<String>());
+                files.extend(both(dir, &stem, |r| verdict_map(r, &g, &title, true), |r| verdict_map(r, &g, &title, false))?);
+            }
+        }
     }
     // RMSE bars: x = first scenario label column, one bar per variant.
     let first_label = t.header.get(2).filter(|h| *h != "seed").cloned();
