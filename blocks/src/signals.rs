@@ -22,6 +22,39 @@
 //!   section 6.4.4).
 //! - Units are in the field names (`_m`, `_s`, `_rad`, `_n`, `_nm`). Fields that hold time
 //!   derivatives say so in their doc.
+//!
+//! # Frames of the directional signals
+//!
+//! Four frames (thesis 3.2.4; a heading is a yaw about the vertical):
+//!
+//! - `P`, the planning frame above; a simulated scenario turned by the robot's
+//!   `start_yaw_rad` is turned with it, so the controller never sees the world's yaw.
+//! - `H`, the heading frame: `P` turned by the planned upper-body heading
+//!   `ψ = w_d.pos.body_orient_rad.z` (x forward along the heading, y to the left).
+//! - `T`, the step frame: `P` moved to the stance foot and turned by its heading
+//!   ([`PlannedMotion::origin`]); the prediction models and the adaptation work in its planes.
+//! - body: the upper body's (IMU's) own axes.
+//!
+//! | signal | frame |
+//! |---|---|
+//! | [`WalkingCommand`] | velocities, step lengths and rotations relative to the robot (`H`) |
+//! | [`Step`] (in [`StepPlan`], [`WalkingState`]) | relative to the stance foot (`Lx` along its heading, `Ly` to its left) |
+//! | [`TaskSpace`], [`TaskSpaceSample`] (`w_d`, `w_mod`) | `P`: CoG, foot offsets from the CoG, upper-body heading; foot orientations relative to the upper body; inclinations body-frame |
+//! | [`ContactWrench`] (`λ_d`, `λ_mod`) | `P` (moments about `point_m`) |
+//! | `FootWrenches` (`Λ_mod`, the measured `feet`) | `P`-aligned, at the sole reference points |
+//! | [`Pose2`], [`MotionSample`], [`PlannedMotion`] | `P`; `feet_roll`/`feet_pitch` about the foot's own axes |
+//! | inclinations `[φx, φy]` and their rates (IMU, estimators, monitor) | body: leans in the sagittal and lateral plane of the upper body's heading, unchanged by a yaw |
+//! | IMU angular velocity and specific force | body (IMU axes) |
+//! | `InertialStabilization.stab` (`[T_x, T_y, F_z]`) | `H` (turned into `P` before it is added to `λ_d`) |
+//! | `HybridForceControl` offsets (foot z, roll, pitch) | the foot's heading frame |
+//! | footstep modifications `ΔL`, `CogModification` (adaptation) | `T` of their `origin_yaw_rad` |
+//! | `FootholdOffset` | `P` |
+//! | estimated external force (`Ekf`) | `P` |
+//!
+//! Every block that takes or produces directional quantities has a test that turns its whole
+//! input by a yaw and checks that its output turns with it or stays (`blocks/tests/local_yaw.rs`,
+//! the `yaw_invariance` modules of `estimation`, `prediction`, `adaptation`, `global`,
+//! `obstacles`).
 
 use gaitflow_framework::Signal;
 use nalgebra::{SVector, Vector2, Vector3};
