@@ -50,6 +50,30 @@ pub struct FootWrenches {
 gaitflow_framework::impl_signal!(FootWrenches, "gaitflow::FootWrenches");
 
 impl FootWrenches {
+    /// Each foot's wrench turned about the vertical by `yaw_rad[i]` (`R_z(ψ_i)` applied to force
+    /// and moment). Exact at 0 (c = 1, s = 0): the wrenches are then returned bit for bit.
+    pub fn turned(&self, yaw_rad: [f64; 2]) -> FootWrenches {
+        let mut out = *self;
+        for i in 0..2 {
+            let (s, c) = yaw_rad[i].sin_cos();
+            for v in [&mut out.force_n[i], &mut out.torque_nm[i]] {
+                let (x, y) = (v.x, v.y);
+                v.x = c * x - s * y;
+                v.y = s * x + c * y;
+            }
+        }
+        out
+    }
+
+    /// The planned heading of each foot in the planning frame: the upper body's heading plus the
+    /// foot's heading relative to it (`w.pos`); 0 where it is not finite.
+    pub fn planned_headings(w: &crate::signals::TaskSpaceSample) -> [f64; 2] {
+        [0, 1].map(|i| {
+            let psi = w.pos.body_orient_rad.z + w.pos.foot_orient_rad[i].z;
+            if psi.is_finite() { psi } else { 0.0 }
+        })
+    }
+
     /// True if every number is finite.
     pub fn is_finite(&self) -> bool {
         self.force_n.iter().chain(self.torque_nm.iter()).all(|v| v.iter().all(|x| x.is_finite()))

@@ -8,11 +8,17 @@
 //! foot rotation (`sensor_rpy_rad`, roll-pitch-yaw) and `r` the position of the sensor origin
 //! relative to the sole reference point in foot axes (`sensor_offset_m`). The foot is taken
 //! as aligned with the planning frame (flat foot): the foot's own rotation is not applied,
-//! which is what the simulated robot's wrench outputs are (world-aligned) only while the foot
-//! is flat. A non-finite reading is not passed on: the last good wrenches are held and
-//! `fault` is raised for that tick.
+//! which is what the simulated robot's wrench outputs are (aligned with the planning frame)
+//! only while the foot is flat. The foot's heading is applied when the optional input `w_d` is
+//! wired: the foot-frame wrenches are turned by each foot's planned heading in the planning
+//! frame (`w_d`'s upper-body heading plus the foot's relative heading), so that `feet` is in the
+//! planning frame whichever way the robot faces; unwired, the heading is 0 (a robot that only
+//! walks straight ahead). A non-finite reading is not passed on: the last good wrenches are held
+//! and `fault` is raised for that tick.
 //!
-//! Ports: input `wrench` (`[f64; 12]`, required); outputs `feet` (`gaitflow::FootWrenches`),
+//! Ports: input `wrench` (`[f64; 12]`, required), `w_d` (`gaitflow::TaskSpaceSample`,
+//! optional: the planned foot headings); outputs `feet` (`gaitflow::FootWrenches`,
+//! planning frame),
 //! `fault` (bool). Params: `sensor_offset_m` (`[[x, y, z]; 2]` `[right, left]`, default 0),
 //! `sensor_rpy_rad` (`[[r, p, y]; 2]`, default 0).
 
@@ -64,6 +70,7 @@ pub struct FootWrenchesFromArray {
     t: WrenchTransform,
     last: FootWrenches,
     wrench: In<[f64; 12]>,
+    w_d: In<crate::signals::TaskSpaceSample>,
     o_feet: Out<FootWrenches>,
     o_fault: Out<bool>,
 }
@@ -81,6 +88,7 @@ impl BlockKind for FootWrenchesFromArray {
             t: WrenchTransform::new(&p),
             last: FootWrenches::default(),
             wrench: b.input("wrench", "[right Fx Fy Fz Tx Ty Tz, left …], sensor axes, N and N·m"),
+            w_d: b.input_or("w_d", Default::default(), "planned task space: the feet's headings (default heading 0)"),
             o_feet: b.output("feet", "foot wrenches about the sole reference points [right, left]"),
             o_fault: b.output("fault", "a reading was not finite: the last good wrenches are held"),
         })
@@ -92,7 +100,7 @@ impl Block for FootWrenchesFromArray {
         let w = *cx.get(&self.wrench);
         let ok = match self.t.apply(&w) {
             Some(f) => {
-                self.last = f;
+                self.last = f.turned(FootWrenches::planned_headings(cx.get(&self.w_d)));
                 true
             }
             None => false,

@@ -7,7 +7,12 @@
 //! `sensor_rpy_rad` turns the decoded array back into the same wrenches (up to the CAN
 //! quantisation).
 //!
-//! Ports: input `feet` (`gaitflow::FootWrenches`, required); output `wrench` (`[f64; 12]`).
+//! The wrenches come in the planning frame (the simulated robot's `feet`); the foot boards
+//! measure in their feet's axes, so with the optional input `w_d` wired each foot's wrench is
+//! turned back by its planned heading (the inverse of `FootWrenchesFromArray` with `w_d`).
+//!
+//! Ports: input `feet` (`gaitflow::FootWrenches`, required), `w_d`
+//! (`gaitflow::TaskSpaceSample`, optional, default heading 0); output `wrench` (`[f64; 12]`).
 //! Params: none. Non-finite values are passed on unchanged (the gateway refuses to send them and
 //! raises its fault).
 
@@ -34,6 +39,7 @@ pub struct WrenchToArrayParams {}
 /// The block (module doc).
 pub struct FootWrenchesToArray {
     feet: In<FootWrenches>,
+    w_d: In<crate::signals::TaskSpaceSample>,
     o_wrench: Out<[f64; 12]>,
 }
 
@@ -44,7 +50,8 @@ impl BlockKind for FootWrenchesToArray {
 
     fn build(_: WrenchToArrayParams, b: &mut Build<'_>) -> Result<Self, String> {
         Ok(FootWrenchesToArray {
-            feet: b.input("feet", "foot wrenches about the sole reference points [right, left]"),
+            feet: b.input("feet", "foot wrenches about the sole reference points [right, left], planning frame"),
+            w_d: b.input_or("w_d", Default::default(), "planned task space: the feet's headings (default heading 0)"),
             o_wrench: b.output("wrench", "[right Fx Fy Fz Tx Ty Tz, left …], N and N·m"),
         })
     }
@@ -52,7 +59,8 @@ impl BlockKind for FootWrenchesToArray {
 
 impl Block for FootWrenchesToArray {
     fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
-        let a = wrenches_to_array(cx.get(&self.feet));
+        let h = FootWrenches::planned_headings(cx.get(&self.w_d));
+        let a = wrenches_to_array(&cx.get(&self.feet).turned([-h[0], -h[1]]));
         cx.set(&self.o_wrench, a);
         Ok(())
     }
@@ -75,5 +83,17 @@ mod tests {
         assert_eq!(a[11], -9.0);
         let back = WrenchTransform::new(&WrenchArrayParams::default()).apply(&a).unwrap();
         assert_eq!(back, w);
+        // Turned by the feet's headings and back: the planning-frame wrenches again, for every
+        // heading (a foot facing +y measures a +x force as its −y force).
+        for psi in [0.0, std::f64::consts::FRAC_PI_2, std::f64::consts::PI, -std::f64::consts::FRAC_PI_2, 3.0] {
+            let foot_frame = w.turned([-psi, -(psi + 0.1)]);
+            let planning = foot_frame.turned([psi, psi + 0.1]);
+            for i in 0..2 {
+                assert!((planning.force_n[i] - w.force_n[i]).norm() < 1e-12 && (planning.torque_nm[i] - w.torque_nm[i]).norm() < 1e-12);
+            }
+        }
+        let fy =
+            FootWrenches { force_n: [Vector3::new(10.0, 0.0, 0.0); 2], ..Default::default() }.turned([-std::f64::consts::FRAC_PI_2; 2]);
+        assert!((fy.force_n[0].y + 10.0).abs() < 1e-12 && fy.force_n[0].x.abs() < 1e-12);
     }
 }
