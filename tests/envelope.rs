@@ -197,3 +197,38 @@ fn walks_up_known_inclines_of_3_to_7_degrees() {
         assert_eq!(last_phase(&v), "Standing", "{angle} rad: did not come to a stop on the slope:\n{}", v.summary);
     }
 }
+
+/// The terrain of slope_down.ron for a descent of `angle` rad: a plateau 4.5 m·tan(angle) high
+/// up to x = 0.5 m, 4.5 m of slope, the flat floor; as the robot's terrain (`offset` 0) and as
+/// the pattern generator's (`offset` = −plateau height: the planning frame starts on the plateau).
+fn descent(angle: f64, offset: f64) -> String {
+    let h = 4.5 * angle.tan();
+    let row: Vec<String> = (0..31)
+        .map(|i| {
+            let x = -3.0 + 0.5 * i as f64;
+            let z = if x <= 0.5 { h } else { (h - (x - 0.5) * angle.tan()).max(0.0) };
+            format!("{}", z + offset)
+        })
+        .collect();
+    let heights = vec![row.join(", "); 13].join(", ");
+    format!("[HeightField((origin: (-3.0, -3.0), cell_m: 0.5, nx: 31, ny: 13, heights: [{heights}]))]")
+}
+
+#[test]
+fn walks_down_known_descents_of_3_to_8_degrees() {
+    // slope_down.ron's descent at 0.06, 0.0873 and 0.15 rad, known to the pattern generator.
+    // Measured max |φ|: 0.0077 (0.06 rad), 0.0105 (0.0873), 0.0244 (0.15); 7.60 m each; 0.18
+    // rad falls. Before each foothold's tilt was set on level ground as well, the feet kept the
+    // slope's pitch on the flat after the descent and the robot fell there.
+    for angle in [0.06, 0.0873, 0.15] {
+        let h = 4.5 * f64::tan(angle);
+        let sets = [
+            format!("blocks.robot.params.terrain={}", descent(angle, 0.0)),
+            format!("blocks.pattern.params.known_terrain={}", descent(angle, -h)),
+        ];
+        let v = run_recording("slope_down.ron", &sets, 20.0, &["fsm.state"]);
+        upright(&v, 0.04);
+        assert!(v.distance_m[0] > 7.0, "{angle} rad: walked only {:.2} m:\n{}", v.distance_m[0], v.summary);
+        assert_eq!(last_phase(&v), "Standing", "{angle} rad: did not come to a stop after the descent:\n{}", v.summary);
+    }
+}

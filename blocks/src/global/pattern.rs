@@ -374,9 +374,9 @@ impl Timeline {
 /// so on a kink (a slope meeting the flat) the sole bridges it instead of sinking a corner into
 /// the ground. Returns the height of the sole centre and the foot's `(roll, pitch)` for the
 /// plane's normal `n ∝ (−s_x, −s_y, 1)` (`roll = −asin n_y`, `pitch = atan2(n_x, n_z)`: a
-/// slope rising along the heading gives `pitch = −α`, toes up); no tilt on level ground, so flat
-/// terrain plans exactly as without it.
-fn sole_on_terrain(terrain: &Terrain, at: &Pose2, sole: &Sole) -> (f64, Option<(f64, f64)>) {
+/// slope rising along the heading gives `pitch = −α`, toes up; exactly `(0, 0)` on level
+/// ground, where the foot lands level again after a slope).
+fn sole_on_terrain(terrain: &Terrain, at: &Pose2, sole: &Sole) -> (f64, (f64, f64)) {
     let (a, b) = (0.5 * sole.length_m, 0.5 * sole.width_m);
     let (s, c) = at.yaw_rad.sin_cos();
     let corners = [(a, b), (a, -b), (-a, b), (-a, -b)];
@@ -385,10 +385,10 @@ fn sole_on_terrain(terrain: &Terrain, at: &Pose2, sole: &Sole) -> (f64, Option<(
     let sy = ((z[0] + z[2]) - (z[1] + z[3])) / (4.0 * b);
     let h = corners.iter().zip(&z).map(|((x, y), zk)| zk - sx * x - sy * y).fold(f64::NEG_INFINITY, f64::max);
     if sx == 0.0 && sy == 0.0 {
-        return (h, None);
+        return (h, (0.0, 0.0));
     }
     let n = Vector3::new(-sx, -sy, 1.0).normalize();
-    (h, Some((-n.y.clamp(-1.0, 1.0).asin(), n.x.atan2(n.z))))
+    (h, (-n.y.clamp(-1.0, 1.0).asin(), n.x.atan2(n.z)))
 }
 
 fn sin2_bump(t: f64, (a, b): (f64, f64)) -> f64 {
@@ -543,7 +543,7 @@ impl PatternGenerator {
                     let (z_target, tilt) = match &self.known {
                         Some(terrain) => {
                             let (h, tilt) = sole_on_terrain(terrain, &target, &self.p.sole());
-                            (h + step.height_z_m, tilt)
+                            (h + step.height_z_m, Some(tilt))
                         }
                         None => (st_z + step.height_z_m, None),
                     };
@@ -1278,12 +1278,12 @@ mod known_terrain {
         };
         // Facing up the slope: toes up by α, no roll, the centre on the surface.
         let (h, tilt) = sole_on_terrain(&t, &Pose2 { x_m: 1.5, y_m: 0.2, yaw_rad: 0.0 }, &sole());
-        let (roll, pitch) = tilt.expect("tilted");
+        let (roll, pitch) = tilt;
         assert!((h - a.tan()).abs() < 1e-12 && roll.abs() < 1e-12 && (pitch + a).abs() < 1e-12, "{h} {roll} {pitch}");
         // Facing along the contour (+y): the slope rises to the foot's right (its −y side), a
         // roll of −α about the foot's x axis.
         let (h, tilt) = sole_on_terrain(&t, &Pose2 { x_m: 1.5, y_m: 0.2, yaw_rad: std::f64::consts::FRAC_PI_2 }, &sole());
-        let (roll, pitch) = tilt.expect("tilted");
+        let (roll, pitch) = tilt;
         assert!((h - a.tan()).abs() < 1e-12 && (roll + a).abs() < 1e-12 && pitch.abs() < 1e-12, "{h} {roll} {pitch}");
     }
 
@@ -1291,7 +1291,7 @@ mod known_terrain {
     fn a_sole_bridges_a_kink_and_stays_level_on_flat_ground() {
         // Flat ground: exactly as without terrain.
         let flat = Terrain::flat();
-        assert_eq!(sole_on_terrain(&flat, &Pose2 { x_m: 0.3, y_m: -0.1, yaw_rad: 0.4 }, &sole()), (0.0, None));
+        assert_eq!(sole_on_terrain(&flat, &Pose2 { x_m: 0.3, y_m: -0.1, yaw_rad: 0.4 }, &sole()), (0.0, (0.0, 0.0)));
         // A slope down to the flat floor, the sole centred on the kink at x = 1: no corner
         // below the terrain, the heel corners on it.
         let s = 0.1_f64;
@@ -1301,7 +1301,7 @@ mod known_terrain {
         let t = Terrain { features: vec![TerrainFeature::HeightField(hf)], yaw_rad: 0.0 };
         let at = Pose2 { x_m: 1.0, y_m: 0.0, yaw_rad: 0.0 };
         let (h, tilt) = sole_on_terrain(&t, &at, &sole());
-        let (_, pitch) = tilt.expect("tilted");
+        let (_, pitch) = tilt;
         // Heel at x = 0.88 (terrain 0.012), toe at 1.12 (0): the fitted plane through them.
         assert!((pitch - (0.012f64 / 0.24).atan()).abs() < 1e-9, "pitch {pitch}");
         assert!((h - 0.006).abs() < 1e-9, "centre height {h}");
