@@ -207,9 +207,9 @@ fn window_max(t: &[f64], x: &[f64], t0: f64, t1: f64) -> f64 {
 /// The EKF (thesis section 5.2, "Ext.") and the EKF with model-error compensation (5.3,
 /// "Ext.Model") in the closed loop of `push_in_place.ron` (estimator_ekf*.ron), against the
 /// Butterworth low-pass of the same scenario. Thesis claims: Fig. 5.8 — the EKF's φ̇x has a
-/// lower RMSE against the truth and less lag than the 10 Hz Butterworth; Fig. 5.10 — the
-/// estimated f_ext,x rises during the push (70 N peak, 10 N s, from behind at 5.8 s) and
-/// returns towards zero after it.
+/// lower RMSE against the truth and less lag than the 10 Hz Butterworth; section 5.2 / Fig.
+/// 5.10 — the estimated f_ext,x is near zero undisturbed, follows the push (70 N peak, 10 N s,
+/// from behind at 5.8 s; its impulse within 30 %) and returns to zero after it.
 #[test]
 fn ekf_in_closed_loop_rmse_lag_and_external_force() {
     let windows = [("1-12 s", 1.0, 12.0), ("push 5.8-7.3 s", 5.8, 7.3)];
@@ -264,9 +264,24 @@ fn ekf_in_closed_loop_rmse_lag_and_external_force() {
                     println!("{kind:<13} L̇_G of the planned motion: RMS x {:.2}, y {:.2} N·m", rms(&ld[0]), rms(&ld[1]));
                 }
             }
-            // Fig. 5.10: f̂ rises during the push (well outside its pre-push spread) and returns.
+            // Section 5.2 / Fig. 5.10: f̂ is near zero while walking undisturbed, rises during
+            // the push (well outside its pre-push spread), follows it with some delay and
+            // returns. Measured (estimator_ekf.ron, sole model and encoder foot angles): before
+            // +0.6 N, after −0.0 N; impulse of f̂ − before over 5.8-6.6 s (the 0.224 s push
+            // and the filter's lag) 10.8 N s (Ekf; EkfMec 10.7) for the recorded 10.0 N s; with the
+            // chapter-4 foot and commanded foot angles f̂ sat at −20 N before and after.
+            let push_impulse: f64 = r.t.iter().zip(&r.push[0]).filter(|(t, _)| **t >= 5.8 && **t < 6.6).map(|(_, f)| f * 1e-3).sum();
+            let est_impulse: f64 =
+                r.t.iter().zip(&f[0]).filter(|(t, _)| **t >= 5.8 && **t < 6.6).map(|(_, f)| (f - before) * 1e-3).sum();
+            println!(
+                "{kind:<13} impulse 5.8-6.6 s: push {push_impulse:.2} N s, f̂_x − before {est_impulse:.2} N s ({:+.0} %)",
+                100.0 * (est_impulse / push_impulse - 1.0)
+            );
+            assert!((push_impulse - 10.0).abs() < 0.1, "{kind}: the recorded push is {push_impulse} N s, not 10 N s");
+            assert!(before.abs() < 3.0, "{kind}: f̂_x = {before:+.2} N while walking undisturbed (4.8-5.8 s)");
+            assert!(after.abs() < 3.0, "{kind}: f̂_x = {after:+.2} N after the push (7.5-9 s)");
             assert!(peak - before > 3.0 * sd.max(1.0), "{kind}: f̂_x does not rise during the push");
-            assert!((after - before).abs() < 0.5 * (peak - before), "{kind}: f̂_x does not return after the push");
+            assert!((est_impulse / push_impulse - 1.0).abs() < 0.3, "{kind}: estimated impulse {est_impulse:.2} N s for a {push_impulse:.2} N s push");
         }
     }
     let get = |k: &str| res.iter().find(|(kk, w, ..)| *kk == k && *w == "1-12 s").unwrap();

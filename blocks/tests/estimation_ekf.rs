@@ -31,11 +31,12 @@ fn standing() -> TaskSpaceSample {
 
 fn model(plane: Plane) -> EkfModel {
     let p = EkfParams::default();
-    let mp = match plane {
-        Plane::Sagittal => p.sagittal,
-        Plane::Lateral => p.lateral,
+    let (mp, offset) = match plane {
+        Plane::Sagittal => (p.sagittal, p.sole_offset_m[0]),
+        Plane::Lateral => (p.lateral, p.sole_offset_m[1]),
     };
-    EkfModel::new(mp, p.contact_smoothing_m, p.force_smoothing_n).unwrap()
+    // The filter's own model: the same sole (contacts, centre) as EkfFilter builds.
+    EkfModel::new(mp, p.contact_smoothing_m, p.force_smoothing_n).unwrap().with_sole_offset(offset).unwrap()
 }
 
 /// A deterministic normal-ish generator (sum of 12 uniforms − 6).
@@ -138,6 +139,25 @@ fn model_equals_the_chapter_4_full_model_with_closed_contacts() {
     assert!(worst < 1e-6, "EKF model deviates from (4.14): {worst:e}");
 }
 
+/// The standing model at rest: `(z, φ)` with `z̈ = φ̈ = 0`, `f_ext = 0`, by Newton's method.
+/// The sole's centre lies ahead of the foot reference point (the filter's foot model), so
+/// with the CoG above the reference points the model settles leaning onto its heels by a
+/// fraction of a mrad, not at `φ = 0`.
+fn standing_equilibrium(m: &EkfModel, u: &AxisInput) -> Vector5<f64> {
+    let mut x = Vector5::new(m.equilibrium_z(u, 0.0).unwrap(), 0.0, 0.0, 0.0, 0.0);
+    for _ in 0..50 {
+        let (f, j) = m.derivative_and_jacobian(u, &x);
+        let jj = nalgebra::Matrix2::new(j[(2, 0)], j[(2, 1)], j[(3, 0)], j[(3, 1)]);
+        let d = jj.try_inverse().expect("regular contact Jacobian") * Vector2::new(f[2], f[3]);
+        x[0] -= d[0];
+        x[1] -= d[1];
+        if d.norm() < 1e-15 {
+            break;
+        }
+    }
+    x
+}
+
 #[test]
 fn observability_rank_condition_5_23() {
     // Thesis 5.2.3: for q = q̇ = 0 and a static w_mod, standing on both feet, (5.23) holds for
@@ -145,10 +165,16 @@ fn observability_rank_condition_5_23() {
     for plane in [Plane::Sagittal, Plane::Lateral] {
         let m = model(plane);
         let u = AxisInput::from_task_space(&standing(), plane, &m.p).unwrap();
-        let z = m.equilibrium_z(&u, 0.0).unwrap();
-        let x = Vector5::new(z, 0.0, 0.0, 0.0, 0.0);
+        let x = standing_equilibrium(&m, &u);
+        let z = x[0];
         let full = observability_matrix(&m, &u, &x, &MEASUREMENT_5_16, 1e-9).unwrap();
-        let incl = observability_matrix(&m, &u, &x, &INCLINATION_ONLY, 1e-9).unwrap();
+        // The thesis's negative case is the chapter-4 foot, symmetric about its reference
+        // point (equilibrium at φ = 0). With the filter's sole, centred ahead of the
+        // reference point, z moves the centre of pressure's lever, so y = [φ, φ̇, φ̈] becomes
+        // weakly observable (smallest singular value ≈ 4e-6 of the largest, sagittal).
+        let sym = model(plane).with_sole_offset(0.0).unwrap();
+        let x_sym = Vector5::new(sym.equilibrium_z(&u, 0.0).unwrap(), 0.0, 0.0, 0.0, 0.0);
+        let incl = observability_matrix(&sym, &u, &x_sym, &INCLINATION_ONLY, 1e-9).unwrap();
         let tol = 1e-9;
         println!(
             "{plane:?}: z_eq = {z:.6e} m; y = [z, φ, ż, φ̇]: rank {} (σ = {:.3e}); y = [φ, φ̇, φ̈]: rank {} (σ = {:.3e})",

@@ -27,6 +27,38 @@
 //! SI units: `Q_f = diag(1e−3, 1e−4, 2e−2, 5e−4, 10)` (m², rad², m²/s², rad²/s², N²),
 //! `R_f = diag(1e−2, 5e−4, 5e−2, 0.25)` (m², rad², m²/s², rad²/s²).
 //!
+//! Foot model: the two contacts per foot and plane (heel/toe, resp. outer/inner edge) stand
+//! for the whole sole of the robot. The simulated robot's sole (graphs/robots/lola.urdf) has
+//! three rows of two points of `k_c = 1.5e5 N/m` at `x = −0.08, 0.09, 0.16 m` (heel, ball,
+//! toe) and `y = ±0.055 m` from the foot reference point; the equivalent pair of contacts has
+//! the same vertical stiffness (`k = 3 k_c = 4.5e5 N/m`, `d = 3 d_c = 3000 N s/m` each), the
+//! same centre (`sole_offset_m = [0.17/3, 0] m`) and the same rotational stiffness (`2 k
+//! (l/2)² = 2 k_c Σ (x_i − x̄)²`: `l = 0.2016 m` sagittal, `l = 0.11 m` lateral). Why it
+//! matters: carrying the robot over its ankles, the real sole tilts toe-up by ≈ 2.5 mrad (its
+//! centre is 0.057 m ahead of the ankle); the chapter-4 foot (`l = 0.24 m` centred on the
+//! reference point, `k_c` per contact) read that tilt as a centre of pressure ≈ 4 cm behind
+//! the CoG, a ≈ 20 N·m moment, and `f̂_x` sat at ≈ −20 N while walking undisturbed
+//! (push_in_place, estimator_ekf.ron: −20.3 N before a 70 N push, −0.0 N at its peak,
+//! −20.7 N after it).
+//!
+//! The tilt itself must be the real one. `w_mod` carries the *commanded* foot orientation;
+//! the joint servos (stiffness `D_v G_p = 1e5 N·m/rad` per joint in the simulator) deflect
+//! under the legs' load, the knee by ≈ 0.6 mrad standing, so the real sole is tilted ≈ 0.5
+//! mrad less than commanded — which the sole's rotational stiffness (≈ 9e3 N·m/rad per foot)
+//! reads as a ≈ 9 N·m moment, and after a push, when the stabilisation loads the ankles, as a
+//! spurious force that outlasts the push. With the param `urdf` (the robot model), the block
+//! takes the feet's roll and pitch relative to the upper body from the joint encoders instead
+//! (forward kinematics of `θ / i`, gear ratios of Table 3.1, the input `theta`); the foot
+//! angle rates stay those of `w_mod`. Measured, push_in_place with estimator_ekf.ron, f̂_x
+//! before the 70 N push (4.8–5.8 s): −20.3 N with the chapter-4 foot and commanded angles;
+//! −9.0 N with the sole model and commanded angles (−4.4 N and −2.1 N with 2× and 4× the
+//! servo stiffness: the rest is the servos' compliance); +0.6 N with the sole model and
+//! encoder angles (estimator_ekf.ron sets `urdf`), and ∫(f̂_x − f̂_x,before) dt over
+//! 5.8–6.6 s = 10.8 N s for the 10 N s push (seeds 1, 2, 5, 7: 10.8–12.0 N s). What remains
+//! undisturbed is the IMU's inclination bias, which no model separates from a constant force
+//! (seeds 2, 5: −2.8 N, −4.2 N; seed 5 without the bias −0.6 N). tests/estimation.rs asserts
+//! it. push_in_place_full.ron keeps the commanded angles (no `urdf`).
+//!
 //! Input timing: `u_{k−1}` of (5.8) is the `w_mod` of the previous tick. The local control
 //! computes `w_mod` after the estimator within a tick, so the graphs feed it through a
 //! `TaskSpaceDelay` (one tick), which is exactly `u_{k−1}`.
@@ -69,8 +101,11 @@
 //! the cost (5.6)), `active` (bool, the EKF estimate is the output).
 //! Params: `q_f` ((1e-3, 1e-4, 2e-2, 5e-4, 10), thesis (5.19)), `r_f` ((1e-2, 5e-4, 5e-2,
 //! 0.25), thesis (5.19)), `sagittal`, `lateral` (`ModelParams`, default
-//! `ModelParams::for_plane`; the control gains in them are unused: no feedback control),
-//! `contact_smoothing_m` (5e-5), `force_smoothing_n` (2.0), `model_error_compensation`
+//! `ModelParams::for_plane` with the foot model above; the control gains in them are unused:
+//! no feedback control), `sole_offset_m` ([0.0567, 0.0], foot model above),
+//! `urdf` (None: the foot angles of `w_mod`; `Some(file)`, relative to the graph's folder:
+//! measured foot angles, see "Foot model"), `contact_smoothing_m` (5e-5),
+//! `force_smoothing_n` (2.0), `model_error_compensation`
 //! (false), `initial_force_variance_n2` (100), `max_trace` (1e5), `innovation_gate` (100),
 //! `max_rejected_steps` (10), `stale_steps` (50), `settle_steps` (50), `fallback_cutoff_hz`
 //! (10, thesis 5.5.2) — estimates unless marked thesis.
@@ -78,6 +113,9 @@
 use super::butterworth::RateLowPass;
 use super::ekf_model::{AxisInput, EkfModel};
 use super::{all_positive, aux_inputs, finite2, positive};
+use crate::local::JointVector;
+use crate::local::ik::gear_ratio;
+use crate::model::{Configuration, FrameId, Kinematics, Model};
 use crate::prediction::{ModelParams, Plane};
 use crate::signals::TaskSpaceSample;
 use gaitflow_framework::prelude::*;
@@ -93,6 +131,12 @@ pub struct EkfParams {
     pub r_f: [f64; 4],
     pub sagittal: ModelParams,
     pub lateral: ModelParams,
+    /// Centre of a foot's two contacts ahead of its reference point, `[sagittal, lateral]`, m
+    /// (module doc, "Foot model").
+    pub sole_offset_m: [f64; 2],
+    /// Robot model (URDF, relative to the graph's folder) for the measured foot angles; None:
+    /// the commanded ones of `w_mod` (module doc, "Foot model").
+    pub urdf: Option<String>,
     /// `ε_z` of the regularised contact, m.
     pub contact_smoothing_m: f64,
     /// `ε_F` of the regularised contact, N.
@@ -114,13 +158,29 @@ pub struct EkfParams {
     pub fallback_cutoff_hz: f64,
 }
 
+/// Rows of the robot's sole along the foot (heel, ball, toe), m from the reference point
+/// (graphs/robots/lola.urdf; two points of `k_c` per row).
+const SOLE_ROWS_M: [f64; 3] = [-0.08, 0.09, 0.16];
+/// Centre of the sole rows, m (module doc, "Foot model").
+const SOLE_OFFSET_M: f64 = (SOLE_ROWS_M[0] + SOLE_ROWS_M[1] + SOLE_ROWS_M[2]) / 3.0;
+/// `l` of the contact pair with the sole's rotational stiffness: `3 k_c · 2 (l/2)² = 2 k_c Σ (x_i − x̄)²`.
+const SOLE_LENGTH_M: f64 = 0.2016;
+
+/// `ModelParams::for_plane` with each of the two contacts standing for three sole points.
+fn sole_contacts(plane: Plane) -> ModelParams {
+    let p = ModelParams::for_plane(plane);
+    ModelParams { contact_stiffness_n_per_m: 3.0 * p.contact_stiffness_n_per_m, contact_damping_ns_per_m: 3.0 * p.contact_damping_ns_per_m, ..p }
+}
+
 impl Default for EkfParams {
     fn default() -> Self {
         EkfParams {
             q_f: [1e-3, 1e-4, 2e-2, 5e-4, 10.0],
             r_f: [1e-2, 5e-4, 5e-2, 0.25],
-            sagittal: ModelParams::for_plane(Plane::Sagittal),
-            lateral: ModelParams::for_plane(Plane::Lateral),
+            sagittal: ModelParams { foot_length_m: SOLE_LENGTH_M, ..sole_contacts(Plane::Sagittal) },
+            lateral: sole_contacts(Plane::Lateral),
+            sole_offset_m: [SOLE_OFFSET_M, 0.0],
+            urdf: None,
             contact_smoothing_m: 5e-5,
             force_smoothing_n: 2.0,
             model_error_compensation: false,
@@ -297,8 +357,8 @@ impl EkfFilter {
             return Err(format!("expected a period > 0, found {dt} s"));
         }
         let models = [
-            EkfModel::new(p.sagittal.clone(), p.contact_smoothing_m, p.force_smoothing_n)?,
-            EkfModel::new(p.lateral.clone(), p.contact_smoothing_m, p.force_smoothing_n)?,
+            EkfModel::new(p.sagittal.clone(), p.contact_smoothing_m, p.force_smoothing_n)?.with_sole_offset(p.sole_offset_m[0])?,
+            EkfModel::new(p.lateral.clone(), p.contact_smoothing_m, p.force_smoothing_n)?.with_sole_offset(p.sole_offset_m[1])?,
         ];
         Ok(EkfFilter {
             fallback: RateLowPass::new(p.fallback_cutoff_hz, 1.0 / dt)?,
@@ -455,12 +515,65 @@ impl EkfFilter {
     }
 }
 
+/// The feet's orientation relative to the upper body from the joint encoders (module doc,
+/// "Foot model"): forward kinematics of `q = θ / i` with the upper body at the origin.
+#[derive(Debug, Clone)]
+pub struct MeasuredFeet {
+    model: Model,
+    kin: Kinematics,
+    q: Configuration,
+    gear: JointVector,
+    soles: [FrameId; 2],
+}
+
+impl MeasuredFeet {
+    /// For a 24-joint LOLA model with `r_sole`/`l_sole` frames.
+    pub fn new(model: Model) -> Result<Self, String> {
+        if model.n_joints() != 24 {
+            return Err(format!("measured foot angles need the 24-joint LOLA model, found {} joints", model.n_joints()));
+        }
+        let soles = [model.frame_id("r_sole").map_err(|e| e.to_string())?, model.frame_id("l_sole").map_err(|e| e.to_string())?];
+        let mut gear = JointVector::zeros();
+        for (k, j) in model.joints().iter().enumerate() {
+            gear[k] = gear_ratio(&j.name);
+        }
+        Ok(MeasuredFeet { kin: Kinematics::new(&model), q: Configuration::zero(&model), gear, soles, model })
+    }
+
+    /// `w` with the roll and pitch of both feet relative to the upper body (the Euler angles
+    /// of `foot_orient_rad`) from the motor angles `theta`; `w` itself if `theta` or the
+    /// result is not finite.
+    pub fn apply(&mut self, theta: &JointVector, w: &TaskSpaceSample) -> TaskSpaceSample {
+        if !w.valid || !theta.iter().all(|x| x.is_finite()) {
+            return *w;
+        }
+        for k in 0..24 {
+            self.q.joints[k] = theta[k] / self.gear[k];
+        }
+        if self.kin.update_bodies(&self.model, &self.q).is_err() {
+            return *w;
+        }
+        let mut out = *w;
+        for (i, s) in self.soles.iter().enumerate() {
+            let Ok(pose) = self.kin.compute_frame_pose(&self.model, *s) else { return *w };
+            let (roll, pitch, _) = pose.rotation.euler_angles();
+            if !(roll.is_finite() && pitch.is_finite()) {
+                return *w;
+            }
+            out.pos.foot_orient_rad[i].x = roll;
+            out.pos.foot_orient_rad[i].y = pitch;
+        }
+        out
+    }
+}
+
 /// Block adapter of [`EkfFilter`].
 pub struct Ekf {
     kf: EkfFilter,
+    feet_from_encoders: Option<MeasuredFeet>,
     incl: In<Vector2<f64>>,
     rate: In<Vector2<f64>>,
-    _aux: super::AuxInputs,
+    aux: super::AuxInputs,
     acc: In<Vector3<f64>>,
     w_mod: In<TaskSpaceSample>,
     model_error: In<Vector2<f64>>,
@@ -482,11 +595,20 @@ impl BlockKind for Ekf {
     fn build(p: EkfParams, b: &mut Build<'_>) -> Result<Self, String> {
         let dt = b.require_period()?;
         let g = p.sagittal.gravity_m_per_s2;
+        let feet_from_encoders = match &p.urdf {
+            None => None,
+            Some(f) => {
+                let path = b.path(f);
+                let model = Model::from_urdf_file(&path).map_err(|e| format!("urdf `{}`: {e}", path.display()))?;
+                Some(MeasuredFeet::new(model)?)
+            }
+        };
         Ok(Ekf {
             kf: EkfFilter::new(p, dt)?,
+            feet_from_encoders,
             incl: b.input("inclination_rad", "IMU inclination [φx, φy], rad"),
             rate: b.input("inclination_rate_rad_per_s", "IMU inclination rate [φ̇x, φ̇y], rad/s"),
-            _aux: aux_inputs(b),
+            aux: aux_inputs(b),
             acc: b.input_or(
                 "acceleration_m_per_s2",
                 Vector3::new(0.0, 0.0, g),
@@ -516,11 +638,15 @@ impl BlockKind for Ekf {
 
 impl Block for Ekf {
     fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
+        let w_mod = match &mut self.feet_from_encoders {
+            Some(f) => f.apply(cx.get(&self.aux.1), cx.get(&self.w_mod)),
+            None => *cx.get(&self.w_mod),
+        };
         let e = self.kf.step(&EkfMeasurement {
             inclination_rad: cx.get(&self.incl),
             inclination_rate_rad_per_s: cx.get(&self.rate),
             acceleration_m_per_s2: cx.get(&self.acc),
-            w_mod: cx.get(&self.w_mod),
+            w_mod: &w_mod,
             model_error_nm: cx.get(&self.model_error),
         });
         cx.set(&self.o_incl, e.inclination_rad);

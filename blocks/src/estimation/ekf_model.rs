@@ -36,6 +36,15 @@
 //! `ε → 0`, and is exactly zero far from the ground. Defaults `ε_z = 0.05 mm` (the static
 //! compression is ≈ 1 mm), `ε_F = 2 N` (estimates).
 //!
+//! Foot geometry: the two contacts of a foot sit at `u = c ∓ l/2` along the foot's axis from
+//! its reference point (`c` = [`EkfModel::sole_offset_m`]; the vertical offset of a point at
+//! `u` is `−u sin(α + φ)`, so `Δz_i` of (4.10) gains `−c sin(α_k + φ)`, its rate
+//! `−c cos(α_k + φ)(φ̇ + α̇_k)`, its lever `∂Δz_i/∂φ` gains `−c cos(α_k + φ)`). The two
+//! contacts stand for the whole sole: with the sole's centre, vertical and rotational
+//! stiffness right, a foot tilt `α + φ` gives the robot's centre of pressure; with them wrong,
+//! the tilt that the real sole needs to carry the robot reads as a moment that only `f_ext`
+//! can balance (see [`super::ekf`], "Foot model").
+//!
 //! The input of one plane, [`AxisInput`], is built from a `w_mod` sample by
 //! [`AxisInput::from_task_space`]. Frames: `w_mod` is in the planning frame `P`; the two
 //! planes are the sagittal and lateral planes of the heading frame `H` (`P` rotated about `z`
@@ -329,6 +338,9 @@ impl AxisInput {
 #[derive(Clone, Debug)]
 pub struct EkfModel {
     pub p: ModelParams,
+    /// Centre of the two contacts ahead of the foot reference point along the foot's axis,
+    /// m (module doc, "Foot geometry"); 0 puts them at `±l/2` about it, as (4.10).
+    pub sole_offset_m: f64,
     /// `ε_z` of the contact regularisation, m.
     pub contact_smoothing_m: f64,
     /// `ε_F` of the contact regularisation, N.
@@ -352,7 +364,15 @@ impl EkfModel {
                 return Err(format!("{n}: expected a finite value > 0, found {v}"));
             }
         }
-        Ok(EkfModel { p, contact_smoothing_m, force_smoothing_n })
+        Ok(EkfModel { p, sole_offset_m: 0.0, contact_smoothing_m, force_smoothing_n })
+    }
+
+    /// The same model with the contacts centred `offset_m` ahead of the foot reference point.
+    pub fn with_sole_offset(self, offset_m: f64) -> Result<Self, String> {
+        if !offset_m.is_finite() {
+            return Err(format!("sole_offset_m: expected a finite value, found {offset_m}"));
+        }
+        Ok(EkfModel { sole_offset_m: offset_m, ..self })
     }
 
     /// `ẋ_f = f_c(x_f, u)` (module doc), generic over the scalar.
@@ -385,16 +405,19 @@ impl EkfModel {
         let half = 0.5 * p.foot_length_m;
         let (kc, dc) = (p.contact_stiffness_n_per_m, p.contact_damping_ns_per_m);
         let (ez, ef) = (self.contact_smoothing_m, self.force_smoothing_n);
+        let off = self.sole_offset_m;
         let mut lz = T::cst(0.0);
         let mut lphi = T::cst(0.0);
         for (k, ft) in u.feet.iter().enumerate() {
             let (spsi, cpsi) = (phi + u.alpha_rad[k]).sin_cos();
-            let base = z - s * ft.x + c * ft.z - p.ground_height_m;
-            let based = zd - s * ft.xd - c * phid * ft.x + c * ft.zd - s * phid * ft.z;
-            let dbase = -(c * ft.x) - s * ft.z;
+            let psid = phid + u.alpha_rate_rad_per_s[k];
+            // The sole centre `off` ahead of the reference point along the foot (module doc).
+            let base = z - s * ft.x + c * ft.z - p.ground_height_m - spsi * off;
+            let based = zd - s * ft.xd - c * phid * ft.x + c * ft.zd - s * phid * ft.z - cpsi * psid * off;
+            let dbase = -(c * ft.x) - s * ft.z - cpsi * off;
             for sigma in [-1.0, 1.0] {
                 let dz = base + spsi * (sigma * half);
-                let dzd = based + cpsi * (phid + u.alpha_rate_rad_per_s[k]) * (sigma * half);
+                let dzd = based + cpsi * psid * (sigma * half);
                 let pen = -dz;
                 let fz = (pen.softplus(ez) * kc - dzd * pen.logistic(ez) * dc).softplus(ef);
                 lz = lz + fz;
@@ -442,8 +465,9 @@ impl EkfModel {
         let (s, c) = phi.sin_cos();
         for (k, ft) in u.feet.iter().enumerate() {
             for sigma in [-1.0, 1.0] {
-                let off = -ft.x * s + ft.z * c + sigma * 0.5 * p.foot_length_m * (u.alpha_rad[k] + phi).sin() - p.ground_height_m;
-                lowest = lowest.min(off);
+                let psi = u.alpha_rad[k] + phi;
+                let h = -ft.x * s + ft.z * c + (sigma * 0.5 * p.foot_length_m - self.sole_offset_m) * psi.sin() - p.ground_height_m;
+                lowest = lowest.min(h);
             }
         }
         if !lowest.is_finite() {
