@@ -129,7 +129,10 @@ fn shards_merged_equal_the_full_sweep() {
     let merged = merge(&[parse(&s3, "c.csv"), parse(&s1, "a.csv"), parse(&s2, "b.csv")]).unwrap();
     assert_eq!(merged.to_csv(), full.to_csv());
     // The same shard twice is harmless; a contradicting row is an error.
-    assert!(merge(&[parse(&s1, "a.csv"), parse(&s1, "a2.csv")]).is_ok());
+    let twice = merge(&[parse(&s1, "a.csv"), parse(&s1, "a2.csv")]).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(twice.to_csv(), s1.to_csv(), "the same shard twice merges to that shard, each run once");
+    let again = merge(&[parse(&s2, "b.csv"), parse(&s1, "a.csv"), parse(&s3, "c.csv"), parse(&s2, "b2.csv")]).unwrap();
+    assert_eq!(again.to_csv(), full.to_csv(), "a repeated shard among all three changes nothing");
     let mut bad = s1.clone();
     bad.rows[0][4] = "fault".into();
     let e = merge(&[parse(&s1, "a.csv"), parse(&bad, "bad.csv")]).unwrap_err().to_string();

@@ -694,7 +694,20 @@ mod tests {
 
     #[test]
     fn signals_serialise_without_nan() {
-        let v = serde_json::to_string(&WalkingState::default()).unwrap_or_default();
-        assert!(!v.contains("null"), "{v}");
+        // serde_json writes a NaN or infinite f64 as `null`: no default field may be one, and
+        // a serialisation error fails here rather than passing as an empty string.
+        let v = serde_json::to_value(WalkingState::default()).expect("WalkingState serialises");
+        fn leaves(v: &serde_json::Value, path: &str, nulls: &mut Vec<String>, n: &mut usize) {
+            match v {
+                serde_json::Value::Null => nulls.push(path.to_string()),
+                serde_json::Value::Array(a) => a.iter().enumerate().for_each(|(i, x)| leaves(x, &format!("{path}[{i}]"), nulls, n)),
+                serde_json::Value::Object(o) => o.iter().for_each(|(k, x)| leaves(x, &format!("{path}.{k}"), nulls, n)),
+                _ => *n += 1,
+            }
+        }
+        let (mut nulls, mut n) = (Vec::new(), 0);
+        leaves(&v, "", &mut nulls, &mut n);
+        assert!(nulls.is_empty(), "null (NaN) fields {nulls:?} in {v}");
+        assert!(v.get("phase").is_some() && v.get("touch_downs").is_some() && n > 10, "{v}");
     }
 }

@@ -110,7 +110,25 @@ fn bare_signals_are_recorded_unwrapped_and_read_back_like_others() {
     assert_eq!(poses.len(), 5);
     assert_eq!(poses[4].1["x"], 2.0);
     assert_eq!(rec.scalars("/g/y").unwrap()[0].1, 2.0);
-    assert_eq!(compare(&rec, &rec, 0.0), None);
+    // compare() on a bare channel: an identical recording passes, a changed field is found
+    // (topic, time, JSON path), and the relative tolerance (scale max(1, |x|)) decides
+    // on either side of it: x = 2.0 moved by 1.5e-3 is within tol 1e-3 (2e-3) but not
+    // within 5e-4 (1e-3), nor at tol 0.
+    let identical = Recording::from_mcap(&bytes).unwrap();
+    assert_eq!(compare(&rec, &identical, 0.0), None);
+    let moved = |dx: f64| {
+        let mut r = rec.clone();
+        let msgs = &mut r.channels.get_mut("/src/pose").unwrap().1;
+        let x = msgs[4].data["x"].as_f64().unwrap();
+        msgs[4].data["x"] = serde_json::json!(x + dx);
+        r
+    };
+    let m = compare(&rec, &moved(1.5e-3), 0.0).expect("a changed value is a mismatch at tolerance 0");
+    assert_eq!((m.topic.as_str(), m.path.as_str(), m.expected.as_str(), m.found.as_str()), ("/src/pose", "x", "2", "2.0015"));
+    assert_eq!(m.time_s, Some(rec.channels["/src/pose"].1[4].log_time_ns as f64 * 1e-9));
+    assert_eq!(compare(&rec, &moved(1.5e-3), 1e-3), None, "within tolerance");
+    assert!(compare(&rec, &moved(1.5e-3), 5e-4).is_some(), "beyond tolerance");
+    assert!(compare(&rec, &moved(-1.5e-3), 5e-4).is_some(), "beyond tolerance, below the golden value");
 
     // The block's summary reaches the report, indented under its name.
     assert_eq!(report.summaries, vec![("src".to_string(), "stepped 5 times\nsecond line".to_string())]);

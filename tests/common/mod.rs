@@ -22,6 +22,43 @@ pub struct Verdict {
     pub bytes: Vec<u8>,
     /// Simulated over wall-clock seconds of this run (this build; printed, never asserted).
     pub real_time_factor: f64,
+    /// The recording read back (for assertions on recorded signals).
+    pub rec: Recording,
+}
+
+impl Verdict {
+    /// `(t, value)` of a recorded topic; panics if it was not recorded.
+    pub fn series(&self, topic: &str) -> Vec<(f64, &serde_json::Value)> {
+        self.rec.series(topic).unwrap_or_else(|| panic!("{topic} was not recorded"))
+    }
+
+    /// Modified steps counted by the adaptation's running counter `/adapt/modifications`
+    /// (recorded) in `t0 <= t < t1`: its value at the last sample before `t1` minus its value
+    /// at the last sample before `t0`.
+    pub fn modifications_between(&self, t0: f64, t1: f64) -> u64 {
+        let s = self.series("/adapt/modifications");
+        let at = |t: f64| s.iter().take_while(|(ts, _)| *ts < t).last().and_then(|(_, v)| v.as_u64()).unwrap_or(0);
+        at(t1) - at(t0)
+    }
+
+    /// Largest `|ΔL_x|`, `|ΔL_y|` of the valid footstep modifications `/adapt/modification`
+    /// (recorded) published in `t0 <= t < t1`, m.
+    pub fn max_step_change_between(&self, t0: f64, t1: f64) -> [f64; 2] {
+        let mut m = [0.0f64; 2];
+        for (t, v) in self.series("/adapt/modification") {
+            if t >= t0 && t < t1 && v["valid"].as_bool() == Some(true) {
+                for (i, mi) in m.iter_mut().enumerate() {
+                    *mi = mi.max(v["dl_m"][i].as_f64().unwrap_or(f64::INFINITY).abs());
+                }
+            }
+        }
+        m
+    }
+
+    /// Ticks on which the recorded bool `topic` is true.
+    pub fn true_ticks(&self, topic: &str) -> usize {
+        self.series(topic).iter().filter(|(_, v)| v.as_bool() == Some(true)).count()
+    }
 }
 
 /// `graphs/<name>` of the umbrella package.
@@ -55,14 +92,21 @@ pub fn run_recording(name: &str, sets: &[String], seconds: f64, record: &[&str])
     let last = |topic: &str| rec.series(topic).and_then(|s| s.last().map(|(_, v)| (*v).clone()));
     let must = |topic: &str| last(topic).unwrap_or_else(|| panic!("{name}: no {topic} in the recording"));
     let pair = |v: serde_json::Value| [v[0].as_f64().unwrap_or(f64::NAN), v[1].as_f64().unwrap_or(f64::NAN)];
+    let (fell_at_s, max_inclination_rad, distance_m) = (
+        must("/monitor/fell_at_s").as_f64().unwrap_or(f64::NAN),
+        pair(must("/monitor/max_inclination_rad")),
+        pair(must("/monitor/distance_m")),
+    );
+    let modifications = last("/adapt/modifications").and_then(|v| v.as_u64()).unwrap_or(0);
     Verdict {
-        fell_at_s: must("/monitor/fell_at_s").as_f64().unwrap_or(f64::NAN),
-        max_inclination_rad: pair(must("/monitor/max_inclination_rad")),
-        distance_m: pair(must("/monitor/distance_m")),
-        modifications: last("/adapt/modifications").and_then(|v| v.as_u64()).unwrap_or(0),
+        fell_at_s,
+        max_inclination_rad,
+        distance_m,
+        modifications,
         summary: report.summaries.iter().map(|(b, s)| format!("{b}:\n{s}")).collect::<Vec<_>>().join("\n"),
         bytes,
         real_time_factor: seconds / wall,
+        rec,
     }
 }
 
