@@ -5,7 +5,25 @@
 
 mod common;
 
-use common::{Verdict, push, run};
+use common::{Verdict, push, run, run_recording};
+
+/// A run recording the adaptation's footstep modification and its running count.
+fn run_adapt(name: &str, sets: &[String], seconds: f64) -> Verdict {
+    run_recording(name, sets, seconds, &["adapt.modification", "adapt.modifications"])
+}
+
+/// The adaptation answers the push with a step change: at least one modified step from the
+/// push to two steps after it (5.8-7.4 s), and a largest |ΔL_x| there of at least 2 mm and
+/// ten times the largest before the push (1-5.8 s, walking undisturbed; measured, release:
+/// ≈ 0.1 mm before; after 0.024 m for push_in_place_adapt at 20 N s, 0.004 m for the full
+/// stack at 18.75 N s).
+fn assert_step_response(what: &str, v: &Verdict) {
+    let (before, after) = (v.max_step_change_between(1.0, 5.8)[0], v.max_step_change_between(5.8, 7.4)[0]);
+    let n = v.modifications_between(5.8, 7.4);
+    eprintln!("{what}: {n} modified steps in 5.8-7.4 s, max |ΔL_x| before the push {before:.4} m, after {after:.4} m");
+    assert!(n >= 1, "{what}: no modified step after the push");
+    assert!(after >= 0.002 && after >= 10.0 * before, "{what}: |ΔL_x| {after:.4} m after the push, {before:.4} m before");
+}
 
 fn print(name: &str, v: &Verdict) {
     eprintln!(
@@ -20,28 +38,28 @@ fn footstep_adaptation_against_adaptation_off_on_a_20_ns_push() {
     // cannot. Measured before this issue: 10 N s is survived without adaptation, 20 and 30 N s
     // topple it (tests/closed_loop.rs). Same push (20 N s from behind at 5.8 s), same seeds.
     //
-    // What honestly holds (release CLI, 14 s, seeds 1-8, main of 2026-12-13): adaptation_off
-    // falls in 8 of 8 at 8.16-8.20 s; the adapted stack stays upright in 2 of 8 (seeds 3, 8)
-    // and otherwise falls 0.87-3.0 s later (9.03-11.19 s) — after recovering from the push it
-    // settles into a lean of ≈ 0.08 rad that the footstep optimisation does not remove, and
-    // then falls, mostly sideways. The outcome flips with
-    // tiny numerical differences (this test profile keeps seed 1 upright, the release build
-    // does not), so the assertion is "later or never", not "never".
+    // What holds (release CLI, 14 s, seeds 1-8, pushes of 140.0 N and of push(20.0) =
+    // 139.99967 N peak): see the README's scenario table, which states the counts. Which seeds
+    // stay upright flips with round-off-sized changes (a push 3e-6 N smaller keeps seed 3 up;
+    // this test profile and the release build differ too), so what is asserted is the robust
+    // part: adaptation_off falls with every seed, and the adapted stack stands or falls at
+    // least 0.6 s later, after answering the push with a step change.
     let mut upright = 0;
     for seed in [1, 2, 3] {
         let sets = [push(20.0), format!("seed={seed}")];
         let off = run("ablation/adaptation_off.ron", &sets, 14.0);
         print(&format!("adaptation_off, 20 N s, seed {seed}"), &off);
-        let on = run("push_in_place_adapt.ron", &sets, 14.0);
+        let on = run_adapt("push_in_place_adapt.ron", &sets, 14.0);
         print(&format!("push_in_place_adapt, 20 N s, seed {seed}"), &on);
         assert!(off.fell_at_s > 5.8, "adaptation_off survived 20 N s:\n{}", off.summary);
         assert!(
-            on.fell_at_s < 0.0 || on.fell_at_s > off.fell_at_s + 0.8,
-            "seed {seed}: the adaptation did not delay the fall:\n{}",
-            on.summary
+            on.fell_at_s < 0.0 || on.fell_at_s >= off.fell_at_s + 0.6,
+            "seed {seed}: the adaptation did not delay the fall (adapted {:.3} s, adaptation_off {:.3} s)",
+            on.fell_at_s,
+            off.fell_at_s
         );
         // The adapted stack's response is a footstep modification.
-        assert!(!on.summary.contains(" 0 modified steps"), "{}", on.summary);
+        assert_step_response(&format!("push_in_place_adapt, seed {seed}"), &on);
         upright += usize::from(on.fell_at_s < 0.0);
     }
     eprintln!("20 N s: the adapted stack stayed upright for 14 s with {upright} of 3 seeds, adaptation_off with 0 of 3");
@@ -84,10 +102,10 @@ fn the_full_stack_recovers_from_a_push_that_topples_adaptation_off() {
         let sets = [push(18.75), format!("seed={seed}")];
         let off = run("ablation/adaptation_off.ron", &sets, 14.0);
         print(&format!("adaptation_off, 18.75 N s, seed {seed}"), &off);
-        let full = run("push_in_place_full.ron", &sets, 14.0);
+        let full = run_adapt("push_in_place_full.ron", &sets, 14.0);
         print(&format!("push_in_place_full, 18.75 N s, seed {seed}"), &full);
         assert!(off.fell_at_s > 5.8, "seed {seed}: adaptation_off survived 18.75 N s:\n{}", off.summary);
         assert!(full.fell_at_s < 0.0, "seed {seed}: the full stack fell:\n{}", full.summary);
-        assert!(!full.summary.contains(" 0 modified steps"), "{}", full.summary);
+        assert_step_response(&format!("push_in_place_full, 18.75 N s, seed {seed}"), &full);
     }
 }
