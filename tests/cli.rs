@@ -14,8 +14,22 @@ fn gaitflow(args: &[&str]) -> (bool, String, String) {
 fn check_reports_ok_and_errors_with_locations() {
     let (ok, out, _) = gaitflow(&["check", "graphs/demo_pid.ron", "graphs/ablation/demo_p_only.ron"]);
     assert!(ok && out.contains("graphs/demo_pid.ron: ok"), "{out}");
+    // A --set that breaks a graph: failure, and the error points at the edited kind in the
+    // file (line 18, column 29 of demo_pid.ron is the value of `kind` of block "pid").
     let (ok, _, err) = gaitflow(&["check", "graphs/demo_pid.ron", "--set", "blocks.pid.kind=Pdi"]);
-    assert!(!ok && err.contains("--set") || err.contains("unknown block kind \"Pdi\""), "{err}");
+    assert!(!ok, "check passed a graph with an unknown kind: {err}");
+    assert!(err.contains("graphs/demo_pid.ron:18:29: error: block \"pid\": unknown block kind \"Pdi\"; did you mean \"Pid\"?"), "{err}");
+    // Errors inside files: every one names file:line:column, and the check fails.
+    let (ok, out, err) = gaitflow(&["check", "framework/tests/bad/bad_params.ron", "framework/tests/bad/syntax.ron"]);
+    assert!(!ok, "{out}{err}");
+    for located in [
+        "framework/tests/bad/bad_params.ron:4:27: error: block \"a\": unknown block kind \"TickOut\"",
+        "framework/tests/bad/bad_params.ron:6:27: error: block \"g\" (Gain): invalid params: Unexpected field named `gian`",
+        "framework/tests/bad/syntax.ron:4:34: error: Expected comma",
+    ] {
+        assert!(err.contains(located), "missing {located:?} in:\n{err}");
+    }
+    assert!(err.contains("2 of 2 graphs failed"), "{err}");
 }
 
 #[test]

@@ -7,10 +7,10 @@
 //! value (no CAN delay: the gateway and decoders run in the robot's tick).
 //!
 //! Second test: a cut IMU cable (the gateway stops sending the IMU at 2 s) makes CanImu stale,
-//! its fault reaches the walking state machine, which finishes the step, stops and stays
-//! standing to the end, and the inertial stabilisation's `imu_fault`, which fades the
+//! its fault reaches the walking state machine, which finishes the step, stops and is in
+//! Standing to the end, and the inertial stabilisation's `imu_fault`, which fades the
 //! inclination moments out within 0.1 s, so the held, stale IMU values no longer drive them.
-//! KNOWN LIMITATION (printed, not asserted): without inclination feedback the lateral sway of
+//! KNOWN LIMITATION (printed; asserted only that it comes after the stop): without inclination feedback the lateral sway of
 //! the remaining step and the stop grows (φy 0.06 rad at 3.0 s) and the robot falls sideways
 //! at ≈ 4.0 s, standing; it fell at the same time when the stabilisation kept acting on the
 //! held values. Standing through an IMU loss needs an inclination source that does not use
@@ -61,7 +61,11 @@ fn hil_walks_in_place_like_the_direct_simulation() {
     let bus = "transport=InMemory(name: \"hil_can_match\")";
     let sets: Vec<String> = ["gateway", "imu", "feet"].iter().map(|b| format!("blocks.{b}.params.{bus}")).collect();
     let sets: Vec<&str> = sets.iter().map(|s| s.as_str()).collect();
-    let hil = run("hil_virtual.ron", &sets, ", \"fsm.halted\", \"imu.errors\", \"feet.errors\", \"gateway.saturated\", \"gateway.fault\"");
+    let hil = run(
+        "hil_virtual.ron",
+        &sets,
+        ", \"fsm.halted\", \"imu.errors\", \"feet.errors\", \"gateway.saturated\", \"gateway.fault\", \"drives.bad_cycles\", \"drives.bus_ok\", \"drives.fault\"",
+    );
     println!("HIL summary:\n{}", hil.summary);
     assert!(direct.fell_at_s < 0.0 && hil.fell_at_s < 0.0, "a fall: direct {} / hil {}", direct.fell_at_s, hil.fell_at_s);
     assert_eq!(direct.cog.len(), hil.cog.len());
@@ -110,16 +114,24 @@ fn hil_walks_in_place_like_the_direct_simulation() {
         max_incl[0],
         max_incl[1]
     );
-    // Tolerance (after the release transient): 2 cm of CoG and 0.01 rad of inclination — the
-    // EtherCAT bus adds a tick of transport each way, which the controller sees as a slower
-    // servo; CAN quantisation (1e-4 rad, 0.1 N per LSB) is far below the sensor noise.
+    // Tolerance (after the release transient): 2 cm of CoG, and the inclinations agree to a
+    // third of the largest inclination of the direct run (measured, release: max |φ| 0.0068 rad,
+    // the difference 0.0003 rad) — the EtherCAT bus adds a tick of transport each way, which the
+    // controller sees as a slower servo; CAN quantisation (1e-4 rad, 0.1 N per LSB) is far
+    // below the sensor noise. A tolerance as large as the signal would pass any walk.
+    assert!(max_incl[0] > 1e-3, "the direct run hardly moves: max |φ| {} rad", max_incl[0]);
     assert!(d_cog_late < 0.02, "CoG differs by {d_cog_late} m");
-    assert!(d_incl_late < 0.01, "inclination differs by {d_incl_late} rad");
-    assert!(hil.summary.contains("0 lost"), "{}", hil.summary);
+    assert!(d_incl_late < max_incl[0] / 3.0, "inclination differs by {d_incl_late} rad (max |φ| {} rad)", max_incl[0]);
+    // The bus itself: every cycle good (no lost frame, no bad working counter), no fault.
+    let bad = last("/drives/bad_cycles");
+    assert_eq!(bad.as_u64(), Some(0), "bad EtherCAT cycles: {bad}");
+    let not_ok = hil.rec.series("/drives/bus_ok").unwrap().iter().filter(|(t, v)| *t >= settle_s && v.as_bool() != Some(true)).count();
+    assert_eq!(not_ok, 0, "ticks after {settle_s} s with a bad bus cycle");
+    assert!(hil.rec.series("/drives/fault").unwrap().iter().all(|(_, v)| v.as_bool() == Some(false)), "a bus fault");
 }
 
 #[test]
-fn a_cut_imu_cable_stops_the_walk_and_the_robot_stays_standing() {
+fn a_cut_imu_cable_stops_the_walk_and_fades_out_the_inclination_feedback() {
     let cut_s = 2.0;
     let bus = "transport=InMemory(name: \"hil_can_cut\")";
     let mut sets: Vec<String> = ["gateway", "imu", "feet"].iter().map(|b| format!("blocks.{b}.params.{bus}")).collect();
@@ -164,11 +176,14 @@ fn a_cut_imu_cable_stops_the_walk_and_the_robot_stays_standing() {
             assert!(v[0].as_f64() == Some(0.0) && v[1].as_f64() == Some(0.0), "moments at {t}: {v}");
         }
     }
+    // KNOWN LIMITATION (module doc): standing without inclination feedback, the robot falls
+    // sideways after the stop (measured 4.04 s). Asserted is the order: not while walking.
     if r.fell_at_s >= 0.0 {
         println!(
             "KNOWN LIMITATION: the robot fell at {:.3} s, {:.3} s after the stop, standing without inclination feedback",
             r.fell_at_s,
             r.fell_at_s - last_walking
         );
+        assert!(r.fell_at_s > last_walking, "fell at {} s, before the stop at {last_walking} s", r.fell_at_s);
     }
 }
