@@ -17,7 +17,8 @@
 //! capture-point stepper the projection fires (21 ticks in 1 step), the constrained touch-downs
 //! stay >= 0.017 m outside the invalid area and the robot recovers (max |φx| 0.067 rad); the
 //! unconstrained capture point without the box lands 0.002 m inside it — a marginal margin,
-//! the executed footholds are much shorter than the largest proposals (0.086 m); with the box
+//! the executed footholds are much shorter than the largest proposals (0.086 m), so the test
+//! asserts the difference the constraint makes (>= 1 cm), not the sign of that margin; with the box
 //! in the simulator but no constraint the swing toe runs into the box and the robot steps back
 //! (touch-downs at x = −0.165 m), which the touch-down check does not see as "inside".
 
@@ -56,6 +57,8 @@ struct Run {
     touch_downs: Vec<TouchDown>,
     /// The largest time by which a touch-down came before its planned time, s.
     max_early_by_s: f64,
+    /// The most SafeFootholds shortened a step's largest proposed |ΔL_x| after 5.5 s, m.
+    max_cut_m: f64,
     summary: String,
 }
 
@@ -143,6 +146,7 @@ fn run(sets: &[&str]) -> Run {
         projected_steps: last("/safe/projected_steps").as_u64().unwrap(),
         touch_downs,
         max_early_by_s: series("/fsm/state").iter().map(|(_, v)| v["early_by_s"].as_f64().unwrap()).fold(0.0, f64::max),
+        max_cut_m: per_step.iter().map(|(_, a, b)| a.abs() - b.abs()).fold(0.0, f64::max),
         summary: report.summaries.iter().map(|(b, s)| format!("{b}: {s}")).collect::<Vec<_>>().join("\n"),
     }
 }
@@ -210,12 +214,22 @@ fn obstacle_constrained_footholds_keep_the_feet_off_the_obstacle() {
     let free = run(&[CAPTURE_POINT, "blocks.safe.params.obstacles=[]", "blocks.robot.params.terrain=[]"]);
     let (free_worst, _) = report("obstacle_push.ron, capture point, without the obstacle constraint, no box in the simulator", &free);
 
-    // The projection fired.
+    // README (scenario table): the graph's Problem A stands and its steps stay short of the
+    // box (nothing projected); with the capture point the robot stands too.
+    assert!(problem_a.fell_at_s < 0.0, "Problem A fell at {:.3} s", problem_a.fell_at_s);
+    assert_eq!(problem_a.projected_steps, 0, "Problem A's steps were projected: {}", problem_a.summary);
+    assert!(constrained.fell_at_s < 0.0, "the constrained capture point fell at {:.3} s", constrained.fell_at_s);
+    // The projection fired, and it mattered: a proposed step was cut by at least 2 cm
+    // (measured: the largest proposal 0.086 m).
     assert!(constrained.projected_ticks > 0 && constrained.projected_steps > 0, "{}", constrained.summary);
+    assert!(constrained.max_cut_m >= 0.02, "SafeFootholds shortened no step by 2 cm (largest cut {:.3} m)", constrained.max_cut_m);
     assert_eq!(free.projected_steps, 0, "without obstacles only the kinematic limits could project: {}", free.summary);
-    // The unconstrained stack steps into the invalid area (onto/against the box).
-    assert!(free_worst > 0.0, "the unconstrained footholds stayed outside the invalid area ({free_worst:+.3} m)");
-    // The constrained one does not.
+    // Negative control: without the constraint the executed footholds come at least 1 cm
+    // closer to (measured: 0.002 m into) the invalid area than with it (measured: 0.017 m
+    // outside). Whether they end just inside or just outside is not asserted: it is a matter
+    // of millimetres.
+    assert!(free_worst - worst >= 0.01, "the constraint moved the footholds back by only {:.3} m", free_worst - worst);
+    // The constrained touch-downs stay outside.
     assert!(worst <= 0.0, "a constrained touch-down lies {worst:+.3} m inside the invalid area");
 }
 
