@@ -77,28 +77,93 @@ fn steps_onto_an_unknown_board() {
 }
 
 #[test]
-fn walks_over_mild_rough_ground() {
+fn walks_over_5_mm_rough_ground_and_falls_on_10_mm() {
+    // README, scenario table: the ±5 mm height field of rough_terrain.ron is walked through,
+    // the same field at ±1 cm topples the local control alone (the graph's header).
     let v = run("rough_terrain.ron", &[]);
     upright(&v, 0.05);
     assert!(v.distance_m[0] >= 4.0, "{}", v.summary);
+    let rough = run(
+        "rough_terrain.ron",
+        &["blocks.robot.params.terrain=[Rough(seed: 7, extent: (1.0, 4.0, -0.6, 0.6), cell_m: 0.1, amplitude_m: 0.01)]"],
+    );
+    assert!(rough.fell_at_s > 0.0, "±1 cm rough ground did not topple the robot:\n{}", rough.summary);
 }
 
 #[test]
-fn stands_through_a_10_ns_push_and_falls_from_a_30_ns_one() {
-    // Measured: 10 N s from behind (70 N half-sine): max |φx| 0.015 rad.
+fn stands_through_a_10_ns_push_and_falls_from_a_20_ns_one() {
+    // README, scenario table: 10 N s from behind (70 N half-sine) stands, max |φx| 0.015 rad
+    // (measured 0.0162, release CLI); 20 N s (140 N) falls (measured 8.16-8.20 s, seeds 1-8,
+    // tests/adaptation.rs runs more seeds).
     let v = run("push_in_place.ron", &[]);
-    upright(&v, 0.05);
+    upright(&v, 0.025);
     let big = run(
         "push_in_place.ron",
         &[
-            "blocks.robot.params.pushes=[(start_s: 5.8, duration_s: 0.2244, peak_force_n: 210.0, direction_rad: 0.0, height_m: 1.2, profile: HalfSine)]",
+            "blocks.robot.params.pushes=[(start_s: 5.8, duration_s: 0.2244, peak_force_n: 140.0, direction_rad: 0.0, height_m: 1.2, profile: HalfSine)]",
         ],
     );
-    assert!(big.fell_at_s > 5.8, "a 30 N s push did not topple the robot:\n{}", big.summary);
+    assert!(big.fell_at_s > 5.8, "a 20 N s push did not topple the robot:\n{}", big.summary);
+}
+
+/// Records `name` for `seconds` (overrides `sets`) in lockstep and threaded (the real-time
+/// runner free-running: one thread per rate group, no sleeping), returns both MCAP files.
+fn lockstep_and_threaded(name: &str, sets: &[&str], seconds: f64) -> (Vec<u8>, Vec<u8>) {
+    let mut sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    sets.push(format!("duration_s={seconds}"));
+    let spec = || load_file(&graph(name), &sets).unwrap_or_else(|e| panic!("{e}"));
+    let reg = gaitflow::registry();
+    let lockstep = {
+        let mut p = build(spec(), &reg).unwrap_or_else(|e| panic!("{e}"));
+        let ticks = p.default_ticks(seconds);
+        p.run_to_mcap(ticks, None, &RunOptions::default()).unwrap_or_else(|e| panic!("{name}: {e}")).1
+    };
+    let threaded = {
+        let mut p = build(spec(), &reg).unwrap_or_else(|e| panic!("{e}"));
+        let ticks = p.default_ticks(seconds);
+        let rt = RealTimeOptions { time_scale: None, ..Default::default() };
+        p.run_to_mcap(ticks, Some(&rt), &RunOptions::default()).unwrap_or_else(|e| panic!("{name}: {e}")).1
+    };
+    (lockstep, threaded)
+}
+
+/// The first channel whose messages differ between two recordings (for the failure message).
+fn first_difference(a: &[u8], b: &[u8]) -> String {
+    let (ra, rb) = (Recording::from_mcap(a).unwrap(), Recording::from_mcap(b).unwrap());
+    gaitflow_framework::golden::compare(&ra, &rb, 0.0).map_or("no message differs (metadata or layout only)".into(), |m| m.to_string())
 }
 
 #[test]
-fn closed_loop_recordings_are_byte_identical_lockstep_and_threaded() {
+fn the_full_stack_is_byte_identical_lockstep_and_threaded_across_the_push() {
+    // push_in_place_full.ron: 1 kHz local control and simulator, the 50 Hz footstep
+    // optimiser (Problem A) with the EKF as its state source, the 50 Hz viz group; 7 s cover
+    // the release, walking, the push at 5.8-6.02 s and the first recovery step. Every wire
+    // recorded.
+    let (lockstep, threaded) = lockstep_and_threaded("push_in_place_full.ron", &["record=All"], 7.0);
+    let rec = Recording::from_mcap(&lockstep).unwrap();
+    let push = rec.series("/robot/push_force_n").expect("push force recorded");
+    assert!(push.iter().any(|(t, f)| *t > 5.8 && f[0].as_f64().unwrap() > 60.0), "the run does not reach the push");
+    assert!(rec.series("/adapt/modification").is_some_and(|s| s.len() >= 300), "the 50 Hz optimiser is not recorded");
+    assert!(lockstep == threaded, "the threaded run differs from the lockstep run: {}", first_difference(&lockstep, &threaded));
+}
+
+#[test]
+fn the_hil_graph_is_byte_identical_lockstep_and_threaded() {
+    // graphs/hil_virtual.ron: EtherCAT drives through ethercrab and the virtual segment, the
+    // CAN gateway and sensor decoders; 2 s with every wire recorded. A bus name of this test's
+    // own (the in-memory CAN bus is process-wide); the two runs do not overlap.
+    let bus = "transport=InMemory(name: \"closed_loop_hil_rt\")";
+    let sets: Vec<String> = ["gateway", "imu", "feet"].iter().map(|b| format!("blocks.{b}.params.{bus}")).collect();
+    let mut sets: Vec<&str> = sets.iter().map(|s| s.as_str()).collect();
+    sets.push("record=All");
+    let (lockstep, threaded) = lockstep_and_threaded("hil_virtual.ron", &sets, 2.0);
+    let rec = Recording::from_mcap(&lockstep).unwrap();
+    assert!(rec.series("/drives/theta").is_some_and(|s| s.len() == 2000), "the drives are not recorded every tick");
+    assert!(lockstep == threaded, "the threaded HIL run differs from the lockstep run: {}", first_difference(&lockstep, &threaded));
+}
+
+#[test]
+fn a_reset_program_reproduces_its_run_and_every_link_pose_is_recorded() {
     let spec = || load_file(&graph("push_in_place.ron"), &["duration_s=2.0".to_string()]).unwrap_or_else(|e| panic!("{e}"));
     let reg = gaitflow::registry();
     let mut a = build(spec(), &reg).unwrap();
@@ -107,11 +172,6 @@ fn closed_loop_recordings_are_byte_identical_lockstep_and_threaded() {
     let mut b = build(spec(), &reg).unwrap();
     let (_, second) = b.run_to_mcap(ticks, None, &RunOptions::default()).unwrap();
     assert!(first == second, "two lockstep runs differ");
-    let mut c = build(spec(), &reg).unwrap();
-    let rt = RealTimeOptions { time_scale: None, ..Default::default() };
-    let (_, threaded) = c.run_to_mcap(ticks, Some(&rt), &RunOptions::default()).unwrap();
-    assert!(first == threaded, "the threaded run differs from the lockstep run");
-    // And a reset program reproduces its first run.
     a.reset();
     let (_, again) = a.run_to_mcap(ticks, None, &RunOptions::default()).unwrap();
     assert!(first == again, "a reset program does not reproduce its run");
