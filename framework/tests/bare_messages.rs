@@ -119,12 +119,13 @@ fn bare_signals_are_recorded_unwrapped_and_read_back_like_others() {
     let moved = |dx: f64| {
         let mut r = rec.clone();
         let msgs = &mut r.channels.get_mut("/src/pose").unwrap().1;
-        let x = msgs[4].data["x"].as_f64().unwrap();
-        msgs[4].data["x"] = serde_json::json!(x + dx);
+        // Read back, a bare message sits under "value" like every other (series()).
+        let x = msgs[4].data["value"]["x"].as_f64().unwrap();
+        msgs[4].data["value"]["x"] = serde_json::json!(x + dx);
         r
     };
     let m = compare(&rec, &moved(1.5e-3), 0.0).expect("a changed value is a mismatch at tolerance 0");
-    assert_eq!((m.topic.as_str(), m.path.as_str(), m.expected.as_str(), m.found.as_str()), ("/src/pose", "x", "2", "2.0015"));
+    assert_eq!((m.topic.as_str(), m.path.as_str(), m.expected.as_str(), m.found.as_str()), ("/src/pose", "value.x", "2", "2.0015"));
     assert_eq!(m.time_s, Some(rec.channels["/src/pose"].1[4].log_time_ns as f64 * 1e-9));
     assert_eq!(compare(&rec, &moved(1.5e-3), 1e-3), None, "within tolerance");
     assert!(compare(&rec, &moved(1.5e-3), 5e-4).is_some(), "beyond tolerance");
