@@ -12,6 +12,9 @@ pub fn registry() -> Registry {
     let mut r = Registry::with_generic_blocks();
     gaitflow_blocks::register(&mut r);
     gaitflow_hw::register(&mut r);
+    // EthercatBus.fault_event: every output type of a shipped block is replayable
+    // (tests/graphs.rs checks them all).
+    r.add_signal::<gaitflow_framework::port::EventCell<u32>>();
     r
 }
 pub mod sweep;

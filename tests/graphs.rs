@@ -79,3 +79,45 @@ fn every_shipped_sweep_loads() {
     }
     assert!(failures.is_empty(), "{}", failures.join("\n\n"));
 }
+
+/// Every type a registered block outputs can be recorded *and replayed*: `McapReplay` (what
+/// `gaitflow replay --replace BLOCK` puts in a block's place) needs each recorded channel's
+/// type in the registry. Kinds whose ports depend on their params (CSV, replay, LowPass
+/// without a cutoff) are built with params that give them ports.
+#[test]
+fn every_block_output_type_is_a_registered_replayable_signal() {
+    let reg = gaitflow::registry();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let signals: Vec<String> = reg.signal_names().map(str::to_string).collect();
+    let (mut unregistered, mut unbuilt, mut checked) = (Vec::new(), Vec::new(), 0);
+    let kinds: Vec<&str> = reg.kind_names().collect();
+    for kind in kinds {
+        let lines = match gaitflow_framework::build::describe_ports(&reg, kind, &root.join("graphs")) {
+            Ok(l) => l,
+            Err(e) => {
+                unbuilt.push(format!("{kind}: {e}"));
+                continue;
+            }
+        };
+        for line in lines.iter().filter(|l| l.starts_with("out ")) {
+            let rest = line["out".len()..].trim_start();
+            let (port, rest) = rest.split_once(' ').unwrap_or((rest, ""));
+            let ty = rest.trim_start();
+            let ty = ty.strip_prefix("event ").unwrap_or(ty);
+            let known = signals.iter().any(|s| ty.starts_with(s.as_str()) && ty[s.len()..].chars().next().is_none_or(|c| c == ' '));
+            checked += 1;
+            if !known {
+                unregistered.push(format!("{kind}.{port}: {ty}"));
+            }
+        }
+    }
+    // Kinds that cannot be described without params of their own: their output types are the
+    // generic f64 (CSV, LowPass) or a recording's own (McapReplay).
+    let expected_unbuilt = ["CsvSink", "CsvSource", "LowPass", "McapReplay"];
+    assert!(
+        unbuilt.iter().all(|u| expected_unbuilt.iter().any(|k| u.starts_with(&format!("{k}:")))),
+        "kinds that do not build with default params: {unbuilt:#?}"
+    );
+    assert!(checked > 150, "only {checked} outputs described");
+    assert!(unregistered.is_empty(), "output types that McapReplay cannot replay (register them with add_signal): {unregistered:#?}");
+}

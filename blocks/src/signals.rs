@@ -653,6 +653,8 @@ pub fn register(r: &mut gaitflow_framework::Registry) {
         .add_signal::<EventCell<WalkingCommand>>()
         .add_signal::<[f64; 2]>()
         .add_signal::<[bool; 2]>()
+        // SimulatedRobot.contact_elements (crate::sim::robot::SOLE_ELEMENTS): replayable too.
+        .add_signal::<[bool; 12]>()
         .add_signal::<nalgebra::Vector2<f64>>();
 }
 
