@@ -109,3 +109,41 @@ fn the_full_stack_recovers_from_a_push_that_topples_adaptation_off() {
         assert_step_response(&format!("push_in_place_full, 18.75 N s, seed {seed}"), &full);
     }
 }
+
+#[test]
+fn problem_a_prediction_against_the_simulated_robot_after_a_20_ns_push() {
+    // graphs/diagnostics/prediction_vs_robot.ron: two passive Predictor blocks (reduced
+    // model, 0.8 s) on Problem A's state and plan. For every prediction made from 5.8 to 9.8 s
+    // (20 N s, seed 1), φ predicted at t + 0.8 s against the simulated robot's measured φ then
+    // (model convention φ = −φx, −φy). Asserted (README, scenario table): in each plane the
+    // RMSE is below 0.1 rad and the largest predicted |φ(t + 0.8 s)| is less than half the
+    // largest simulated one — the model expects a faster recovery than the robot shows.
+    // Measured (release): RMSE 0.054 / 0.068 rad, largest |φ| predicted 0.016 / 0.059 rad,
+    // simulated 0.086 / 0.152 rad (sagittal / lateral).
+    let sets = [push(20.0), "seed=1".to_string()];
+    let v = run_recording("diagnostics/prediction_vs_robot.ron", &sets, 10.6, &["pred_x.prediction", "pred_y.prediction", "robot.inclination_rad"]);
+    let phi = v.series("/robot/inclination_rad");
+    let at = |t: f64, i: usize| {
+        let k = phi.partition_point(|(ts, _)| *ts < t - 1e-9);
+        -phi[k.min(phi.len() - 1)].1[i].as_f64().unwrap()
+    };
+    for (i, topic) in ["/pred_x/prediction", "/pred_y/prediction"].into_iter().enumerate() {
+        let (mut n, mut se, mut worst_final, mut signal) = (0usize, 0.0f64, 0.0f64, 0.0f64);
+        for (t, p) in v.series(topic) {
+            if !(5.8..9.8).contains(&t) || p["valid"].as_bool() != Some(true) {
+                continue;
+            }
+            let (horizon, fin) = (p["predicted_s"].as_f64().unwrap(), p["final_phi_rad"].as_f64().unwrap());
+            let truth = at(t + horizon, i);
+            se += (fin - truth).powi(2);
+            n += 1;
+            worst_final = worst_final.max(fin.abs());
+            signal = signal.max(truth.abs());
+        }
+        let rmse = (se / n as f64).sqrt();
+        eprintln!("{topic}: {n} predictions 5.8-9.8 s, RMSE of φ(t + 0.8 s) {rmse:.4} rad, largest predicted |φ| {worst_final:.4} rad, largest simulated {signal:.4} rad");
+        assert!(n >= 190, "{topic}: only {n} valid predictions");
+        assert!(rmse < 0.1, "{topic}: RMSE {rmse} rad");
+        assert!(worst_final < 0.5 * signal, "{topic}: largest predicted |φ| {worst_final} rad, simulated {signal} rad");
+    }
+}
