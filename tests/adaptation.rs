@@ -121,7 +121,12 @@ fn problem_a_prediction_against_the_simulated_robot_after_a_20_ns_push() {
     // Measured (release): RMSE 0.054 / 0.068 rad, largest |φ| predicted 0.016 / 0.059 rad,
     // simulated 0.086 / 0.152 rad (sagittal / lateral).
     let sets = [push(20.0), "seed=1".to_string()];
-    let v = run_recording("diagnostics/prediction_vs_robot.ron", &sets, 10.6, &["pred_x.prediction", "pred_y.prediction", "robot.inclination_rad"]);
+    let v = run_recording(
+        "diagnostics/prediction_vs_robot.ron",
+        &sets,
+        10.6,
+        &["pred_x.prediction", "pred_y.prediction", "robot.inclination_rad"],
+    );
     let phi = v.series("/robot/inclination_rad");
     let at = |t: f64, i: usize| {
         let k = phi.partition_point(|(ts, _)| *ts < t - 1e-9);
@@ -141,7 +146,9 @@ fn problem_a_prediction_against_the_simulated_robot_after_a_20_ns_push() {
             signal = signal.max(truth.abs());
         }
         let rmse = (se / n as f64).sqrt();
-        eprintln!("{topic}: {n} predictions 5.8-9.8 s, RMSE of φ(t + 0.8 s) {rmse:.4} rad, largest predicted |φ| {worst_final:.4} rad, largest simulated {signal:.4} rad");
+        eprintln!(
+            "{topic}: {n} predictions 5.8-9.8 s, RMSE of φ(t + 0.8 s) {rmse:.4} rad, largest predicted |φ| {worst_final:.4} rad, largest simulated {signal:.4} rad"
+        );
         assert!(n >= 190, "{topic}: only {n} valid predictions");
         assert!(rmse < 0.1, "{topic}: RMSE {rmse} rad");
         assert!(worst_final < 0.5 * signal, "{topic}: largest predicted |φ| {worst_final} rad, simulated {signal} rad");

@@ -45,8 +45,8 @@ fn response(v: &Verdict) -> Response {
         }
         r.finite &= p.iter().all(|x| x.is_finite());
         if t >= 5.8 {
-            for i in 0..2 {
-                r.max_after_push[i] = r.max_after_push[i].max(p[i].abs());
+            for (m, x) in r.max_after_push.iter_mut().zip(p) {
+                *m = m.max(x.abs());
             }
         }
         r.at_fall = [p[0].abs(), p[1].abs()];
@@ -96,14 +96,22 @@ fn cog_adaptation_against_adaptation_off_on_a_20_ns_push() {
 
         // The ablation falls on this push, forwards (tests/adaptation.rs: 8 of 8 seeds at 8.2 s).
         assert!(off.fell_at_s > 5.8, "seed {seed}: adaptation_off survived 20 N s:\n{}", off.summary);
-        let off_at = off.series("/robot/true_inclination_rad").iter().take_while(|(t, _)| *t <= off.fell_at_s).last().map(|(_, x)| {
-            [x[0].as_f64().unwrap().abs(), x[1].as_f64().unwrap().abs()]
-        });
+        let off_at = off
+            .series("/robot/true_inclination_rad")
+            .iter()
+            .take_while(|(t, _)| *t <= off.fell_at_s)
+            .last()
+            .map(|(_, x)| [x[0].as_f64().unwrap().abs(), x[1].as_f64().unwrap().abs()]);
         assert!(off_at.is_some_and(|p| p[0] > p[1]), "seed {seed}: adaptation_off did not fall sagittally: {off_at:?}");
 
         for (name, r) in [("Newton", &rn), ("fixed", &rf)] {
             // Ran at every 50 Hz release after the push, no fault, nothing non-finite.
-            assert!(r.calls >= 20 && r.calls_evaluating == r.calls, "seed {seed}, {name}: {}/{} calls evaluated", r.calls_evaluating, r.calls);
+            assert!(
+                r.calls >= 20 && r.calls_evaluating == r.calls,
+                "seed {seed}, {name}: {}/{} calls evaluated",
+                r.calls_evaluating,
+                r.calls
+            );
             assert_eq!(r.faults, [0, 0], "seed {seed}, {name}: fault ticks [cog_mpc, cogmod] before the fall");
             assert!(r.finite, "seed {seed}, {name}: a non-finite inclination before the fall");
         }

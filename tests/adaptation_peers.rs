@@ -14,7 +14,6 @@ mod common;
 
 use common::{Verdict, run_recording};
 
-
 /// 20 N s = 140 N peak of the 0.2244 s half-sine (push_in_place_adapt.ron header).
 const PUSH_20NS: &str = "blocks.robot.params.pushes=[(start_s: 5.8, duration_s: 0.2244, peak_force_n: 140.0, direction_rad: 0.0, height_m: 1.2, profile: HalfSine)]";
 
@@ -47,13 +46,7 @@ fn capture_point_peer_against_problem_a_and_adaptation_off_on_a_20_ns_push() {
             let n = if adapts { v.modifications_between(5.8, 7.4) } else { 0 };
             eprintln!(
                 "seed {seed} {label:15} fell at {:6.2} s, max |φx| {:.4}, |φy| {:.4} rad, modified steps {} ({} in 5.8-7.4 s), max |ΔL_x| before the push {:.4} m, after {:.4} m",
-                v.fell_at_s,
-                v.max_inclination_rad[0],
-                v.max_inclination_rad[1],
-                v.modifications,
-                n,
-                before[0],
-                after[0]
+                v.fell_at_s, v.max_inclination_rad[0], v.max_inclination_rad[1], v.modifications, n, before[0], after[0]
             );
             if label == "capture_point" {
                 cp_response.push((seed, before[0], after[0], n));

@@ -271,8 +271,7 @@ fn ekf_in_closed_loop_rmse_lag_and_external_force() {
             // and the filter's lag) 10.8 N s (Ekf; EkfMec 10.7) for the recorded 10.0 N s; with the
             // chapter-4 foot and commanded foot angles f̂ sat at −20 N before and after.
             let push_impulse: f64 = r.t.iter().zip(&r.push[0]).filter(|(t, _)| **t >= 5.8 && **t < 6.6).map(|(_, f)| f * 1e-3).sum();
-            let est_impulse: f64 =
-                r.t.iter().zip(&f[0]).filter(|(t, _)| **t >= 5.8 && **t < 6.6).map(|(_, f)| (f - before) * 1e-3).sum();
+            let est_impulse: f64 = r.t.iter().zip(&f[0]).filter(|(t, _)| **t >= 5.8 && **t < 6.6).map(|(_, f)| (f - before) * 1e-3).sum();
             println!(
                 "{kind:<13} impulse 5.8-6.6 s: push {push_impulse:.2} N s, f̂_x − before {est_impulse:.2} N s ({:+.0} %)",
                 100.0 * (est_impulse / push_impulse - 1.0)
@@ -281,7 +280,10 @@ fn ekf_in_closed_loop_rmse_lag_and_external_force() {
             assert!(before.abs() < 3.0, "{kind}: f̂_x = {before:+.2} N while walking undisturbed (4.8-5.8 s)");
             assert!(after.abs() < 3.0, "{kind}: f̂_x = {after:+.2} N after the push (7.5-9 s)");
             assert!(peak - before > 3.0 * sd.max(1.0), "{kind}: f̂_x does not rise during the push");
-            assert!((est_impulse / push_impulse - 1.0).abs() < 0.3, "{kind}: estimated impulse {est_impulse:.2} N s for a {push_impulse:.2} N s push");
+            assert!(
+                (est_impulse / push_impulse - 1.0).abs() < 0.3,
+                "{kind}: estimated impulse {est_impulse:.2} N s for a {push_impulse:.2} N s push"
+            );
         }
     }
     let get = |k: &str| res.iter().find(|(kk, w, ..)| *kk == k && *w == "1-12 s").unwrap();

@@ -94,7 +94,8 @@ fn parse(readme: &str) -> Vec<Item> {
     let mut par: Vec<(usize, &str)> = Vec::new();
     let flush = |par: &mut Vec<(usize, &str)>, items: &mut Vec<Item>| {
         let sp = spans(par);
-        let graphs: Vec<String> = sp.iter().filter(|(_, s)| s.starts_with("graphs/") && s.ends_with(".ron")).map(|(_, s)| s.clone()).collect();
+        let graphs: Vec<String> =
+            sp.iter().filter(|(_, s)| s.starts_with("graphs/") && s.ends_with(".ron")).map(|(_, s)| s.clone()).collect();
         for (n, s) in sp {
             if s.starts_with("gaitflow ") || s.starts_with("cargo ") {
                 items.push(Item::Command(n, s));
@@ -154,12 +155,10 @@ fn parse(readme: &str) -> Vec<Item> {
 
 /// A placeholder of a command template: `GRAPH`, `FILE.mcap`, `REC.mcap`, `A.csv`, `KIND`, …
 fn is_template(cmd: &str) -> bool {
-    cmd.split(|c: char| c.is_whitespace() || c == '[' || c == ']' || c == '=' || c == ',')
-        .any(|w| {
-            let stem = w.split('.').next().unwrap_or("");
-            stem.len() >= 1 && stem.chars().all(|c| c.is_ascii_uppercase() || c == '_') && !w.starts_with('-')
-        })
-        || cmd.contains("...")
+    cmd.split(|c: char| c.is_whitespace() || c == '[' || c == ']' || c == '=' || c == ',').any(|w| {
+        let stem = w.split('.').next().unwrap_or("");
+        !stem.is_empty() && stem.chars().all(|c| c.is_ascii_uppercase() || c == '_') && !w.starts_with('-')
+    }) || cmd.contains("...")
         || cmd.starts_with('[')
 }
 
@@ -276,7 +275,9 @@ fn readme_commands_and_snippets_run() {
                         match words.get(2) {
                             Some(&"merge") => last_sub = "sweep merge".into(),
                             // `robot info|fk|dynamics`: the flags of any of them.
-                            Some(alt) if alt.contains('|') => last_sub = alt.split('|').map(|a| format!("robot {a}")).collect::<Vec<_>>().join("|"),
+                            Some(alt) if alt.contains('|') => {
+                                last_sub = alt.split('|').map(|a| format!("robot {a}")).collect::<Vec<_>>().join("|")
+                            }
                             _ => {}
                         }
                     }
@@ -298,21 +299,29 @@ fn readme_commands_and_snippets_run() {
                 eprintln!("README.md:{n}: {} {line}", if ok { "ok    " } else { "FAILED" });
                 ran += 1;
                 if !ok {
-                    failures.push(format!("README.md:{n}: `{line}` failed:\n{}", out.lines().rev().take(12).collect::<Vec<_>>().into_iter().rev().collect::<Vec<_>>().join("\n")));
+                    failures.push(format!(
+                        "README.md:{n}: `{line}` failed:\n{}",
+                        out.lines().rev().take(12).collect::<Vec<_>>().into_iter().rev().collect::<Vec<_>>().join("\n")
+                    ));
                 }
             }
             Item::SetFragment(n, set, graphs) => {
                 let results: Vec<(bool, String)> = graphs.iter().map(|g| sh(dir.path(), &format!("gaitflow check {g} {set}"))).collect();
                 checked += 1;
                 if !results.iter().any(|r| r.0) {
-                    failures.push(format!("README.md:{n}: `{set}` is accepted by none of {graphs:?}: {:?}", results.iter().map(|r| &r.1).collect::<Vec<_>>()));
+                    failures.push(format!(
+                        "README.md:{n}: `{set}` is accepted by none of {graphs:?}: {:?}",
+                        results.iter().map(|r| &r.1).collect::<Vec<_>>()
+                    ));
                 }
             }
             Item::Ron(n, text) => {
                 let r = gaitflow_framework::load_str(text, &format!("README.md:{n}"), &root().join("graphs"), &[])
                     .map_err(|e| e.to_string())
                     .and_then(|spec| gaitflow_framework::build(spec, &gaitflow::registry()).map_err(|e| e.to_string()))
-                    .and_then(|mut p| p.run_to_mcap(100, None, &gaitflow_framework::RunOptions::default()).map(|_| ()).map_err(|e| e.to_string()));
+                    .and_then(|mut p| {
+                        p.run_to_mcap(100, None, &gaitflow_framework::RunOptions::default()).map(|_| ()).map_err(|e| e.to_string())
+                    });
                 ran += 1;
                 eprintln!("README.md:{n}: {} ron snippet", if r.is_ok() { "ok    " } else { "FAILED" });
                 if let Err(e) = r {

@@ -169,7 +169,11 @@ const SOLE_LENGTH_M: f64 = 0.2016;
 /// `ModelParams::for_plane` with each of the two contacts standing for three sole points.
 fn sole_contacts(plane: Plane) -> ModelParams {
     let p = ModelParams::for_plane(plane);
-    ModelParams { contact_stiffness_n_per_m: 3.0 * p.contact_stiffness_n_per_m, contact_damping_ns_per_m: 3.0 * p.contact_damping_ns_per_m, ..p }
+    ModelParams {
+        contact_stiffness_n_per_m: 3.0 * p.contact_stiffness_n_per_m,
+        contact_damping_ns_per_m: 3.0 * p.contact_damping_ns_per_m,
+        ..p
+    }
 }
 
 impl Default for EkfParams {
