@@ -668,3 +668,56 @@ impl Block for Ekf {
         self.kf.reset();
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lola() -> Model {
+        Model::from_urdf_file(concat!(env!("CARGO_MANIFEST_DIR"), "/../graphs/robots/lola.urdf")).expect("the LOLA model")
+    }
+
+    #[test]
+    fn measured_feet_take_roll_and_pitch_from_the_encoders() {
+        let model = lola();
+        let names: Vec<String> = model.joints().iter().map(|j| j.name.clone()).collect();
+        let mut feet = MeasuredFeet::new(model).unwrap();
+        let mut w = TaskSpaceSample { valid: true, ..Default::default() };
+        w.pos.foot_orient_rad = [Vector3::new(0.01, 0.02, 0.3), Vector3::new(-0.01, -0.02, -0.3)];
+        // Straight legs: both soles parallel to the upper body; the commanded yaw is kept.
+        let out = feet.apply(&JointVector::zeros(), &w);
+        for i in 0..2 {
+            let o = out.pos.foot_orient_rad[i];
+            assert!(o.x.abs() < 1e-12 && o.y.abs() < 1e-12, "foot {i}: {o:?}");
+            assert_eq!(o.z, w.pos.foot_orient_rad[i].z);
+        }
+        // Left knee +0.4 rad, left ankle −0.3 rad (motor angles θ = i q): the pitch axes are
+        // parallel, so the left sole pitches by the sum, 0.1 rad; the right one stays flat.
+        let mut theta = JointVector::zeros();
+        for (joint, q) in [("l_knee", 0.4), ("l_ankle_flex", -0.3)] {
+            let k = names.iter().position(|n| n == joint).unwrap();
+            theta[k] = q * gear_ratio(joint);
+        }
+        let out = feet.apply(&theta, &w);
+        assert!((out.pos.foot_orient_rad[1].y - 0.1).abs() < 1e-9, "{:?}", out.pos.foot_orient_rad[1]);
+        assert!(out.pos.foot_orient_rad[1].x.abs() < 1e-9 && out.pos.foot_orient_rad[0].y.abs() < 1e-12);
+        // A non-finite encoder reading or an invalid w_mod: w_mod unchanged.
+        theta[0] = f64::NAN;
+        assert_eq!(feet.apply(&theta, &w), w);
+        assert_eq!(feet.apply(&JointVector::zeros(), &TaskSpaceSample::default()), TaskSpaceSample::default());
+    }
+
+    #[test]
+    fn the_sole_pair_has_the_robots_sole_centre_and_rotational_stiffness() {
+        // Module doc, "Foot model": three rows of two points of k_c vs two contacts of 3 k_c.
+        let p = EkfParams::default();
+        let kc = ModelParams::for_plane(Plane::Sagittal).contact_stiffness_n_per_m;
+        let centre = SOLE_ROWS_M.iter().sum::<f64>() / 3.0;
+        let rot_sole: f64 = SOLE_ROWS_M.iter().map(|x| 2.0 * kc * (x - centre).powi(2)).sum();
+        let rot_pair = 2.0 * p.sagittal.contact_stiffness_n_per_m * (0.5 * p.sagittal.foot_length_m).powi(2);
+        assert!((p.sole_offset_m[0] - centre).abs() < 1e-15);
+        assert!((rot_pair / rot_sole - 1.0).abs() < 1e-3, "rotational stiffness {rot_pair} vs the sole's {rot_sole}");
+        assert_eq!(p.sagittal.contact_stiffness_n_per_m, 3.0 * kc);
+        assert_eq!(p.lateral.contact_stiffness_n_per_m, 3.0 * kc);
+    }
+}
