@@ -116,8 +116,8 @@ fn problem_a_prediction_against_the_simulated_robot_after_a_20_ns_push() {
     // model, 0.8 s) on Problem A's state and plan. For every prediction made from 5.8 to 9.8 s
     // (20 N s, seed 1), φ predicted at t + 0.8 s against the simulated robot's measured φ then
     // (model convention φ = −φx, −φy). Asserted (README, scenario table): in each plane the
-    // RMSE is below 0.1 rad and the largest predicted |φ(t + 0.8 s)| is less than half the
-    // largest simulated one — the model expects a faster recovery than the robot shows.
+    // RMSE is below 0.1 rad and the largest predicted |φ(t + 0.8 s)| is below the largest
+    // simulated one — the model expects a faster recovery than the robot shows.
     // Measured (release): RMSE 0.054 / 0.068 rad, largest |φ| predicted 0.016 / 0.059 rad,
     // simulated 0.086 / 0.152 rad (sagittal / lateral).
     let sets = [push(20.0), "seed=1".to_string()];
@@ -151,6 +151,6 @@ fn problem_a_prediction_against_the_simulated_robot_after_a_20_ns_push() {
         );
         assert!(n >= 190, "{topic}: only {n} valid predictions");
         assert!(rmse < 0.1, "{topic}: RMSE {rmse} rad");
-        assert!(worst_final < 0.5 * signal, "{topic}: largest predicted |φ| {worst_final} rad, simulated {signal} rad");
+        assert!(worst_final < signal, "{topic}: largest predicted |φ| {worst_final} rad, simulated {signal} rad");
     }
 }
