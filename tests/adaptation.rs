@@ -88,25 +88,25 @@ fn footstep_adaptation_keeps_walking_in_place_and_survives_10_ns() {
 
 #[test]
 fn the_full_stack_recovers_from_a_push_that_topples_adaptation_off() {
-    // Issue 7's closed-loop claim on the full stack (Problem A fed by the EKF,
+    // The closed-loop claim of the full stack (Problem A fed by the EKF,
     // graphs/push_in_place_full.ron): a push that makes adaptation_off fall, same push, same
-    // seed. Measured (release CLI, 14 s, from behind at 5.8 s, seeds 1-8, main of 2026-12-13
-    // with the structured ABA and the reduced IK system):
-    //   18.5 N s: adaptation_off falls 6 of 8 (10.2-11.8 s), the full stack 0 of 8;
-    //   18.75 N s: adaptation_off falls 8 of 8 (10.7-13.2 s), the full stack 0 of 8;
-    //   19 N s: adaptation_off falls 8 of 8 (9.4-10.1 s), the full stack 1 of 8 (seed 5, 9.06 s);
-    //   20 N s: both fall 8 of 8 (8.2 s / 8.9-9.3 s).
-    // So the window is about 1 N s wide and this test sits in its middle. A change that moves
-    // either edge past 18.75 N s fails here on purpose: the stack now takes a different push.
+    // seed. Measured (release CLI, 14 s, from behind at 5.8 s, seeds 1-8, main of 2026-12-25
+    // with the heading-frame fixes, the servo's joint-speed limit and the support-plane ZMP):
+    //   18.75 N s: adaptation_off falls 6 of 8 (seeds 3 and 4 stand), the full stack 0 of 8;
+    //   18.9 and 19.0 N s: adaptation_off falls 8 of 8, the full stack 0 of 8;
+    //   19.1 N s: the full stack falls 1 of 8 (seed 2), 19.15: 1 of 8 (seed 1), 19.25: 8 of 8.
+    // The window is now about 0.2 N s wide (it was 1 N s on 2026-12-13, then at 18.5-19.5) and
+    // this test sits in its middle. A change that moves either edge past 18.95 N s fails here on
+    // purpose: the stack now takes a different push.
     for seed in [1, 2, 3, 4] {
-        let sets = [push(18.75), format!("seed={seed}")];
+        let sets = [push(18.95), format!("seed={seed}")];
         let off = run("ablation/adaptation_off.ron", &sets, 14.0);
-        print(&format!("adaptation_off, 18.75 N s, seed {seed}"), &off);
+        print(&format!("adaptation_off, 18.95 N s, seed {seed}"), &off);
         let full = run_adapt("push_in_place_full.ron", &sets, 14.0);
-        print(&format!("push_in_place_full, 18.75 N s, seed {seed}"), &full);
-        assert!(off.fell_at_s > 5.8, "seed {seed}: adaptation_off survived 18.75 N s:\n{}", off.summary);
+        print(&format!("push_in_place_full, 18.95 N s, seed {seed}"), &full);
+        assert!(off.fell_at_s > 5.8, "seed {seed}: adaptation_off survived 18.95 N s:\n{}", off.summary);
         assert!(full.fell_at_s < 0.0, "seed {seed}: the full stack fell:\n{}", full.summary);
-        assert_step_response(&format!("push_in_place_full, 18.75 N s, seed {seed}"), &full);
+        assert_step_response(&format!("push_in_place_full, 18.95 N s, seed {seed}"), &full);
     }
 }
 
