@@ -54,8 +54,8 @@ impl FootWrenches {
     /// and moment). Exact at 0 (c = 1, s = 0): the wrenches are then returned bit for bit.
     pub fn turned(&self, yaw_rad: [f64; 2]) -> FootWrenches {
         let mut out = *self;
-        for i in 0..2 {
-            let (s, c) = yaw_rad[i].sin_cos();
+        for (i, yaw) in yaw_rad.iter().enumerate() {
+            let (s, c) = yaw.sin_cos();
             for v in [&mut out.force_n[i], &mut out.torque_nm[i]] {
                 let (x, y) = (v.x, v.y);
                 v.x = c * x - s * y;
