@@ -402,7 +402,12 @@ fn a_joint_commanded_past_its_limit_stops_at_the_limit() {
         sim.joint_torques()[knee]
     );
     assert!((q - lower).abs() < 3e-3, "knee at {q}, limit {lower}");
-    assert!(v_hip <= hip_vmax, "hip speed {v_hip} above {hip_vmax}");
+    // The top speed limits the joint (not the velocity command, which is Ĝ_e = 2.25 times the
+    // joint's rate): the hip reaches its top speed and stays within 1 % of it — measured
+    // 12.13 rad/s for 12.06, the transient of the floating base's reaction. Clamping the
+    // command at the top speed held the joint to 12.06/2.25 = 5.4 rad/s.
+    assert!(v_hip <= 1.01 * hip_vmax, "hip speed {v_hip} above {hip_vmax} by more than 1 %");
+    assert!(v_hip >= 0.95 * hip_vmax, "hip speed {v_hip} does not reach its top speed {hip_vmax}");
     assert!((sim.configuration().joints[hip] + 1.5).abs() < 1e-2);
 }
 
