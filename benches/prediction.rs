@@ -43,9 +43,9 @@ fn bench(c: &mut Criterion) {
     let motion = prediction_support::walking_in_place();
     let p = ModelParams::for_plane(Plane::Sagittal);
     let mut in3 = PredictionInput::default();
-    in3.fill_from(&motion, Plane::Sagittal, motion.t0_s, HORIZON, 3e-3, p.foot_length_m);
+    in3.fill_from(&motion, Plane::Sagittal, motion.t0_s, HORIZON, 3e-3, p.sole());
     let mut in1 = PredictionInput::default();
-    in1.fill_from(&motion, Plane::Sagittal, motion.t0_s, HORIZON, 1e-3, p.foot_length_m);
+    in1.fill_from(&motion, Plane::Sagittal, motion.t0_s, HORIZON, 1e-3, p.sole());
     let reduced = ReducedModel::new(p.clone()).expect("params");
     let full = FullModel::new(p.clone()).expect("params");
     let lipm = Lipm::new(p.clone(), LipmVariant::Plain).expect("params");
@@ -137,7 +137,7 @@ fn bench(c: &mut Criterion) {
     g.bench_function("input_fill_3ms", |b| {
         b.iter_custom(|n| {
             util::timed("fill3", n, || {
-                scratch.fill_from(&motion, Plane::Sagittal, t0, HORIZON, 3e-3, p.foot_length_m);
+                scratch.fill_from(&motion, Plane::Sagittal, t0, HORIZON, 3e-3, p.sole());
                 black_box(scratch.samples.len());
             })
         })
@@ -215,7 +215,7 @@ fn bench(c: &mut Criterion) {
     g.bench_function("input_fill_3ms_reference", |b| {
         b.iter_custom(|n| {
             util::timed("fill3ref", n, || {
-                scratch_ref.fill_from_reference(&motion, Plane::Sagittal, t0, HORIZON, 3e-3, p.foot_length_m);
+                scratch_ref.fill_from_reference(&motion, Plane::Sagittal, t0, HORIZON, 3e-3, p.sole());
                 black_box(scratch_ref.samples.len());
             })
         })
@@ -240,11 +240,11 @@ fn bench(c: &mut Criterion) {
                 "spatial3r" => black_box(integrate_euler(&sp, 0.0, z0, black_box(&sgrid), 3e-3, 267, |_, _, _| {}).q[0] as u32),
                 "spatial3w" => black_box(integrate_euler(&sp, t0, zw0, black_box(&walk), 3e-3, 267, |_, _, _| {}).q[0] as u32),
                 "fill3" => {
-                    scratch.fill_from(black_box(&motion), Plane::Sagittal, t0, HORIZON, 3e-3, p.foot_length_m);
+                    scratch.fill_from(black_box(&motion), Plane::Sagittal, t0, HORIZON, 3e-3, p.sole());
                     black_box(scratch.samples.len() as u32)
                 }
                 "fill3ref" => {
-                    scratch_ref.fill_from_reference(black_box(&motion), Plane::Sagittal, t0, HORIZON, 3e-3, p.foot_length_m);
+                    scratch_ref.fill_from_reference(black_box(&motion), Plane::Sagittal, t0, HORIZON, 3e-3, p.sole());
                     black_box(scratch_ref.samples.len() as u32)
                 }
                 "sfill3" => {

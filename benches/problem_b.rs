@@ -31,7 +31,7 @@ fn bench(c: &mut Criterion) {
     p.saturation = Saturation::Smooth { kappa_per_nm: 0.05 };
     let model = ReducedModel::new(p.clone()).expect("params");
     let mut input = PredictionInput::default();
-    input.fill_from(&motion, Plane::Sagittal, motion.t0_s, horizon, dt, p.foot_length_m);
+    input.fill_from(&motion, Plane::Sagittal, motion.t0_s, horizon, dt, p.sole());
     let (x0, _) = init_reduced(&model, &input.samples[0], 0.15, 0.35);
     let n = input.samples.len() - 1;
     let mut opt = CogOptimizer::new(CogParams { max_iterations: 3, ..CogParams::default() }, dt, n);

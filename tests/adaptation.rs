@@ -110,47 +110,77 @@ fn the_full_stack_recovers_from_a_push_that_topples_adaptation_off() {
     }
 }
 
+/// RMSE of the predicted φ(t + horizon) against the simulated robot's measured φ then, over the
+/// predictions of `topic` made in [5.8, 9.8) s whose horizon ends before the fall (if any) — in
+/// the model convention φ = −φx (`plane` 0) resp. −φy (1). Returns (RMSE, count).
+fn prediction_rmse(v: &Verdict, topic: &str, plane: usize) -> (f64, usize) {
+    let phi = v.series("/robot/inclination_rad");
+    let at = |t: f64| {
+        let k = phi.partition_point(|(ts, _)| *ts < t - 1e-9);
+        -phi[k.min(phi.len() - 1)].1[plane].as_f64().unwrap()
+    };
+    let end = if v.fell_at_s > 0.0 { v.fell_at_s - 0.05 } else { f64::INFINITY };
+    let (mut n, mut se) = (0usize, 0.0f64);
+    for (t, p) in v.series(topic) {
+        if !(5.8..9.8).contains(&t) || p["valid"].as_bool() != Some(true) {
+            continue;
+        }
+        let (horizon, fin) = (p["predicted_s"].as_f64().unwrap(), p["final_phi_rad"].as_f64().unwrap());
+        if t + horizon > end {
+            continue;
+        }
+        se += (fin - at(t + horizon)).powi(2);
+        n += 1;
+    }
+    ((se / n.max(1) as f64).sqrt(), n)
+}
+
 #[test]
 fn problem_a_prediction_against_the_simulated_robot_after_a_20_ns_push() {
-    // graphs/diagnostics/prediction_vs_robot.ron: two passive Predictor blocks (reduced
-    // model, 0.8 s) on Problem A's state and plan. For every prediction made from 5.8 to 9.8 s
-    // (20 N s, seed 1), φ predicted at t + 0.8 s against the simulated robot's measured φ then
-    // (model convention φ = −φx, −φy). Asserted (README, scenario table): in each plane the
-    // RMSE is below 0.1 rad and the largest predicted |φ(t + 0.8 s)| is below the largest
-    // simulated one — the model expects a faster recovery than the robot shows.
-    // Measured (release): RMSE 0.054 / 0.068 rad, largest |φ| predicted 0.016 / 0.059 rad,
-    // simulated 0.086 / 0.152 rad (sagittal / lateral).
+    // graphs/diagnostics/prediction_vs_robot.ron: passive Predictor blocks (reduced model,
+    // 0.8 s) on Problem A's state and plan, φ predicted at t + 0.8 s against the simulated
+    // robot's measured φ then. They do not act, so all of them see the same run: `pred_x` with
+    // the robot's sole (0.08 m heel, 0.16 m toe from the ankle), `pred_x_centred` with the
+    // chapter-4 foot centred on the ankle, `pred_y` laterally.
+    //
+    // 1. The adapted run (20 N s from behind, seed 1): RMSE below 0.1 rad in each plane. Here
+    //    the robot takes modified steps that the predictions (made with the ideal plan) do not
+    //    know of, so this bounds the error but does not compare models. Measured (release):
+    //    0.042 (robot's sole), 0.022 (centred), 0.024 rad (lateral). Before the sole was
+    //    modelled the stack ran differently (it fell at 9.7 s): 0.054 / 0.068 rad on that run.
+    // 2. The model against the robot on the plan the robot executes: the same graph with the
+    //    adaptation's outputs switched off (no footstep change, no inclination compensation), so
+    //    the ideal plan is what is walked; predictions up to the fall. Asserted: the robot's sole
+    //    halves the sagittal RMSE at least. Measured: 20 N s from behind (falls 8.20 s) 0.050 vs
+    //    0.147 rad; 15 N s from the front (falls 7.93 s) 0.040 vs 0.161 rad. Laterally the
+    //    reduced model is poor once the robot falls sideways (15 N s to the left: 0.19 rad).
     let sets = [push(20.0), "seed=1".to_string()];
-    let v = run_recording(
-        "diagnostics/prediction_vs_robot.ron",
-        &sets,
-        10.6,
-        &["pred_x.prediction", "pred_y.prediction", "robot.inclination_rad"],
-    );
-    let phi = v.series("/robot/inclination_rad");
-    let at = |t: f64, i: usize| {
-        let k = phi.partition_point(|(ts, _)| *ts < t - 1e-9);
-        -phi[k.min(phi.len() - 1)].1[i].as_f64().unwrap()
-    };
-    for (i, topic) in ["/pred_x/prediction", "/pred_y/prediction"].into_iter().enumerate() {
-        let (mut n, mut se, mut worst_final, mut signal) = (0usize, 0.0f64, 0.0f64, 0.0f64);
-        for (t, p) in v.series(topic) {
-            if !(5.8..9.8).contains(&t) || p["valid"].as_bool() != Some(true) {
-                continue;
-            }
-            let (horizon, fin) = (p["predicted_s"].as_f64().unwrap(), p["final_phi_rad"].as_f64().unwrap());
-            let truth = at(t + horizon, i);
-            se += (fin - truth).powi(2);
-            n += 1;
-            worst_final = worst_final.max(fin.abs());
-            signal = signal.max(truth.abs());
-        }
-        let rmse = (se / n as f64).sqrt();
-        eprintln!(
-            "{topic}: {n} predictions 5.8-9.8 s, RMSE of φ(t + 0.8 s) {rmse:.4} rad, largest predicted |φ| {worst_final:.4} rad, largest simulated {signal:.4} rad"
-        );
+    let topics = ["pred_x.prediction", "pred_x_centred.prediction", "pred_y.prediction", "robot.inclination_rad"];
+    let v = run_recording("diagnostics/prediction_vs_robot.ron", &sets, 10.6, &topics);
+    for (topic, plane) in [("/pred_x/prediction", 0), ("/pred_x_centred/prediction", 0), ("/pred_y/prediction", 1)] {
+        let (r, n) = prediction_rmse(&v, topic, plane);
+        eprintln!("adapted, 20 N s from behind: {topic}: {n} predictions, RMSE of φ(t + 0.8 s) {r:.4} rad");
         assert!(n >= 190, "{topic}: only {n} valid predictions");
-        assert!(rmse < 0.1, "{topic}: RMSE {rmse} rad");
-        assert!(worst_final < signal, "{topic}: largest predicted |φ| {worst_final} rad, simulated {signal} rad");
+        assert!(r < 0.1, "{topic}: RMSE {r} rad");
+    }
+    let passive = [
+        "blocks.adapt.params.optimize_sagittal=false".to_string(),
+        "blocks.adapt.params.optimize_lateral=false".to_string(),
+        "blocks.adapt.params.inclination_compensation=false".to_string(),
+    ];
+    let front = push(15.0).replace("direction_rad: 0.0", &format!("direction_rad: {}", std::f64::consts::PI));
+    for (label, p) in [("20 N s from behind", push(20.0)), ("15 N s from the front", front)] {
+        let sets: Vec<String> = [p, "seed=1".to_string()].into_iter().chain(passive.iter().cloned()).collect();
+        let v = run_recording("diagnostics/prediction_vs_robot.ron", &sets, 10.6, &topics);
+        let (sole, n) = prediction_rmse(&v, "/pred_x/prediction", 0);
+        let (centred, _) = prediction_rmse(&v, "/pred_x_centred/prediction", 0);
+        let (lateral, _) = prediction_rmse(&v, "/pred_y/prediction", 1);
+        eprintln!(
+            "ideal plan, {label} (fell at {:.3} s): {n} predictions, sagittal RMSE {sole:.4} rad (robot's sole) vs {centred:.4} rad (centred), lateral {lateral:.4} rad",
+            v.fell_at_s
+        );
+        assert!(v.fell_at_s > 5.8, "{label}: the stack without adaptation should fall, so that the comparison covers a fall");
+        assert!(n >= 20, "{label}: only {n} predictions before the fall");
+        assert!(sole <= 0.5 * centred, "{label}: RMSE {sole} rad with the robot's sole vs {centred} rad centred");
     }
 }

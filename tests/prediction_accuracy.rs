@@ -148,7 +148,7 @@ fn nonlinear_models_predict_the_pushed_robot_better_than_the_lipms() {
         let t0 = ((PUSH_START_S + PUSH_DURATION_S) * 1000.0).ceil() / 1000.0;
         let motion = &run.motions.iter().rev().find(|(t, _)| *t <= t0).expect("a motion before t0").1;
         let mut input = PredictionInput::with_capacity(1000);
-        input.fill_from(motion, Plane::Sagittal, t0, HORIZON_S, dt, p.foot_length_m);
+        input.fill_from(motion, Plane::Sagittal, t0, HORIZON_S, dt, p.sole());
         assert!(!input.beyond_motion, "the planned motion must cover the horizon");
         let (phi0, phid0) = (run.at(&run.phi, t0), run.at(&run.phid, t0));
         let s0 = input.samples[0];
@@ -235,7 +235,7 @@ fn planar_and_spatial_models_predict_a_diagonal_push_similarly() {
         let mut e2 = [0.0; 2];
         for (axis, plane, model) in [(0, Plane::Sagittal, &sag), (1, Plane::Lateral, &lat)] {
             let mut input = PredictionInput::with_capacity(1000);
-            input.fill_from(motion, plane, t0, HORIZON_S, dt, model.params().foot_length_m);
+            input.fill_from(motion, plane, t0, HORIZON_S, dt, model.params().sole());
             assert!(!input.beyond_motion, "the planned motion must cover the horizon");
             let (x0, _) = init_reduced(model, &input.samples[0], plane.model_angle(incl), plane.model_angle(rate));
             let mut tr = Trajectory::<4>::new(dt, 1000);

@@ -54,7 +54,7 @@ fn setup(phi0: f64, phid0: f64) -> (ReducedModel, PredictionInput, nalgebra::Vec
     p.saturation = Saturation::Smooth { kappa_per_nm: 0.05 };
     let model = ReducedModel::new(p.clone()).unwrap();
     let mut input = PredictionInput::default();
-    input.fill_from(&motion, Plane::Sagittal, motion.t0_s, HORIZON, DT, p.foot_length_m);
+    input.fill_from(&motion, Plane::Sagittal, motion.t0_s, HORIZON, DT, p.sole());
     let (x0, _) = init_reduced(&model, &input.samples[0], phi0, phid0);
     (model, input, x0)
 }

@@ -20,6 +20,11 @@ use nalgebra::Vector2;
 const PHI: f64 = 0.02;
 const PHID: f64 = 0.3;
 
+/// Problem A on the chapter-4 foot, centred on the ankle (the thesis's model, Fig. 6.3).
+fn thesis_foot(p: ProblemAParams) -> ProblemAParams {
+    ProblemAParams { model_params: Some(ModelParams { sole_centre_m: 0.0, ..ModelParams::for_plane(Plane::Sagittal) }), ..p }
+}
+
 fn motion_and_t0() -> (PlannedMotion, f64) {
     let m = prediction_support::walking_in_place();
     // 0.6 s into the 0.8 s step (its SS, 0.2 s before the touch-down t1); the next step ends
@@ -33,9 +38,14 @@ fn newton_reaches_the_sampled_minimum_within_1_mm_in_4_iterations() {
     // Thesis Fig. 6.3 (Table 6.1 weights): "the optimization is able to converge almost to the
     // minimum of J_A" in four iterations. Claim checked: |ΔL_x* − argmin_sampled J_A| ≤ 1 mm
     // with at most 4 Newton iterations (Algorithm 2 line search).
+    // The thesis's model: the chapter-4 foot centred on the ankle (`sole_centre_m = 0`). With the
+    // robot's sole (0.08 m heel, 0.16 m toe) the same state needs no step (the toe holds it; the
+    // sampled minimum is at −3 mm), and for stronger pushes the landscape has a kink where the
+    // toe saturates: Newton then stops 2–5 mm short of the sampled minimum after four
+    // iterations (measured: 0.03 rad, 0.45 rad/s: 1.8 mm; 0.035 rad, 0.5 rad/s: 4.9 mm).
     let (motion, t0) = motion_and_t0();
     let w = StepWindows::find(&motion, t0).expect("a swing is planned");
-    let mut pa = PlanarFootstep::new(Plane::Sagittal, ProblemAParams::default()).unwrap();
+    let mut pa = PlanarFootstep::new(Plane::Sagittal, thesis_foot(ProblemAParams::default())).unwrap();
     let rep = pa.setup(&motion, &w, t0, PHI, PHID).unwrap();
     eprintln!(
         "t0 = {t0:.3} s, t1 = {:.3} s, t2 = {:.3} s; z_r(t1) = [{:.5}, {:.4}, {:.4}, {:.4}], heuristic p0 = {:.4} m",
@@ -83,8 +93,9 @@ fn undisturbed_costs_and_modifications_are_small() {
     let (motion, t0) = motion_and_t0();
     let mut core = FootstepOptimizerCore::new(OptimizerParams::default()).unwrap();
     let calm = core.update(&motion, t0, [0.0, 0.0], [0.0, 0.0]);
-    // Pushed from behind: φx < 0 in the stabilisation's convention (forward inclination).
-    let pushed = core.update(&motion, t0, [-PHI, 0.0], [-PHID, 0.0]);
+    // Pushed from behind: φx < 0 in the stabilisation's convention (forward inclination). Harder
+    // than PHI, PHID, which the robot's 0.16 m toe holds without a step.
+    let pushed = core.update(&motion, t0, [-0.03, 0.0], [-0.45, 0.0]);
     for (n, m) in [("undisturbed", calm), ("pushed", pushed)] {
         eprintln!(
             "{n}: ΔL = [{:+.4}, {:+.4}] m, cost0 = [{:.5}, {:.5}], cost = [{:.5}, {:.5}], evaluations {:?}, iterations {:?}, \
@@ -189,7 +200,7 @@ fn the_shared_motion_grid_projects_as_the_prediction_input_does() {
     let mut grid = MotionGrid::default();
     grid.sample(&motion, t0, 200, dt);
     for plane in [Plane::Sagittal, Plane::Lateral] {
-        let l = ModelParams::for_plane(plane).foot_length_m;
+        let l = ModelParams::for_plane(plane).sole();
         let mut a = PredictionInput::default();
         grid.project(10, 199, plane, l, &mut a);
         let mut b = PredictionInput::default();
@@ -302,7 +313,7 @@ fn coupled_and_decoupled_agree_on_the_direction_of_a_sideways_push() {
     // The coupled problem (6.19) and the decoupled ones (6.4.1) model the same robot: for a
     // push from behind and to the side both step forward and to the same side.
     let (motion, t0) = motion_and_t0();
-    let (incl, rate) = ([-0.02, 0.02], [-0.3, 0.25]);
+    let (incl, rate) = ([-0.03, 0.03], [-0.45, 0.4]);
     let d = coupled_core(ProblemAMode::Decoupled).update(&motion, t0, incl, rate);
     let c = coupled_core(ProblemAMode::Coupled).update(&motion, t0, incl, rate);
     eprintln!(
@@ -319,12 +330,13 @@ fn coupled_and_decoupled_agree_on_the_direction_of_a_sideways_push() {
 #[test]
 fn lipm_predictors_answer_a_push_with_a_step_forward() {
     // Ablation predictors (issue 7): Problem A with the LIPM (4.5) and the PD-LIPM (4.35) in
-    // place of the reduced model. Printed beside the reduced model's result; asserted: a step
+    // place of the reduced model, on the thesis's centred foot as Fig. 6.3 (the robot's toe holds
+    // this push without a step). Printed beside the reduced model's result; asserted: a step
     // forward that lowers the cost below the ideal foothold's, no NaN.
     let (motion, t0) = motion_and_t0();
     let w = StepWindows::find(&motion, t0).unwrap();
     for model in [PredictorModel::Reduced, PredictorModel::Lipm, PredictorModel::PdLipm] {
-        let mut pa = PlanarFootstep::new(Plane::Sagittal, ProblemAParams { model, ..Default::default() }).unwrap();
+        let mut pa = PlanarFootstep::new(Plane::Sagittal, thesis_foot(ProblemAParams { model, ..Default::default() })).unwrap();
         let rep = pa.setup(&motion, &w, t0, PHI, PHID).unwrap();
         let sol = pa.solve(-0.2, 0.3, None);
         let j0 = pa.cost(0.0);
@@ -421,9 +433,9 @@ fn shooting_cost_with_precomputed_rows_equals_the_sample_path_bitwise() {
         let n1 = PlanarFootstep::sample_grid(&mut grid, &motion, &w, t0, dt);
         let n2 = grid.len() - 1;
         let mut ideal = PredictionInput::default();
-        grid.project(n1, n2, plane, mp.foot_length_m, &mut ideal);
+        grid.project(n1, n2, plane, mp.sole(), &mut ideal);
         let landed = w.swing_foot.min(1);
-        let half = 0.5 * mp.foot_length_m;
+        let sole = mp.sole();
         let crit = FallCriteria { max_abs_inclination_rad: prm.fall_inclination_rad, max_flight_s: 0.1, stop_on_fall: false };
         let quad = |x: &Vector4<f64>, wgt: &[f64; 4]| 0.5 * (0..4).map(|i| wgt[i] * x[i] * x[i]).sum::<f64>();
         for p in [0.0, 0.031, -0.045, 0.12, 0.031] {
@@ -434,8 +446,8 @@ fn shooting_cost_with_precomputed_rows_equals_the_sample_path_bitwise() {
                 let (mut lo, mut up) = (f64::INFINITY, f64::NEG_INFINITY);
                 for (f, c) in s.feet.iter().zip(s.contact) {
                     if c {
-                        lo = lo.min(f.x - half);
-                        up = up.max(f.x + half);
+                        lo = lo.min(f.x + sole.back_m);
+                        up = up.max(f.x + sole.front_m);
                     }
                 }
                 if !lo.is_finite() {

@@ -20,7 +20,7 @@ fn setup(phi0: f64, phid0: f64) -> (ReducedModel, PredictionInput, Vector4<f64>)
     p.saturation = Saturation::Smooth { kappa_per_nm: 0.05 };
     let model = ReducedModel::new(p.clone()).unwrap();
     let mut input = PredictionInput::default();
-    input.fill_from(&motion, Plane::Sagittal, motion.t0_s, HORIZON, DT, p.foot_length_m);
+    input.fill_from(&motion, Plane::Sagittal, motion.t0_s, HORIZON, DT, p.sole());
     let (x0, _) = init_reduced(&model, &input.samples[0], phi0, phid0);
     (model, input, x0)
 }
@@ -396,7 +396,7 @@ fn optimised_solve_equals_the_plain_iteration_bitwise() {
         mp.saturation = Saturation::Smooth { kappa_per_nm: 0.05 };
         let model = ReducedModel::new(mp.clone()).unwrap();
         let mut input = PredictionInput::default();
-        input.fill_from(&motion, plane, motion.t0_s, HORIZON, DT, mp.foot_length_m);
+        input.fill_from(&motion, plane, motion.t0_s, HORIZON, DT, mp.sole());
         let warm: Vec<f64> = (0..n).map(|k| 2.0 * (k as f64 * 0.04).sin() + 0.5).collect();
         for (phi0, phid0, dx, dxd) in [(0.15, 0.35, 0.0, 0.0), (0.02, -0.05, 0.01, -0.03)] {
             let (x0, _) = init_reduced(&model, &input.samples[0], phi0, phid0);
@@ -460,7 +460,7 @@ fn shifted_rows_and_jacobian_equal_the_modified_sample_s() {
             [ReducedModel::new(mp.clone()).unwrap(), ReducedModel::new(ModelParams { saturation: Saturation::Hard, ..mp.clone() }).unwrap()]
         {
             let mut input = PredictionInput::default();
-            input.fill_from(&motion, plane, motion.t0_s, HORIZON, DT, mp.foot_length_m);
+            input.fill_from(&motion, plane, motion.t0_s, HORIZON, DT, mp.sole());
             for (k, s) in input.samples.iter().enumerate() {
                 let r = model.body_shift_row(s);
                 for (i, (dz, phi, dzd, phid)) in

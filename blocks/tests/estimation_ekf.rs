@@ -118,7 +118,8 @@ fn model_equals_the_chapter_4_full_model_with_closed_contacts() {
     // The process model is (4.14) of prediction::full with the control removed; with every
     // contact well closed the regularised force equals the unilateral one up to
     // k_c ε_z e^{−p/ε_z} (≈ 1e-8 N at p = 1.5 mm), so z̈ and φ̈ agree to rounding.
-    let p = ModelParams { k_force_per_s: 0.0, k_position_per_s: 0.0, ..ModelParams::for_plane(Plane::Sagittal) };
+    // The chapter-4 foot, centred on its reference point, as the EKF model's without its sole offset.
+    let p = ModelParams { k_force_per_s: 0.0, k_position_per_s: 0.0, sole_centre_m: 0.0, ..ModelParams::for_plane(Plane::Sagittal) };
     let full = FullModel::new(p.clone()).unwrap();
     let ekf = EkfModel::new(p, 5e-5, 2.0).unwrap();
     let body = PlanarKin { x: 0.01, z: 0.93, xd: 0.05, zd: 0.01, xdd: 0.3, zdd: -0.2 };

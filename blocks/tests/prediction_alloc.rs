@@ -34,7 +34,7 @@ fn prediction_allocates_nothing() {
             let reduced = ReducedModel::new(p.clone()).unwrap_or_else(|e| panic!("{e}"));
             let full = FullModel::new(p.clone()).unwrap_or_else(|e| panic!("{e}"));
             let lipm = Lipm::new(p.clone(), LipmVariant::PdSaturated).unwrap_or_else(|e| panic!("{e}"));
-            input.fill_from(&m, plane, m.t0_s, horizon, 1e-3, p.foot_length_m);
+            input.fill_from(&m, plane, m.t0_s, horizon, 1e-3, p.sole());
             let s0 = input.samples[0];
             for setup in IntegratorSetup::ALL {
                 let integ = setup.integrator();

@@ -243,7 +243,7 @@ fn grid_euler_equals_the_general_path() {
         let pd = Lipm::new(p.clone(), LipmVariant::PdSaturated).unwrap_or_else(|e| panic!("{e}"));
         for dt in [3e-3, 1e-3] {
             let mut input = PredictionInput::default();
-            input.fill_from(&m, plane, m.t0_s, 1.2, dt, p.foot_length_m);
+            input.fill_from(&m, plane, m.t0_s, 1.2, dt, p.sole());
             let s0 = input.samples[0];
             let mut rows = ReducedRows::default();
             rows.fill(&reduced, &input);
@@ -298,7 +298,7 @@ fn grid_euler_equals_the_general_path() {
     // Starts between grid points take the general path.
     let p = ModelParams::default();
     let mut input = PredictionInput::default();
-    input.fill_from(&m, Plane::Sagittal, m.t0_s, 1.0, 3e-3, p.foot_length_m);
+    input.fill_from(&m, Plane::Sagittal, m.t0_s, 1.0, 3e-3, p.sole());
     assert!(input.grid().unwrap().euler_offset(input.t0_s + 1e-3, 3e-3).is_none());
     assert!(input.grid().unwrap().euler_offset(input.t0_s + 7.0 * 3e-3, 3e-3) == Some(7));
     println!(
@@ -320,7 +320,7 @@ fn streamlined_euler_equals_the_reference_at_the_monitor_edges() {
     let reduced = ReducedModel::new(p.clone()).unwrap_or_else(|e| panic!("{e}"));
     let full = FullModel::new(p.clone()).unwrap_or_else(|e| panic!("{e}"));
     let mut input = PredictionInput::default();
-    input.fill_from(&m, Plane::Sagittal, m.t0_s, 1.0, 3e-3, p.foot_length_m);
+    input.fill_from(&m, Plane::Sagittal, m.t0_s, 1.0, 3e-3, p.sole());
     let mut rows = ReducedRows::default();
     rows.fill(&reduced, &input);
     let s0 = input.samples[0];
@@ -391,7 +391,7 @@ fn rk23_with_and_without_avx_are_bitwise_equal() {
         let reduced = ReducedModel::new(p.clone()).unwrap_or_else(|e| panic!("{e}"));
         let full = FullModel::new(p.clone()).unwrap_or_else(|e| panic!("{e}"));
         let mut input = PredictionInput::default();
-        input.fill_from(&m, plane, m.t0_s, 1.0, 1e-3, p.foot_length_m);
+        input.fill_from(&m, plane, m.t0_s, 1.0, 1e-3, p.sole());
         let s0 = input.samples[0];
         for setup in [IntegratorSetup::Ode23Fine, IntegratorSetup::Ode23Coarse] {
             let integ = setup.integrator();

@@ -380,7 +380,7 @@ fn collect<const N: usize, const P: usize, M: Differentiable<N>>(
 fn walking_input(plane: Plane) -> (PredictionInput, SwingSchedule) {
     let m = prediction_support::walking_in_place();
     let mut input = PredictionInput::default();
-    input.fill_from(&m, plane, m.t0_s, HORIZON, DT, ModelParams::for_plane(plane).foot_length_m);
+    input.fill_from(&m, plane, m.t0_s, HORIZON, DT, ModelParams::for_plane(plane).sole());
     (input, SwingSchedule::from_phases(m.phases()))
 }
 

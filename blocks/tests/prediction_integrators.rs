@@ -60,7 +60,7 @@ fn table_4_2_integrator_ordering() {
     for plane in [Plane::Sagittal, Plane::Lateral] {
         let p = ModelParams { foot_mass_kg: 0.0, ..ModelParams::for_plane(plane) };
         let mut input = PredictionInput::default();
-        input.fill_from(&m, plane, m.t0_s, HORIZON, 1e-3, p.foot_length_m);
+        input.fill_from(&m, plane, m.t0_s, HORIZON, 1e-3, p.sole());
         let full = FullModel::new(p.clone()).unwrap_or_else(|e| panic!("{e}"));
         let reduced = ReducedModel::new(p.clone()).unwrap_or_else(|e| panic!("{e}"));
         let (xf, _) = init_full(&full, &input.samples[0], phi0, phid0);

@@ -22,7 +22,7 @@ const G: f64 = 9.81;
 
 fn input_for(m: &PlannedMotion, plane: Plane, horizon: f64, dt: f64) -> PredictionInput {
     let mut input = PredictionInput::default();
-    input.fill_from(m, plane, m.t0_s, horizon, dt, ModelParams::for_plane(plane).foot_length_m);
+    input.fill_from(m, plane, m.t0_s, horizon, dt, ModelParams::for_plane(plane).sole());
     input
 }
 
@@ -138,9 +138,12 @@ const TIGHT: Integrator = Integrator::Rk23 { abs_tol: 1e-12, rel_tol: 1e-10, max
 #[test]
 fn energy_is_conserved_full_model() {
     let p = conservative(Plane::Sagittal);
+    // The soles (centred `sole_centre_m` ahead of the feet's reference points) under the body,
+    // so that the small rocking keeps toes and heels on the ground.
+    let c = p.sole_centre_m;
     let model = FullModel::new(p).unwrap_or_else(|e| panic!("{e}"));
     let mut input = PredictionInput::default();
-    let s = standing([0.0, 0.0]);
+    let s = standing([-c, -c]);
     input.fill_with(0.0, 0.01, 101, |_| s);
     let (mut x0, _) = init_full(&model, &s, 0.004, 0.0);
     x0[2] = 0.01;

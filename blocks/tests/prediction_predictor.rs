@@ -33,11 +33,11 @@ fn predictor_block_flags_falls() {
             let mut small = [0.0; 2];
             small[k] = -0.02;
             let mut large = [0.0; 2];
-            large[k] = -0.2;
+            large[k] = -0.25;
             let a = run(&params, &motion, small);
             let b = run(&params, &motion, large);
             println!(
-                "Predictor {model} {plane}: phi0 0.02 -> fell {} final {:.4} max {:.4} ({} steps); phi0 0.2 -> fell {} ({:?}) after {:.3} s",
+                "Predictor {model} {plane}: phi0 0.02 -> fell {} final {:.4} max {:.4} ({} steps); phi0 0.25 -> fell {} ({:?}) after {:.3} s",
                 a.fell, a.final_phi_rad, a.max_abs_phi_rad, a.steps, b.fell, b.cause, b.time_to_fall_s
             );
             assert!(a.valid && b.valid, "{a:?} {b:?}");

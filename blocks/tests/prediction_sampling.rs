@@ -19,7 +19,7 @@ mod common;
 mod prediction_support;
 
 use common::allocations;
-use gaitflow_blocks::prediction::{PlanarSample, Plane, PredictionInput};
+use gaitflow_blocks::prediction::{ModelParams, PlanarSample, Plane, PredictionInput};
 use gaitflow_blocks::signals::{MotionSample, PlannedMotion, StepKind};
 
 #[global_allocator]
@@ -134,7 +134,7 @@ fn fill_from_equals_the_reference() {
         for (t0, horizon, dt, what) in grids(&m) {
             for plane in [Plane::Sagittal, Plane::Lateral] {
                 let label = format!("{name}, {what}, {plane:?}");
-                let l = if plane == Plane::Sagittal { 0.24 } else { 0.11 };
+                let l = ModelParams::for_plane(plane).sole();
                 fast.fill_from(&m, plane, t0, horizon, dt, l);
                 reference.fill_from_reference(&m, plane, t0, horizon, dt, l);
                 assert_eq!(fast.beyond_motion, reference.beyond_motion, "{label}: beyond_motion");
@@ -160,12 +160,12 @@ fn fill_from_equals_the_reference() {
 fn fill_from_allocates_nothing() {
     let m = prediction_support::walking_in_place();
     let mut input = PredictionInput::with_capacity(PredictionInput::grid_len(0.8, 1e-3));
-    input.fill_from(&m, Plane::Sagittal, m.t0_s, 0.8, 1e-3, 0.24);
+    input.fill_from(&m, Plane::Sagittal, m.t0_s, 0.8, 1e-3, ModelParams::default().sole());
     let before = allocations();
     let mut sum = 0.0;
     for plane in [Plane::Sagittal, Plane::Lateral] {
         for dt in [1e-3, 3e-3] {
-            input.fill_from(&m, plane, m.t0_s + 0.05, 0.8, dt, 0.24);
+            input.fill_from(&m, plane, m.t0_s + 0.05, 0.8, dt, ModelParams::default().sole());
             sum += input.samples.iter().map(|s| s.body.x).sum::<f64>();
         }
     }

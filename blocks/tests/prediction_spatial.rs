@@ -478,7 +478,12 @@ fn input_from_a_planned_sample() {
     assert_eq!(u.body, s.body);
     assert_eq!(u.t_id_nm, [2.0, 1.0], "moment about y acts on φx, about x on φy");
     assert_eq!(u.inclination_d_rad, [-0.1, 0.2], "stabilisation convention to (4.60)");
-    assert_eq!(u.torque_limits_nm, [[-72.0, 72.0], [-33.0, 33.0]]);
+    // The sole reaches from 0.08 m behind to 0.16 m in front of the ankle: T_y = −p_x F_z ∈
+    // [−0.16·600, 0.08·600]; laterally ±0.055·600.
+    let want = [[-96.0, 48.0], [-33.0, 33.0]];
+    for (got, want) in u.torque_limits_nm.iter().flatten().zip(want.iter().flatten()) {
+        assert!((got - want).abs() < 1e-9, "{:?}", u.torque_limits_nm);
+    }
 }
 
 /// The right-hand side (4.66)–(4.67) written with full 3×3 matrices, independently of the

@@ -147,6 +147,12 @@ impl CogMpcCore {
         let mk = |plane: Plane| -> Result<PlaneMpc, String> {
             let mut mp = ModelParams::for_plane(plane);
             mp.saturation = Saturation::Smooth { kappa_per_nm: params.smooth_saturation_kappa_per_nm };
+            // Problem B keeps the chapter-4 foot centred on the ankle: its weights (Table 6.4
+            // and the choices in `CogParams`) were validated with it, and with the robot's sole
+            // (`ModelParams::sole_centre_m`) it held the sagittal tilt after a 20 N s push from
+            // behind to 0.13 rad instead of 0.05 rad (graphs/push_in_place_cog.ron, seed 1,
+            // measured). Moving it to the robot's sole needs that retuning first.
+            mp.sole_centre_m = 0.0;
             let model = ReducedModel::new(mp).map_err(|e| format!("{plane:?} model: {e}"))?;
             Ok(PlaneMpc {
                 plane,
@@ -220,7 +226,7 @@ impl CogMpcCore {
             }
             let dt = self.params.dt_s;
             let n = pl.opt.steps();
-            let foot = pl.model.params().foot_length_m;
+            let foot = pl.model.params().sole();
             pl.input.fill_from(motion, pl.plane, t0, self.params.horizon_s, dt, foot);
             // Warm start (6.81): shift by Δt_mpc (the time since the last call), zero fill.
             match pl.last_t {

@@ -43,7 +43,7 @@ use super::newton::{Iterates, NewtonParams, Objective, Solution, minimize_batche
 use crate::global::motion::Lookup;
 use crate::prediction::eom::MassSums;
 use crate::prediction::init::init_reduced;
-use crate::prediction::input::{PlanarSample, Plane, PredictionInput};
+use crate::prediction::input::{PlanarSample, Plane, PredictionInput, SoleSpan};
 use crate::prediction::integrate::{FallCause, FallCriteria, Integrator, PredictionReport, Trajectory, predict};
 use crate::prediction::lipm::{Lipm, LipmVariant};
 use crate::prediction::reduced::ReducedRow;
@@ -246,19 +246,19 @@ impl Shot {
         }
     }
 
-    /// The row of the sample with the landed foot `LANDED` moved by `p` (struct doc; `half`:
-    /// half the sole length, `mf`: foot mass, `inertia`: `Θ`). The foot is a constant so that
+    /// The row of the sample with the landed foot `LANDED` moved by `p` (struct doc; `sole`:
+    /// the sole's extent relative to the foot, `mf`: foot mass, `inertia`: `Θ`). The foot is a constant so that
     /// the row is built in registers.
     #[inline(always)]
-    fn row<const LANDED: usize>(&self, p: f64, half: f64, mf: f64, inertia: f64) -> ReducedRow {
+    fn row<const LANDED: usize>(&self, p: f64, sole: SoleSpan, mf: f64, inertia: f64) -> ReducedRow {
         let mut x = self.x;
         x[LANDED] += p;
         let cbar = self.rho[0] * x[0] + self.rho[1] * x[1];
         let (mut lo, mut up) = (f64::INFINITY, f64::NEG_INFINITY);
         for (xi, c) in x.iter().zip(self.contact) {
             if c {
-                lo = lo.min(xi - half);
-                up = up.max(xi + half);
+                lo = lo.min(xi + sole.back_m);
+                up = up.max(xi + sole.front_m);
             }
         }
         if !lo.is_finite() {
@@ -525,14 +525,14 @@ impl MotionGrid {
     }
 
     /// Samples `from..=to` projected onto `plane` into `out` (the projection of
-    /// `PredictionInput::fill_from`: sole extent `foot_length_m` bounds the moments).
-    pub fn project(&self, from: usize, to: usize, plane: Plane, foot_length_m: f64, out: &mut PredictionInput) {
+    /// `PredictionInput::fill_from`: the sole's extent `sole` bounds the moments).
+    pub fn project(&self, from: usize, to: usize, plane: Plane, sole: SoleSpan, out: &mut PredictionInput) {
         let to = to.min(self.samples.len().saturating_sub(1));
         let mut k = from;
         out.fill_with(self.time(from), self.dt_s, (to + 1).saturating_sub(from), |_| {
             let s = &self.samples[k.min(to)];
             k += 1;
-            PlanarSample::project(s, plane, foot_length_m)
+            PlanarSample::project(s, plane, sole)
         });
     }
 }
@@ -554,7 +554,7 @@ pub struct PlanarFootstep {
     pub params: ProblemAParams,
     plane: Plane,
     model: ReducedModel,
-    foot_length_m: f64,
+    sole: SoleSpan,
     head: PredictionInput,
     shoot: PredictionInput,
     base: Vec<Base>,
@@ -611,7 +611,7 @@ impl PlanarFootstep {
             seen: [(0, false); SEEN],
             seen_len: 0,
             plane,
-            foot_length_m: mp.foot_length_m,
+            sole: mp.sole(),
             model,
             head: PredictionInput::with_capacity(n),
             shoot: PredictionInput::with_capacity(n),
@@ -687,7 +687,7 @@ impl PlanarFootstep {
         }
         let t1 = grid.time(n1);
         let h1 = t1 - t0;
-        grid.project(k0, n1, plane, self.foot_length_m, &mut self.head);
+        grid.project(k0, n1, plane, self.sole, &mut self.head);
         self.last_p = None;
         self.seen_len = 0;
         let landed = w.swing_foot.min(1);
@@ -765,7 +765,7 @@ impl PlanarFootstep {
     /// the Euler steps. It depends on the grid's samples and the window only, not on `t0` or
     /// the state: built once for the calls of a step ([`setup_on_grid`](Self::setup_on_grid)).
     fn horizon(&mut self, grid: &MotionGrid, n1: usize, n2: usize, landed: usize) {
-        grid.project(n1, n2, self.plane, self.foot_length_m, &mut self.shoot);
+        grid.project(n1, n2, self.plane, self.sole, &mut self.shoot);
         self.shoot0 = self.shoot.samples[0];
         self.base.clear();
         for (s, m) in self.shoot.samples.iter().zip(&grid.samples[n1..=n2]) {
@@ -785,7 +785,7 @@ impl PlanarFootstep {
     fn apply(&mut self, p: f64) {
         let Some(rep) = self.setup else { return };
         let landed = rep.windows.swing_foot.min(1);
-        let half = 0.5 * self.foot_length_m;
+        let sole = self.sole;
         for (s, b) in self.shoot.samples.iter_mut().zip(&self.base) {
             let mut x = b.x;
             x[landed] += p;
@@ -795,8 +795,8 @@ impl PlanarFootstep {
             let (mut lo, mut up) = (f64::INFINITY, f64::NEG_INFINITY);
             for (xi, c) in x.iter().zip(s.contact) {
                 if c {
-                    lo = lo.min(xi - half);
-                    up = up.max(xi + half);
+                    lo = lo.min(xi + sole.back_m);
+                    up = up.max(xi + sole.front_m);
                 }
             }
             if !lo.is_finite() {
@@ -870,7 +870,7 @@ impl PlanarFootstep {
     fn shoot_landed<const L: usize, const LANDED: usize>(&self, p: [f64; L]) -> ([f64; L], [bool; L]) {
         let Some(rep) = self.setup.filter(|_| self.fused) else { return ([f64::INFINITY; L], [true; L]) };
         let mp = self.model.params();
-        let (half, mf, inertia) = (0.5 * self.foot_length_m, mp.foot_mass_kg, mp.inertia_kg_m2);
+        let (sole, mf, inertia) = (self.sole, mp.foot_mass_kg, mp.inertia_kg_m2);
         let (q, sz, dt) = (&self.params.q, &self.params.s_z, self.params.integrator_dt_s);
         let crit = self.fall_criteria();
         let z1 = Vector4::from(rep.z1);
@@ -888,7 +888,7 @@ impl PlanarFootstep {
         for (k, (s, &[t, h])) in self.shots.iter().zip(&self.steps).enumerate() {
             let last = k + 2 == n;
             for l in 0..L {
-                let r = s.row::<LANDED>(p[l], half, mf, inertia);
+                let r = s.row::<LANDED>(p[l], sole, mf, inertia);
                 let (f, mask) = self.model.derivative_row(&r, &y[l]);
                 max_phi[l] = max_phi[l].max(y[l][1].abs());
                 if mask != 0 {
@@ -957,7 +957,7 @@ impl PlanarFootstep {
         use lanes4::*;
         let Some(rep) = self.setup.filter(|_| self.fused) else { return ([f64::INFINITY; WIDE], [true; WIDE]) };
         let mp = self.model.params();
-        let (half, mf, inertia) = (b(0.5 * self.foot_length_m), b(mp.foot_mass_kg), b(mp.inertia_kg_m2));
+        let (back, front, mf, inertia) = (b(self.sole.back_m), b(self.sole.front_m), b(mp.foot_mass_kg), b(mp.inertia_kg_m2));
         // The constants of `derivative_row` (`k_rc = 2 k_c`, `d_rc = 2 d_c`: `ReducedModel::new`).
         let (neg_kc, dc, z0) = (b(-self.model.contact_stiffness_n_per_m()), b(2.0 * mp.contact_damping_ns_per_m), b(mp.ground_height_m));
         let (kp, kd, g) = (b(mp.kp_nm_per_rad), b(mp.kd_nms_per_rad), b(mp.gravity_m_per_s2));
@@ -988,8 +988,8 @@ impl PlanarFootstep {
             let (mut lo, mut up) = (b(f64::INFINITY), b(f64::NEG_INFINITY));
             for (xi, c) in [x0, x1].into_iter().zip(s.contact) {
                 if c {
-                    lo = min(lo, sub(xi, half));
-                    up = max(up, add(xi, half));
+                    lo = min(lo, add(xi, back));
+                    up = max(up, add(xi, front));
                 }
             }
             let fin = is_finite(lo);

@@ -2,20 +2,24 @@
 //! contacts, foot angles `α` driven by the stabilisation and force control.
 //!
 //! State `z = [z, φ, ż, φ̇, α1, α2]` (4.19). Contacts (Table 4.1): `i = 1/2` right toe/heel,
-//! `3/4` left toe/heel, deformation (4.10) `Δz_i = z − x_fk s_φ + z_fk c_φ + σ_i (l/2)
-//! sin(α_k + φ) − z_0` with `σ = −1` at the toe and `+1` at the heel, rate (4.11); closed when
+//! `3/4` left toe/heel, deformation (4.10) `Δz_i = z − x_fk s_φ + z_fk c_φ + e_i
+//! sin(α_k + φ) − z_0` with `e_i = σ_i (l/2) − c`, `σ = −1` at the toe and `+1` at the heel, and
+//! `c` the sole's centre ahead of the foot's reference point ([`ModelParams::sole_centre_m`];
+//! the thesis's foot is centred, `c = 0`), rate (4.11); closed when
 //! `Δz_i < 0` and `F_zi = −k_c Δz_i − d_c Δż_i > 0`, else open. Generalised forces (4.13),
-//! (4.14): `Σ (∂Δz_i/∂q)ᵀ F_zi`, `∂Δz_i/∂φ = −x_fk c_φ − z_fk s_φ + σ_i (l/2) cos(α_k + φ)`.
+//! (4.14): `Σ (∂Δz_i/∂q)ᵀ F_zi`, `∂Δz_i/∂φ = −x_fk c_φ − z_fk s_φ + e_i cos(α_k + φ)`.
 //!
 //! Control (4.16)–(4.18): `T_d = sat_[T_min, T_max](T_id + K_p Δφ + K_d Δφ̇)`; foot `k`'s
-//! contact moment about its centre `T_k = −(l/2) cos(α_k + φ) (F_toe − F_heel)` (moment about
-//! the plane's rotation axis, the sense of `T_id`) tracks `ρ_k T_d` by
+//! contact moment about its reference point `T_k = cos(α_k + φ) Σ e_i F_zi` (`= −(l/2) cos(α_k +
+//! φ) (F_toe − F_heel)` for the centred foot; moment about the plane's rotation axis, the sense
+//! of `T_id`) tracks `ρ_k T_d` by
 //! `α̇_k = (∂T_k/∂α_k)⁻¹ K_λ (ρ_k T_d − T_k)` while the foot has a closed contact (`α_λ = 1`),
 //! and `α̇_k = K_x (α_d − α_k)` otherwise (`α_x = 1`, swing foot).
 //!
 //! Resolved ambiguities:
 //! - The "model for the interaction between foot and ground" is the flat foot on two springs:
-//!   `∂T_k/∂α_k = −k_c (l²/2) cos²(α_k + φ)` (cos² bounded below by 1/4).
+//!   `∂T_k/∂α_k = −k_c (e_toe² + e_heel²) cos²(α_k + φ)` (`−k_c (l²/2) cos²` for the centred
+//!   foot; cos² bounded below by 1/4).
 //! - (4.11) contains `α̇`, which the control law computes from the contact moment: the moment
 //!   the controller "measures" is taken without the `α̇` part of the damping force (no
 //!   algebraic loop); the forces acting on the body include it.
@@ -53,7 +57,8 @@ impl FullModel {
     pub fn contact_offset(&self, s: &PlanarSample, i: usize, phi: f64, alpha: [f64; 2]) -> f64 {
         let (sigma, k) = CONTACTS[i];
         let (sn, c) = phi.sin_cos();
-        -s.feet[k].x * sn + s.feet[k].z * c + sigma * 0.5 * self.p.foot_length_m * (alpha[k] + phi).sin() - self.p.ground_height_m
+        -s.feet[k].x * sn + s.feet[k].z * c + (sigma * 0.5 * self.p.foot_length_m - self.p.sole_centre_m) * (alpha[k] + phi).sin()
+            - self.p.ground_height_m
     }
 
     /// `T_d` of (4.16), saturated to `[T_min, T_max]` by [`ModelParams::saturation`], N·m.
@@ -77,6 +82,9 @@ impl FullModel {
         let (z, phi, zd, phid) = (x[0], x[1], x[2], x[3]);
         let (sn, c) = phi.sin_cos();
         let half = 0.5 * p.foot_length_m;
+        let centre = p.sole_centre_m;
+        // ∂T_k/∂α_k / (−k_c cos²): Σ over toe and heel of their lever² about the reference point.
+        let lever2 = 2.0 * (half * half + centre * centre);
         let (k, d) = (p.contact_stiffness_n_per_m, p.contact_damping_ns_per_m);
         let td = self.desired_torque(s, phi, phid);
         let (mut lz, mut lphi) = (0.0, 0.0);
@@ -92,15 +100,16 @@ impl FullModel {
             let mut f0 = [0.0; 2];
             let mut closed = [false; 2];
             for (j, sigma) in [-1.0, 1.0].into_iter().enumerate() {
-                let dz = base + sigma * half * spsi;
+                let off = sigma * half - centre;
+                let dz = base + off * spsi;
                 if dz < 0.0 {
                     closed[j] = true;
-                    f0[j] = -k * dz - d * (based + sigma * half * phid * cpsi);
+                    f0[j] = -k * dz - d * (based + off * phid * cpsi);
                 }
             }
             let ad = if closed[0] || closed[1] {
-                let tk = -half * cpsi * (f0[0].max(0.0) - f0[1].max(0.0));
-                let dtda = -k * 2.0 * half * half * (cpsi * cpsi).max(0.25);
+                let tk = cpsi * ((-half - centre) * f0[0].max(0.0) + (half - centre) * f0[1].max(0.0));
+                let dtda = -k * lever2 * (cpsi * cpsi).max(0.25);
                 if dtda < 0.0 { p.k_force_per_s * (s.rho[f] * td - tk) / dtda } else { 0.0 }
             } else {
                 p.k_position_per_s * (p.alpha_d_rad - alpha)
@@ -109,10 +118,11 @@ impl FullModel {
             // Pass 2: the forces on the body, with the α̇ part of (4.11).
             for (j, sigma) in [-1.0, 1.0].into_iter().enumerate() {
                 if closed[j] {
-                    let fj = f0[j] - d * sigma * half * ad * cpsi;
+                    let off = sigma * half - centre;
+                    let fj = f0[j] - d * off * ad * cpsi;
                     if fj > 0.0 {
                         lz += fj;
-                        lphi += fj * (dbase + sigma * half * cpsi);
+                        lphi += fj * (dbase + off * cpsi);
                         mask |= 1 << (2 * f + j);
                     }
                 }

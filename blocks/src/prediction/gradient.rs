@@ -403,6 +403,8 @@ impl FullModel {
         let (z, phi, zd, phid) = (x[0], x[1], x[2], x[3]);
         let (sn, c) = phi.sin_cos();
         let half = 0.5 * p.foot_length_m;
+        let centre = p.sole_centre_m;
+        let lever2 = 2.0 * (half * half + centre * centre);
         let (k, d) = (p.contact_stiffness_n_per_m, p.contact_damping_ns_per_m);
         // T_d (4.16) with its saturation (4.45).
         let u = s.t_id_nm + p.kp_nm_per_rad * (s.phi_d_rad - phi) - p.kd_nms_per_rad * phid;
@@ -444,30 +446,33 @@ impl FullModel {
             let mut df0 = [T::zeros(); 2];
             let mut closed = [false; 2];
             for (j, sigma) in [-1.0, 1.0].into_iter().enumerate() {
-                let dz = base + sigma * half * spsi;
+                let off = sigma * half - centre;
+                let dz = base + off * spsi;
                 if dz < 0.0 {
                     closed[j] = true;
-                    f0[j] = -k * dz - d * (based + sigma * half * phid * cpsi);
-                    let d_dz = d_base + dpsi * (sigma * half * cpsi);
-                    let mut d_rate = d_based - dpsi * (sigma * half * phid * spsi);
-                    d_rate[PHID] += sigma * half * cpsi;
+                    f0[j] = -k * dz - d * (based + off * phid * cpsi);
+                    let d_dz = d_base + dpsi * (off * cpsi);
+                    let mut d_rate = d_based - dpsi * (off * phid * spsi);
+                    d_rate[PHID] += off * cpsi;
                     df0[j] = d_dz * (-k) - d_rate * d;
                 }
             }
             let (ad, dad) = if closed[0] || closed[1] {
-                let g0 = f0[0].max(0.0) - f0[1].max(0.0);
-                let mut dg0 = T::zeros();
-                if f0[0] > 0.0 {
-                    dg0 += df0[0];
+                // T_k = cos ψ Σ e_j F_j⁺ (full.rs) and its derivative.
+                let mut h0 = 0.0;
+                let mut dh0 = T::zeros();
+                for (j, sigma) in [-1.0, 1.0].into_iter().enumerate() {
+                    if f0[j] > 0.0 {
+                        let off = sigma * half - centre;
+                        h0 += off * f0[j];
+                        dh0 += df0[j] * off;
+                    }
                 }
-                if f0[1] > 0.0 {
-                    dg0 -= df0[1];
-                }
-                let tk = -half * cpsi * g0;
-                let dtk = dpsi * (half * spsi * g0) - dg0 * (half * cpsi);
+                let tk = cpsi * h0;
+                let dtk = dh0 * cpsi - dpsi * (spsi * h0);
                 let cc = cpsi * cpsi;
-                let dtda = -k * 2.0 * half * half * cc.max(0.25);
-                let ddtda = if cc > 0.25 { dpsi * (k * 4.0 * half * half * cpsi * spsi) } else { T::zeros() };
+                let dtda = -k * lever2 * cc.max(0.25);
+                let ddtda = if cc > 0.25 { dpsi * (k * 2.0 * lever2 * cpsi * spsi) } else { T::zeros() };
                 if dtda < 0.0 {
                     let num = s.rho[f] * td - tk;
                     let ad = p.k_force_per_s * num / dtda;
@@ -486,11 +491,12 @@ impl FullModel {
             // Pass 2: the forces on the body with the α̇ part of (4.11), (4.13)/(4.14).
             for (j, sigma) in [-1.0, 1.0].into_iter().enumerate() {
                 if closed[j] {
-                    let fj = f0[j] - d * sigma * half * ad * cpsi;
+                    let off = sigma * half - centre;
+                    let fj = f0[j] - d * off * ad * cpsi;
                     if fj > 0.0 {
-                        let dfj = df0[j] - (dad * cpsi - dpsi * (ad * spsi)) * (d * sigma * half);
-                        let lev = dbase + sigma * half * cpsi;
-                        let dlev = d_dbase - dpsi * (sigma * half * spsi);
+                        let dfj = df0[j] - (dad * cpsi - dpsi * (ad * spsi)) * (d * off);
+                        let lev = dbase + off * cpsi;
+                        let dlev = d_dbase - dpsi * (off * spsi);
                         lz += fj;
                         lphi += fj * lev;
                         dlz += dfj;

@@ -24,6 +24,32 @@ use crate::global::quintic::hermite5;
 use crate::signals::{Kin3, MotionSample, PlannedMotion};
 use serde::{Deserialize, Serialize};
 
+/// The sole's extent along the plane's horizontal axis `h`, relative to the foot's reference
+/// point: from `back_m` (heel, resp. outer/inner edge) to `front_m`. The centre of pressure of a
+/// foot on the ground lies in `[h_f + back_m, h_f + front_m]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SoleSpan {
+    pub back_m: f64,
+    pub front_m: f64,
+}
+
+impl SoleSpan {
+    /// A sole of length `length_m` whose centre lies `centre_m` ahead of the reference point.
+    pub fn new(length_m: f64, centre_m: f64) -> Self {
+        SoleSpan { back_m: centre_m - 0.5 * length_m, front_m: centre_m + 0.5 * length_m }
+    }
+
+    /// Offset of the sole's centre from the reference point, m.
+    pub fn centre_m(&self) -> f64 {
+        0.5 * (self.back_m + self.front_m)
+    }
+
+    /// Half the sole's length, m.
+    pub fn half_m(&self) -> f64 {
+        0.5 * (self.front_m - self.back_m)
+    }
+}
+
 /// Which plane a planar model describes ("can be formulated similarly for the y–z plane",
 /// thesis 4.3.1): the y–z model is the x–z model with `x` replaced by `y`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -152,27 +178,27 @@ impl PredictionInput {
     }
 
     /// Samples `motion` in its step frame on `[t0_s, t0_s + horizon_s]` at `dt_s` and projects
-    /// it onto `plane`. `foot_length_m` is the sole's extent in the plane (length sagittal,
-    /// width lateral); it bounds the feasible moments `[T_min, T_max]`: the centre of pressure
-    /// stays within `[min h_fi − l/2, max h_fi + l/2]` over the feet planned on the ground, so
-    /// `T = −(h_cop − c̄) F_z` with the planned vertical force `F_z`.
+    /// it onto `plane`. `sole` is the sole's extent in the plane relative to the foot's
+    /// reference point (length sagittal, width lateral); it bounds the feasible moments `[T_min, T_max]`: the centre of pressure
+    /// stays within `[min h_fi + c − l/2, max h_fi + c + l/2]` over the feet planned on the
+    /// ground, so `T = −(h_cop − c̄) F_z` with the planned vertical force `F_z`.
     ///
     /// Samples with [`PlannedMotion::local_samples`] (one pass, the motion's segment
     /// coefficients shared by the grid points on a segment: issue 5, the sampling cost more
     /// than a prediction); bitwise equal to [`fill_from_reference`](Self::fill_from_reference)
     /// (`blocks/tests/prediction_sampling.rs`).
-    pub fn fill_from(&mut self, motion: &PlannedMotion, plane: Plane, t0_s: f64, horizon_s: f64, dt_s: f64, foot_length_m: f64) {
+    pub fn fill_from(&mut self, motion: &PlannedMotion, plane: Plane, t0_s: f64, horizon_s: f64, dt_s: f64, sole: SoleSpan) {
         let n = Self::grid_len(horizon_s, dt_s);
         self.t0_s = t0_s;
         self.dt_s = dt_s;
         self.samples.clear();
         self.beyond_motion = false;
-        motion.local_samples(t0_s, dt_s, n, |_, s, lookup| self.push_sample(s, lookup, plane, foot_length_m));
+        motion.local_samples(t0_s, dt_s, n, |_, s, lookup| self.push_sample(s, lookup, plane, sole));
     }
 
     /// [`fill_from`](Self::fill_from) with one `PlannedMotion::local_sample_at` per grid point
     /// (the reference the tests compare the one-pass sampling with).
-    pub fn fill_from_reference(&mut self, motion: &PlannedMotion, plane: Plane, t0_s: f64, horizon_s: f64, dt_s: f64, foot_length_m: f64) {
+    pub fn fill_from_reference(&mut self, motion: &PlannedMotion, plane: Plane, t0_s: f64, horizon_s: f64, dt_s: f64, sole: SoleSpan) {
         let n = Self::grid_len(horizon_s, dt_s);
         self.t0_s = t0_s;
         self.dt_s = dt_s;
@@ -180,15 +206,15 @@ impl PredictionInput {
         self.beyond_motion = false;
         for i in 0..n {
             let (s, lookup) = motion.local_sample_at(t0_s + i as f64 * dt_s);
-            self.push_sample(&s, lookup, plane, foot_length_m);
+            self.push_sample(&s, lookup, plane, sole);
         }
     }
 
     /// Projects one sample in `T` onto `plane` and appends it.
     #[inline]
-    fn push_sample(&mut self, s: &MotionSample, lookup: Lookup, plane: Plane, foot_length_m: f64) {
+    fn push_sample(&mut self, s: &MotionSample, lookup: Lookup, plane: Plane, sole: SoleSpan) {
         self.beyond_motion |= matches!(lookup, Lookup::AfterMoving | Lookup::Empty);
-        self.samples.push(PlanarSample::project(s, plane, foot_length_m));
+        self.samples.push(PlanarSample::project(s, plane, sole));
     }
 
     /// Fills the grid from a function of time (hand-made motions in tests and studies).
@@ -251,17 +277,17 @@ impl PredictionInput {
 impl PlanarSample {
     /// One sample of the planned motion in `T` projected onto `plane`: the planar kinematics,
     /// the load-weighted foot position `c̄` and the bounds of the contact moment over the
-    /// closed feet's soles of length `foot_length_m`.
+    /// closed feet's soles (`sole`, relative to each foot's reference point).
     #[inline]
-    pub fn project(s: &MotionSample, plane: Plane, foot_length_m: f64) -> PlanarSample {
+    pub fn project(s: &MotionSample, plane: Plane, sole: SoleSpan) -> PlanarSample {
         let hi = plane.horizontal_index();
         let feet = [PlanarKin::from_kin3(&s.feet[0], plane), PlanarKin::from_kin3(&s.feet[1], plane)];
         let cbar = s.rho[0] * feet[0].x + s.rho[1] * feet[1].x;
         let (mut lo, mut up) = (f64::INFINITY, f64::NEG_INFINITY);
         for (f, c) in feet.iter().zip(s.contact) {
             if c {
-                lo = lo.min(f.x - 0.5 * foot_length_m);
-                up = up.max(f.x + 0.5 * foot_length_m);
+                lo = lo.min(f.x + sole.back_m);
+                up = up.max(f.x + sole.front_m);
             }
         }
         if !lo.is_finite() {
@@ -280,5 +306,42 @@ impl PlanarSample {
             cbar_m: cbar,
             contact: s.contact,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::prediction::ModelParams;
+    use crate::signals::Kin3;
+    use nalgebra::Vector3;
+
+    #[test]
+    fn the_default_soles_are_the_robots() {
+        // graphs/robots/lola.urdf: heel 0.08 m behind the ankle axis, toe tip 0.16 m in front,
+        // 0.11 m wide and centred laterally.
+        let s = ModelParams::for_plane(Plane::Sagittal).sole();
+        assert!((s.back_m + 0.08).abs() < 1e-12 && (s.front_m - 0.16).abs() < 1e-12, "{s:?}");
+        let l = ModelParams::for_plane(Plane::Lateral).sole();
+        assert!((l.back_m + 0.055).abs() < 1e-12 && (l.front_m - 0.055).abs() < 1e-12, "{l:?}");
+    }
+
+    #[test]
+    fn single_support_moments_follow_the_sole_not_its_centre() {
+        // One foot on the ground at h = 0.3 m carrying 600 N: the centre of pressure can go from
+        // 0.22 to 0.46 m, so T = −(h_cop − 0.3) F_z lies in [−0.16·600, 0.08·600] N·m.
+        let mut s = MotionSample::default();
+        s.feet[0] = Kin3 { p: Vector3::new(0.3, -0.1, 0.0), ..Default::default() };
+        s.feet[1] = Kin3 { p: Vector3::new(0.0, 0.1, 0.05), ..Default::default() };
+        s.contact = [true, false];
+        s.rho = [1.0, 0.0];
+        s.force_n = Vector3::new(0.0, 0.0, 600.0);
+        let p = PlanarSample::project(&s, Plane::Sagittal, SoleSpan::new(0.24, 0.04));
+        assert!((p.cbar_m - 0.3).abs() < 1e-12);
+        assert!((p.t_min_nm + 96.0).abs() < 1e-9, "{}", p.t_min_nm);
+        assert!((p.t_max_nm - 48.0).abs() < 1e-9, "{}", p.t_max_nm);
+        // The chapter-4 foot centred on the ankle: ±0.12·600.
+        let c = PlanarSample::project(&s, Plane::Sagittal, SoleSpan::new(0.24, 0.0));
+        assert!((c.t_min_nm + 72.0).abs() < 1e-9 && (c.t_max_nm - 72.0).abs() < 1e-9);
     }
 }

@@ -55,7 +55,7 @@ pub mod spatial;
 
 pub use full::FullModel;
 pub use init::{InitReport, algorithm1, init_full, init_reduced};
-pub use input::{PlanarKin, PlanarSample, Plane, PredictionInput};
+pub use input::{PlanarKin, PlanarSample, Plane, PredictionInput, SoleSpan};
 pub use integrate::{FallCause, FallCriteria, InputGrid, Integrator, IntegratorSetup, OdeSystem, PredictionReport, Trajectory, predict};
 pub use lipm::{Lipm, LipmVariant};
 pub use params::{ModelParams, Saturation};

@@ -1,8 +1,12 @@
 //! Parameters shared by the prediction models of section 4.3 and the LIPM baselines.
 
-use super::input::Plane;
+use super::input::{Plane, SoleSpan};
 use crate::local::StabilizationGains;
 use serde::{Deserialize, Serialize};
+
+/// Centre of the simulated robot's sole ahead of the ankle axis, m: the sole reaches from
+/// 0.08 m behind to 0.16 m in front of it (graphs/robots/lola.urdf).
+pub const SOLE_CENTRE_X_M: f64 = 0.04;
 
 /// Physical and control parameters of the planar models (4.14)–(4.24) and (4.5)/(4.35).
 ///
@@ -29,9 +33,20 @@ pub struct ModelParams {
     pub contact_damping_ns_per_m: f64,
     /// Unstressed spring length `z_0`: the ground height in the frame `T`, m.
     pub ground_height_m: f64,
-    /// Foot extent `l` in the plane (sole length sagittal, sole width lateral), m (estimate,
-    /// as `PatternParams::sole_length_m/sole_width_m`).
+    /// Foot extent `l` in the plane (sole length sagittal, sole width lateral), m (as
+    /// `PatternParams::sole_length_m/sole_width_m`; the simulated robot's sole, lola.urdf).
     pub foot_length_m: f64,
+    /// Offset `c` of the sole's centre from the foot's reference point (the point the plan
+    /// places: the ankle axis projected onto the sole) along `+h`, m. The sole reaches from
+    /// `c − l/2` to `c + l/2`: it bounds the centre of pressure, hence the feasible moments
+    /// `[T_min, T_max]` ([`SoleSpan`]), and carries the heel/toe contacts of the full model.
+    /// Chapter 4 centres the foot on its reference point (`c = 0`); the robot's sole
+    /// (graphs/robots/lola.urdf) reaches from 0.08 m behind the ankle to 0.16 m in front of it,
+    /// so `c = 0.04` m sagittal and 0 lateral (the sole is centred under the ankle). With `c = 0`
+    /// the model counts on 4 cm of heel that is not there: after a 20 N s push from behind the
+    /// robot rebounds onto its heels, the model predicts that the heels hold it, Problem A
+    /// takes no step back and the robot falls backwards (docs/robustness.md, class 3).
+    pub sole_centre_m: f64,
     /// `K_p` of (4.16), N·m/rad (estimate).
     pub kp_nm_per_rad: f64,
     /// `K_d` of (4.16), N·m·s/rad (estimate).
@@ -105,6 +120,7 @@ impl Default for ModelParams {
             contact_damping_ns_per_m: 1000.0,
             ground_height_m: 0.0,
             foot_length_m: 0.24,
+            sole_centre_m: SOLE_CENTRE_X_M,
             kp_nm_per_rad: g.kp_y_nm_per_rad,
             kd_nms_per_rad: g.kd_y_nms_per_rad,
             k_force_per_s: 20.0,
@@ -117,13 +133,13 @@ impl Default for ModelParams {
 
 impl ModelParams {
     /// Defaults for a plane: sagittal as [`Default`]; lateral with the sole width (0.11 m) as
-    /// foot extent. The stabilisation gains are those of the `InertialStabilization` block that
+    /// foot extent, centred under the ankle. The stabilisation gains are those of the `InertialStabilization` block that
     /// runs ([`StabilizationGains::default`], see [`with_stabilization`](Self::with_stabilization)):
     /// sagittal `K_p,y = 2000`, `K_d,y = 300`, lateral `K_p,x = 1500`, `K_d,x = 300`.
     pub fn for_plane(plane: Plane) -> Self {
         let p = match plane {
             Plane::Sagittal => Self::default(),
-            Plane::Lateral => ModelParams { foot_length_m: 0.11, ..Self::default() },
+            Plane::Lateral => ModelParams { foot_length_m: 0.11, sole_centre_m: 0.0, ..Self::default() },
         };
         p.with_stabilization(plane, &StabilizationGains::default())
     }
@@ -140,6 +156,11 @@ impl ModelParams {
             Plane::Lateral => (g.kp_x_nm_per_rad, g.kd_x_nms_per_rad),
         };
         ModelParams { kp_nm_per_rad: kp, kd_nms_per_rad: kd, ..self }
+    }
+
+    /// The sole's extent along `+h` relative to the foot's reference point.
+    pub fn sole(&self) -> SoleSpan {
+        SoleSpan::new(self.foot_length_m, self.sole_centre_m)
     }
 
     /// Body mass `m_b = m − 2 m_f`, kg.
@@ -170,6 +191,13 @@ impl ModelParams {
             if !v.is_finite() {
                 return Err(format!("{n} must be finite, found {v}"));
             }
+        }
+        if !(self.sole_centre_m.is_finite() && self.sole_centre_m.abs() < 0.5 * self.foot_length_m) {
+            return Err(format!(
+                "sole_centre_m: expected a finite offset within half the foot length ({} m), so that the foot's reference point lies on the sole; found {}",
+                0.5 * self.foot_length_m,
+                self.sole_centre_m
+            ));
         }
         if let Saturation::Smooth { kappa_per_nm } = self.saturation
             && !(kappa_per_nm.is_finite() && kappa_per_nm > 0.0)

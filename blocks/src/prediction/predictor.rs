@@ -26,7 +26,7 @@
 //! estimates).
 
 use super::init::{init_full, init_reduced};
-use super::input::{Plane, PredictionInput};
+use super::input::{Plane, PredictionInput, SoleSpan};
 use super::integrate::{FallCause, FallCriteria, Integrator, IntegratorSetup, Trajectory, predict};
 use super::lipm::{Lipm, LipmVariant};
 use super::params::ModelParams;
@@ -117,7 +117,7 @@ enum Models {
 pub struct Predictor {
     p: PredictorParams,
     grid_s: f64,
-    foot_length_m: f64,
+    sole: SoleSpan,
     integ: Integrator,
     models: Models,
     input: PredictionInput,
@@ -157,7 +157,7 @@ impl BlockKind for Predictor {
         };
         Ok(Predictor {
             grid_s,
-            foot_length_m: mp.foot_length_m,
+            sole: mp.sole(),
             integ,
             models,
             input: PredictionInput::with_capacity(n),
@@ -182,7 +182,7 @@ impl Block for Predictor {
         let motion = cx.get(&self.motion);
         let ok_in = !motion.samples.is_empty() && phi0.is_finite() && phid0.is_finite();
         if ok_in {
-            self.input.fill_from(motion, plane, t0, self.p.horizon_s, self.grid_s, self.foot_length_m);
+            self.input.fill_from(motion, plane, t0, self.p.horizon_s, self.grid_s, self.sole);
         }
         if !ok_in || self.input.beyond_motion || self.input.samples.is_empty() {
             cx.set(&self.out, PredictionSummary { t0_s: t0, ..Default::default() });

@@ -90,6 +90,10 @@ pub struct SpatialParams {
     pub foot_length_m: f64,
     /// Foot width (lateral torque limit), m (our choice).
     pub foot_width_m: f64,
+    /// Offset of the sole's centre ahead of the foot's reference point, m: the centre of
+    /// pressure lies in `[c − l/2, c + l/2]` ahead of the ankle, so the sagittal limits are
+    /// `[−(c + l/2) F_z, (l/2 − c) F_z]` (`ModelParams::sole_centre_m`; the robot's 0.04 m).
+    pub sole_centre_x_m: f64,
     /// Optional arm/wall contact (4.56)–(4.58).
     pub wall: Option<WallContact>,
 }
@@ -113,6 +117,7 @@ impl Default for SpatialParams {
             kd_nm_s_per_rad: [g.kd_y_nms_per_rad, g.kd_x_nms_per_rad],
             foot_length_m: 0.24,
             foot_width_m: 0.11,
+            sole_centre_x_m: super::params::SOLE_CENTRE_X_M,
             wall: None,
         }
     }
@@ -183,17 +188,21 @@ impl SpatialInput {
     /// inclinations are converted from the stabilisation's convention
     /// (`[asin R_20, asin R_21]`, see `prediction::input`) to (4.60): `φx = −φx,stab`,
     /// `φy = φy,stab`; torque limits
-    /// `±F_z l/2` for φx and `±F_z w/2` for φy with the planned vertical force `F_z` and the
-    /// foot length `l` / width `w` of `params` (the feasible range of a centred CoP shift).
+    /// `[−(c + l/2) F_z, (l/2 − c) F_z]` for φx and `±F_z w/2` for φy with the planned vertical
+    /// force `F_z`, the foot length `l` / width `w` and the sole's centre `c` ahead of the
+    /// ankle of `params` (the feasible range of the CoP's shift from the foot's reference
+    /// point; the moment about `y` is `−p_x F_z`).
     pub fn from_sample(s: &MotionSample, params: &SpatialParams) -> SpatialInput {
         let fz = s.force_n[2].max(0.0);
-        let (lx, ly) = (0.5 * fz * params.foot_length_m, 0.5 * fz * params.foot_width_m);
+        let half = 0.5 * params.foot_length_m;
+        let c = params.sole_centre_x_m;
+        let ly = 0.5 * fz * params.foot_width_m;
         SpatialInput {
             body: s.body,
             feet: s.feet,
             t_id_nm: [s.t_id_nm[1], s.t_id_nm[0]],
             inclination_d_rad: [-s.inclination_d_rad[0], s.inclination_d_rad[1]],
-            torque_limits_nm: [[-lx, lx], [-ly, ly]],
+            torque_limits_nm: [[-(c + half) * fz, (half - c) * fz], [-ly, ly]],
             hand: None,
         }
     }

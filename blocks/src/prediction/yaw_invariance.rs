@@ -3,6 +3,7 @@
 //! must give the same planar input in the step frame `T` (6.4.1) and the same prediction.
 
 use super::input::{Plane, PredictionInput};
+use super::params::ModelParams;
 use super::predictor::{PredictionSummary, Predictor};
 use crate::global::yaw_support::{YAWS, assert_close_n, rotate_motion, walking_motion};
 use crate::signals::PlannedMotion;
@@ -28,10 +29,10 @@ fn prediction_input_is_invariant_under_a_yaw_of_the_scene() {
     let m = walking_motion(0.2, 0.1);
     for plane in [Plane::Sagittal, Plane::Lateral] {
         let mut base = PredictionInput::with_capacity(1000);
-        base.fill_from(&m, plane, m.t0_s + 0.31, 0.8, 1e-3, 0.24);
+        base.fill_from(&m, plane, m.t0_s + 0.31, 0.8, 1e-3, ModelParams::for_plane(plane).sole());
         for psi in YAWS {
             let mut r = PredictionInput::with_capacity(1000);
-            r.fill_from(&rotate_motion(psi, &m), plane, m.t0_s + 0.31, 0.8, 1e-3, 0.24);
+            r.fill_from(&rotate_motion(psi, &m), plane, m.t0_s + 0.31, 0.8, 1e-3, ModelParams::for_plane(plane).sole());
             assert_eq!(base.samples.len(), r.samples.len());
             for (i, (a, b)) in base.samples.iter().zip(&r.samples).enumerate() {
                 let v = |s: &super::input::PlanarSample| {
