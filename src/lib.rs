@@ -18,3 +18,4 @@ pub fn registry() -> Registry {
     r
 }
 pub mod sweep;
+pub mod tune;

@@ -106,6 +106,7 @@ enum SweepCmd {
 
 #[derive(Subcommand)]
 enum Cmd {
+    Tune(gaitflow::tune::TuneArgs),
     /// Run a sweep: variants × scenarios in parallel, to CSV (or `gaitflow sweep merge`).
     Sweep(SweepArgs),
     /// Run a graph and print a summary.
@@ -128,7 +129,9 @@ enum Cmd {
         output: Option<PathBuf>,
     },
     /// List block kinds, or describe one (ports, params, doc).
-    Blocks { kind: Option<String> },
+    Blocks {
+        kind: Option<String>,
+    },
     /// Re-run a graph and compare it against a golden recording.
     Test {
         #[command(flatten)]
@@ -455,11 +458,12 @@ fn real_main() -> Result<ExitCode> {
                     plots: a.plots,
                     duration_s: a.duration,
                     list: a.list,
-                    progress: !a.quiet && std::io::stderr().is_terminal(),
+                    progress: !a.quiet,
                 };
                 print!("{}", gaitflow::sweep::cli(&opts)?);
             }
         },
+        Cmd::Tune(a) => print!("{}", gaitflow::tune::cli(&a.options(std::io::stderr().is_terminal()))?),
         Cmd::Robot(r) => robot::run(r)?,
         Cmd::Test { g, golden, tolerance, update, duration } => {
             if !(tolerance.is_finite() && tolerance >= 0.0) {

@@ -97,7 +97,7 @@ pub fn run_bisection(sw: &Sweep, threads: usize, progress: bool, shard: Option<S
         .map(|(i, (v, k))| (i, v, k))
         .collect();
     let steps = 2 + ((b.hi_ns - b.lo_ns) / b.tolerance_ns).log2().ceil().max(0.0) as u64;
-    let bar = progress_bar(tasks.len() as u64 * steps, progress);
+    let bar = progress_bar(tasks.len() as u64 * steps, progress, "bisection steps");
     let out = pool(threads).install(|| {
         tasks
             .par_iter()
@@ -134,7 +134,7 @@ pub fn run_bisection(sw: &Sweep, threads: usize, progress: bool, shard: Option<S
             })
             .collect::<Vec<_>>()
     });
-    bar.finish_and_clear();
+    bar.finish();
     out
 }
 

@@ -32,6 +32,8 @@ pub struct CliOptions {
     pub duration_s: Option<f64>,
     /// Only list the runs (index and command), run nothing.
     pub list: bool,
+    /// Show progress on stderr: a bar on a terminal, otherwise a line every 5 % (a batch
+    /// job's log).
     pub progress: bool,
 }
 

@@ -309,7 +309,9 @@ fn execute(
                                 if *t + 1e-9 < *from_s || to_s.is_some_and(|e| *t >= e) || fell_at.is_some_and(|f| f >= 0.0 && *t >= f) {
                                     continue;
                                 }
-                                if let (Some(x), Some(y)) = (x[c].as_f64(), y[c].as_f64()) {
+                                // A scalar wire is its own only component.
+                                let at = |v: &serde_json::Value| if c == 0 && v.is_number() { v.as_f64() } else { v[c].as_f64() };
+                                if let (Some(x), Some(y)) = (at(x), at(y)) {
                                     s += (x - y).powi(2);
                                     n += 1;
                                 }
@@ -399,7 +401,7 @@ pub fn hash_recording(rec: &Recording) -> String {
 pub struct ExecOptions {
     /// Worker threads (0 = all cores).
     pub threads: usize,
-    /// Show a progress bar on stderr.
+    /// Show progress on stderr: a bar on a terminal, else a log line every 5 %.
     pub progress: bool,
     /// Override of the sweep's duration.
     pub duration_s: Option<f64>,
@@ -411,25 +413,126 @@ pub fn pool(threads: usize) -> rayon::ThreadPool {
     b.build().unwrap_or_else(|_| rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("a one-thread pool"))
 }
 
-/// A progress bar with an ETA over `n` runs (hidden when not wanted).
-pub fn progress_bar(n: u64, show: bool) -> indicatif::ProgressBar {
+/// Progress of a sweep over `n` units (runs, or bisection steps): a bar with an ETA on a
+/// terminal; otherwise (a batch job's log) a line every 5 % of the units and at the end,
+/// `sweep: 12/80 runs (15%), 1m20s elapsed, ETA 7m30s`, and a line per failed run.
+pub struct Progress {
+    bar: Option<indicatif::ProgressBar>,
+    log: Option<LogProgress>,
+}
+
+struct LogProgress {
+    n: u64,
+    unit: &'static str,
+    done: std::sync::atomic::AtomicU64,
+    t0: std::time::Instant,
+    out: std::sync::Mutex<Box<dyn std::io::Write + Send>>,
+}
+
+/// The log line after `done` of `n` units in `elapsed_s` wall seconds.
+pub fn progress_line(done: u64, n: u64, unit: &str, elapsed_s: f64) -> String {
+    let d = |s: f64| {
+        let s = s.max(0.0).round() as u64;
+        if s >= 3600 { format!("{}h{:02}m", s / 3600, (s % 3600) / 60) } else { format!("{}m{:02}s", s / 60, s % 60) }
+    };
+    let eta = if done == 0 { "?".to_string() } else { d(elapsed_s * (n - done.min(n)) as f64 / done as f64) };
+    format!("sweep: {done}/{n} {unit} ({}%), {} elapsed, ETA {eta}", 100 * done / n.max(1), d(elapsed_s))
+}
+
+impl Progress {
+    /// No output.
+    pub fn hidden() -> Progress {
+        Progress { bar: None, log: None }
+    }
+
+    /// Log lines to `out` (see the type's doc).
+    pub fn log_to(n: u64, unit: &'static str, out: Box<dyn std::io::Write + Send>) -> Progress {
+        Progress {
+            bar: None,
+            log: Some(LogProgress {
+                n,
+                unit,
+                done: std::sync::atomic::AtomicU64::new(0),
+                t0: std::time::Instant::now(),
+                out: std::sync::Mutex::new(out),
+            }),
+        }
+    }
+
+    pub fn inc(&self, k: u64) {
+        if let Some(b) = &self.bar {
+            b.inc(k);
+        }
+        if let Some(l) = &self.log {
+            let before = l.done.fetch_add(k, std::sync::atomic::Ordering::SeqCst);
+            let after = before + k;
+            // Every 5 % (20 lines at most) and the last unit.
+            let step = l.n.div_ceil(20).max(1);
+            if after / step > before / step || after == l.n {
+                let line = progress_line(after, l.n, l.unit, l.t0.elapsed().as_secs_f64());
+                if let Ok(mut o) = l.out.lock() {
+                    let _ = writeln!(o, "{line}");
+                    let _ = o.flush();
+                }
+            }
+        }
+    }
+
+    /// A note (a failed run): the bar's message, or a line of its own in the log.
+    pub fn note(&self, m: String) {
+        if let Some(b) = &self.bar {
+            b.set_message(m.clone());
+        }
+        if let Some(l) = &self.log
+            && let Ok(mut o) = l.out.lock()
+        {
+            let _ = writeln!(o, "sweep: {m}");
+        }
+    }
+
+    pub fn finish(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+        // A bisection may need fewer steps than its bound: say that it is done.
+        if let Some(l) = &self.log {
+            let d = l.done.load(std::sync::atomic::Ordering::SeqCst);
+            if d != l.n
+                && let Ok(mut o) = l.out.lock()
+            {
+                let _ = writeln!(o, "sweep: done after {d} {} ({:.1} s)", l.unit, l.t0.elapsed().as_secs_f64());
+            }
+        }
+    }
+}
+
+use std::io::Write as _;
+
+/// The progress of `n` units when `show`: a bar on a terminal, log lines on stderr otherwise.
+pub fn progress_bar(n: u64, show: bool, unit: &'static str) -> Progress {
+    use std::io::IsTerminal;
     if !show {
-        return indicatif::ProgressBar::hidden();
+        return Progress::hidden();
+    }
+    if !std::io::stderr().is_terminal() {
+        return Progress::log_to(n, unit, Box::new(std::io::stderr()));
     }
     let b = indicatif::ProgressBar::new(n);
     b.set_style(
-        indicatif::ProgressStyle::with_template("{spinner} sweep [{bar:40}] {pos}/{len} runs, {elapsed} elapsed, ETA {eta} {msg}")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-            .progress_chars("=> "),
+        indicatif::ProgressStyle::with_template(&format!(
+            "{{spinner}} sweep [{{bar:40}}] {{pos}}/{{len}} {unit}, {{elapsed}} elapsed, ETA {{eta}} {{msg}}"
+        ))
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("=> "),
     );
-    b
+    Progress { bar: Some(b), log: None }
 }
 
 /// Runs `runs` in parallel; the outcomes come back in the order of `runs` (independent of
 /// thread timing).
 pub fn run_all(sw: &Sweep, runs: &[RunSpec], opts: &ExecOptions) -> Vec<Outcome> {
     let dur = opts.duration_s.unwrap_or(sw.spec.duration_s);
-    let bar = progress_bar(runs.len() as u64, opts.progress);
+    let bar = progress_bar(runs.len() as u64, opts.progress, "runs");
     let out = pool(opts.threads).install(|| {
         runs.par_iter()
             .map(|r| {
@@ -438,14 +541,73 @@ pub fn run_all(sw: &Sweep, runs: &[RunSpec], opts: &ExecOptions) -> Vec<Outcome>
                 o.index = r.index;
                 o.variant = sw.spec.variants[r.variant].name.clone();
                 o.labels = r.scenario.labels.clone();
-                bar.inc(1);
                 if o.status != "ok" {
-                    bar.set_message(format!("({} failed: run {})", o.status, r.index));
+                    bar.note(format!("run {} failed: {}", r.index, o.status));
                 }
+                bar.inc(1);
                 o
             })
             .collect()
     });
-    bar.finish_and_clear();
+    bar.finish();
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::{Arc, Mutex};
+
+    #[derive(Clone, Default)]
+    struct Sink(Arc<Mutex<Vec<u8>>>);
+    impl std::io::Write for Sink {
+        fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+            self.0.lock().unwrap().extend_from_slice(b);
+            Ok(b.len())
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn log_progress_prints_a_line_every_5_percent_and_at_the_end() {
+        let sink = Sink::default();
+        let p = Progress::log_to(80, "runs", Box::new(sink.clone()));
+        for i in 0..80 {
+            if i == 10 {
+                p.note("run 10 failed: panic".into());
+            }
+            p.inc(1);
+        }
+        p.finish();
+        let text = String::from_utf8(sink.0.lock().unwrap().clone()).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        // 80 runs, a line every 4: 20 progress lines plus the failure.
+        assert_eq!(lines.len(), 21, "{text}");
+        assert!(lines[0].starts_with("sweep: 4/80 runs (5%), "), "{}", lines[0]);
+        assert!(lines.contains(&"sweep: run 10 failed: panic"));
+        assert!(lines[20].starts_with("sweep: 80/80 runs (100%), "), "{}", lines[20]);
+        assert!(lines[20].ends_with("ETA 0m00s"), "{}", lines[20]);
+    }
+
+    #[test]
+    fn log_progress_of_few_units_prints_each_and_a_short_bisection_says_done() {
+        let sink = Sink::default();
+        let p = Progress::log_to(3, "bisection steps", Box::new(sink.clone()));
+        p.inc(1);
+        p.inc(1);
+        p.finish();
+        let text = String::from_utf8(sink.0.lock().unwrap().clone()).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines.len(), 3, "{text}");
+        assert!(lines[1].starts_with("sweep: 2/3 bisection steps (66%)"), "{}", lines[1]);
+        assert!(lines[2].starts_with("sweep: done after 2 bisection steps"), "{}", lines[2]);
+    }
+
+    #[test]
+    fn progress_line_eta_scales_with_the_remaining_units() {
+        assert_eq!(progress_line(20, 80, "runs", 60.0), "sweep: 20/80 runs (25%), 1m00s elapsed, ETA 3m00s");
+        assert_eq!(progress_line(0, 80, "runs", 1.0), "sweep: 0/80 runs (0%), 0m01s elapsed, ETA ?");
+    }
 }

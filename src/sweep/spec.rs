@@ -24,11 +24,11 @@
 //! slowest. Run `i` of that list always has index `i` (shards, CSV order, merge).
 
 use anyhow::{Result, anyhow, bail};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::path::{Component, Path, PathBuf};
 
 /// A parsed sweep file.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct SweepFile {
     /// Simulated seconds per run.
@@ -61,7 +61,7 @@ fn default_metrics() -> Vec<Metric> {
 }
 
 /// One variant: a graph and overrides on it.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct VariantSpec {
     pub name: String,
@@ -73,7 +73,7 @@ pub struct VariantSpec {
 }
 
 /// One level of a [`Axis::Set`] axis.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Level {
     pub label: String,
@@ -82,7 +82,7 @@ pub struct Level {
 }
 
 /// A scenario axis: every axis maps each of its values to `--set` overrides.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub enum Axis {
     /// Named levels, each a list of overrides (terrain, walking speed, ...).
@@ -97,7 +97,7 @@ pub enum Axis {
 }
 
 /// When a push starts.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub enum Timing {
     /// Absolute start times \[s\].
@@ -108,7 +108,7 @@ pub enum Timing {
 }
 
 /// The convenience axis for pushes (module doc).
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct PushAxis {
     /// The SimulatedRobot block.
@@ -194,7 +194,7 @@ pub fn fmt_f(x: f64) -> String {
 }
 
 /// What a run reports (CSV columns).
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub enum Metric {
     /// `fell` (0/1) from the monitor's `fell_at_s`.
@@ -227,7 +227,7 @@ pub enum Metric {
         from_s: f64,
         #[serde(default)]
         to_s: Option<f64>,
-        /// Number of components (2 for an inclination [x, y]).
+        /// Number of components (2 for an inclination [x, y]; 1 also for a scalar wire).
         #[serde(default = "default_components")]
         components: usize,
     },
@@ -255,7 +255,7 @@ fn default_components() -> usize {
 
 /// Bisection mode: per variant, direction and combination of the other axes, the largest
 /// impulse in `[lo_ns, hi_ns]` that is survived, to within `tolerance_ns`.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct BisectSpec {
     pub lo_ns: f64,
@@ -272,7 +272,7 @@ fn one() -> f64 {
 }
 
 /// Plots (`--plots DIR`).
-#[derive(Debug, Clone, Default, Deserialize)]
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlotSpec {
     /// Runs (indices) whose traces of `trace_wire` are plotted.
@@ -355,6 +355,12 @@ impl Sweep {
         let spec: SweepFile = gaitflow_framework::graph::ron_options()
             .from_str(text)
             .map_err(|e: ron::error::SpannedError| anyhow!("{}:{}:{}: {}", path.display(), e.span.start.line, e.span.start.col, e.code))?;
+        Self::from_spec(spec, path)
+    }
+
+    /// Checks a parsed sweep file as [`parse`](Self::parse) does (`path` locates relative
+    /// graph paths and names the file in errors).
+    pub fn from_spec(spec: SweepFile, path: &Path) -> Result<Sweep> {
         let dir = path.parent().unwrap_or(Path::new("."));
         let here = |what: &str, msg: String| anyhow!("{}: {what}: {msg}", path.display());
         if !(spec.duration_s.is_finite() && spec.duration_s > 0.0) {
