@@ -301,3 +301,37 @@ fn cli_lists_runs_and_merges_shards() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert_eq!(std::fs::read_to_string(&all).unwrap(), "run,variant,status\n0,x,ok\n1,y,fault\n2,x,ok\n");
 }
+
+#[test]
+fn cli_prints_progress_lines_into_a_log_when_stderr_is_not_a_terminal() {
+    // 40 short runs of the PID demo: stderr is a pipe here, as in a batch job's log.
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("p.ron");
+    let seeds: Vec<String> = (1..=40).map(|s| s.to_string()).collect();
+    std::fs::write(
+        &f,
+        format!(
+            "(duration_s: 0.05, variants: [(name: \"pid\", graph: {:?})], axes: [Seeds([{}])], metrics: [Final(column: \"u\", wire: \"pid.u\")])",
+            graphs().join("demo_pid.ron").display().to_string(),
+            seeds.join(", ")
+        ),
+    )
+    .unwrap();
+    let bin = env!("CARGO_BIN_EXE_gaitflow");
+    let out = std::process::Command::new(bin)
+        .args(["sweep", f.to_str().unwrap(), "-j", "2", "-o"])
+        .arg(dir.path().join("p.csv"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("sweep: ")).collect();
+    // A line every 5 % of the 40 runs (every 2 runs).
+    assert_eq!(lines.len(), 20, "{err}");
+    assert!(lines[0].starts_with("sweep: 2/40 runs (5%), "), "{}", lines[0]);
+    assert!(lines[19].starts_with("sweep: 40/40 runs (100%), ") && lines[19].contains("ETA"), "{}", lines[19]);
+    // --quiet: none.
+    let out =
+        std::process::Command::new(bin).args(["sweep", f.to_str().unwrap(), "-q", "-o"]).arg(dir.path().join("q.csv")).output().unwrap();
+    assert!(String::from_utf8_lossy(&out.stderr).lines().all(|l| !l.starts_with("sweep: ")), "{}", String::from_utf8_lossy(&out.stderr));
+}

@@ -273,7 +273,7 @@ impl State {
                         s.parse().map(Some).map_err(|_| anyhow!("{what}:{line}: {c} {s:?} is not a number"))
                     }
                 };
-                let summary = log.header[5 + n..log.header.len() - 2].iter().map(|c| (c.clone(), log.get(r, c).to_string())).collect();
+                let summary = log.header[7 + n..log.header.len() - 2].iter().map(|c| (c.clone(), log.get(r, c).to_string())).collect();
                 evals.push(Evaluation {
                     values: values.clone(),
                     objective: num("objective")?,
@@ -481,6 +481,11 @@ pub fn relative(to: &Path, from: &Path) -> PathBuf {
 pub fn cli(o: &Options) -> Result<String> {
     use std::fmt::Write;
     let tune = Tune::load(&o.file)?;
+    // The parameter paths and values must fit the graph before anything runs.
+    let g = gaitflow_framework::load_file(&tune.graph, &tune.candidate_sets(&tune.initial_values()))
+        .map_err(|e| anyhow!("{}: the graph with the initial parameters: {e}", o.file.display()))?;
+    gaitflow_framework::build(g, &crate::registry())
+        .map_err(|e| anyhow!("{}: the graph with the initial parameters: {e}", o.file.display()))?;
     let log = log_path(o);
     let mut st = load_state(&tune, &log)?;
     let mut text = String::new();
