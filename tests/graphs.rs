@@ -9,8 +9,9 @@ fn ron_files(dir: &Path, out: &mut Vec<PathBuf>) {
     entries.sort();
     for p in entries {
         if p.is_dir() {
-            // Sweep files are not graphs: `every_shipped_sweep_loads` checks them.
-            if p.file_name().is_some_and(|n| n == "sweeps") {
+            // Sweep files are not graphs: `every_shipped_sweep_loads` checks them; nor are tune
+            // files: tests/tune.rs checks graphs/tune (its tune files and its graphs).
+            if p.file_name().is_some_and(|n| n == "sweeps" || n == "tune") {
                 continue;
             }
             ron_files(&p, out);

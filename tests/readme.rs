@@ -7,7 +7,9 @@
 //!   and `framework/` (so files a command writes, e.g. the main job's `push_in_place.mcap`,
 //!   are there for the next one). Each must exit 0. Simulation runs are shortened to
 //!   `--duration 0.3` (an existing `--duration` is replaced); `gaitflow sweep FILE …` gets
-//!   `--list` (loads every run's graph, runs none); `gaitflow sweep merge` needs shard CSVs
+//!   `--list` (loads every run's graph, runs none); `gaitflow tune FILE` without `--ask` or
+//!   `--tell` gets `--ask` (loads and builds the graph with the initial parameters, writes
+//!   the first generation as a sweep file, runs none); `gaitflow sweep merge` needs shard CSVs
 //!   and is covered by tests/sweep.rs through the library.
 //! - Command templates (a placeholder such as `GRAPH`, `FILE.mcap`, `KIND`): every `--flag`
 //!   they show must be in that subcommand's `--help`.
@@ -194,6 +196,7 @@ fn runnable(cmd: &str) -> Option<String> {
             }
         }
         "sweep" => Some(format!("{c} --list")),
+        "tune" if !c.contains("--ask") && !c.contains("--tell") => Some(format!("{c} --ask readme-tune-generation.ron")),
         _ => Some(c),
     }
 }

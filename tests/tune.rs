@@ -211,3 +211,26 @@ fn the_cli_prints_a_progress_line_per_generation_into_a_log() {
         assert!(help.contains(w), "{w} not in --help:\n{help}");
     }
 }
+
+#[test]
+fn every_shipped_tune_file_loads_and_every_graph_beside_them_builds() {
+    let mut tunes = 0;
+    let mut files: Vec<PathBuf> = std::fs::read_dir(tune_dir()).unwrap().filter_map(|e| e.ok().map(|e| e.path())).collect();
+    files.sort();
+    for p in files.iter().filter(|p| p.extension().is_some_and(|e| e == "ron")) {
+        let text = read(p);
+        // A tune file has an objective; anything else here is a graph the tune files use.
+        if text.contains("objective:") {
+            let t = gaitflow::tune::spec::Tune::load(p).unwrap_or_else(|e| panic!("{e:#}"));
+            let g = gaitflow::framework::load_file(&t.graph, &t.candidate_sets(&t.initial_values()))
+                .unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            gaitflow::framework::build(g, &gaitflow::registry()).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            assert!(t.validation.is_some(), "{}: declare a validation set", p.display());
+            tunes += 1;
+        } else {
+            let g = gaitflow::framework::load_file(p, &[]).unwrap_or_else(|e| panic!("{e}"));
+            gaitflow::framework::build(g, &gaitflow::registry()).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+        }
+    }
+    assert_eq!(tunes, 3, "one tune file per demonstration");
+}
