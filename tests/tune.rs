@@ -234,3 +234,102 @@ fn every_shipped_tune_file_loads_and_every_graph_beside_them_builds() {
     }
     assert_eq!(tunes, 3, "one tune file per demonstration");
 }
+
+/// A tune file on the push graph with a bisecting objective and a filtered constraint.
+fn push_tune(dir: &Path, objective: &str) -> gaitflow::tune::spec::Tune {
+    let g = Path::new(env!("CARGO_MANIFEST_DIR")).join("graphs/push_in_place_adapt.ron");
+    let text = format!(
+        r#"(
+    graph: {:?},
+    duration_s: 9.0,
+    metrics: [Fell, MaxInclination],
+    bisect: Some((lo_ns: 6.0, hi_ns: 30.0, tolerance_ns: 3.0)),
+    params: [(path: "blocks.stab.params.kp_x_nm_per_rad", lo: 750.0, hi: 3000.0)],
+    objective: {objective},
+    constraints: [(value: Max("max_phi_x_rad"), at_most: Some(0.1), when: [("push_dir_deg", "0")])],
+    budget: (generations: Some(2)),
+    training: [Push((direction_deg: [0.0, 90.0], timing: Times([5.8]))), Seeds([1, 2])],
+    validation: [Push((direction_deg: [45.0], timing: Times([5.8])))],
+)"#,
+        g.display().to_string()
+    );
+    let p = dir.join("push.ron");
+    std::fs::write(&p, text).unwrap();
+    gaitflow::tune::spec::Tune::load(&p).unwrap_or_else(|e| panic!("{e:#}"))
+}
+
+fn table(header: &[&str], rows: &[&[&str]]) -> Table {
+    Table {
+        header: header.iter().map(|s| s.to_string()).collect(),
+        rows: rows.iter().map(|r| r.iter().map(|s| s.to_string()).collect()).collect(),
+    }
+}
+
+#[test]
+fn objectives_and_constraints_reduce_the_sweep_tables_as_documented() {
+    let dir = tempfile::tempdir().unwrap();
+    let t = push_tune(dir.path(), "Maximize(SurvivedImpulse)");
+    let cands = vec![("g0c0".to_string(), vec![1000.0]), ("g0c1".to_string(), vec![2000.0])];
+    let set = |x: f64| format!("--set blocks.stab.params.kp_x_nm_per_rad={x:?}");
+    let (c0, c1) = (set(1000.0), set(2000.0));
+    let h = ["run", "variant", "push_dir_deg", "seed", "status", "fell", "max_phi_x_rad", "max_phi_y_rad", "hash", "command", "error"];
+    let runs = table(
+        &h,
+        &[
+            &["0", "g0c0", "0", "1", "ok", "0", "0.05", "0.01", "a", &c0, ""],
+            &["1", "g0c0", "90", "1", "ok", "1", "0.30", "0.01", "b", &c0, ""],
+            &["2", "g0c1", "0", "1", "ok", "0", "0.20", "0.01", "c", &c1, ""],
+            &["3", "g0c1", "90", "1", "ok", "0", "0.02", "0.01", "d", &c1, ""],
+        ],
+    );
+    let bh = [
+        "task",
+        "variant",
+        "push_dir_deg",
+        "survived_ns",
+        "failed_ns",
+        "survival_at_survived",
+        "survival_at_failed",
+        "runs_per_impulse",
+        "failed_runs",
+        "tolerance_ns",
+        "min_survival",
+    ];
+    let bis = table(
+        &bh,
+        &[
+            &["0", "g0c0", "0", "12", "15", "1", "0", "2", "0", "3", "1"],
+            &["1", "g0c0", "90", "", "6", "", "0", "2", "0", "3", "1"],
+            &["2", "g0c1", "0", "21", "24", "1", "0", "2", "0", "3", "1"],
+            &["3", "g0c1", "90", "18", "21", "1", "0", "2", "0", "3", "1"],
+        ],
+    );
+    let e = gaitflow::tune::evaluate(&t, &cands, &runs, Some(&bis)).unwrap();
+    // Mean survived impulse over the directions; "not even lo" counts as lo (6).
+    assert_eq!(e[0].objective, Some((12.0 + 6.0) / 2.0));
+    assert_eq!(e[1].objective, Some((21.0 + 18.0) / 2.0));
+    // The constraint looks at the 0° runs only: 0.05 <= 0.1 (feasible), 0.20 (violated by 0.1).
+    assert_eq!(e[0].violation, 0.0);
+    assert!((e[1].violation - 0.1).abs() < 1e-12, "{}", e[1].violation);
+    assert_eq!(e[0].summary.iter().find(|(c, _)| c == "mean_fell").unwrap().1, "0.5");
+    assert_eq!(e[1].summary.iter().find(|(c, _)| c == "mean_survived_ns").unwrap().1, "19.5");
+    // Results of other parameters are refused.
+    let other = vec![("g0c0".to_string(), vec![1500.0]), cands[1].clone()];
+    let err = gaitflow::tune::evaluate(&t, &other, &runs, Some(&bis)).unwrap_err().to_string();
+    assert!(err.contains("was not run with `--set blocks.stab.params.kp_x_nm_per_rad=1500.0`"), "{err}");
+    // A failed run: no objective (ranked last).
+    let mut bad = runs.clone();
+    bad.rows[3][4] = "fault".into();
+    assert_eq!(gaitflow::tune::evaluate(&t, &cands, &bad, Some(&bis)).unwrap()[1].objective, None);
+    // FallFraction and MinSurvivedImpulse.
+    let t2 = push_tune(dir.path(), "Minimize(FallFraction)");
+    assert_eq!(gaitflow::tune::evaluate(&t2, &cands, &runs, Some(&bis)).unwrap()[0].objective, Some(0.5));
+    let t3 = push_tune(dir.path(), "Maximize(MinSurvivedImpulse)");
+    assert_eq!(gaitflow::tune::evaluate(&t3, &cands, &runs, Some(&bis)).unwrap()[1].objective, Some(18.0));
+    // A bisecting objective needs a Push axis in the validation set.
+    let f = dir.path().join("push.ron");
+    std::fs::write(&f, read(&f).replace("validation: [Push((direction_deg: [45.0], timing: Times([5.8])))]", "validation: [Seeds([3])]"))
+        .unwrap();
+    let e = format!("{:#}", gaitflow::tune::spec::Tune::load(&f).unwrap_err());
+    assert!(e.contains("the validation set needs a Push axis"), "{e}");
+}

@@ -356,13 +356,6 @@ impl Tune {
             training,
             validation: spec.validation.clone(),
         };
-        // The sweeps this file generates must be valid sweeps (axes, metrics, bisection).
-        for (name, axes) in [("training", Some(&tune.training)), ("validation", tune.validation.as_ref())] {
-            if let Some(axes) = axes {
-                crate::sweep::Sweep::from_spec(tune.sweep_file(vec![tune.variant("check", &tune.initial_values())], axes.clone()), path)
-                    .map_err(|e| at(name, name, format!("{e:#}")))?;
-            }
-        }
         let cols = crate::sweep::run::metric_columns(&tune.sweep(&[], &tune.training));
         let mut aggs = vec![("objective", spec.objective.aggregate())];
         aggs.extend(spec.constraints.iter().map(|c| ("constraints", &c.value)));
@@ -394,6 +387,13 @@ impl Tune {
             }
             if c.value.uses_bisection() && !c.when.is_empty() {
                 bail!(at("when", &format!("constraints[{i}]"), "`when` filters runs; bisection results have no such labels".into()));
+            }
+        }
+        // The sweeps this file generates must be valid sweeps (axes, metrics, bisection).
+        for (name, axes) in [("training", Some(&tune.training)), ("validation", tune.validation.as_ref())] {
+            if let Some(axes) = axes {
+                crate::sweep::Sweep::from_spec(tune.sweep_file(vec![tune.variant("check", &tune.initial_values())], axes.clone()), path)
+                    .map_err(|e| at(name, name, format!("{e:#}")))?;
             }
         }
         Ok(tune)
