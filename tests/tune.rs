@@ -333,3 +333,61 @@ fn objectives_and_constraints_reduce_the_sweep_tables_as_documented() {
     let e = format!("{:#}", gaitflow::tune::spec::Tune::load(&f).unwrap_err());
     assert!(e.contains("the validation set needs a Push axis"), "{e}");
 }
+
+#[test]
+fn a_bisecting_generation_through_shards_equals_the_in_process_one() {
+    // Two candidates, one push direction and timing, impulses 6 / 30 / 18 N s: 6 walking runs.
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let g = Path::new(env!("CARGO_MANIFEST_DIR")).join("graphs/push_in_place_adapt.ron");
+    let f = d.join("push.ron");
+    std::fs::write(
+        &f,
+        format!(
+            r#"(
+    graph: {:?},
+    duration_s: 8.0,
+    metrics: [Fell, MaxInclination],
+    bisect: Some((lo_ns: 6.0, hi_ns: 30.0, tolerance_ns: 12.0)),
+    params: [(path: "blocks.stab.params.kp_x_nm_per_rad", lo: 750.0, hi: 3000.0, scale: Log, initial: Some(1500.0))],
+    objective: Maximize(SurvivedImpulse),
+    budget: (generations: Some(1)),
+    optimizer: (population: Some(2)),
+    training: [Push((direction_deg: [0.0], timing: Times([5.8]))), Seeds([1])],
+    validation: [Push((direction_deg: [90.0], timing: Times([5.8])))],
+)"#,
+            g.display().to_string()
+        ),
+    )
+    .unwrap();
+    let inproc = d.join("inproc-tune.csv");
+    cli(&Options { threads: 2, ..opts(&f, &inproc) }).unwrap_or_else(|e| panic!("{e:#}"));
+    let cluster = d.join("cluster-tune.csv");
+    let gen_file = d.join("gen0.ron");
+    let o = cli(&Options { ask: Some(gen_file.clone()), ..opts(&f, &cluster) }).unwrap();
+    assert!(o.contains("2 candidates, 2 bisection tasks"), "{o}");
+    let (mut runs, mut bis) = (Vec::new(), Vec::new());
+    for k in 1..=2 {
+        let part = d.join(format!("part{k}.csv"));
+        gaitflow::sweep::cli(&gaitflow::sweep::CliOptions {
+            file: gen_file.clone(),
+            out: Some(part.clone()),
+            shard: Some(gaitflow::sweep::Shard { k, n: 2 }),
+            threads: 1,
+            bisect: true,
+            ..Default::default()
+        })
+        .unwrap_or_else(|e| panic!("{e:#}"));
+        runs.push(part);
+        bis.push(d.join(format!("part{k}-bisect.csv")));
+    }
+    let (mr, mb) = (d.join("merged.csv"), d.join("merged-bisect.csv"));
+    gaitflow::sweep::merge_files(&runs, &mr).unwrap();
+    assert_eq!(gaitflow::sweep::merge_files(&bis, &mb).unwrap(), 2);
+    let e = cli(&Options { tell: vec![mr.clone()], ..opts(&f, &cluster) }).unwrap_err().to_string();
+    assert!(e.contains("needs the merged bisection CSV"), "{e}");
+    cli(&Options { tell: vec![mr, mb], ..opts(&f, &cluster) }).unwrap_or_else(|e| panic!("{e:#}"));
+    assert_eq!(read(&inproc), read(&cluster));
+    let t = Table::parse(&read(&inproc), "log").unwrap();
+    assert!(t.rows.iter().all(|r| ["6", "18", "30"].contains(&t.get(r, "objective"))), "{:?}", t.rows);
+}
