@@ -391,3 +391,36 @@ fn a_bisecting_generation_through_shards_equals_the_in_process_one() {
     let t = Table::parse(&read(&inproc), "log").unwrap();
     assert!(t.rows.iter().all(|r| ["6", "18", "30"].contains(&t.get(r, "objective"))), "{:?}", t.rows);
 }
+
+#[test]
+fn a_tune_file_can_take_a_variant_of_a_training_sweep_and_a_validation_sweep() {
+    let dir = tempfile::tempdir().unwrap();
+    let sweeps = Path::new(env!("CARGO_MANIFEST_DIR")).join("graphs/sweeps");
+    let text = |variant: &str| {
+        format!(
+            r#"(
+    sweep: {:?},
+    variant: Some({variant:?}),
+    validation_sweep: Some({:?}),
+    params: [(path: "blocks.adapt.params.sagittal.s_p", lo: 0.2, hi: 8.0, scale: Log, initial: Some(1.3))],
+    objective: Maximize(SurvivedImpulse),
+    budget: (generations: Some(1)),
+)"#,
+            sweeps.join("push_recovery.ron").display().to_string(),
+            sweeps.join("push_recovery_more.ron").display().to_string()
+        )
+    };
+    let f = dir.path().join("t.ron");
+    std::fs::write(&f, text("problem_a_decoupled")).unwrap();
+    let t = gaitflow::tune::spec::Tune::load(&f).unwrap_or_else(|e| panic!("{e:#}"));
+    assert!(t.graph.ends_with("graphs/push_in_place_adapt.ron"), "{}", t.graph.display());
+    let train = gaitflow::sweep::Sweep::load(&sweeps.join("push_recovery.ron")).unwrap();
+    let val = gaitflow::sweep::Sweep::load(&sweeps.join("push_recovery_more.ron")).unwrap();
+    assert_eq!(format!("{:?}", t.training), format!("{:?}", train.spec.axes));
+    assert_eq!(format!("{:?}", t.validation.as_ref().unwrap()), format!("{:?}", val.spec.axes));
+    assert_eq!(t.duration_s, train.spec.duration_s);
+    assert!(t.bisect.is_some());
+    std::fs::write(&f, text("problem_b")).unwrap();
+    let e = format!("{:#}", gaitflow::tune::spec::Tune::load(&f).unwrap_err());
+    assert!(e.contains("t.ron:3:") && e.contains("has no variant \"problem_b\"; it has adaptation_off, problem_a_decoupled"), "{e}");
+}

@@ -21,6 +21,10 @@
 //! )
 //! ```
 //!
+//! With `sweep: "../sweeps/training.ron"`, `variant: Some("name")` picks the variant to tune
+//! (default the first) and `validation_sweep: Some("../sweeps/validation.ron")` takes the
+//! validation set from another sweep file's axes.
+//!
 //! The scenario sets are sweep axes ([`crate::sweep::spec::Axis`]); every candidate is one
 //! sweep variant (the graph with the file's `set` and the candidate's parameters), evaluated on
 //! every training scenario; metrics are the sweep's. Parameters are searched in a unit cube:
@@ -43,6 +47,13 @@ pub struct TuneFile {
     /// monitor, bisection and (as the default training set) axes from.
     #[serde(default)]
     pub sweep: Option<String>,
+    /// With `sweep`: the variant to tune (default the first).
+    #[serde(default)]
+    pub variant: Option<String>,
+    /// A sweep file whose axes are the validation set (instead of `validation`), e.g. a
+    /// validation campaign declared beside the training one.
+    #[serde(default)]
+    pub validation_sweep: Option<String>,
     /// Fixed overrides on the graph, `PATH=VALUE`.
     #[serde(default)]
     pub set: Vec<String>,
@@ -271,7 +282,13 @@ impl Tune {
             (None, Some(s)) => {
                 let sp = crate::sweep::spec::normalize(&dir.join(s));
                 let sw = crate::sweep::Sweep::load(&sp).map_err(|e| at(s, "sweep", format!("{e:#}")))?;
-                let v = &sw.spec.variants[0];
+                let v = match &spec.variant {
+                    None => &sw.spec.variants[0],
+                    Some(name) => sw.spec.variants.iter().find(|v| &v.name == name).ok_or_else(|| {
+                        let names: Vec<&str> = sw.spec.variants.iter().map(|v| v.name.as_str()).collect();
+                        at(name, "variant", format!("{s} has no variant {name:?}; it has {}", names.join(", ")))
+                    })?,
+                };
                 let g = v.graph.clone().or(sw.spec.base.clone()).unwrap_or_default();
                 // The sweep's graph path is relative to the sweep file; make it relative to ours.
                 let sdir = Path::new(s).parent().unwrap_or(Path::new(""));
@@ -302,6 +319,19 @@ impl Tune {
         let monitor = spec.monitor.clone().or(monitor).unwrap_or_else(|| "monitor".into());
         let bisect = spec.bisect.clone().or(bisect);
         let training = spec.training.clone().or(axes).unwrap_or_default();
+        if spec.variant.is_some() && spec.sweep.is_none() {
+            bail!(at("variant", "variant", "`variant` picks a variant of the `sweep` file; this tune file names a graph".into()));
+        }
+        let validation = match (&spec.validation, &spec.validation_sweep) {
+            (Some(_), Some(_)) => {
+                bail!(at("validation_sweep", "validation_sweep", "give either `validation` or `validation_sweep`, not both".into()))
+            }
+            (v, None) => v.clone(),
+            (None, Some(vs)) => {
+                let sp = crate::sweep::spec::normalize(&dir.join(vs));
+                Some(crate::sweep::Sweep::load(&sp).map_err(|e| at(vs, "validation_sweep", format!("{e:#}")))?.spec.axes)
+            }
+        };
         if spec.params.is_empty() {
             bail!(at("params", "params", "expected at least one parameter, found none".into()));
         }
@@ -354,7 +384,7 @@ impl Tune {
             monitor,
             bisect,
             training,
-            validation: spec.validation.clone(),
+            validation,
         };
         let cols = crate::sweep::run::metric_columns(&tune.sweep(&[], &tune.training));
         let mut aggs = vec![("objective", spec.objective.aggregate())];
