@@ -106,9 +106,9 @@ enum SweepCmd {
 
 #[derive(Subcommand)]
 enum Cmd {
-    Tune(gaitflow::tune::TuneArgs),
     /// Run a sweep: variants × scenarios in parallel, to CSV (or `gaitflow sweep merge`).
     Sweep(SweepArgs),
+    Tune(gaitflow::tune::TuneArgs),
     /// Run a graph and print a summary.
     Run(RunArgs),
     /// Load and check graphs without running them.
