@@ -162,3 +162,17 @@ fn several_errors_are_reported_together() {
     let e = common::build_error(g);
     assert_eq!(e.lines().count(), 2, "{e}");
 }
+
+#[test]
+fn a_run_length_that_is_not_positive_is_located() {
+    assert_has(&error_of("negative_duration.ron"), &["negative_duration.ron:3:17:", "duration_s", "positive", "-3"]);
+    for bad in ["0.0", "NaN", "inf", "-inf", "-0.0"] {
+        let g = format!("(rates: {{ \"fast\": 1000 }},\n duration_s: {bad}, blocks: [(name: \"c\", kind: \"Constant\")])");
+        let e = load_str(&g, "d.ron", Path::new("."), &[]).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("d.ron:2:14:") && e.contains("duration_s"), "{bad}: {e}");
+    }
+    let g = r#"(rates: { "fast": 1000 }, duration_s: 2.5, blocks: [(name: "c", kind: "Constant")])"#;
+    assert_eq!(load_str(g, "d.ron", Path::new("."), &[]).unwrap().duration_s, Some(2.5));
+    let e = load_str(g, "d.ron", Path::new("."), &["duration_s=-1".into()]).unwrap_err().to_string();
+    assert!(e.contains("--set") && e.contains("positive"), "{e}");
+}

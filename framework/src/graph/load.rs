@@ -23,8 +23,8 @@ struct FileRaw<'a> {
     rates: Option<&'a RawValue>,
     #[serde(default)]
     seed: Option<u64>,
-    #[serde(default)]
-    duration_s: Option<f64>,
+    #[serde(borrow, default)]
+    duration_s: Option<&'a RawValue>,
     #[serde(borrow, default)]
     blocks: Vec<&'a RawValue>,
     #[serde(borrow, default)]
@@ -266,7 +266,10 @@ fn parse_text(text: &str, name: &str, dir: &Path, stack: &mut Vec<PathBuf>) -> R
         spec.seed = s;
     }
     if let Some(d) = raw.duration_s {
-        spec.duration_s = Some(d);
+        match duration_value(d.get_ron().trim()) {
+            Ok(d) => spec.duration_s = Some(d),
+            Err(e) => errs.push(Diagnostic::new(Some(src.raw_loc(d)), format!("duration_s: {e}"))),
+        }
     }
     if let Some(r) = raw.record {
         spec.record = r;
@@ -364,6 +367,13 @@ fn parse_block(src: &Source, raw: &RawValue, dir: &Path) -> Result<BlockSpec, Di
     })
 }
 
+/// A run length in simulated seconds: finite and positive (a negative, zero or NaN length
+/// would load and run no tick at all, which looks like a run that did nothing wrong).
+fn duration_value(v: &str) -> Result<f64, String> {
+    let d: f64 = ron_options().from_str(v).map_err(|_| format!("expected a positive number of seconds, found `{v}`"))?;
+    if d.is_finite() && d > 0.0 { Ok(d) } else { Err(format!("expected a positive, finite number of seconds, found {d}")) }
+}
+
 /// A string-valued override: a RON string, or a bare identifier for shell convenience
 /// (`--set blocks.est.kind=LowPass`).
 fn string_value(v: &str) -> Result<String, String> {
@@ -379,7 +389,7 @@ pub(crate) fn apply_set(spec: &mut GraphSpec, path: &str, value: &str, origin: O
     let parse_err = |what: &str| format!("expected {what}, found `{value}`");
     match parts.as_slice() {
         ["seed"] => spec.seed = ron_options().from_str(value).map_err(|_| parse_err("a whole number"))?,
-        ["duration_s"] => spec.duration_s = Some(ron_options().from_str(value).map_err(|_| parse_err("a number of seconds"))?),
+        ["duration_s"] => spec.duration_s = Some(duration_value(value)?),
         ["record"] => spec.record = ron_options().from_str(value).map_err(|_| parse_err("All, None or Only([\"block.port\", ...])"))?,
         ["rates", name] => {
             let hz = ron_options().from_str(value).map_err(|_| parse_err("a whole number of Hz"))?;
