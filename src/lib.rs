@@ -1,5 +1,6 @@
 //! gaitflow: the umbrella crate. It registers every block kind (the framework's generic
-//! blocks, the walking stack and the hardware I/O blocks) and hosts the `gaitflow` CLI.
+//! blocks, the walking stack and the hardware I/O blocks) and hosts the `gaitflow` CLI
+//! ([`cli::main`], which a downstream binary calls with its own registry).
 
 pub use gaitflow_blocks as blocks;
 pub use gaitflow_framework as framework;
@@ -17,4 +18,6 @@ pub fn registry() -> Registry {
     r.add_signal::<gaitflow_framework::port::EventCell<u32>>();
     r
 }
+pub mod cli;
+mod robot;
 pub mod sweep;

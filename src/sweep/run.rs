@@ -237,7 +237,7 @@ fn execute(
     all.push(format!("record=Only([{}])", wires.iter().map(|w| format!("{w:?}")).collect::<Vec<_>>().join(", ")));
     let spec = load_file(graph, &all).map_err(|e| ("load_error", e.to_string()))?;
     o.seed = Some(spec.seed);
-    let mut p = build(spec, &crate::registry()).map_err(|e| ("build_error", e.to_string()))?;
+    let mut p = build(spec, crate::cli::registry()).map_err(|e| ("build_error", e.to_string()))?;
     let timing = sw.spec.metrics.iter().any(|m| matches!(m, Metric::BlockTiming { .. }));
     let ticks = p.ticks_for(duration_s);
     let t0 = std::time::Instant::now();

@@ -1,4 +1,15 @@
-//! The `gaitflow` command line: run, check, dot, blocks, test, replay, sweep.
+//! The `gaitflow` command line: run, check, dot, blocks, test, replay, sweep, robot, echo.
+//!
+//! A downstream crate gets the whole CLI with its own block kinds added by calling
+//! [`main`] from its binary with a registry it extended (see `examples/custom_block/`):
+//!
+//! ```no_run
+//! fn main() -> std::process::ExitCode {
+//!     let mut registry = gaitflow::registry();
+//!     // registry.add::<my_crate::MyBlock>();
+//!     gaitflow::cli::main(registry)
+//! }
+//! ```
 
 use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, Parser, Subcommand};
@@ -7,9 +18,10 @@ use gaitflow_framework::{GraphSpec, McapRecorder, Program, RealTimeOptions, RunO
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
-mod robot;
+use crate::robot;
+use gaitflow_framework::Registry;
 
 #[derive(Parser)]
 #[command(name = "gaitflow", version, about = "Deterministic multirate dataflow runtime for robot control")]
@@ -189,8 +201,18 @@ fn load(path: &Path, set: &[String]) -> Result<GraphSpec> {
     load_file(path, set).map_err(|e| anyhow!("{e}"))
 }
 
+/// The registry the CLI was started with (see [`main`]).
+static REGISTRY: OnceLock<Registry> = OnceLock::new();
+
+/// The registry of this process's CLI: the one given to [`main`], or, before (or without)
+/// it, every kind this crate knows ([`crate::registry`]). Subcommands that build graphs on
+/// worker threads (`sweep`) use it, so a downstream binary's own blocks work there too.
+pub fn registry() -> &'static Registry {
+    REGISTRY.get_or_init(crate::registry)
+}
+
 fn make(spec: GraphSpec) -> Result<Program> {
-    build(spec, &gaitflow::registry()).map_err(|e| anyhow!("{e}"))
+    build(spec, registry()).map_err(|e| anyhow!("{e}"))
 }
 
 fn run_program(p: &mut Program, a: &RunArgs) -> Result<RunReport> {
@@ -344,7 +366,7 @@ fn cmd_echo(path: &Path, topics: &[String], every: usize, from: Option<f64>, to:
 }
 
 fn cmd_blocks(kind: Option<String>) -> Result<()> {
-    let reg = gaitflow::registry();
+    let reg = registry();
     match kind {
         None => {
             let w = reg.kind_names().map(str::len).max().unwrap_or(0);
@@ -360,7 +382,7 @@ fn cmd_blocks(kind: Option<String>) -> Result<()> {
             println!("{}\n", k.doc);
             // Default file params are written relative to a graph in graphs/.
             let dir = if Path::new("graphs").is_dir() { Path::new("graphs") } else { Path::new(".") };
-            match gaitflow_framework::build::describe_ports(&reg, &name, dir) {
+            match gaitflow_framework::build::describe_ports(reg, &name, dir) {
                 Ok(ports) => {
                     println!("Ports (with default params):");
                     for p in ports {
@@ -375,7 +397,13 @@ fn cmd_blocks(kind: Option<String>) -> Result<()> {
     Ok(())
 }
 
-fn main() -> ExitCode {
+/// Runs the `gaitflow` command line (arguments from the process) with the block kinds of
+/// `registry`: start from [`crate::registry`] and add your own kinds and signal types to
+/// give a binary of your crate `run`, `check`, `sweep`, `replay`, `test`, `dot`, `blocks`,
+/// ... over graphs that use them. Call it once, from `main`.
+pub fn main(registry: Registry) -> ExitCode {
+    // A second call keeps the first registry (the CLI runs once per process).
+    let _ = REGISTRY.set(registry);
     // Like other Unix tools, end quietly when stdout is closed (`gaitflow ... | head`).
     #[cfg(unix)]
     // SAFETY: restoring the default disposition of SIGPIPE before any thread starts.
@@ -442,14 +470,14 @@ fn real_main() -> Result<ExitCode> {
         Cmd::Blocks { kind } => cmd_blocks(kind)?,
         Cmd::Sweep(a) => match a.sub {
             Some(SweepCmd::Merge { csvs, output }) => {
-                let n = gaitflow::sweep::merge_files(&csvs, &output)?;
+                let n = crate::sweep::merge_files(&csvs, &output)?;
                 println!("merged {} files: {n} runs to {}", csvs.len(), output.display());
             }
             None => {
-                let opts = gaitflow::sweep::CliOptions {
+                let opts = crate::sweep::CliOptions {
                     file: a.file.ok_or_else(|| anyhow!("give a sweep file"))?,
                     out: a.out,
-                    shard: a.shard.as_deref().map(gaitflow::sweep::Shard::parse).transpose()?,
+                    shard: a.shard.as_deref().map(crate::sweep::Shard::parse).transpose()?,
                     threads: a.threads.unwrap_or(0),
                     bisect: a.bisect,
                     plots: a.plots,
@@ -457,7 +485,7 @@ fn real_main() -> Result<ExitCode> {
                     list: a.list,
                     progress: !a.quiet && std::io::stderr().is_terminal(),
                 };
-                print!("{}", gaitflow::sweep::cli(&opts)?);
+                print!("{}", crate::sweep::cli(&opts)?);
             }
         },
         Cmd::Robot(r) => robot::run(r)?,
