@@ -4,7 +4,7 @@
 //!   time"): `graphs/push_in_place_full.ron`, i.e. `push_in_place_adapt.ron` (the main job with the footstep adaptation of
 //!   thesis ch. 6, pushed at 5.8 s) with the EKF of (5.8)–(5.19) as the adaptation's state
 //!   source `est`, wired with its own inputs as in `graphs/ablation/estimator_ekf.ron` (the
-//!   previous tick's `w_mod` through a `TaskSpaceDelay`, the IMU specific force); without
+//!   previous tick's `w_mod` through a `UnitDelay`, the IMU specific force); without
 //!   them the EKF would run in its Butterworth fallback. 14 s from reset per iteration, the
 //!   duration of the push sweeps. Target ≥ 20×.
 //! - `graphs/walk_in_place.ron` (1 kHz walking controller + simulated robot with sensors,

@@ -6,12 +6,13 @@
 //! fault, fallback, re-initialisation, recovery; never a NaN), and the block (ports, no
 //! allocation per step).
 
+use gaitflow_blocks::estimation::Ekf;
 use gaitflow_blocks::estimation::ekf::{EkfFilter, EkfMeasurement, EkfParams};
 use gaitflow_blocks::estimation::ekf_model::{AxisInput, EkfModel};
 use gaitflow_blocks::estimation::observability::{INCLINATION_ONLY, MEASUREMENT_5_16, observability_matrix};
-use gaitflow_blocks::estimation::{Ekf, TaskSpaceDelay};
 use gaitflow_blocks::prediction::{FullModel, ModelParams, PlanarKin, PlanarSample, Plane};
 use gaitflow_blocks::signals::TaskSpaceSample;
+use gaitflow_framework::blocks::UnitDelay;
 use gaitflow_framework::testing::Harness;
 use nalgebra::{Vector2, Vector3, Vector5, Vector6};
 mod common;
@@ -373,12 +374,18 @@ fn block_ports_swap_with_the_other_estimators_and_step_does_not_allocate() {
     assert_eq!(common::allocations(), before, "allocations in Ekf::step");
     assert!(h.get(&o_active) && !h.get(&o_fault));
     assert!(h.get(&o_rate).iter().all(|v| v.is_finite()));
-    // The delay block has no direct feedthrough and delays by one tick.
-    let mut d = Harness::new::<TaskSpaceDelay>("()", 1000);
+    // The generic delay on task-space samples (what the graphs put before the EKF's w_mod)
+    // has no direct feedthrough, starts invalid and then passes the latched sample, without
+    // allocating.
+    let mut d = Harness::new::<UnitDelay<TaskSpaceSample>>("()", 1000);
     assert!(!d.direct_feedthrough());
     let u = d.input::<TaskSpaceSample>("u");
     let y = d.output::<TaskSpaceSample>("y");
     d.set(&u, standing());
     d.step();
     assert!(!d.get(&y).valid);
+    let before = common::allocations();
+    d.step();
+    assert_eq!(common::allocations(), before, "allocations in UnitDelay<TaskSpaceSample>::step");
+    assert!(d.get(&y).valid);
 }

@@ -147,6 +147,22 @@ impl<'a> Cx<'a> {
         unsafe { port.slot.get_mut() }
     }
 
+    /// Copies an input's value into an output (`clone_from`: allocation-free for fixed-size
+    /// signals, reusing the output's buffers for others).
+    #[inline(always)]
+    pub fn copy<T: Signal>(&mut self, from: &In<T>, to: &Out<T>) {
+        // SAFETY: the output is exclusive through `&mut self`; the input is read through a
+        // shared reference to a different slot (checked: an input bound to the very output
+        // holds its value already).
+        unsafe {
+            let src: *const T = from.read();
+            let dst: *mut T = to.slot.get_mut();
+            if !std::ptr::eq(src, dst) {
+                (*dst).clone_from(&*src);
+            }
+        }
+    }
+
     /// The value an output currently holds (what this block wrote last).
     #[inline(always)]
     pub fn last<'s, T: Signal>(&'s self, port: &'s Out<T>) -> &'s T {

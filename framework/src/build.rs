@@ -6,7 +6,7 @@ use crate::block::{Block, Build, Rng, block_rng};
 use crate::diag::{Diagnostic, Diagnostics, Location, suggest};
 use crate::graph::{GraphSpec, PortRef};
 use crate::port::{AnySlot, Dir, PortDecl, Ports};
-use crate::registry::{BuildError, Registry};
+use crate::registry::{BuildError, BuildFn, Generic, Registry};
 use petgraph::graph::{DiGraph, NodeIndex};
 use std::cmp::Reverse;
 use std::collections::{BTreeMap, BinaryHeap};
@@ -128,6 +128,12 @@ fn port_index(ports: &Ports, name: &str) -> Option<usize> {
     ports.decls.iter().position(|d| d.name == name)
 }
 
+/// "f64, Vector2<f64>, …" (at most a dozen, then a count).
+fn type_list(g: &Generic) -> String {
+    let names: Vec<&str> = g.instances.iter().map(|i| i.type_name.as_str()).collect();
+    if names.len() <= 14 { names.join(", ") } else { format!("{} and {} more types", names[..12].join(", "), names.len() - 12) }
+}
+
 fn describe(d: &PortDecl) -> String {
     format!("{} {}{} ({})", if d.dir == Dir::In { "input" } else { "output" }, if d.event { "event " } else { "" }, d.name, d.info.name)
 }
@@ -170,6 +176,22 @@ pub fn build(spec: GraphSpec, registry: &Registry) -> Result<Program, Diagnostic
     // ---- instantiate blocks -----------------------------------------------------------
     let mut insts: Vec<Inst> = Vec::with_capacity(spec.blocks.len());
     let mut names: BTreeMap<&str, usize> = BTreeMap::new();
+    let mut generic: Vec<usize> = Vec::new();
+    let instantiate = |b: &crate::graph::BlockSpec, build: BuildFn, inst: &mut Inst, errs: &mut Vec<Diagnostic>| {
+        let period_s = if b.trigger.is_some() { None } else { inst.group.map(|g| f64::from(groups[g].period) / f64::from(base)) };
+        let mut bx = Build { name: &b.name, period_s, base_rate_hz: base, dir: &b.dir, registry, ports: Ports::default() };
+        match build(&b.params, &mut bx) {
+            Ok(blk) => inst.block = Some(blk),
+            Err(BuildError::Params { message, loc }) => {
+                errs.push(Diagnostic::new(loc.or(b.loc.clone()), format!("block {:?} ({}): invalid params: {message}", b.name, b.kind)))
+            }
+            Err(BuildError::Block(m)) => errs.push(Diagnostic::new(b.loc.clone(), format!("block {:?} ({}): {m}", b.name, b.kind))),
+        }
+        for e in &bx.ports.errors {
+            errs.push(Diagnostic::new(b.loc.clone(), format!("block {:?} ({}): {e}", b.name, b.kind)));
+        }
+        inst.ports = bx.ports;
+    };
     for (i, b) in spec.blocks.iter().enumerate() {
         if let Some(j) = names.insert(&b.name, i) {
             errs.push(Diagnostic::new(
@@ -215,20 +237,157 @@ pub fn build(spec: GraphSpec, registry: &Registry) -> Result<Program, Diagnostic
             insts.push(inst);
             continue;
         };
-        let period_s = if b.trigger.is_some() { None } else { group.map(|g| f64::from(groups[g].period) / f64::from(base)) };
-        let mut bx = Build { name: &b.name, period_s, base_rate_hz: base, dir: &b.dir, registry, ports: Ports::default() };
-        match (kind.build)(&b.params, &mut bx) {
-            Ok(blk) => inst.block = Some(blk),
-            Err(BuildError::Params { message, loc }) => {
-                errs.push(Diagnostic::new(loc.or(b.loc.clone()), format!("block {:?} ({}): invalid params: {message}", b.name, b.kind)))
-            }
-            Err(BuildError::Block(m)) => errs.push(Diagnostic::new(b.loc.clone(), format!("block {:?} ({}): {m}", b.name, b.kind))),
+        if kind.generic.is_some() {
+            // Built once the wires tell its signal type (below).
+            generic.push(i);
+        } else {
+            instantiate(b, kind.build, &mut inst, &mut errs);
         }
-        for e in &bx.ports.errors {
-            errs.push(Diagnostic::new(b.loc.clone(), format!("block {:?} ({}): {e}", b.name, b.kind)));
-        }
-        inst.ports = bx.ports;
         insts.push(inst);
+    }
+
+    // ---- generic blocks: the signal type from the wires ---------------------------------
+    // A generic block takes the type of the ports its typed ports are wired to (or the one
+    // instance its wired ports fit, see `GenericKind::fits`). Blocks whose typed peers are all
+    // known go first; only when none is left, the first (in declaration order) of those
+    // with some peers known, so types flow along chains of generic blocks.
+    let mut settled: Vec<bool> = vec![false; spec.blocks.len()];
+    loop {
+        let mut chosen: Option<(usize, Vec<(crate::signal::SignalInfo, String)>)> = None;
+        let mut partial: Option<(usize, Vec<(crate::signal::SignalInfo, String)>)> = None;
+        for &i in &generic {
+            if settled[i] {
+                continue;
+            }
+            let b = &spec.blocks[i];
+            let g = registry.kind(&b.kind).and_then(|k| k.generic.as_ref()).expect("generic kind");
+            // (type, what fixed it)
+            let mut found: Vec<(crate::signal::SignalInfo, String)> = Vec::new();
+            let mut complete = true;
+            let mut wired: Vec<&str> = Vec::new();
+            for w in &spec.wires {
+                let (own, peer) = if w.to.block == b.name {
+                    (&w.to, &w.from)
+                } else if w.from.block == b.name {
+                    (&w.from, &w.to)
+                } else {
+                    continue;
+                };
+                wired.push(own.port.as_str());
+                if !g.type_port(&own.port) {
+                    continue;
+                }
+                let Some(&pi) = names.get(peer.block.as_str()) else { continue };
+                if insts[pi].block.is_none() {
+                    complete &= !generic.contains(&pi) || settled[pi];
+                    continue;
+                }
+                let Some(k) = port_index(&insts[pi].ports, &peer.port) else { continue };
+                let d = &insts[pi].ports.decls[k];
+                if d.event || d.any_event {
+                    continue; // the wire check reports an event wired to a data port
+                }
+                if !found.iter().any(|(t, _)| t.id == d.info.id) {
+                    let at = w.loc.as_ref().map(|l| format!(" (at {l})")).unwrap_or_default();
+                    found.push((d.info.clone(), format!("{peer} on wire \"{}\"{at}", w.text())));
+                }
+            }
+            let mut fit: Vec<&crate::registry::Instance> = g.instances.iter().filter(|inst| (inst.fits)(&wired)).collect();
+            if fit.is_empty() {
+                fit = g.instances.iter().filter(|inst| (inst.fits_params)(&b.params)).collect();
+                // A plain number is an f64 (it also parses as other number types).
+                if fit.len() > 1
+                    && let Some(f) = fit.iter().find(|inst| inst.id == std::any::TypeId::of::<f64>())
+                {
+                    fit = vec![*f];
+                }
+            }
+            if let [inst] = fit.as_slice()
+                && !found.iter().any(|(t, _)| t.id == inst.id)
+            {
+                let info = g.instance(inst.id).map(|x| x.type_name.clone()).unwrap_or_default();
+                let ports = wired.join(", ");
+                found.push((
+                    crate::signal::SignalInfo { id: inst.id, name: info, schema: serde_json::Value::Null, bare: false },
+                    if (inst.fits)(&wired) { format!("its wired ports ({ports})") } else { "its params".to_string() },
+                ));
+            }
+            if found.is_empty() {
+                continue;
+            }
+            if complete {
+                chosen = Some((i, found));
+                break;
+            }
+            if partial.is_none() {
+                partial = Some((i, found));
+            }
+        }
+        let Some((i, found)) = chosen.or(partial) else { break };
+        settled[i] = true;
+        let b = &spec.blocks[i];
+        let g = registry.kind(&b.kind).and_then(|k| k.generic.as_ref()).expect("generic kind");
+        match found.as_slice() {
+            [(t, why)] => match g.instance(t.id) {
+                Some(inst) => instantiate(b, inst.build, &mut insts[i], &mut errs),
+                None => errs.push(Diagnostic::new(
+                    b.loc.clone(),
+                    format!(
+                        "block {:?} ({}): its signal type is {} (from {why}), but {} works on {}",
+                        b.name,
+                        b.kind,
+                        t.name,
+                        b.kind,
+                        type_list(g)
+                    ),
+                )),
+            },
+            [(t1, why1), (t2, why2), ..] => errs.push(Diagnostic::new(
+                b.loc.clone(),
+                format!(
+                    "block {:?} ({}): its signal type is inferred twice, differently: {} from {why1}, and {} from {why2}",
+                    b.name, b.kind, t1.name, t2.name
+                ),
+            )),
+            [] => {}
+        }
+    }
+    for &i in &generic {
+        if settled[i] {
+            continue;
+        }
+        let b = &spec.blocks[i];
+        let Some(kind) = registry.kind(&b.kind) else { continue };
+        let g = kind.generic.as_ref().expect("generic kind");
+        // Its params are checked all the same (with the default instance), so a typo in them
+        // is reported with the rest.
+        let mut bx = Build { name: &b.name, period_s: None, base_rate_hz: base, dir: &b.dir, registry, ports: Ports::default() };
+        if let Err(BuildError::Params { message, loc }) = (kind.build)(&b.params, &mut bx) {
+            errs.push(Diagnostic::new(loc.or(b.loc.clone()), format!("block {:?} ({}): invalid params: {message}", b.name, b.kind)));
+        }
+        // A peer that failed to build has its own error, which explains this one.
+        let peer_failed = spec.wires.iter().any(|w| {
+            let peer = if w.to.block == b.name {
+                &w.from.block
+            } else if w.from.block == b.name {
+                &w.to.block
+            } else {
+                return false;
+            };
+            names.get(peer.as_str()).is_some_and(|&p| insts[p].block.is_none() && (!generic.contains(&p) || settled[p]))
+        });
+        if !peer_failed {
+            errs.push(Diagnostic::new(
+                b.loc.clone(),
+                format!(
+                    "block {:?} ({}): cannot infer its signal type: no wire connects the ports that carry it to a port of known type; wire one of them to a block with typed ports ({} works on {})",
+                    b.name,
+                    b.kind,
+                    b.kind,
+                    type_list(g)
+                ),
+            ));
+        }
     }
 
     // ---- triggers: a triggered block runs in its event producer's group ------------------

@@ -30,7 +30,7 @@ pub use exec::RunError;
 pub use graph::{GraphSpec, load_file, load_str};
 pub use port::{ErasedOut, EventIn, EventOut, In, Out, Ports, PulseIn};
 pub use record::McapRecorder;
-pub use registry::Registry;
+pub use registry::{GenericKind, Registry};
 pub use report::RunReport;
 pub use runner::{RealTimeOptions, RunOptions};
 pub use signal::Signal;
@@ -39,6 +39,7 @@ pub use signal::Signal;
 pub mod prelude {
     pub use crate::block::{Block, BlockKind, Build, Cx, Fault};
     pub use crate::port::{EventIn, EventOut, In, Out, PulseIn};
+    pub use crate::registry::GenericKind;
     pub use crate::signal::Signal;
     pub use serde::{Deserialize, Serialize};
 }

@@ -14,7 +14,6 @@
 //! | [`optimizer`] | estimated state + planned motion → Γ, fall flag, evaluations | Fig. 6.9 | `FootstepOptimizer` | 50 Hz |
 //! | [`modifier`] | Γ → `Δw_legs(t)`, `w_d + Δw` (6.34), early-contact stop, foothold hand-over | (6.33), (6.34) | `FootTrajectoryModifier` | 1 kHz |
 //! | [`capture_point`] | peer method: capture-point footstep heuristic → the same Γ | (2.19) | `CapturePointStepper` | 50 Hz |
-//! | [`offset_delay`] | one-tick delay of the foothold hand-over to the pattern generator | — | `FootholdOffsetDelay` | 1 kHz |
 //! | [`cog`] | Problem B: CoG trajectory optimisation, costates + conjugate gradient; Algorithm 3 with the parameter `p` (gradient or Newton update) | (6.35)–(6.47), (6.48)–(6.68), (6.77)–(6.80) | — | — |
 //! | [`cog_param`] | Algorithm 3 on the scalar example, closed form, Table 6.4 | (6.64)–(6.76) | — | — |
 //! | [`cog_mpc`] | Problem B as MPC in both planes: warm start, 3 iterations, `u` and `p` out | (6.81), Fig. 6.19 | `CogOptimizerMpc` | 50 Hz |
@@ -37,7 +36,7 @@
 //! (thesis 3.2.3: trajectories "continue from the current state"; Fig. 2.9, 7.8: after a
 //! modified step the robot keeps walking from the modified foothold). The modifier publishes
 //! the horizontal part of its current modification as a [`FootholdOffset`]; the pattern
-//! generator (input `foot_offset`, read one tick late through `FootholdOffsetDelay` to break
+//! generator (input `foot_offset`, read one tick late through a `UnitDelay` to break
 //! the loop pattern → sampler → modifier → pattern) adds it to the feet of its initial state,
 //! and the modifier subtracts the same amount from its own trajectories when the new motion
 //! arrives, so `w_d + Δw` is continuous (in position, velocity and acceleration) across the
@@ -98,7 +97,6 @@ pub mod footstep;
 pub mod inclination;
 pub mod modifier;
 pub mod newton;
-pub mod offset_delay;
 pub mod optimizer;
 pub mod replanning;
 
@@ -110,7 +108,6 @@ pub use cog_param::{ScalarExample, ScalarIterate, ScalarOptimum};
 pub use footstep::{PlanarFootstep, ProblemAParams, StepWindows};
 pub use modifier::{FootTrajectoryModifier, ModifierParams};
 pub use newton::{NewtonParams, Solution, SolveStatus, minimize};
-pub use offset_delay::FootholdOffsetDelay;
 pub use optimizer::{FootstepOptimizer, FootstepOptimizerCore, OptimizerParams};
 
 use crate::signals::Foot;
@@ -243,7 +240,7 @@ gaitflow_framework::impl_signal!(CogModification, "gaitflow::CogModification");
 /// Registers the adaptation block kinds and signal types.
 pub fn register(r: &mut gaitflow_framework::Registry) {
     r.add_signal::<FootModification>().add_signal::<FootholdOffset>().add_signal::<CogModification>();
-    r.add::<FootstepOptimizer>().add::<FootTrajectoryModifier>().add::<FootholdOffsetDelay>().add::<CapturePointStepper>();
+    r.add::<FootstepOptimizer>().add::<FootTrajectoryModifier>().add::<CapturePointStepper>();
     r.add::<CogOptimizerMpc>().add::<CogTrajectoryModifier>();
 }
 

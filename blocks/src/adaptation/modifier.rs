@@ -289,7 +289,7 @@ impl BlockKind for FootTrajectoryModifier {
             modification: b.input_or("modification", FootModification::default(), "footstep modification Γ (FootstepOptimizer)"),
             step_start: b.event_in("step_start", "step start (state machine): early-contact stop"),
             o_w: b.output("w_adapted", "w_d + Δw (6.34)"),
-            o_offset: b.output("foot_offset", "horizontal foot modification for the pattern generator (via FootholdOffsetDelay)"),
+            o_offset: b.output("foot_offset", "horizontal foot modification for the pattern generator (through a UnitDelay)"),
             o_dx: b.output("delta_x_m", "Δx of [right, left], planning frame, m"),
             o_dy: b.output("delta_y_m", "Δy of [right, left], planning frame, m"),
             o_dz: b.output("delta_z_m", "Δz of [right, left], m"),

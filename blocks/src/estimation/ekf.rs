@@ -61,7 +61,7 @@
 //!
 //! Input timing: `u_{k−1}` of (5.8) is the `w_mod` of the previous tick. The local control
 //! computes `w_mod` after the estimator within a tick, so the graphs feed it through a
-//! `TaskSpaceDelay` (one tick), which is exactly `u_{k−1}`.
+//! `UnitDelay` (one tick), which is exactly `u_{k−1}`.
 //!
 //! Model-error compensation (5.26), param `model_error_compensation`: the input
 //! `model_error_nm` (`[ΔT_x, ΔT_y]`, planning-frame moments, from `ModelErrorCompensation`, one
@@ -621,7 +621,7 @@ impl BlockKind for Ekf {
             w_mod: b.input_or(
                 "w_mod",
                 TaskSpaceSample::default(),
-                "w_mod of the previous tick (TaskSpaceDelay of force.w_mod); default invalid: fallback",
+                "w_mod of the previous tick (a UnitDelay of force.w_mod); default invalid: fallback",
             ),
             model_error: b.input_or(
                 "model_error_nm",

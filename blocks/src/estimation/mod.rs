@@ -13,7 +13,6 @@
 //! | [`ekf_model`] | its process model: regularised contacts, `J_b` force, `ΔT` input, dual-number Jacobian (5.13)–(5.15), (5.26) (plain Rust) | — |
 //! | [`model_error`] | model-error compensation `ΔT` from the inverse dynamics of the planned motion, DT1 (5.24)–(5.27) | `ModelErrorCompensation` |
 //! | [`observability`] | rank test of the nonlinear observability matrix (5.20)–(5.23) (plain Rust) | — |
-//! | [`task_space_delay`] | one tick of delay for `w_mod` (the EKF's `u_{k−1}`, (5.8)) | `TaskSpaceDelay` |
 //!
 //! The inclination estimators (`PassThrough`, `Butterworth`, `LipmKalman`) share their port
 //! names, so a graph swaps them with one `--set blocks.est.kind=...`: inputs
@@ -48,7 +47,6 @@ pub mod lipm_kf;
 pub mod model_error;
 pub mod observability;
 pub mod passthrough;
-pub mod task_space_delay;
 pub mod zmp;
 
 pub use butterworth::{Butterworth, Butterworth2, ButterworthParams};
@@ -58,7 +56,6 @@ pub use kinematics::{LegOdometry, OdometrySample};
 pub use lipm_kf::{LipmKalman, LipmKalmanFilter, LipmKalmanParams};
 pub use model_error::{ModelErrorCompensation, ModelErrorParams};
 pub use passthrough::PassThrough;
-pub use task_space_delay::TaskSpaceDelay;
 pub use zmp::{FootZmp, zmp_from_wrenches};
 
 use crate::local::{FootWrenches, JointVector};
@@ -68,7 +65,7 @@ use gaitflow_framework::prelude::*;
 /// Registers the estimation block kinds.
 pub fn register(r: &mut gaitflow_framework::Registry) {
     r.add::<PassThrough>().add::<Butterworth>().add::<FootZmp>().add::<LipmKalman>();
-    r.add::<Ekf>().add::<ModelErrorCompensation>().add::<TaskSpaceDelay>();
+    r.add::<Ekf>().add::<ModelErrorCompensation>();
 }
 
 /// The optional inputs every inclination estimator declares (module doc), so that the kinds

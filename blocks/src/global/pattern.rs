@@ -1040,7 +1040,7 @@ impl PatternAdapter {
             foot_offset: b.input_or(
                 "foot_offset",
                 FootholdOffset::default(),
-                "footholds moved by a trajectory adaptation (FootTrajectoryModifier via FootholdOffsetDelay; default none)",
+                "footholds moved by a trajectory adaptation (FootTrajectoryModifier through a UnitDelay; default none; a non-finite one counts as none)",
             ),
             motion: b.output("motion", "planned motion over the two-step horizon, sampled on the grid"),
             reserved: false,
@@ -1073,7 +1073,9 @@ impl PatternAdapter {
         };
         self.last_index = Some(ev.index);
         let plan = *cx.get(&self.plan);
+        // A non-finite modification (a failed adaptation) must not reach the foot targets.
         let offset = cx.get(&self.foot_offset).feet_m;
+        let offset = if offset.iter().all(|f| f.iter().all(|x| x.is_finite())) { offset } else { FootholdOffset::default().feet_m };
         let out = cx.out(&self.motion);
         if !self.reserved {
             // Once, on the first plan (the output slot is the framework's): later plans reuse it.

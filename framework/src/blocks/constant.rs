@@ -1,42 +1,65 @@
-//! Constant: `y = value`, every step.
+//! Constant: `y = value`, every step, for any signal type.
 //!
-//! Ports: output `y` (f64).
-//! Params: `value` — the output value (default 0.0; must be finite).
+//! Generic: `y` carries the signal type of the input it is wired to (f64, a vector, any
+//! registered type); `value` is a value of that type in RON (`value: 2.0`; a `Vector3<f64>` is
+//! a tuple, `value: (1.0, 0.0, 0.0)`; a struct signal its fields, `value: (valid: true, ...)`).
+//!
+//! When `y` drives only other generic blocks (or nothing), `value` tells the type if it can be
+//! only one: `value: true` is a bool, `value: 1.5` an f64.
+//!
+//! Ports: output `y` (T).
+//! Params: `value` — the output value (default: T's default, 0.0 for f64); numbers in it
+//! must be finite.
 
-use super::finite;
+use super::elementwise::non_finite_path;
 use crate::prelude::*;
+use crate::registry::GenericKind;
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ConstantParams {
+#[serde(deny_unknown_fields, default, bound = "T: Signal")]
+pub struct ConstantParams<T> {
     /// Output value.
-    pub value: f64,
+    pub value: T,
 }
 
-impl Default for ConstantParams {
+impl<T: Signal> Default for ConstantParams<T> {
     fn default() -> Self {
-        ConstantParams { value: 0.0 }
+        ConstantParams { value: T::default() }
     }
 }
 
-pub struct Constant {
-    value: f64,
-    y: Out<f64>,
+pub struct Constant<T: Signal = f64> {
+    value: T,
+    y: Out<T>,
 }
 
-impl BlockKind for Constant {
+impl<T: Signal> BlockKind for Constant<T> {
     const KIND: &'static str = "Constant";
     const SOURCE: &'static str = include_str!("constant.rs");
-    type Params = ConstantParams;
+    type Params = ConstantParams<T>;
 
-    fn build(p: ConstantParams, b: &mut Build<'_>) -> Result<Self, String> {
-        Ok(Constant { value: finite("value", p.value)?, y: b.output("y", "the constant value") })
+    fn build(p: ConstantParams<T>, b: &mut Build<'_>) -> Result<Self, String> {
+        if let Some(path) = non_finite_path(&p.value) {
+            let at = if path.is_empty() { String::new() } else { format!(".{path}") };
+            return Err(format!("value{at} must be finite, found a non-finite number (inf or NaN)"));
+        }
+        Ok(Constant { value: p.value, y: b.output("y", "the constant value") })
     }
 }
 
-impl Block for Constant {
+impl<T: Signal> GenericKind for Constant<T> {
+    type Of = T;
+    fn type_port(name: &str) -> bool {
+        name == "y"
+    }
+    fn fits_params(params: &crate::registry::ParamsText) -> bool {
+        crate::registry::params_value_is::<T>(params, "value")
+    }
+}
+
+impl<T: Signal> Block for Constant<T> {
     fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
-        cx.set(&self.y, self.value);
+        cx.out(&self.y).clone_from(&self.value);
         Ok(())
     }
 }

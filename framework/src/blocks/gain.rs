@@ -1,45 +1,54 @@
-//! Gain: `y = k · u`.
+//! Gain: `y = k · u`, element by element.
 //!
-//! Ports: input `u` (f64, required), output `y` (f64).
-//! Params: `k` — gain (default 1.0).
+//! Generic: `u` and `y` carry f64 or a fixed-size vector (`Vector2<f64>` …), inferred from
+//! the wires; `k` is one number for every element or one per element.
+//!
+//! Ports: input `u` (T, required), output `y` (T).
+//! Params: `k` — gain (default 1.0), a number or one number per element; finite.
 
+use super::elementwise::{Elementwise, Scalars};
 use crate::prelude::*;
+use crate::registry::GenericKind;
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GainParams {
-    /// Gain factor.
-    pub k: f64,
+    /// Gain factor (one, or one per element).
+    pub k: Scalars,
 }
 
 impl Default for GainParams {
     fn default() -> Self {
-        GainParams { k: 1.0 }
+        GainParams { k: Scalars::All(1.0) }
     }
 }
 
-pub struct Gain {
-    k: f64,
-    u: In<f64>,
-    y: Out<f64>,
+pub struct Gain<T: Elementwise = f64> {
+    k: T,
+    u: In<T>,
+    y: Out<T>,
 }
 
-impl BlockKind for Gain {
+impl<T: Elementwise> BlockKind for Gain<T> {
     const KIND: &'static str = "Gain";
     const SOURCE: &'static str = include_str!("gain.rs");
     type Params = GainParams;
 
     fn build(p: GainParams, b: &mut Build<'_>) -> Result<Self, String> {
-        if !p.k.is_finite() {
-            return Err(format!("k must be finite, found {}", p.k));
-        }
-        Ok(Gain { k: p.k, u: b.input("u", "input"), y: b.output("y", "k · u") })
+        Ok(Gain { k: p.k.finite("k")?, u: b.input("u", "input"), y: b.output("y", "k · u") })
     }
 }
 
-impl Block for Gain {
+impl<T: Elementwise> GenericKind for Gain<T> {
+    type Of = T;
+    fn type_port(name: &str) -> bool {
+        matches!(name, "u" | "y")
+    }
+}
+
+impl<T: Elementwise> Block for Gain<T> {
     fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
-        let y = self.k * *cx.get(&self.u);
+        let y = self.k.zip(*cx.get(&self.u), |k, u| k * u);
         cx.set(&self.y, y);
         Ok(())
     }

@@ -9,12 +9,19 @@
 //!
 //! Needs a fixed rate (`rate:`, not `trigger:`).
 //!
-//! Ports: input `u` (f64, required); outputs `y` (f64), `fault` (bool).
+//! Generic: `u` and `y` carry f64 or a fixed-size vector, inferred from the wires, filtered
+//! element by element with one time constant; an input with any non-finite element is not
+//! filtered in at all (`y` holds, `fault` is true).
+//!
+//! Ports: input `u` (T, required); outputs `y` (T), `fault` (bool).
 //! Params: `time_constant_s` — T in s, > 0; or `cutoff_hz` — in Hz, > 0 (no default: give one,
-//! e.g. `(cutoff_hz: 20.0)`); `initial` — state before the first step (default 0.0).
+//! e.g. `(cutoff_hz: 20.0)`); `initial` — state before the first step (default 0.0; one
+//! number, or one per element).
 
-use super::{finite, positive};
+use super::elementwise::{Elementwise, Scalars};
+use super::positive;
 use crate::prelude::*;
+use crate::registry::GenericKind;
 
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -25,8 +32,8 @@ pub struct LowPassParams {
     /// −3 dB cutoff frequency in Hz (give this or `time_constant_s`).
     #[serde(with = "plain_option", skip_serializing_if = "Option::is_none")]
     pub cutoff_hz: Option<f64>,
-    /// State before the first step.
-    pub initial: f64,
+    /// State before the first step (one, or one per element).
+    pub initial: Scalars,
 }
 
 /// An optional number written as a plain number (`cutoff_hz: 20.0`, not `Some(20.0)`); a
@@ -46,17 +53,24 @@ mod plain_option {
     }
 }
 
-pub struct LowPass {
+pub struct LowPass<T: Elementwise = f64> {
     a: f64,
     b: f64,
-    initial: f64,
-    state: f64,
-    u: In<f64>,
-    y: Out<f64>,
+    initial: T,
+    state: T,
+    u: In<T>,
+    y: Out<T>,
     fault: Out<bool>,
 }
 
-impl BlockKind for LowPass {
+impl<T: Elementwise> GenericKind for LowPass<T> {
+    type Of = T;
+    fn type_port(name: &str) -> bool {
+        matches!(name, "u" | "y")
+    }
+}
+
+impl<T: Elementwise> BlockKind for LowPass<T> {
     const KIND: &'static str = "LowPass";
     const SOURCE: &'static str = include_str!("low_pass.rs");
     type Params = LowPassParams;
@@ -72,7 +86,7 @@ impl BlockKind for LowPass {
                 return Err("give time_constant_s or cutoff_hz (found neither), e.g. `(cutoff_hz: 20.0)`".into());
             }
         };
-        let initial = finite("initial", p.initial)?;
+        let initial: T = p.initial.finite("initial")?;
         let h = b.require_period()?;
         // b = 1 − e^(−h/T), computed without cancellation for h ≪ T.
         let gain = -(-h / t).exp_m1();
@@ -88,12 +102,13 @@ impl BlockKind for LowPass {
     }
 }
 
-impl Block for LowPass {
+impl<T: Elementwise> Block for LowPass<T> {
     fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
         let u = *cx.get(&self.u);
-        let ok = u.is_finite();
+        let ok = !u.any(|x| !x.is_finite());
         if ok {
-            self.state = self.a * self.state + self.b * u;
+            let (a, b) = (self.a, self.b);
+            self.state = self.state.zip(u, |s, u| a * s + b * u);
         }
         cx.set(&self.y, self.state);
         cx.set(&self.fault, !ok);

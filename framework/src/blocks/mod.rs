@@ -4,9 +4,16 @@
 //! |---|---|
 //! | sources | [`Constant`], [`Step`], [`Ramp`], [`Sine`], [`Chirp`], [`Sequence`], [`CsvSource`] |
 //! | math | [`Gain`], [`Sum`], [`Product`], [`Switch`], [`Any`] |
+//! | vectors | [`Mux`], [`Demux`], [`Selector`] |
 //! | nonlinear | [`Saturation`], [`DeadZone`], [`RateLimiter`] |
 //! | discrete / dynamic | [`UnitDelay`], [`ZeroOrderHold`], [`LowPass`], [`Pid`], [`MassSpringDamper`] |
 //! | events and sinks | [`EventCounter`], [`CsvSink`] |
+//!
+//! Generic blocks carry the signal type the wires give them (see
+//! [`GenericKind`](crate::registry::GenericKind)): `UnitDelay`, `ZeroOrderHold`, `Switch` and
+//! `Constant` any registered signal type; `Gain`, `Sum`, `Saturation`, `LowPass` and `Step`
+//! f64 and fixed-size vectors, element by element ([`elementwise`]); `Mux`, `Demux` and
+//! `Selector` vectors of 1 to 12 and 24 elements.
 
 use crate::registry::Registry;
 
@@ -16,15 +23,19 @@ pub mod constant;
 pub mod csv_sink;
 pub mod csv_source;
 pub mod dead_zone;
+pub mod demux;
+pub mod elementwise;
 pub mod event_counter;
 pub mod gain;
 pub mod low_pass;
 pub mod mass_spring_damper;
+pub mod mux;
 pub mod pid;
 pub mod product;
 pub mod ramp;
 pub mod rate_limiter;
 pub mod saturation;
+pub mod selector;
 pub mod sequence;
 pub mod sine;
 pub mod step;
@@ -39,15 +50,18 @@ pub use constant::Constant;
 pub use csv_sink::CsvSink;
 pub use csv_source::CsvSource;
 pub use dead_zone::DeadZone;
+pub use demux::Demux;
 pub use event_counter::EventCounter;
 pub use gain::Gain;
 pub use low_pass::LowPass;
 pub use mass_spring_damper::MassSpringDamper;
+pub use mux::Mux;
 pub use pid::Pid;
 pub use product::Product;
 pub use ramp::Ramp;
 pub use rate_limiter::RateLimiter;
 pub use saturation::Saturation;
+pub use selector::Selector;
 pub use sequence::Sequence;
 pub use sine::Sine;
 pub use step::Step;
@@ -63,13 +77,33 @@ pub(crate) use crate::testing;
 pub fn register(r: &mut Registry) {
     r.add_signal::<f64>().add_signal::<bool>().add_signal::<i64>().add_signal::<u64>().add_signal::<u32>();
     r.add_signal::<crate::port::EventCell<()>>().add_signal::<crate::port::EventCell<f64>>();
-    r.add::<Gain>();
-    r.add::<Constant>().add::<Step>().add::<Ramp>().add::<Sine>().add::<Chirp>().add::<Sequence>().add::<CsvSource>();
-    r.add::<Sum>().add::<Product>().add::<Switch>().add::<Any>();
-    r.add::<Saturation>().add::<DeadZone>().add::<RateLimiter>();
-    r.add::<UnitDelay>().add::<ZeroOrderHold>().add::<LowPass>().add::<Pid>().add::<MassSpringDamper>();
+    r.add::<Ramp>().add::<Sine>().add::<Chirp>().add::<Sequence>().add::<CsvSource>();
+    r.add::<Product>().add::<Any>();
+    r.add::<DeadZone>().add::<RateLimiter>();
+    r.add::<Pid>().add::<MassSpringDamper>();
     r.add::<EventCounter>().add::<CsvSink>();
-    r.add_signal::<nalgebra::Vector2<f64>>().add_signal::<nalgebra::Vector3<f64>>().add_signal::<nalgebra::Vector6<f64>>();
+    // The arithmetic blocks on f64 and vectors; every vector type is a signal (so the blocks
+    // of any signal type carry it too, and replay can create it).
+    macro_rules! arithmetic {
+        ($t:ty) => {
+            r.add_signal::<$t>();
+            r.add_generic::<Gain<$t>>().add_generic::<Sum<$t>>().add_generic::<Saturation<$t>>();
+            r.add_generic::<LowPass<$t>>().add_generic::<Step<$t>>();
+        };
+    }
+    elementwise::for_each_elementwise!(arithmetic);
+    macro_rules! vectors {
+        ($n:literal) => {
+            r.add_generic::<Mux<$n>>().add_generic::<Demux<$n>>().add_generic::<Selector<$n>>();
+        };
+    }
+    elementwise::for_each_len!(vectors);
+}
+
+/// Adds `T` to the framework's blocks that work on any signal type (called by
+/// [`Registry::add_signal`]).
+pub(crate) fn add_any_signal_kinds<T: crate::signal::Signal>(r: &mut Registry) {
+    r.add_generic::<UnitDelay<T>>().add_generic::<ZeroOrderHold<T>>().add_generic::<Switch<T>>().add_generic::<Constant<T>>();
 }
 
 /// Most inputs a block with a counted input list (`Sum`, `Product`, `Switch`) may declare;
@@ -101,15 +135,18 @@ mod tests {
             "CsvSink",
             "CsvSource",
             "DeadZone",
+            "Demux",
             "EventCounter",
             "Gain",
             "LowPass",
             "MassSpringDamper",
+            "Mux",
             "Pid",
             "Product",
             "Ramp",
             "RateLimiter",
             "Saturation",
+            "Selector",
             "Sequence",
             "Sine",
             "Step",

@@ -1,53 +1,64 @@
-//! Saturation: `y = clamp(u, lower, upper)`, with a flag telling when it clamps.
+//! Saturation: `y = clamp(u, lower, upper)` element by element, with a flag telling when it
+//! clamps.
 //!
-//! `active` is true exactly when `u < lower` or `u > upper`. Either bound may be infinite for
-//! a one-sided limit. A NaN input passes through as NaN (and `active` is false): put the guard
-//! that handles NaN where it can hold a last good value.
+//! `active` is true exactly when some element has `u < lower` or `u > upper`. Either bound may
+//! be infinite for a one-sided limit. A NaN input passes through as NaN (and does not make
+//! `active` true): put the guard that handles NaN where it can hold a last good value.
 //!
-//! Ports: input `u` (f64, required); outputs `y` (f64), `active` (bool).
-//! Params: `lower` (default −1.0), `upper` (default 1.0); `lower ≤ upper`, neither NaN
-//! (±inf allowed).
+//! Generic: `u` and `y` carry f64 or a fixed-size vector, inferred from the wires; the bounds
+//! are one number for every element or one per element.
+//!
+//! Ports: input `u` (T, required); outputs `y` (T), `active` (bool).
+//! Params: `lower` (default −1.0), `upper` (default 1.0); `lower ≤ upper` per element, neither
+//! NaN (±inf allowed).
 
+use super::elementwise::{Elementwise, Scalars};
 use crate::prelude::*;
+use crate::registry::GenericKind;
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SaturationParams {
-    /// Lower limit (may be -inf).
-    pub lower: f64,
-    /// Upper limit (may be inf).
-    pub upper: f64,
+    /// Lower limit (may be -inf); one, or one per element.
+    pub lower: Scalars,
+    /// Upper limit (may be inf); one, or one per element.
+    pub upper: Scalars,
 }
 
 impl Default for SaturationParams {
     fn default() -> Self {
-        SaturationParams { lower: -1.0, upper: 1.0 }
+        SaturationParams { lower: Scalars::All(-1.0), upper: Scalars::All(1.0) }
     }
 }
 
-pub struct Saturation {
-    lower: f64,
-    upper: f64,
-    u: In<f64>,
-    y: Out<f64>,
+pub struct Saturation<T: Elementwise = f64> {
+    lower: T,
+    upper: T,
+    u: In<T>,
+    y: Out<T>,
     active: Out<bool>,
 }
 
-impl BlockKind for Saturation {
+impl<T: Elementwise> BlockKind for Saturation<T> {
     const KIND: &'static str = "Saturation";
     const SOURCE: &'static str = include_str!("saturation.rs");
     type Params = SaturationParams;
 
     fn build(p: SaturationParams, b: &mut Build<'_>) -> Result<Self, String> {
-        if p.lower.is_nan() || p.upper.is_nan() {
-            return Err(format!("lower and upper must not be NaN, found lower = {}, upper = {}", p.lower, p.upper));
-        }
-        if p.lower > p.upper {
-            return Err(format!("lower must be ≤ upper, found lower = {} > upper = {}", p.lower, p.upper));
+        let (lower, upper): (T, T) = (p.lower.to("lower")?, p.upper.to("upper")?);
+        for i in 0..T::LEN {
+            let (l, u) = (lower.at(i), upper.at(i));
+            let at = if T::LEN == 1 { String::new() } else { format!(" (element {i})") };
+            if l.is_nan() || u.is_nan() {
+                return Err(format!("lower and upper must not be NaN, found lower = {l}, upper = {u}{at}"));
+            }
+            if l > u {
+                return Err(format!("lower must be ≤ upper, found lower = {l} > upper = {u}{at}"));
+            }
         }
         Ok(Saturation {
-            lower: p.lower,
-            upper: p.upper,
+            lower,
+            upper,
             u: b.input("u", "input"),
             y: b.output("y", "u clamped to [lower, upper]"),
             active: b.output("active", "true while u is outside [lower, upper]"),
@@ -55,16 +66,22 @@ impl BlockKind for Saturation {
     }
 }
 
-impl Block for Saturation {
+impl<T: Elementwise> GenericKind for Saturation<T> {
+    type Of = T;
+    fn type_port(name: &str) -> bool {
+        matches!(name, "u" | "y")
+    }
+}
+
+impl<T: Elementwise> Block for Saturation<T> {
     fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
         let u = *cx.get(&self.u);
-        let (y, active) = if u > self.upper {
-            (self.upper, true)
-        } else if u < self.lower {
-            (self.lower, true)
-        } else {
-            (u, false)
-        };
+        let lo = u.zip(self.lower, |u, l| if u < l { l } else { u });
+        let y = lo.zip(self.upper, |u, h| if u > h { h } else { u });
+        let active = (0..T::LEN).any(|i| {
+            let x = u.at(i);
+            x > self.upper.at(i) || x < self.lower.at(i)
+        });
         cx.set(&self.y, y);
         cx.set(&self.active, active);
         Ok(())

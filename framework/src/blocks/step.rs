@@ -3,51 +3,67 @@
 //! `t` is the logical time of the step (`tick / base_rate`), so a step time that is a whole
 //! number of ticks switches exactly at that tick.
 //!
-//! Ports: output `y` (f64).
+//! Generic: `y` carries f64 or a fixed-size vector, inferred from the wire it drives; the
+//! values are one number for every element or one per element.
+//!
+//! Ports: output `y` (T).
 //! Params: `time_s` — switching time in s (default 1.0); `initial` — value before (default
 //! 0.0); `final_value` — value from `time_s` on (default 1.0). All must be finite.
 
+use super::elementwise::{Elementwise, Scalars};
 use super::finite;
 use crate::prelude::*;
+use crate::registry::GenericKind;
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct StepParams {
     /// Switching time in seconds.
     pub time_s: f64,
-    /// Output before `time_s`.
-    pub initial: f64,
-    /// Output from `time_s` on.
-    pub final_value: f64,
+    /// Output before `time_s` (one, or one per element).
+    pub initial: Scalars,
+    /// Output from `time_s` on (one, or one per element).
+    pub final_value: Scalars,
 }
 
 impl Default for StepParams {
     fn default() -> Self {
-        StepParams { time_s: 1.0, initial: 0.0, final_value: 1.0 }
+        StepParams { time_s: 1.0, initial: Scalars::All(0.0), final_value: Scalars::All(1.0) }
     }
 }
 
-pub struct Step {
-    p: StepParams,
-    y: Out<f64>,
+pub struct Step<T: Elementwise = f64> {
+    time_s: f64,
+    initial: T,
+    final_value: T,
+    y: Out<T>,
 }
 
-impl BlockKind for Step {
+impl<T: Elementwise> BlockKind for Step<T> {
     const KIND: &'static str = "Step";
     const SOURCE: &'static str = include_str!("step.rs");
     type Params = StepParams;
 
     fn build(p: StepParams, b: &mut Build<'_>) -> Result<Self, String> {
-        finite("time_s", p.time_s)?;
-        finite("initial", p.initial)?;
-        finite("final_value", p.final_value)?;
-        Ok(Step { p, y: b.output("y", "initial before time_s, final_value from time_s on") })
+        Ok(Step {
+            time_s: finite("time_s", p.time_s)?,
+            initial: p.initial.finite("initial")?,
+            final_value: p.final_value.finite("final_value")?,
+            y: b.output("y", "initial before time_s, final_value from time_s on"),
+        })
     }
 }
 
-impl Block for Step {
+impl<T: Elementwise> GenericKind for Step<T> {
+    type Of = T;
+    fn type_port(name: &str) -> bool {
+        name == "y"
+    }
+}
+
+impl<T: Elementwise> Block for Step<T> {
     fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
-        let y = if cx.time_s() < self.p.time_s { self.p.initial } else { self.p.final_value };
+        let y = if cx.time_s() < self.time_s { self.initial } else { self.final_value };
         cx.set(&self.y, y);
         Ok(())
     }

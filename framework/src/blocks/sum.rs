@@ -1,14 +1,18 @@
-//! Sum: `y = Σᵢ signs[i] · uᵢ` (a weighted sum).
+//! Sum: `y = Σᵢ signs[i] · uᵢ` (a weighted sum), element by element.
 //!
 //! The block has one input per entry of `signs`. Entries are usually +1.0 or −1.0 (a summing
 //! junction, e.g. `signs: [1.0, -1.0]` for an error `u0 − u1`), but any finite weight is
 //! accepted, so the block doubles as a weighted sum. NaN inputs propagate to `y`.
 //!
-//! Ports: inputs `u0`, `u1`, … `u{n−1}` (f64, required; n = number of signs), output `y` (f64).
+//! Generic: the inputs and `y` carry f64 or a fixed-size vector, inferred from the wires.
+//!
+//! Ports: inputs `u0`, `u1`, … `u{n−1}` (T, required; n = number of signs), output `y` (T).
 //! Params: `signs` — one finite weight per input, 1 to 64 entries (default `[1.0, 1.0]`).
 
 use super::MAX_INPUTS;
+use super::elementwise::{Elementwise, is_counted};
 use crate::prelude::*;
+use crate::registry::GenericKind;
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -23,12 +27,12 @@ impl Default for SumParams {
     }
 }
 
-pub struct Sum {
-    terms: Vec<(f64, In<f64>)>,
-    y: Out<f64>,
+pub struct Sum<T: Elementwise = f64> {
+    terms: Vec<(f64, In<T>)>,
+    y: Out<T>,
 }
 
-impl BlockKind for Sum {
+impl<T: Elementwise> BlockKind for Sum<T> {
     const KIND: &'static str = "Sum";
     const SOURCE: &'static str = include_str!("sum.rs");
     type Params = SumParams;
@@ -48,11 +52,18 @@ impl BlockKind for Sum {
     }
 }
 
-impl Block for Sum {
+impl<T: Elementwise> GenericKind for Sum<T> {
+    type Of = T;
+    fn type_port(name: &str) -> bool {
+        name == "y" || is_counted(name, "u")
+    }
+}
+
+impl<T: Elementwise> Block for Sum<T> {
     fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
-        let mut y = 0.0;
+        let mut y = T::splat(0.0);
         for (s, u) in &self.terms {
-            y += s * *cx.get(u);
+            y = y.zip(*cx.get(u), |y, u| y + s * u);
         }
         cx.set(&self.y, y);
         Ok(())

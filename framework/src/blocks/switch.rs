@@ -4,12 +4,17 @@
 //! it is rounded to the nearest integer (halves away from zero) and clamped to the valid
 //! range. A NaN `select` keeps the previous choice (initially `u0`).
 //!
-//! Ports: inputs `u0` … `u{n−1}` (f64, required), `select` (f64, required); outputs `y` (f64)
+//! Generic: the inputs `u0` … and `y` carry one signal type, inferred from the wires (any
+//! registered type); `select` is always f64.
+//!
+//! Ports: inputs `u0` … `u{n−1}` (T, required), `select` (f64, required); outputs `y` (T)
 //! and `index` (u64, the input chosen this step).
 //! Params: `inputs` — number of selectable inputs n, 1 to 64 (default 2).
 
 use super::MAX_INPUTS;
+use super::elementwise::is_counted;
 use crate::prelude::*;
+use crate::registry::GenericKind;
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -24,15 +29,15 @@ impl Default for SwitchParams {
     }
 }
 
-pub struct Switch {
-    u: Vec<In<f64>>,
+pub struct Switch<T: Signal = f64> {
+    u: Vec<In<T>>,
     select: In<f64>,
-    y: Out<f64>,
+    y: Out<T>,
     index: Out<u64>,
     chosen: usize,
 }
 
-impl BlockKind for Switch {
+impl<T: Signal> BlockKind for Switch<T> {
     const KIND: &'static str = "Switch";
     const SOURCE: &'static str = include_str!("switch.rs");
     type Params = SwitchParams;
@@ -52,7 +57,14 @@ impl BlockKind for Switch {
     }
 }
 
-impl Block for Switch {
+impl<T: Signal> GenericKind for Switch<T> {
+    type Of = T;
+    fn type_port(name: &str) -> bool {
+        name == "y" || is_counted(name, "u")
+    }
+}
+
+impl<T: Signal> Block for Switch<T> {
     fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
         let s = *cx.get(&self.select);
         if !s.is_nan() {
@@ -63,8 +75,7 @@ impl Block for Switch {
         let Some(u) = self.u.get(self.chosen) else {
             return Err(Fault::new("Switch: selected index out of range (internal error)"));
         };
-        let y = *cx.get(u);
-        cx.set(&self.y, y);
+        cx.copy(u, &self.y);
         cx.set(&self.index, self.chosen as u64);
         Ok(())
     }

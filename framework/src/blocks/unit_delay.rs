@@ -1,54 +1,84 @@
-//! UnitDelay: `y(k) = u(k − 1)`, `y(0) = initial` — one tick of delay.
+//! UnitDelay: `y(k) = u(k − 1)`, `y(0) = initial` — one tick of delay, for any signal type.
 //!
 //! The block declares no direct feedthrough, so it breaks algebraic loops: the runtime hands
 //! it the previous tick's value of a same-rate input (a latch), and the block passes that on.
 //! On a wire from another rate group the input already arrives with the logical-execution-time
 //! delay, and no further delay is added.
 //!
-//! Ports: input `u` (f64, required); output `y` (f64).
-//! Params: `initial` — output at the first tick (default 0.0; finite).
+//! Generic: `u` and `y` carry one signal type, inferred from the wires (f64, a vector, a
+//! walking-stack struct such as `gaitflow::TaskSpaceSample`: every registered signal type).
+//!
+//! When no wire tells the type, `initial` does if it can be only one (`initial: 0.5` is f64).
+//!
+//! Ports: input `u` (T, required); output `y` (T).
+//! Params: `initial` — output at the first tick, a value of T in RON (default: T's default,
+//! 0.0 for f64; a vector is a tuple, `initial: (1.0, 0.0)`); numbers in it must be finite.
 
-use super::finite;
+use super::elementwise::non_finite_path;
 use crate::prelude::*;
+use crate::registry::GenericKind;
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct UnitDelayParams {
+#[serde(deny_unknown_fields, default, bound = "T: Signal")]
+pub struct UnitDelayParams<T> {
     /// Output at the first tick.
-    pub initial: f64,
+    pub initial: T,
 }
 
-impl Default for UnitDelayParams {
+impl<T: Signal> Default for UnitDelayParams<T> {
     fn default() -> Self {
-        UnitDelayParams { initial: 0.0 }
+        UnitDelayParams { initial: T::default() }
     }
 }
 
-pub struct UnitDelay {
-    initial: f64,
+pub struct UnitDelay<T: Signal = f64> {
+    initial: T,
     started: bool,
-    u: In<f64>,
-    y: Out<f64>,
+    u: In<T>,
+    y: Out<T>,
 }
 
-impl BlockKind for UnitDelay {
+impl<T: Signal> BlockKind for UnitDelay<T> {
     const KIND: &'static str = "UnitDelay";
     const SOURCE: &'static str = include_str!("unit_delay.rs");
-    type Params = UnitDelayParams;
+    type Params = UnitDelayParams<T>;
 
-    fn build(p: UnitDelayParams, b: &mut Build<'_>) -> Result<Self, String> {
-        let initial = finite("initial", p.initial)?;
+    fn build(p: UnitDelayParams<T>, b: &mut Build<'_>) -> Result<Self, String> {
+        if let Some(path) = non_finite_path(&p.initial) {
+            return Err(format!(
+                "initial{}{path} must be finite, found a non-finite number (inf or NaN)",
+                if path.is_empty() { "" } else { "." }
+            ));
+        }
         b.no_direct_feedthrough();
-        Ok(UnitDelay { initial, started: false, u: b.input("u", "input (read one tick late)"), y: b.output("y", "u of the previous tick") })
+        Ok(UnitDelay {
+            initial: p.initial,
+            started: false,
+            u: b.input("u", "input (read one tick late)"),
+            y: b.output("y", "u of the previous tick"),
+        })
     }
 }
 
-impl Block for UnitDelay {
+impl<T: Signal> GenericKind for UnitDelay<T> {
+    type Of = T;
+    fn type_port(name: &str) -> bool {
+        matches!(name, "u" | "y")
+    }
+    fn fits_params(params: &crate::registry::ParamsText) -> bool {
+        crate::registry::params_value_is::<T>(params, "initial")
+    }
+}
+
+impl<T: Signal> Block for UnitDelay<T> {
     fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
         // The input is latched by the runtime: it holds u(k − 1) (see the module doc).
-        let y = if self.started { *cx.get(&self.u) } else { self.initial };
-        self.started = true;
-        cx.set(&self.y, y);
+        if self.started {
+            cx.copy(&self.u, &self.y);
+        } else {
+            self.started = true;
+            cx.out(&self.y).clone_from(&self.initial);
+        }
         Ok(())
     }
 

@@ -5,10 +5,13 @@
 //! sample-and-hold when the block is triggered by an event. The output at a sampling step is
 //! the current input (direct feedthrough).
 //!
-//! Ports: input `u` (f64, required); output `y` (f64).
+//! Generic: `u` and `y` carry one signal type, inferred from the wires (any registered type).
+//!
+//! Ports: input `u` (T, required); output `y` (T).
 //! Params: `sample_ticks` — steps per sample, ≥ 1 (default 1 = pass-through).
 
 use crate::prelude::*;
+use crate::registry::GenericKind;
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -23,15 +26,15 @@ impl Default for ZeroOrderHoldParams {
     }
 }
 
-pub struct ZeroOrderHold {
+pub struct ZeroOrderHold<T: Signal = f64> {
     n: u32,
     phase: u32,
-    held: f64,
-    u: In<f64>,
-    y: Out<f64>,
+    u: In<T>,
+    /// Holds the last sample between sampling steps (nothing else writes it).
+    y: Out<T>,
 }
 
-impl BlockKind for ZeroOrderHold {
+impl<T: Signal> BlockKind for ZeroOrderHold<T> {
     const KIND: &'static str = "ZeroOrderHold";
     const SOURCE: &'static str = include_str!("zero_order_hold.rs");
     type Params = ZeroOrderHoldParams;
@@ -40,29 +43,29 @@ impl BlockKind for ZeroOrderHold {
         if p.sample_ticks == 0 {
             return Err("sample_ticks must be ≥ 1, found 0".into());
         }
-        Ok(ZeroOrderHold {
-            n: p.sample_ticks,
-            phase: 0,
-            held: 0.0,
-            u: b.input("u", "input to sample"),
-            y: b.output("y", "last sample of u"),
-        })
+        Ok(ZeroOrderHold { n: p.sample_ticks, phase: 0, u: b.input("u", "input to sample"), y: b.output("y", "last sample of u") })
     }
 }
 
-impl Block for ZeroOrderHold {
+impl<T: Signal> GenericKind for ZeroOrderHold<T> {
+    type Of = T;
+    fn type_port(name: &str) -> bool {
+        matches!(name, "u" | "y")
+    }
+}
+
+impl<T: Signal> Block for ZeroOrderHold<T> {
     fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
         if self.phase == 0 {
-            self.held = *cx.get(&self.u);
+            cx.copy(&self.u, &self.y);
         }
         self.phase = if self.phase + 1 >= self.n { 0 } else { self.phase + 1 };
-        cx.set(&self.y, self.held);
         Ok(())
     }
 
     fn reset(&mut self) {
+        // The runtime resets `y` to the default value.
         self.phase = 0;
-        self.held = 0.0;
     }
 }
 
