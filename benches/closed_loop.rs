@@ -1,7 +1,7 @@
 //! Real-time factors of the closed loop, lockstep, no recording (release):
 //!
-//! - **full stack** (issue 7: "simulator + 1 kHz control + EKF + 50 Hz adaptation ≥ 20× real
-//!   time"): `graphs/push_in_place_full.ron`, i.e. `push_in_place_adapt.ron` (the main job with the footstep adaptation of
+//! - **full stack** (target: simulator + 1 kHz control + EKF + 50 Hz adaptation ≥ 20× real
+//!   time): `graphs/push_in_place_full.ron`, i.e. `push_in_place_adapt.ron` (the main job with the footstep adaptation of
 //!   thesis ch. 6, pushed at 5.8 s) with the EKF of (5.8)–(5.19) as the adaptation's state
 //!   source `est`, wired with its own inputs as in `graphs/ablation/estimator_ekf.ron` (the
 //!   previous tick's `w_mod` through a `UnitDelay`, the IMU specific force); without
@@ -23,7 +23,7 @@ use std::path::{Path, PathBuf};
 
 const TICKS: u64 = 2000;
 const FULL_TICKS: u64 = 14000;
-/// Issue 7: the full closed loop runs at least this many times faster than real time.
+/// Target: the full closed loop runs at least this many times faster than real time.
 const TARGET_RT: f64 = 20.0;
 
 fn graphs() -> PathBuf {

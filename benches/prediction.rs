@@ -311,7 +311,7 @@ fn bench(c: &mut Criterion) {
         "  spatial Euler loop compiled for {simd} on this processor (run-time choice; under valgrind, whose CPUID has no AVX-512, the AVX one); the grid/row fill is not in the \"rows precomputed\" times (see \"grid filled + prediction\" and the SpatialGrid::fill_from line)"
     );
     println!(
-        "  issue 5 targets (10x the thesis's i7-3770K): reduced Euler 3 ms <= 8 us: {:.2} us (rows precomputed; {:.2} us with the rows filled, {:.2} us computed per step); spatial Euler 3 ms <= 15 us: {:.2} us (rows precomputed, walking; {:.2} us with the grid filled, {:.2} us standing with the row computed per step)",
+        "  speed targets (10x the thesis's i7-3770K): reduced Euler 3 ms <= 8 us: {:.2} us (rows precomputed; {:.2} us with the rows filled, {:.2} us computed per step); spatial Euler 3 ms <= 15 us: {:.2} us (rows precomputed, walking; {:.2} us with the grid filled, {:.2} us standing with the row computed per step)",
         util::mean_ns("red3r") / 1e3,
         util::mean_ns("red3rf") / 1e3,
         util::mean_ns("red3") / 1e3,

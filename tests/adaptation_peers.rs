@@ -1,4 +1,4 @@
-//! Peer method of the footstep adaptation (issue 7, "Closed loop"): the classic capture-point
+//! Peer method of the footstep adaptation (a peer in the closed loop): the classic capture-point
 //! footstep heuristic (thesis (2.19)), graphs/ablation/capture_point.ron, against the
 //! model-predictive Problem A (graphs/push_in_place_adapt.ron) and no adaptation
 //! (graphs/ablation/adaptation_off.ron) on the same 20 N s push from behind (140 N peak,

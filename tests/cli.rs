@@ -155,3 +155,19 @@ fn main_job_summarises_the_walking_run_and_echo_prints_channels() {
     let (ok, _, err) = gaitflow(&["echo", rec.to_str().unwrap(), "/robot/true_cog_m:7"]);
     assert!(!ok && err.contains("has no field `7`"), "{err}");
 }
+
+#[test]
+fn the_block_reference_in_docs_is_up_to_date() {
+    let want = gaitflow::cli::blocks_markdown(&gaitflow::registry());
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/blocks.md");
+    let have = std::fs::read_to_string(&path).unwrap_or_default();
+    assert!(
+        have == want,
+        "docs/blocks.md is stale; regenerate it with: cargo run -- blocks --markdown > docs/blocks.md (first differing line: {:?})",
+        have.lines().zip(want.lines()).find(|(a, b)| a != b).map(|(a, _)| a.to_string()).unwrap_or_else(|| "the length".into())
+    );
+    // The CLI prints the same text.
+    let (ok, out, err) = gaitflow(&["blocks", "--markdown"]);
+    assert!(ok && out == want, "{err}");
+    assert!(want.contains("## UnitDelay") && want.contains("`Vector3<f64>`") && !want.contains("## Hysteresis"));
+}

@@ -340,3 +340,42 @@ fn readme_commands_and_snippets_run() {
     assert!(ran >= 15 && checked >= 40, "the README runner found too little: {ran} run, {checked} checked");
     assert!(failures.is_empty(), "{} README problems:\n\n{}", failures.len(), failures.join("\n\n"));
 }
+
+/// Code, graphs and docs say what they mean instead of citing a tracker number ("issue" and
+/// a number, which means nothing to a reader of the code).
+#[test]
+fn no_tracker_numbers_in_code_graphs_or_docs() {
+    fn walk(dir: &Path, out: &mut Vec<std::path::PathBuf>) {
+        for e in std::fs::read_dir(dir).unwrap().filter_map(|e| e.ok()) {
+            let p = e.path();
+            let name = e.file_name().to_string_lossy().into_owned();
+            if p.is_dir() {
+                if !name.starts_with('.') && name != "target" {
+                    walk(&p, out);
+                }
+            } else if ["rs", "ron", "md", "toml"].iter().any(|x| name.ends_with(&format!(".{x}"))) {
+                out.push(p);
+            }
+        }
+    }
+    let mut files = Vec::new();
+    walk(root(), &mut files);
+    let word = ["iss", "ue"].concat();
+    let mut hits = Vec::new();
+    for f in &files {
+        let text = std::fs::read_to_string(f).unwrap_or_default();
+        for (n, line) in text.lines().enumerate() {
+            let lower = line.to_lowercase();
+            let mut rest = lower.as_str();
+            while let Some(i) = rest.find(&word) {
+                let after = rest[i + word.len()..].trim_start_matches([' ', '-', '_', '#']);
+                if after.starts_with(|c: char| c.is_ascii_digit()) {
+                    hits.push(format!("{}:{}: {}", f.strip_prefix(root()).unwrap_or(f).display(), n + 1, line.trim()));
+                    break;
+                }
+                rest = &rest[i + word.len()..];
+            }
+        }
+    }
+    assert!(hits.is_empty(), "tracker numbers cited (say what is meant instead):\n{}", hits.join("\n"));
+}

@@ -117,7 +117,7 @@ fn undisturbed_costs_and_modifications_are_small() {
 
 #[test]
 fn adversarial_states_give_no_nan() {
-    // Robustness (issue 7): huge inclinations and rates must neither panic nor produce NaN.
+    // Robustness: huge inclinations and rates must neither panic nor produce NaN.
     let (motion, t0) = motion_and_t0();
     let mut core = FootstepOptimizerCore::new(OptimizerParams::default()).unwrap();
     for (incl, rate) in
@@ -318,7 +318,7 @@ fn coupled_and_decoupled_agree_on_the_direction_of_a_sideways_push() {
 
 #[test]
 fn lipm_predictors_answer_a_push_with_a_step_forward() {
-    // Ablation predictors (issue 7): Problem A with the LIPM (4.5) and the PD-LIPM (4.35) in
+    // Ablation predictors: Problem A with the LIPM (4.5) and the PD-LIPM (4.35) in
     // place of the reduced model. Printed beside the reduced model's result; asserted: a step
     // forward that lowers the cost below the ideal foothold's, no NaN.
     let (motion, t0) = motion_and_t0();
@@ -393,7 +393,7 @@ fn the_penalty_moves_the_optimum_out_of_an_obstacle() {
 fn shooting_cost_with_precomputed_rows_equals_the_sample_path_bitwise() {
     // `PlanarFootstep::cost` integrates the reduced model in its own Euler loop on rows
     // (mass sums, m g, M₂₂ per grid point) built for the modification `p` from terms computed
-    // once per setup, summing (6.1) and running the fall monitor on the way (issue 7 speed).
+    // once per setup, summing (6.1) and running the fall monitor on the way (for speed).
     // Reference: the same shooting problem built by hand from the public pieces — the motion
     // grid projected onto the plane, the landed foot moved by `p` with the ρ-weighted point
     // and moment range recomputed as `prediction::input` does, integrated by `predict` on

@@ -1,4 +1,4 @@
-//! The index-based explicit-Euler path of `predict` (issue 5, performance): when the Euler
+//! The index-based explicit-Euler path of `predict` (for speed): when the Euler
 //! step equals the step of the grid the input was sampled on in advance (thesis 6.4.1) and the
 //! prediction starts on that grid, `predict` looks the input up by index instead of by time.
 //! With precomputed [`ReducedRows`] for the reduced model the grid path reads the rows instead

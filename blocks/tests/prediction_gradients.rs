@@ -218,7 +218,7 @@ fn property<const N: usize, M: Differentiable<N>>(
 }
 
 /// Reduced model (4.24): state gradient (4.42)–(4.48), CoG (4.49)–(4.51) and foot columns
-/// (4.52) vs central differences, relative 1e-6 (issue 5).
+/// (4.52) vs central differences, relative 1e-6.
 #[test]
 fn reduced_model_gradients_match_finite_differences() {
     property::<4, ReducedModel>(
@@ -532,7 +532,7 @@ fn report(name: &str, c1: Option<SensCase>, c2: Option<SensCase>, ok: &mut [bool
 }
 
 /// Jacobians and the Euler sensitivity (with the swing-foot and CoG-input tangents) allocate
-/// nothing (fixed-size matrices on the stack; issue 5: "no allocation per call").
+/// nothing (fixed-size matrices on the stack: no allocation per call).
 #[test]
 fn gradients_allocate_nothing() {
     let (input, schedule) = walking_input(Plane::Sagittal);

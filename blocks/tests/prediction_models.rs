@@ -189,7 +189,7 @@ fn energy_is_conserved_reduced_model() {
 
 /// Algorithm 1 ("Model Initialization (Reduced Model)") over a sweep of initial inclinations
 /// (±0.1 rad) and phases (every 20 ms of the two-step walking-in-place horizon), both planes:
-/// at most 3 iterations (issue 5; the thesis: "for most cases the algorithm converges after
+/// at most 3 iterations (the thesis: "for most cases the algorithm converges after
 /// 2–3 iterations") for the reduced model with (4.34) and for the full model with (4.33) (its
 /// line 3 from the reduced model's solution, `init` module doc), and the final `z` meets
 /// (4.34)/(4.33) to 1e-9 N. The full model's `z(t0)` must equal, bit for bit, the one the loop
@@ -414,7 +414,7 @@ impl OdeSystem<4> for ReferenceReduced<'_> {
 }
 
 /// The reduced model's right-hand side as implemented (fast `sin_cos`, feet summed before the
-/// mass, reassociated contact sums, `1/det` — changes made for speed, issue 5) against the
+/// mass, reassociated contact sums, `1/det` — changes made for speed) against the
 /// printed form evaluated term by term ([`ReferenceReduced`]): the Euler predictions of the
 /// benchmark (0.8 s, 3 ms and 1 ms, walking in place, `φ0 = 0.03`, `φ̇0 = 0.1`, and an
 /// undisturbed and a falling one) agree to 1e-12 in every state component.

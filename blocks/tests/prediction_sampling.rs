@@ -1,4 +1,4 @@
-//! Sampling the planned motion onto the prediction grid (thesis 6.4.1; issue 5, performance:
+//! Sampling the planned motion onto the prediction grid (thesis 6.4.1; for speed:
 //! the sampling cost more than a prediction). `PlannedMotion::local_samples` (one pass: the
 //! planning-frame rotation once, the quintic coefficients once per segment of the motion's
 //! grid) and `PredictionInput::fill_from` built on it are compared with the per-sample

@@ -24,13 +24,13 @@
 //!   and a hand on a wall keeps the 0.3 rad case from falling.
 //! - `spatial_model_matches_the_matrix_reference` and
 //!   `closed_form_matches_the_matrix_reference_at_random_states`: the closed-form `M_s`, `h_s`
-//!   from precomputed mass moments (issue 5's speed work) against the point-mass form with full
+//!   from precomputed mass moments (made for speed) against the point-mass form with full
 //!   3×3 matrices and an LU solve written out in this file: ≤ 1e-12 relative (rounding only),
 //!   along 267-step trajectories and at 4000 random states and 3-D inputs.
 //! - `grid_rows_equal_the_row_per_step`: the index-based Euler path on a `SpatialGrid`'s
 //!   precomputed rows against the row computed from the input at every step: bitwise.
-//! - `lane_kernel_equals_the_previous_implementation`: the lane-wise right-hand side (issue 5's
-//!   speed work: pairs of the same operations in the two lanes of a register) against the
+//! - `lane_kernel_equals_the_previous_implementation`: the lane-wise right-hand side (made for
+//!   speed: pairs of the same operations in the two lanes of a register) against the
 //!   previous scalar implementation kept as `SpatialModel::derivative_reference`: bitwise, at
 //!   4000 random states and 3-D inputs and along 267-step Euler trajectories (standing,
 //!   swaying, on a wall, large lateral, walking in place on the grid), for the SIMD lanes
@@ -569,8 +569,8 @@ fn swaying(params: &SpatialParams) -> Box<dyn Fn(f64) -> SpatialInput> {
 }
 
 /// The model's evaluation (fast `sin_cos` ≤ 1 ulp from `f64::sin_cos`, sparse `A_IT` products,
-/// the feet's contact geometry shared with their mass terms, adjugate solve — issue 5's speed
-/// work) against [`reference_rhs`]: 267 Euler steps of 3 ms (the benchmark's 0.8 s) from
+/// the feet's contact geometry shared with their mass terms, adjugate solve — made for
+/// speed) against [`reference_rhs`]: 267 Euler steps of 3 ms (the benchmark's 0.8 s) from
 /// disturbed states standing, swaying, leaning on a wall and with a large lateral inclination;
 /// every state component agrees to 1e-12 relative to the largest magnitude of that component
 /// over the trajectory (the two differ by rounding only).

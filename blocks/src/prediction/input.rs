@@ -158,7 +158,7 @@ impl PredictionInput {
     /// `T = −(h_cop − c̄) F_z` with the planned vertical force `F_z`.
     ///
     /// Samples with [`PlannedMotion::local_samples`] (one pass, the motion's segment
-    /// coefficients shared by the grid points on a segment: issue 5, the sampling cost more
+    /// coefficients shared by the grid points on a segment: done for speed, since the sampling cost more
     /// than a prediction); bitwise equal to [`fill_from_reference`](Self::fill_from_reference)
     /// (`blocks/tests/prediction_sampling.rs`).
     pub fn fill_from(&mut self, motion: &PlannedMotion, plane: Plane, t0_s: f64, horizon_s: f64, dt_s: f64, foot_length_m: f64) {
