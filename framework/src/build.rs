@@ -323,7 +323,26 @@ pub fn build(spec: GraphSpec, registry: &Registry) -> Result<Program, Diagnostic
                 partial = Some((i, found));
             }
         }
-        let Some((i, found)) = chosen.or(partial) else { break };
+        // Nothing tells the type of what is left: the first of it (in declaration order) that
+        // has an f64 instance is f64, the type of every number a graph file writes (a chain of
+        // generic blocks with no typed port, e.g. a loop of gains, stays what it always was).
+        let fallback = || {
+            generic.iter().copied().find(|&i| {
+                !settled[i]
+                    && registry
+                        .kind(&spec.blocks[i].kind)
+                        .and_then(|k| k.generic.as_ref())
+                        .is_some_and(|g| g.instance(std::any::TypeId::of::<f64>()).is_some())
+            })
+        };
+        let Some((i, found)) = chosen.or(partial).or_else(|| {
+            fallback().map(|i| {
+                let info = crate::signal::SignalInfo::of::<f64>();
+                (i, vec![(info, "nothing else: f64 is the default".to_string())])
+            })
+        }) else {
+            break;
+        };
         settled[i] = true;
         let b = &spec.blocks[i];
         let g = registry.kind(&b.kind).and_then(|k| k.generic.as_ref()).expect("generic kind");

@@ -111,19 +111,35 @@ fn a_block_typed_twice_differently_names_both_types_and_wires() {
 
 #[test]
 fn a_block_whose_type_nothing_tells_is_a_located_error() {
+    // A vector block whose vector input is not wired: nothing tells its length.
     let e = build_error(
         r#"(
             rates: { "fast": 1000 },
             blocks: [
-                (name: "c", kind: "Constant"),
-                (name: "z", kind: "UnitDelay"),
+                (name: "d", kind: "Demux"),
+                (name: "log", kind: "CsvSink", params: (file: "log.csv", columns: ["x"])),
             ],
-            wires: ["c.y -> z.u"],
+            wires: ["d.y0 -> log.x"],
         )"#,
     );
-    for part in ["g.ron:4:17:", "block \"c\" (Constant): cannot infer its signal type", "g.ron:5:17:", "block \"z\" (UnitDelay)"] {
+    for part in ["g.ron:4:17:", "block \"d\" (Demux): cannot infer its signal type", "Demux works on Vector1<f64>"] {
         assert!(e.contains(part), "missing {part:?} in {e}");
     }
+}
+
+#[test]
+fn generic_blocks_that_nothing_types_are_f64() {
+    // A loop of gains through a delay, no typed port anywhere: f64, as before the blocks
+    // were generic.
+    let g = r#"(
+        rates: { "fast": 1000 },
+        blocks: [(name: "a", kind: "Gain"), (name: "d", kind: "UnitDelay"), (name: "c", kind: "Constant")],
+        wires: ["a.y -> d.u", "d.y -> a.u"],
+        record: All,
+    )"#;
+    let spec = load_str(g, "g.ron", Path::new("."), &[]).unwrap();
+    let p = build(spec, &Registry::with_generic_blocks()).unwrap_or_else(|e| panic!("{e}"));
+    assert!(p.channels.iter().filter(|c| c.port == "y").all(|c| c.type_name == "f64"), "{:?}", p.channels);
 }
 
 #[test]

@@ -102,7 +102,12 @@ fn params_with_an_unknown_field_name_block_and_field() {
 
 #[test]
 fn params_of_the_wrong_type() {
-    assert_has(&error_of("params_wrong_type.ron"), &["params_wrong_type.ron:5:46:", "block \"g\" (Gain): invalid params"]);
+    // Column 48 is inside the value `"two"` (Gain's `k` takes a number or a list of numbers,
+    // so the parser reads the value before it can tell it is neither).
+    assert_has(
+        &error_of("params_wrong_type.ron"),
+        &["params_wrong_type.ron:5:48:", "block \"g\" (Gain): invalid params", "a number or a list"],
+    );
 }
 
 #[test]

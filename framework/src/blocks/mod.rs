@@ -13,7 +13,9 @@
 //! [`GenericKind`](crate::registry::GenericKind)): `UnitDelay`, `ZeroOrderHold`, `Switch` and
 //! `Constant` any registered signal type; `Gain`, `Sum`, `Saturation`, `LowPass` and `Step`
 //! f64 and fixed-size vectors, element by element ([`elementwise`]); `Mux`, `Demux` and
-//! `Selector` vectors of 1 to 12 and 24 elements.
+//! `Selector` vectors of 1 to 12 and 24 elements. A generic block whose type no wire, wired
+//! port set or value param tells is f64 if its kind has an f64 instance (`Mux`, `Demux` and
+//! `Selector` have none: for them it is an error).
 
 use crate::registry::Registry;
 
