@@ -3,7 +3,7 @@
 //! latches. Shared by the lockstep and the real-time runner, so both compute the same thing.
 
 use crate::block::{Cx, block_rng};
-use crate::build::GroupExec;
+use crate::build::{GroupExec, OutLink};
 use crate::port::{AnySlot, AnyValue};
 use std::time::Instant;
 
@@ -14,9 +14,12 @@ pub(crate) struct Transfer {
     pub value: Box<dyn AnyValue>,
 }
 
-/// Where a group's tick puts its cross-group snapshots and recorded values.
+/// Where a group's tick puts its cross-group values and recorded values. The lockstep sink
+/// takes boxed snapshots; the real-time runner's copies into preallocated ring frames.
 pub(crate) trait Sink {
-    fn send(&mut self, to_group: usize, t: Transfer);
+    /// The value of `link` (index `index` in the group's `out_links`) produced at release
+    /// `m` travels to `link.to_group`, visible there from `m + link.latency`.
+    fn send(&mut self, index: usize, link: &OutLink, m: u64);
     fn record(&mut self, channel: usize, tick: u64, slot: &dyn AnySlot) -> Result<(), RunError>;
 }
 
@@ -92,7 +95,7 @@ impl GroupExec {
             for &li in &b.sends {
                 let l = &self.out_links[li];
                 if l.needed(m) {
-                    sink.send(l.to_group, Transfer { visible: m + u64::from(l.latency), mirror: l.mirror, value: l.slot.snapshot() });
+                    sink.send(li, l, m);
                 }
             }
             for r in &mut b.records {

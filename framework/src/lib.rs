@@ -19,6 +19,7 @@ pub mod record;
 pub mod registry;
 pub mod replay;
 pub mod report;
+pub mod rt;
 pub mod runner;
 pub mod signal;
 pub mod testing;

@@ -276,6 +276,20 @@ impl<W: Write> McapRecorder<W> {
         Ok(r)
     }
 
+    /// Writes a metadata record `name` (string map) into the data section; readers find it
+    /// through the summary's metadata index like the graph's.
+    pub fn add_metadata(&mut self, name: &str, map: &BTreeMap<String, String>) -> Result<(), RunError> {
+        let mut c = Vec::new();
+        put_str(&mut c, name);
+        put_str_map(&mut c, map);
+        let mut rec = Vec::new();
+        put_record(&mut rec, OP_METADATA, &c);
+        let at = self.out.offset;
+        self.out.write(&rec)?;
+        self.metadata_index.push((at, rec.len() as u64, name.to_string()));
+        Ok(())
+    }
+
     /// Writes one message already encoded as JSON.
     pub fn write_encoded(&mut self, channel: usize, tick: u64, data: &[u8]) -> Result<(), RunError> {
         let t = tick_ns(tick, self.base_rate_hz);

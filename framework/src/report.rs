@@ -21,6 +21,8 @@ pub struct GroupReport {
     pub deadline_misses: u64,
     /// Worst lateness of a release past its deadline, in microseconds.
     pub max_late_us: f64,
+    /// Wake-up latency of the releases (actual − planned start), paced real-time runs only.
+    pub wake: Option<crate::rt::WakeLatency>,
 }
 
 #[derive(Clone, Debug, Default)]
@@ -43,6 +45,31 @@ impl RunReport {
     pub fn deadline_misses(&self) -> u64 {
         self.groups.iter().map(|g| g.deadline_misses).sum()
     }
+
+    /// The run's timing as recording metadata (`gaitflow.realtime`): per rate group its
+    /// releases, deadline misses, max lateness and wake-up latency quantiles (µs), as a JSON
+    /// object under the group's name. Written by whoever records a paced real-time run
+    /// ([`crate::McapRecorder::add_metadata`]); not part of [`crate::Program::run_to_mcap`],
+    /// whose bytes stay identical to a lockstep run's.
+    pub fn timing_metadata(&self) -> std::collections::BTreeMap<String, String> {
+        let mut m = std::collections::BTreeMap::new();
+        m.insert("runner".to_string(), self.runner.to_string());
+        m.insert("wall_s".to_string(), format!("{:.6}", self.wall_s));
+        for g in &self.groups {
+            let mut o = serde_json::json!({
+                "hz": g.hz, "releases": g.releases, "deadline_misses": g.deadline_misses, "max_late_us": g.max_late_us,
+            });
+            if let Some(w) = &g.wake {
+                o["wake_samples"] = w.samples.into();
+                o["wake_p50_us"] = w.p50_us.into();
+                o["wake_p99_us"] = w.p99_us.into();
+                o["wake_p999_us"] = w.p999_us.into();
+                o["wake_max_us"] = w.max_us.into();
+            }
+            m.insert(format!("group.{}", g.name), o.to_string());
+        }
+        m
+    }
 }
 
 impl fmt::Display for RunReport {
@@ -60,6 +87,22 @@ impl fmt::Display for RunReport {
         writeln!(f, "{:<10} {:>6} {:>10} {:>10} {:>12}", "group", "Hz", "releases", "misses", "max late us")?;
         for g in &self.groups {
             writeln!(f, "{:<10} {:>6} {:>10} {:>10} {:>12.1}", g.name, g.hz, g.releases, g.deadline_misses, g.max_late_us)?;
+        }
+        if self.groups.iter().any(|g| g.wake.is_some()) {
+            writeln!(
+                f,
+                "{:<10} {:>6} {:>10} {:>10} {:>10} {:>10} {:>10}",
+                "wake-up", "Hz", "releases", "p50 us", "p99 us", "p99.9 us", "max us"
+            )?;
+            for g in &self.groups {
+                if let Some(w) = &g.wake {
+                    writeln!(
+                        f,
+                        "{:<10} {:>6} {:>10} {:>10.1} {:>10.1} {:>10.1} {:>10.1}",
+                        g.name, g.hz, w.samples, w.p50_us, w.p99_us, w.p999_us, w.max_us
+                    )?;
+                }
+            }
         }
         if !self.blocks.is_empty() {
             writeln!(f, "{:<20} {:<10} {:>10} {:>10} {:>10} {:>10}", "block", "group", "steps", "mean ns", "p99 ns", "max ns")?;

@@ -5,13 +5,15 @@
 //! the recorder writes samples in the same canonical order — (tick, group, execution order) —
 //! so both produce byte-identical recordings.
 
+use crate::build::OutLink;
 use crate::build::Program;
 use crate::exec::{RunError, Sink, Timing, Transfer};
-use crate::port::{AnySlot, AnyValue};
+use crate::port::AnySlot;
 use crate::record::McapRecorder;
 use crate::report::{BlockReport, GroupReport, RunReport};
-use crossbeam::channel::{Receiver, Sender, bounded};
+use crate::rt::{Frames, Gate, LatencyHist, WakeLatency};
 use std::io::Write;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// Options common to both runners.
@@ -35,13 +37,31 @@ pub struct RealTimeOptions {
     pub fifo_priority: Option<i32>,
     /// Pin group `i` to CPU `cpus[i % len]`.
     pub cpus: Vec<usize>,
-    /// Capacity of the channels between threads.
+    /// Frames a producer group may run ahead of a consumer group beyond what logical
+    /// execution time needs (each cross-group ring holds that many more preallocated frames).
     pub channel_capacity: usize,
+    /// Preallocated recording frames (one group release each) per recording group: how far
+    /// the rate groups may run ahead of the recorder thread.
+    pub record_frames: usize,
+    /// Busy-wait the last `spin_us` µs before each release instead of sleeping through them
+    /// (0: sleep all the way with an absolute `clock_nanosleep`, as cyclictest does).
+    pub spin_us: u32,
+    /// Lock all memory (`mlockall(MCL_CURRENT | MCL_FUTURE)`) before the threads start; an
+    /// error says which privilege is missing.
+    pub mlockall: bool,
 }
 
 impl Default for RealTimeOptions {
     fn default() -> Self {
-        RealTimeOptions { time_scale: Some(1.0), fifo_priority: None, cpus: Vec::new(), channel_capacity: 4096 }
+        RealTimeOptions {
+            time_scale: Some(1.0),
+            fifo_priority: None,
+            cpus: Vec::new(),
+            channel_capacity: 64,
+            record_frames: 256,
+            spin_us: 0,
+            mlockall: false,
+        }
     }
 }
 
@@ -51,8 +71,8 @@ struct LockstepSink<'a, W: Write> {
 }
 
 impl<W: Write> Sink for LockstepSink<'_, W> {
-    fn send(&mut self, to_group: usize, t: Transfer) {
-        self.out.push((to_group, t));
+    fn send(&mut self, _index: usize, l: &OutLink, m: u64) {
+        self.out.push((l.to_group, Transfer { visible: m + u64::from(l.latency), mirror: l.mirror, value: l.slot.snapshot() }));
     }
     fn record(&mut self, channel: usize, tick: u64, slot: &dyn AnySlot) -> Result<(), RunError> {
         match self.rec.as_deref_mut() {
@@ -98,7 +118,7 @@ impl Program {
         Ok(())
     }
 
-    fn report(&self, runner: &'static str, ticks: u64, wall: Duration, timing: &[Option<Timing>], misses: &[(u64, u64, f64)]) -> RunReport {
+    fn report(&self, runner: &'static str, ticks: u64, wall: Duration, timing: &[Option<Timing>], stats: &[GroupStats]) -> RunReport {
         let mut blocks = Vec::new();
         for (g, e) in self.execs.iter().enumerate() {
             if let Some(t) = &timing[g] {
@@ -117,13 +137,14 @@ impl Program {
         let groups = self
             .execs
             .iter()
-            .zip(misses)
-            .map(|(e, &(releases, m, late))| GroupReport {
+            .zip(stats)
+            .map(|(e, s)| GroupReport {
                 name: e.info.name.clone(),
                 hz: e.info.hz,
-                releases,
-                deadline_misses: m,
-                max_late_us: late,
+                releases: s.releases,
+                deadline_misses: s.misses,
+                max_late_us: s.late_max_us,
+                wake: s.wake.clone(),
             })
             .collect();
         let summaries =
@@ -177,12 +198,18 @@ impl Program {
         }
         let wall = t0.elapsed();
         self.finish_blocks()?;
-        let misses: Vec<(u64, u64, f64)> = releases.iter().map(|&r| (r, 0, 0.0)).collect();
-        Ok(self.report("lockstep", ticks, wall, &timing, &misses))
+        let stats: Vec<GroupStats> = releases.iter().map(|&r| GroupStats { releases: r, ..Default::default() }).collect();
+        Ok(self.report("lockstep", ticks, wall, &timing, &stats))
     }
 
     /// Runs `ticks` base ticks with one thread per rate group. Returns the report and the
     /// recorder (so the caller can finish it).
+    ///
+    /// Cross-group values and recorded samples travel through rings of frames preallocated
+    /// here, before any thread starts (see [`crate::rt::Gate`]): a rate-group thread copies
+    /// values into frame slots (`clone_from`, allocation-free for fixed-size signals) and
+    /// never allocates for the hand-over. A paced run (`time_scale`) sleeps to each release
+    /// with an absolute `clock_nanosleep` and records its wake-up latency.
     pub fn run_realtime<W: Write + Send>(
         &mut self,
         ticks: u64,
@@ -194,121 +221,226 @@ impl Program {
         let start = self.next_tick;
         let end = start + ticks;
         let base = self.base_rate_hz;
-        let cap = rt.channel_capacity.max(1);
         let periods: Vec<u64> = self.execs.iter().map(|e| u64::from(e.info.period)).collect();
+        if rt.mlockall {
+            crate::rt::lock_memory().map_err(RunError::Runner)?;
+        }
 
-        // Cross-group channels: one per (producer, consumer) pair that has links.
-        let mut tx: Vec<Vec<Option<Sender<Batch>>>> = (0..ng).map(|_| (0..ng).map(|_| None).collect()).collect();
-        let mut rx: Vec<Vec<(usize, u32, Receiver<Batch>)>> = (0..ng).map(|_| Vec::new()).collect();
+        // Cross-group rings: one per (producer, consumer) pair that has links.
+        let mut rings: Vec<PairRing> = Vec::new();
         for (c, e) in self.execs.iter().enumerate() {
-            for (&p, &lat) in &e.inbound_min_latency {
-                let (s, r) = bounded(cap);
-                tx[p][c] = Some(s);
-                rx[c].push((p, lat, r));
+            for (&p, &min_latency) in &e.inbound_min_latency {
+                let links: Vec<usize> = (0..self.execs[p].out_links.len()).filter(|&i| self.execs[p].out_links[i].to_group == c).collect();
+                let ol = &self.execs[p].out_links;
+                let latency: Vec<u32> = links.iter().map(|&i| ol[i].latency).collect();
+                let max_latency = latency.iter().copied().max().unwrap_or(min_latency);
+                // Frames in use at once: those not yet visible at the consumer plus one
+                // consumer period of new ones (see `PairRing`), plus the run-ahead slack.
+                let cap = (u64::from(max_latency) + periods[c]).div_ceil(periods[p]) as usize + 2 + rt.channel_capacity;
+                let frames = Frames::new(cap, || LinkFrame {
+                    release: 0,
+                    sent: vec![false; links.len()],
+                    slots: links.iter().map(|&i| ol[i].slot.new_like()).collect(),
+                });
+                let mirror = links.iter().map(|&i| ol[i].mirror).collect();
+                rings.push(PairRing { from: p, to: c, min_latency, links, latency, mirror, gate: Gate::new(cap), frames });
             }
         }
-        // Recording channels: one per group that records anything.
-        let recording = rec.is_some();
-        let mut rec_tx: Vec<Option<Sender<RecBatch>>> = Vec::new();
-        let mut rec_rx: Vec<Option<Receiver<RecBatch>>> = Vec::new();
+        // Recording rings: one per group that records anything.
+        let mut rec_rings: Vec<Option<RecRing>> = Vec::new();
         for e in &self.execs {
-            if recording && e.blocks.iter().any(|b| !b.records.is_empty()) {
-                let (s, r) = bounded(cap);
-                rec_tx.push(Some(s));
-                rec_rx.push(Some(r));
+            let recorded: Vec<&crate::build::Recorded> = e.blocks.iter().flat_map(|b| b.records.iter()).collect();
+            if rec.is_some() && !recorded.is_empty() {
+                let cap = rt.record_frames.max(2);
+                let frames = Frames::new(cap, || RecFrame {
+                    order: Vec::with_capacity(recorded.len()),
+                    slots: recorded.iter().map(|r| r.slot.new_like()).collect(),
+                });
+                rec_rings.push(Some(RecRing { channels: recorded.iter().map(|r| r.channel).collect(), gate: Gate::new(cap), frames }));
             } else {
-                rec_tx.push(None);
-                rec_rx.push(None);
+                rec_rings.push(None);
             }
         }
+        let nchannels = self.channels.len();
 
         // Leftover transfers from an earlier run continue to count.
-        let pendings: Vec<Vec<Transfer>> = self.pending.iter_mut().map(std::mem::take).collect();
-        let epoch = Instant::now() + Duration::from_millis(2);
+        let boxed: Vec<Vec<Transfer>> = self.pending.iter_mut().map(std::mem::take).collect();
         let scale = rt.time_scale;
-        let tick_wall =
-            |m: u64| -> Option<Instant> { scale.map(|s| epoch + Duration::from_secs_f64((m - start) as f64 / f64::from(base) * s)) };
+        let spin_ns = u64::from(rt.spin_us) * 1000;
+        let epoch = crate::rt::now_ns() + 2_000_000;
+        let tick_wall = |m: u64| -> Option<u64> { scale.map(|s| epoch + ((m - start) as f64 * 1e9 / f64::from(base) * s) as u64) };
         let profile = opts.profile;
 
         let execs = &mut self.execs;
-        let results = std::thread::scope(|scope| {
+        let rings = &rings;
+        let rec_rings = &rec_rings;
+        let results = std::thread::scope(|scope| -> Result<_, RunError> {
             let mut handles = Vec::new();
-            for (g, ((exec, pending), (rx_g, (tx_g, rtx)))) in
-                execs.iter_mut().zip(pendings).zip(rx.into_iter().zip(tx.into_iter().zip(rec_tx))).enumerate()
-            {
+            for (g, (exec, boxed)) in execs.iter_mut().zip(boxed).enumerate() {
                 let periods = periods.clone();
                 let cpus = rt.cpus.clone();
                 let prio = rt.fifo_priority.map(|p| p - g as i32);
                 let tick_wall = &tick_wall;
-                handles.push(scope.spawn(move || -> Result<GroupOutcome, RunError> {
-                    let name = exec.info.name.clone();
-                    setup_thread(&name, g, prio, &cpus)?;
-                    let mut pending = pending;
-                    let mut timing = profile.then(|| Timing::new(exec.blocks.len()));
-                    let p = periods[g];
-                    let mut next_expected: Vec<u64> = rx_g.iter().map(|(pg, _, _)| first_release(start, periods[*pg])).collect();
-                    let (mut releases, mut misses, mut late_max) = (0u64, 0u64, 0f64);
-                    let mut sink =
-                        ThreadSink { out: (0..tx_g.len()).map(|_| Vec::new()).collect(), rec: Vec::new(), snapshot: rtx.is_some() };
-                    let mut m = first_release(start, p);
-                    while m < end {
-                        if let Some(at) = tick_wall(m) {
-                            sleep_until(at);
+                let name = exec.info.name.clone();
+                let thread = std::thread::Builder::new().name(format!("gf-{name}"));
+                let what = format!("cannot start the thread of rate group {name:?}");
+                let h = thread
+                    .spawn_scoped(scope, move || -> Result<GroupOutcome, RunError> {
+                        let outs: Vec<usize> = (0..rings.len()).filter(|&i| rings[i].from == g).collect();
+                        let ins: Vec<usize> = (0..rings.len()).filter(|&i| rings[i].to == g).collect();
+                        let rec_ring = rec_rings[g].as_ref();
+                        // First, so that the other threads stop waiting if this one fails.
+                        let mut guard = GoneOnDrop {
+                            produces: outs.iter().map(|&i| &rings[i].gate).chain(rec_ring.map(|r| &r.gate)).collect(),
+                            consumes: ins.iter().map(|&i| &rings[i].gate).collect(),
+                            ok: false,
+                        };
+                        for g in &guard.produces {
+                            g.register_producer();
                         }
-                        // Everything visible at m from other groups: all their releases k <= m - L.
-                        for (i, (pg, lat, r)) in rx_g.iter().enumerate() {
-                            while next_expected[i] + u64::from(*lat) <= m && next_expected[i] < end {
-                                let b = r
-                                    .recv()
-                                    .map_err(|_| RunError::Runner(format!("rate group {:?} lost its input from group {pg}", name)))?;
-                                debug_assert_eq!(b.release, next_expected[i]);
-                                pending.extend(b.items);
-                                next_expected[i] += periods[*pg];
+                        for g in &guard.consumes {
+                            g.register_consumer();
+                        }
+                        setup_thread(&name, g, prio, &cpus)?;
+                        let mut link_to = vec![(usize::MAX, usize::MAX); exec.out_links.len()];
+                        for (k, &ri) in outs.iter().enumerate() {
+                            for (pos, &li) in rings[ri].links.iter().enumerate() {
+                                link_to[li] = (k, pos);
                             }
                         }
-                        exec.apply_visible(&mut pending, m);
-                        exec.tick(m, base, &mut sink, timing.as_mut())?;
-                        for (c, s) in tx_g.iter().enumerate() {
-                            if let Some(s) = s {
-                                let items = std::mem::take(&mut sink.out[c]);
-                                // A consumer that already reached the end (or stopped on an
-                                // error it reports itself) no longer listens: that is fine.
-                                let _ = s.send(Batch { release: m, items });
+                        let mut chan_pos = vec![usize::MAX; nchannels];
+                        if let Some(r) = rec_ring {
+                            for (pos, &ch) in r.channels.iter().enumerate() {
+                                chan_pos[ch] = pos;
                             }
                         }
-                        if let Some(s) = &rtx {
-                            let _ = s.send(RecBatch { items: std::mem::take(&mut sink.rec) });
-                        }
-                        releases += 1;
-                        if let Some(deadline) = tick_wall(m + p) {
-                            let now = Instant::now();
-                            if now > deadline {
-                                misses += 1;
-                                late_max = late_max.max((now - deadline).as_secs_f64() * 1e6);
+                        let mut sink = ThreadSink {
+                            rings,
+                            outs: outs.clone(),
+                            alive: vec![true; outs.len()],
+                            sent: vec![0; outs.len()],
+                            link_to,
+                            rec: rec_ring,
+                            rec_alive: rec_ring.is_some(),
+                            rec_n: 0,
+                            chan_pos,
+                        };
+                        let mut boxed = boxed;
+                        let mut pending: Vec<Pend> =
+                            Vec::with_capacity(ins.iter().map(|&i| rings[i].frames.len() * rings[i].links.len()).sum::<usize>() + 1);
+                        let mut received = vec![0u64; ins.len()];
+                        let mut timing = profile.then(|| Timing::new(exec.blocks.len()));
+                        let mut wake = LatencyHist::new();
+                        let p = periods[g];
+                        let mut next_expected: Vec<u64> = ins.iter().map(|&i| first_release(start, periods[rings[i].from])).collect();
+                        let (mut releases, mut misses, mut late_max) = (0u64, 0u64, 0f64);
+                        crate::rt::prefault_stack();
+                        crate::rt::mark_control_thread(Some(0));
+                        let mut m = first_release(start, p);
+                        while m < end {
+                            if let Some(at) = tick_wall(m) {
+                                let woke = crate::rt::sleep_until_ns(at, spin_ns);
+                                wake.record(woke - at);
                             }
+                            // Everything visible at m from other groups: all their releases k <= m - L.
+                            for (j, &ri) in ins.iter().enumerate() {
+                                let r = &rings[ri];
+                                while next_expected[j] + u64::from(r.min_latency) <= m && next_expected[j] < end {
+                                    let n = received[j];
+                                    if !r.gate.wait_published(n) {
+                                        return Err(RunError::Runner(format!("rate group {name:?} lost its input from group {}", r.from)));
+                                    }
+                                    // SAFETY: published and not yet freed: this thread owns it.
+                                    let f = unsafe { r.frames.get(n) };
+                                    debug_assert_eq!(f.release, next_expected[j]);
+                                    for (pos, &sent) in f.sent.iter().enumerate() {
+                                        if sent {
+                                            pending.push(Pend { visible: f.release + u64::from(r.latency[pos]), ring: j, n, pos });
+                                        }
+                                    }
+                                    received[j] += 1;
+                                    next_expected[j] += periods[r.from];
+                                }
+                            }
+                            exec.apply_visible(&mut boxed, m);
+                            let mirrors = &exec.mirrors;
+                            pending.retain(|q| {
+                                if q.visible > m {
+                                    return true;
+                                }
+                                let r = &rings[ins[q.ring]];
+                                // SAFETY: as above: received, not yet freed.
+                                let f = unsafe { r.frames.get(q.n) };
+                                let ok = mirrors[r.mirror[q.pos]].copy_from(&*f.slots[q.pos]);
+                                debug_assert!(ok, "mirror type");
+                                false
+                            });
+                            for (j, &ri) in ins.iter().enumerate() {
+                                let oldest = pending.iter().filter(|q| q.ring == j).map(|q| q.n).min().unwrap_or(received[j]);
+                                rings[ri].gate.free_to(oldest);
+                            }
+                            sink.begin(m);
+                            exec.tick(m, base, &mut sink, timing.as_mut())?;
+                            sink.end();
+                            releases += 1;
+                            if let Some(deadline) = tick_wall(m + p) {
+                                let now = crate::rt::now_ns();
+                                if now > deadline {
+                                    misses += 1;
+                                    late_max = late_max.max((now - deadline) as f64 / 1e3);
+                                }
+                            }
+                            crate::rt::mark_control_thread(Some(releases));
+                            m += p;
                         }
-                        m += p;
-                    }
-                    Ok((timing, (releases, misses, late_max)))
-                }));
+                        crate::rt::mark_control_thread(None);
+                        guard.ok = true;
+                        let stats = GroupStats { releases, misses, late_max_us: late_max, wake: wake.summary() };
+                        Ok(GroupOutcome { timing, stats, boxed, pending, received })
+                    })
+                    .map_err(|e| {
+                        // The threads already started must not wait for this one.
+                        for r in rings {
+                            r.gate.producer_done();
+                            r.gate.consumer_done();
+                        }
+                        for r in rec_rings.iter().flatten() {
+                            r.gate.producer_done();
+                            r.gate.consumer_done();
+                        }
+                        RunError::Runner(format!("{what}: {e}"))
+                    })?;
+                handles.push(h);
             }
-            // The recorder merges per-group batches in canonical order: tick, then group.
+            // The recorder merges per-group frames in canonical order: tick, then group.
             let rec_handle = rec.map(|mut r| {
                 let periods = periods.clone();
                 scope.spawn(move || -> Result<McapRecorder<W>, RunError> {
+                    let gates: Vec<&Gate> = rec_rings.iter().flatten().map(|r| &r.gate).collect();
+                    let _guard = GoneOnDrop { produces: Vec::new(), consumes: gates, ok: false };
+                    for g in &_guard.consumes {
+                        g.register_consumer();
+                    }
+                    let mut n = vec![0u64; ng];
                     let mut buf = Vec::new();
                     for m in start..end {
-                        for (g, rr) in rec_rx.iter().enumerate() {
+                        for (g, rr) in rec_rings.iter().enumerate() {
                             if m % periods[g] != 0 {
                                 continue;
                             }
                             if let Some(rr) = rr {
-                                let b = rr.recv().map_err(|_| RunError::Runner("a rate group thread stopped".into()))?;
-                                for (ch, v) in b.items {
-                                    buf.clear();
-                                    v.write_json(&mut buf).map_err(|e| RunError::Record(e.to_string()))?;
-                                    r.write_encoded(ch, m, &buf)?;
+                                if !rr.gate.wait_published(n[g]) {
+                                    return Err(RunError::Runner("a rate group thread stopped".into()));
                                 }
+                                // SAFETY: published and not yet freed: this thread owns it.
+                                let f = unsafe { rr.frames.get(n[g]) };
+                                for &pos in &f.order {
+                                    buf.clear();
+                                    f.slots[pos as usize].write_json(&mut buf).map_err(|e| RunError::Record(e.to_string()))?;
+                                    r.write_encoded(rr.channels[pos as usize], m, &buf)?;
+                                }
+                                n[g] += 1;
+                                rr.gate.free_to(n[g]);
                             }
                         }
                     }
@@ -322,17 +454,42 @@ impl Program {
             }
             let wall = t0.elapsed();
             let rec_out = rec_handle.map(|h| h.join().unwrap_or_else(|_| Err(RunError::Runner("the recorder thread panicked".into()))));
-            (outs, rec_out, wall)
+            Ok((outs, rec_out, wall))
         });
-        let (outs, rec_out, wall) = results;
+        let (outs, rec_out, wall) = results?;
         let mut timing = Vec::new();
-        let mut misses = Vec::new();
+        let mut stats = Vec::new();
         let mut first_err = None;
-        for o in outs {
+        for (g, o) in outs.into_iter().enumerate() {
             match o {
-                Ok((t, m)) => {
-                    timing.push(t);
-                    misses.push(m);
+                Ok(o) => {
+                    timing.push(o.timing);
+                    stats.push(o.stats);
+                    // What this group received but has not applied yet, and what its producers
+                    // sent that it has not received, stays pending for the next run (oldest
+                    // first, as in the lockstep runner).
+                    let ins: Vec<usize> = (0..rings.len()).filter(|&i| rings[i].to == g).collect();
+                    let mut left = o.boxed;
+                    for q in &o.pending {
+                        let r = &rings[ins[q.ring]];
+                        // SAFETY: every thread has ended; this thread is the only user.
+                        let f = unsafe { r.frames.get(q.n) };
+                        left.push(Transfer { visible: q.visible, mirror: r.mirror[q.pos], value: f.slots[q.pos].snapshot() });
+                    }
+                    for (j, &ri) in ins.iter().enumerate() {
+                        let r = &rings[ri];
+                        for n in o.received[j]..r.gate.published() {
+                            // SAFETY: as above.
+                            let f = unsafe { r.frames.get(n) };
+                            for (pos, &sent) in f.sent.iter().enumerate() {
+                                if sent {
+                                    let visible = f.release + u64::from(r.latency[pos]);
+                                    left.push(Transfer { visible, mirror: r.mirror[pos], value: f.slots[pos].snapshot() });
+                                }
+                            }
+                        }
+                    }
+                    self.pending[g] = left;
                 }
                 Err(e) => {
                     // A fault in one group makes the others stop with "lost input": report the fault.
@@ -340,7 +497,7 @@ impl Program {
                         first_err = Some(e);
                     }
                     timing.push(None);
-                    misses.push((0, 0, 0.0));
+                    stats.push(GroupStats::default());
                 }
             }
         }
@@ -357,7 +514,7 @@ impl Program {
         }
         self.next_tick = end;
         self.finish_blocks()?;
-        Ok((self.report("real-time", ticks, wall, &timing, &misses), rec))
+        Ok((self.report("real-time", ticks, wall, &timing, &stats), rec))
     }
 }
 
@@ -382,52 +539,185 @@ impl Program {
     }
 }
 
-/// What a rate-group thread returns: its timing and `(releases, deadline misses, max late µs)`.
-type GroupOutcome = (Option<Timing>, (u64, u64, f64));
+/// Per-group run statistics: releases, deadline misses, worst lateness past a deadline (µs)
+/// and the wake-up latency of the releases (paced runs only).
+#[derive(Default)]
+struct GroupStats {
+    releases: u64,
+    misses: u64,
+    late_max_us: f64,
+    wake: Option<WakeLatency>,
+}
+
+/// What a rate-group thread returns: its timing and statistics, and what it leaves pending.
+struct GroupOutcome {
+    timing: Option<Timing>,
+    stats: GroupStats,
+    /// Boxed leftovers of an earlier run not yet applied.
+    boxed: Vec<Transfer>,
+    /// Received ring values not yet visible.
+    pending: Vec<Pend>,
+    /// Frames received per inbound ring.
+    received: Vec<u64>,
+}
 
 fn first_release(start: u64, period: u64) -> u64 {
     start.div_ceil(period) * period
 }
 
-struct Batch {
+/// One frame of a cross-group ring: the values of one producer release for one consumer
+/// group, one slot per link of the pair, and which links carried a value at that release.
+struct LinkFrame {
     release: u64,
-    items: Vec<Transfer>,
+    sent: Vec<bool>,
+    slots: Vec<Arc<dyn AnySlot>>,
 }
 
-struct RecBatch {
-    items: Vec<(usize, Box<dyn AnyValue>)>,
+/// The ring from producer group `from` to consumer group `to`.
+///
+/// Sizing: the consumer keeps a frame until every value in it became visible, i.e. frames
+/// of the last `max_latency` ticks, and receives one consumer period of new frames per
+/// release; `(max_latency + consumer period) / producer period + 2` frames therefore let
+/// both sides always progress, also after the consumer's last release (so a finished
+/// consumer never blocks its producer). `RealTimeOptions::channel_capacity` frames more let
+/// a free-running producer run ahead.
+struct PairRing {
+    from: usize,
+    to: usize,
+    min_latency: u32,
+    /// The producer's `out_links` indices of this pair, in slot order.
+    links: Vec<usize>,
+    latency: Vec<u32>,
+    mirror: Vec<usize>,
+    gate: Gate,
+    frames: Frames<LinkFrame>,
 }
 
-struct ThreadSink {
-    out: Vec<Vec<Transfer>>,
-    rec: Vec<(usize, Box<dyn AnyValue>)>,
-    snapshot: bool,
+/// A received value waiting to become visible: `frames.get(n).slots[pos]` of inbound ring
+/// `ring` (index into the consumer's inbound list).
+struct Pend {
+    visible: u64,
+    ring: usize,
+    n: u64,
+    pos: usize,
 }
 
-impl Sink for ThreadSink {
-    fn send(&mut self, to_group: usize, t: Transfer) {
-        self.out[to_group].push(t);
+/// One release's recorded samples of one group: a slot per recorded channel of the group and
+/// the positions written at this release, in execution order.
+struct RecFrame {
+    order: Vec<u32>,
+    slots: Vec<Arc<dyn AnySlot>>,
+}
+
+struct RecRing {
+    /// Recorder channel of each slot position.
+    channels: Vec<usize>,
+    gate: Gate,
+    frames: Frames<RecFrame>,
+}
+
+/// The real-time runner's sink: copies values into the frames acquired for this release.
+struct ThreadSink<'a> {
+    rings: &'a [PairRing],
+    /// Outbound ring indices.
+    outs: Vec<usize>,
+    /// False once a consumer is gone (stopped on an error it reports itself).
+    alive: Vec<bool>,
+    /// Frames written per outbound ring (the current frame's number).
+    sent: Vec<u64>,
+    /// `out_links` index → (outbound ring, slot position).
+    link_to: Vec<(usize, usize)>,
+    rec: Option<&'a RecRing>,
+    rec_alive: bool,
+    rec_n: u64,
+    /// Recorder channel → slot position in this group's recording frames.
+    chan_pos: Vec<usize>,
+}
+
+impl ThreadSink<'_> {
+    /// Acquires this release's frames (waits while the consumers still use them).
+    fn begin(&mut self, m: u64) {
+        for (k, &ri) in self.outs.iter().enumerate() {
+            let r = &self.rings[ri];
+            if self.alive[k] && r.gate.acquire(self.sent[k]) {
+                // SAFETY: acquired, not yet published: this thread owns it.
+                let f = unsafe { r.frames.get(self.sent[k]) };
+                f.release = m;
+                f.sent.fill(false);
+            } else {
+                self.alive[k] = false;
+            }
+        }
+        if let Some(r) = self.rec {
+            if self.rec_alive && r.gate.acquire(self.rec_n) {
+                // SAFETY: as above.
+                unsafe { r.frames.get(self.rec_n) }.order.clear();
+            } else {
+                self.rec_alive = false;
+            }
+        }
+    }
+    /// Publishes this release's frames.
+    fn end(&mut self) {
+        for (k, &ri) in self.outs.iter().enumerate() {
+            if self.alive[k] {
+                self.rings[ri].gate.publish(self.sent[k]);
+            }
+            self.sent[k] += 1;
+        }
+        if let Some(r) = self.rec {
+            if self.rec_alive {
+                r.gate.publish(self.rec_n);
+            }
+            self.rec_n += 1;
+        }
+    }
+}
+
+impl Sink for ThreadSink<'_> {
+    fn send(&mut self, index: usize, link: &OutLink, _m: u64) {
+        let (k, pos) = self.link_to[index];
+        if self.alive[k] {
+            // SAFETY: acquired in `begin`, not yet published.
+            let f = unsafe { self.rings[self.outs[k]].frames.get(self.sent[k]) };
+            debug_assert_eq!(f.release, _m);
+            let ok = f.slots[pos].copy_from(&*link.slot);
+            debug_assert!(ok, "ring slot type");
+            f.sent[pos] = true;
+        }
     }
     fn record(&mut self, channel: usize, _tick: u64, slot: &dyn AnySlot) -> Result<(), RunError> {
-        if self.snapshot {
-            self.rec.push((channel, slot.snapshot()));
+        if let (Some(r), true) = (self.rec, self.rec_alive) {
+            let pos = self.chan_pos[channel];
+            // SAFETY: acquired in `begin`, not yet published.
+            let f = unsafe { r.frames.get(self.rec_n) };
+            let ok = f.slots[pos].copy_from(slot);
+            debug_assert!(ok, "recording slot type");
+            f.order.push(pos as u32);
         }
         Ok(())
     }
 }
 
-/// Sleeps until `at` (absolute deadline, so errors do not accumulate).
-fn sleep_until(at: Instant) {
-    loop {
-        let now = Instant::now();
-        if now >= at {
-            return;
+/// Marks this thread's side of its rings as gone when it ends: producers always (nothing more
+/// comes), consumers only when they stop early (`ok` false), so that a producer does not wait
+/// for frames a failed consumer will never free.
+struct GoneOnDrop<'a> {
+    produces: Vec<&'a Gate>,
+    consumes: Vec<&'a Gate>,
+    ok: bool,
+}
+
+impl Drop for GoneOnDrop<'_> {
+    fn drop(&mut self) {
+        crate::rt::mark_control_thread(None);
+        for g in &self.produces {
+            g.producer_done();
         }
-        let left = at - now;
-        if left > Duration::from_micros(200) {
-            std::thread::sleep(left - Duration::from_micros(100));
-        } else {
-            std::hint::spin_loop();
+        if !self.ok {
+            for g in &self.consumes {
+                g.consumer_done();
+            }
         }
     }
 }

@@ -118,9 +118,29 @@ impl Block for Busy {
     }
 }
 
+/// Allocates a vector in every step (the allocation tests' negative control).
+pub struct Alloc {
+    y: Out<f64>,
+}
+impl BlockKind for Alloc {
+    const KIND: &'static str = "Alloc";
+    const SOURCE: &'static str = "//! Allocates.";
+    type Params = TickOutParams;
+    fn build(_: TickOutParams, b: &mut Build<'_>) -> Result<Self, String> {
+        Ok(Alloc { y: b.output("y", "length of a fresh vector") })
+    }
+}
+impl Block for Alloc {
+    fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
+        let v = std::hint::black_box(vec![1.0f64; 3 + (cx.tick() % 5) as usize]);
+        cx.set(&self.y, v.len() as f64);
+        Ok(())
+    }
+}
+
 pub fn registry() -> Registry {
     let mut r = Registry::with_generic_blocks();
-    r.add::<TickOut>().add::<Emit>().add::<Count>().add::<Busy>();
+    r.add::<TickOut>().add::<Emit>().add::<Count>().add::<Busy>().add::<Alloc>();
     r
 }
 
