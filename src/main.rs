@@ -52,6 +52,10 @@ struct RunArgs {
     /// With --realtime: CPUs to pin the rate-group threads to, e.g. `2,3`.
     #[arg(long, requires = "realtime", value_delimiter = ',')]
     cpus: Vec<usize>,
+    /// With --realtime: lock all memory in RAM (mlockall) before the threads start; needs
+    /// root, CAP_IPC_LOCK or a large enough memlock limit.
+    #[arg(long, requires = "realtime")]
+    mlockall: bool,
     /// Do not time the blocks (saves two clock reads per block step).
     #[arg(long)]
     no_profile: bool,
@@ -227,10 +231,12 @@ fn run_program(p: &mut Program, a: &RunArgs) -> Result<RunReport> {
             time_scale: if a.free_run { None } else { Some(a.time_scale.unwrap_or(1.0)) },
             fifo_priority: a.fifo,
             cpus: a.cpus.clone(),
+            mlockall: a.mlockall,
             ..Default::default()
         };
         let (r, rec) = p.run_realtime(ticks, rec, &opts, &rt)?;
-        if let Some(rec) = rec {
+        if let Some(mut rec) = rec {
+            rec.add_metadata("gaitflow.realtime", &r.timing_metadata())?;
             rec.finish()?;
         }
         r
@@ -523,6 +529,7 @@ fn real_main() -> Result<ExitCode> {
                 free_run: false,
                 fifo: None,
                 cpus: vec![],
+                mlockall: false,
                 no_profile: false,
                 quiet,
             };
