@@ -236,7 +236,11 @@ fn run_program(p: &mut Program, a: &RunArgs) -> Result<RunReport> {
         };
         let (r, rec) = p.run_realtime(ticks, rec, &opts, &rt)?;
         if let Some(mut rec) = rec {
-            rec.add_metadata("gaitflow.realtime", &r.timing_metadata())?;
+            // Paced runs only: a free run has no release times, and its recording stays
+            // byte-identical to a lockstep run's.
+            if !a.free_run {
+                rec.add_metadata("gaitflow.realtime", &r.timing_metadata())?;
+            }
             rec.finish()?;
         }
         r

@@ -613,7 +613,12 @@ pub struct PhaseInterval {
 ///
 /// Between grid points every position/velocity/acceleration triple is interpolated by the
 /// quintic Hermite polynomial through both ends (C², exact for the quintic foot trajectories).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+///
+/// `clone_from` reuses the destination's sample storage and, when it has to grow, reserves
+/// [`PlannedMotion::RESERVED_SAMPLES`] at once (the derived one would allocate a new `Vec`
+/// at every copy): the real-time runner copies motions into preallocated ring frames and
+/// mirrors with `clone_from`, and then allocates at most once per destination.
+#[derive(Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct PlannedMotion {
     /// Absolute time of `samples[0]`, s.
     pub t0_s: f64,
@@ -641,6 +646,45 @@ pub struct PlannedMotion {
     pub fault: bool,
 }
 
+impl Clone for PlannedMotion {
+    fn clone(&self) -> Self {
+        let mut c = PlannedMotion::default();
+        c.clone_from(self);
+        c
+    }
+    fn clone_from(&mut self, o: &Self) {
+        // Exhaustive, so that a new field is not forgotten here.
+        let PlannedMotion {
+            t0_s,
+            dt_s,
+            step_index,
+            origin,
+            samples,
+            phase_count,
+            phases,
+            at_rest_after_end,
+            min_zmp_margin_m,
+            zmp_modification_m,
+            fault,
+        } = o;
+        if self.samples.capacity() < samples.len() {
+            self.samples.clear();
+            self.samples.reserve(samples.len().max(Self::RESERVED_SAMPLES));
+        }
+        self.samples.clone_from(samples);
+        self.t0_s = *t0_s;
+        self.dt_s = *dt_s;
+        self.step_index = *step_index;
+        self.origin = origin.clone();
+        self.phase_count = *phase_count;
+        self.phases = phases.clone();
+        self.at_rest_after_end = *at_rest_after_end;
+        self.min_zmp_margin_m = *min_zmp_margin_m;
+        self.zmp_modification_m = *zmp_modification_m;
+        self.fault = *fault;
+    }
+}
+
 impl Signal for PlannedMotion {
     fn type_name() -> Cow<'static, str> {
         Cow::Borrowed("gaitflow::PlannedMotion")
@@ -655,9 +699,17 @@ impl Signal for PlannedMotion {
         }
         s
     }
+    fn preallocate(&mut self) {
+        self.samples.reserve(Self::RESERVED_SAMPLES.saturating_sub(self.samples.len()));
+    }
 }
 
 impl PlannedMotion {
+    /// Samples reserved by [`Signal::preallocate`] and by a copy that has to grow: what the
+    /// pattern generator's defaults can produce (`max_horizon_s` 4 s on the 5 ms grid, + 2;
+    /// `PatternGenerator::max_samples`), ≈ 440 kB.
+    pub const RESERVED_SAMPLES: usize = 802;
+
     /// The valid phase intervals.
     pub fn phases(&self) -> &[PhaseInterval] {
         &self.phases[..(self.phase_count as usize).min(MAX_PHASES)]

@@ -74,6 +74,7 @@ impl GroupExec {
                 *last = seq;
             }
             let mut cx = Cx { tick: m, base_rate_hz, period_ticks: period, rng: &mut b.rng };
+            crate::rt::set_stepping_block(Some(bi));
             let r = match timing.as_deref_mut() {
                 Some(t) => {
                     let t0 = Instant::now();
@@ -84,6 +85,7 @@ impl GroupExec {
                 }
                 None => b.block.step(&mut cx),
             };
+            crate::rt::set_stepping_block(None);
             if let Err(f) = r {
                 return Err(RunError::Fault {
                     block: b.name.clone(),

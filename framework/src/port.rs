@@ -98,6 +98,8 @@ pub trait AnySlot: Any + Send + Sync {
     /// `self ← other` (clone_from; allocation-free for fixed-size types). False on type mismatch.
     fn copy_from(&self, other: &dyn AnySlot) -> bool;
     fn snapshot(&self) -> Box<dyn AnyValue>;
+    /// Reserves the storage of growable parts ([`Signal::preallocate`]).
+    fn preallocate(&self);
     /// `self ← v`; false if `v` has another type.
     fn restore(&self, v: &dyn AnyValue) -> bool;
     fn write_json(&self, out: &mut Vec<u8>) -> Result<(), serde_json::Error>;
@@ -124,6 +126,10 @@ impl<T: Signal> AnySlot for Slot<T> {
             None => return false,
         }
         true
+    }
+    fn preallocate(&self) {
+        // SAFETY: as above.
+        unsafe { self.get_mut() }.preallocate()
     }
     fn snapshot(&self) -> Box<dyn AnyValue> {
         // SAFETY: as above.
@@ -208,12 +214,23 @@ pub struct Out<T> {
 }
 
 /// The value carried by an event port: a pulse counter and the payload of the latest pulse.
-#[derive(Clone, Default, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+/// (`clone_from` forwards to the payload's, so a growable payload keeps its storage.)
+#[derive(Default, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct EventCell<P> {
     /// Number of pulses fired since the start of the run.
     pub seq: u64,
     /// Payload of the latest pulse (default before the first).
     pub payload: P,
+}
+
+impl<P: Clone> Clone for EventCell<P> {
+    fn clone(&self) -> Self {
+        EventCell { seq: self.seq, payload: self.payload.clone() }
+    }
+    fn clone_from(&mut self, o: &Self) {
+        self.seq = o.seq;
+        self.payload.clone_from(&o.payload);
+    }
 }
 
 impl<P: Signal> Signal for EventCell<P> {
@@ -224,6 +241,9 @@ impl<P: Signal> Signal for EventCell<P> {
         serde_json::json!({"type": "object",
             "properties": {"seq": {"type": "integer"}, "payload": P::schema()},
             "required": ["seq", "payload"]})
+    }
+    fn preallocate(&mut self) {
+        self.payload.preallocate()
     }
     fn __event_seq(&self) -> Option<u64> {
         Some(self.seq)

@@ -106,6 +106,39 @@ pub fn control_thread_releases() -> Option<u64> {
     CONTROL.try_with(|c| c.get().checked_sub(1)).ok().flatten()
 }
 
+thread_local! {
+    /// Rate group of this rate-group thread.
+    static GROUP: Cell<u32> = const { Cell::new(0) };
+    /// 1 + index (in execution order) of the block stepping on this thread; 0 between steps.
+    static STEPPING: Cell<u32> = const { Cell::new(0) };
+}
+
+/// On a rate-group thread of the real-time runner, the block stepping right now:
+/// `(rate group index, index in the group's execution order)`; `None` between steps and
+/// on other threads. Allocation-free (for counting allocators that attribute allocations
+/// to blocks).
+pub fn stepping_block() -> Option<(usize, usize)> {
+    control_thread_releases()?;
+    let b = STEPPING.try_with(|c| c.get()).ok()?;
+    let g = GROUP.try_with(|c| c.get()).ok()?;
+    (b > 0).then(|| (g as usize, b as usize - 1))
+}
+
+/// The rate group index of this rate-group thread (`None` on other threads).
+pub fn thread_group() -> Option<usize> {
+    control_thread_releases()?;
+    GROUP.try_with(|c| c.get() as usize).ok()
+}
+
+#[inline]
+pub(crate) fn set_stepping_block(b: Option<usize>) {
+    let _ = STEPPING.try_with(|c| c.set(b.map_or(0, |b| b as u32 + 1)));
+}
+
+pub(crate) fn set_thread_group(g: usize) {
+    GROUP.with(|c| c.set(g as u32));
+}
+
 pub(crate) fn mark_control_thread(releases: Option<u64>) {
     CONTROL.with(|c| c.set(releases.map_or(0, |r| r + 1)));
 }

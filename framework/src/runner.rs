@@ -57,8 +57,8 @@ impl Default for RealTimeOptions {
             time_scale: Some(1.0),
             fifo_priority: None,
             cpus: Vec::new(),
-            channel_capacity: 64,
-            record_frames: 256,
+            channel_capacity: 16,
+            record_frames: 64,
             spin_us: 0,
             mlockall: false,
         }
@@ -262,6 +262,22 @@ impl Program {
             }
         }
         let nchannels = self.channels.len();
+        // Storage for growable values, before any thread starts (see `Signal::preallocate`).
+        for r in &rings {
+            for n in 0..r.frames.len() as u64 {
+                // SAFETY: no thread has started.
+                unsafe { r.frames.get(n) }.slots.iter().for_each(|s| s.preallocate());
+            }
+        }
+        for r in rec_rings.iter().flatten() {
+            for n in 0..r.frames.len() as u64 {
+                // SAFETY: as above.
+                unsafe { r.frames.get(n) }.slots.iter().for_each(|s| s.preallocate());
+            }
+        }
+        for e in &self.execs {
+            e.mirrors.iter().for_each(|m| m.preallocate());
+        }
 
         // Leftover transfers from an earlier run continue to count.
         let boxed: Vec<Vec<Transfer>> = self.pending.iter_mut().map(std::mem::take).collect();
@@ -335,6 +351,7 @@ impl Program {
                         let mut next_expected: Vec<u64> = ins.iter().map(|&i| first_release(start, periods[rings[i].from])).collect();
                         let (mut releases, mut misses, mut late_max) = (0u64, 0u64, 0f64);
                         crate::rt::prefault_stack();
+                        crate::rt::set_thread_group(g);
                         crate::rt::mark_control_thread(Some(0));
                         let mut m = first_release(start, p);
                         while m < end {
@@ -382,6 +399,9 @@ impl Program {
                             sink.begin(m);
                             exec.tick(m, base, &mut sink, timing.as_mut())?;
                             sink.end();
+                            if releases == 0 {
+                                sink.warm(exec);
+                            }
                             releases += 1;
                             if let Some(deadline) = tick_wall(m + p) {
                                 let now = crate::rt::now_ns();
@@ -670,6 +690,39 @@ impl ThreadSink<'_> {
                 r.gate.publish(self.rec_n);
             }
             self.rec_n += 1;
+        }
+    }
+}
+
+impl ThreadSink<'_> {
+    /// After the first release: copies the current value of every outbound link and
+    /// recorded output into all other frames of this thread's rings, so that signals with
+    /// growable parts (a `Vec`, a `String`) have their storage before the next releases copy
+    /// into them with `clone_from`. Frames `1..cap` are free then (the consumer can hold only
+    /// frame 0).
+    fn warm(&mut self, exec: &crate::build::GroupExec) {
+        for (k, &ri) in self.outs.iter().enumerate() {
+            let r = &self.rings[ri];
+            if !self.alive[k] {
+                continue;
+            }
+            for n in 1..r.frames.len() as u64 {
+                // SAFETY: frames 1..cap are neither published nor held by the consumer.
+                let f = unsafe { r.frames.get(n) };
+                for (pos, &li) in r.links.iter().enumerate() {
+                    f.slots[pos].copy_from(&*exec.out_links[li].slot);
+                }
+            }
+        }
+        if let (Some(r), true) = (self.rec, self.rec_alive) {
+            let recorded: Vec<&crate::build::Recorded> = exec.blocks.iter().flat_map(|b| b.records.iter()).collect();
+            for n in 1..r.frames.len() as u64 {
+                // SAFETY: as above.
+                let f = unsafe { r.frames.get(n) };
+                for (pos, rec) in recorded.iter().enumerate() {
+                    f.slots[pos].copy_from(&*rec.slot);
+                }
+            }
         }
     }
 }

@@ -36,6 +36,12 @@ pub trait Signal: Clone + Default + Send + Serialize + DeserializeOwned + 'stati
         false
     }
 
+    /// Reserves storage for the growable parts of the value (a `Vec` up to its usual
+    /// maximum length) without changing the value. The real-time runner calls it on the
+    /// mirrors and ring slots it creates before its threads start, so that copying a value
+    /// into them later (`clone_from`) does not allocate. Fixed-size signals need nothing.
+    fn preallocate(&mut self) {}
+
     /// Pulse counter of event cells; `None` for data signals. Not for implementors.
     #[doc(hidden)]
     fn __event_seq(&self) -> Option<u64> {

@@ -328,6 +328,9 @@ pub struct SimulatedRobot {
     sole_elements: [usize; SOLE_ELEMENTS],
     sensors: Sensors,
     initial: Configuration,
+    /// Buffers of `release` (the configuration and zero velocity set at the release).
+    release_q: Configuration,
+    release_nu: DVector<f64>,
     /// Pushes sorted by start time, the next one to look at, and the active point (body coordinates).
     pushes: Vec<Push>,
     next_push: usize,
@@ -372,13 +375,19 @@ impl SimulatedRobot {
 
     fn release(&mut self, theta_d: &JointVector) -> Result<(), Fault> {
         let model = self.sim.model();
-        let mut q = self.initial.clone();
+        // Into buffers made at build: the release happens in a control tick, which allocates
+        // nothing (tests/realtime.rs counts).
+        let q = &mut self.release_q;
+        q.base_position = self.initial.base_position;
+        q.base_orientation = self.initial.base_orientation;
+        q.joints.copy_from(&self.initial.joints);
         for (k, j) in model.joints().iter().enumerate() {
             let v = theta_d[k] / self.gear[k];
             q.joints[k] = if v.is_finite() { v.clamp(j.limits.lower, j.limits.upper) } else { 0.0 };
         }
-        let nu = DVector::zeros(model.nv());
-        self.sim.set_state(&q, &nu).map_err(|e| Fault::new(format!("release: {e}")))?;
+        self.release_nu.fill(0.0);
+        self.sim.set_state(&self.release_q, &self.release_nu).map_err(|e| Fault::new(format!("release: {e}")))?;
+        let q = &self.release_q;
         self.sim.place_on_floor().map_err(|e| Fault::new(format!("release: {e}")))?;
         self.q_d.copy_from(&q.joints);
         self.released = true;
@@ -576,6 +585,8 @@ impl BlockKind for SimulatedRobot {
             contact_foot,
             sole_elements,
             sensors,
+            release_q: initial.clone(),
+            release_nu: DVector::zeros(sim.model().nv()),
             initial,
             pushes,
             next_push: 0,

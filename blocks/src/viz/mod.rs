@@ -60,13 +60,32 @@ pub mod foxglove {
 
     /// `foxglove.FrameTransform`: the pose of `child_frame_id` in `parent_frame_id`,
     /// `p_parent = translation + rotation · p_child`.
-    #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+    ///
+    /// `clone_from` reuses the frame-id strings' capacity (the derived one would allocate
+    /// them anew), so copying into a value of the same shape allocates nothing.
+    #[derive(Debug, Default, PartialEq, Serialize, Deserialize)]
     pub struct FrameTransform {
         pub timestamp: Time,
         pub parent_frame_id: String,
         pub child_frame_id: String,
         pub translation: Vector3,
         pub rotation: Quaternion,
+    }
+
+    impl Clone for FrameTransform {
+        fn clone(&self) -> Self {
+            let mut c = FrameTransform::default();
+            c.clone_from(self);
+            c
+        }
+        fn clone_from(&mut self, o: &Self) {
+            let FrameTransform { timestamp, parent_frame_id, child_frame_id, translation, rotation } = o;
+            self.timestamp = timestamp.clone();
+            self.parent_frame_id.clone_from(parent_frame_id);
+            self.child_frame_id.clone_from(child_frame_id);
+            self.translation = translation.clone();
+            self.rotation = rotation.clone();
+        }
     }
 
     impl FrameTransform {
@@ -89,11 +108,22 @@ pub mod foxglove {
 
     /// `foxglove.FrameTransforms`: a batch of transforms.
     ///
-    /// Holds a `Vec`: copying it across rate groups reuses the destination's capacity
-    /// (`clone_from`), but recording a snapshot allocates; run producers at a slow rate.
-    #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+    /// Holds a `Vec`: copying it (`clone_from`: across rate groups, into the real-time
+    /// runner's recording frames) reuses the destination's capacity, element by element
+    /// (see [`FrameTransform`]), so after the first copy of a given shape nothing allocates.
+    #[derive(Debug, Default, PartialEq, Serialize, Deserialize)]
     pub struct FrameTransforms {
         pub transforms: Vec<FrameTransform>,
+    }
+
+    impl Clone for FrameTransforms {
+        fn clone(&self) -> Self {
+            FrameTransforms { transforms: self.transforms.clone() }
+        }
+        fn clone_from(&mut self, o: &Self) {
+            // Vec::clone_from clones the common prefix element-wise with clone_from.
+            self.transforms.clone_from(&o.transforms);
+        }
     }
 
     impl FrameTransforms {
