@@ -675,9 +675,9 @@ impl Clone for PlannedMotion {
         self.t0_s = *t0_s;
         self.dt_s = *dt_s;
         self.step_index = *step_index;
-        self.origin = origin.clone();
+        self.origin = *origin;
         self.phase_count = *phase_count;
-        self.phases = phases.clone();
+        self.phases = *phases;
         self.at_rest_after_end = *at_rest_after_end;
         self.min_zmp_margin_m = *min_zmp_margin_m;
         self.zmp_modification_m = *zmp_modification_m;

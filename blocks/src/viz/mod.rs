@@ -80,11 +80,11 @@ pub mod foxglove {
         }
         fn clone_from(&mut self, o: &Self) {
             let FrameTransform { timestamp, parent_frame_id, child_frame_id, translation, rotation } = o;
-            self.timestamp = timestamp.clone();
+            self.timestamp = *timestamp;
             self.parent_frame_id.clone_from(parent_frame_id);
             self.child_frame_id.clone_from(child_frame_id);
-            self.translation = translation.clone();
-            self.rotation = rotation.clone();
+            self.translation = *translation;
+            self.rotation = *rotation;
         }
     }
 
