@@ -1,6 +1,6 @@
 //! The two runners. `Lockstep` steps every rate group on one thread as fast as possible;
-//! `RealTime` runs one thread per rate group against absolute deadlines, with crossbeam
-//! channels carrying cross-group values and recorded samples. Both execute
+//! `RealTime` runs one thread per rate group against absolute deadlines, with preallocated
+//! rings ([`crate::rt`]) carrying cross-group values and recorded samples. Both execute
 //! [`GroupExec::tick`](crate::build::GroupExec) with the same logical-execution-time rules, and
 //! the recorder writes samples in the same canonical order — (tick, group, execution order) —
 //! so both produce byte-identical recordings.
