@@ -254,16 +254,7 @@ impl Shot {
         let mut x = self.x;
         x[LANDED] += p;
         let cbar = self.rho[0] * x[0] + self.rho[1] * x[1];
-        let (mut lo, mut up) = (f64::INFINITY, f64::NEG_INFINITY);
-        for (xi, c) in x.iter().zip(self.contact) {
-            if c {
-                lo = lo.min(xi + sole.back_m);
-                up = up.max(xi + sole.front_m);
-            }
-        }
-        if !lo.is_finite() {
-            (lo, up) = (cbar, cbar);
-        }
+        let (lo, up) = sole.cop_range(x, self.contact, cbar);
         let xl = x[LANDED];
         // `quadratic_terms` of the landed foot (the sums below add the two feet's terms; the
         // order of two summands does not change an IEEE sum).
@@ -792,16 +783,7 @@ impl PlanarFootstep {
             s.feet[0].x = x[0];
             s.feet[1].x = x[1];
             let cbar = s.rho[0] * x[0] + s.rho[1] * x[1];
-            let (mut lo, mut up) = (f64::INFINITY, f64::NEG_INFINITY);
-            for (xi, c) in x.iter().zip(s.contact) {
-                if c {
-                    lo = lo.min(xi + sole.back_m);
-                    up = up.max(xi + sole.front_m);
-                }
-            }
-            if !lo.is_finite() {
-                (lo, up) = (cbar, cbar);
-            }
+            let (lo, up) = sole.cop_range(x, s.contact, cbar);
             s.cbar_m = cbar;
             s.t_min_nm = -(up - cbar) * b.fz;
             s.t_max_nm = -(lo - cbar) * b.fz;

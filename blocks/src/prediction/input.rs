@@ -48,6 +48,20 @@ impl SoleSpan {
     pub fn half_m(&self) -> f64 {
         0.5 * (self.front_m - self.back_m)
     }
+
+    /// The range `[lo, up]` of the centre of pressure over the feet at `x` that are in
+    /// `contact`; `[cbar, cbar]` when none is (the moment range is then empty).
+    #[inline(always)]
+    pub fn cop_range(&self, x: [f64; 2], contact: [bool; 2], cbar: f64) -> (f64, f64) {
+        let (mut lo, mut up) = (f64::INFINITY, f64::NEG_INFINITY);
+        for (xi, c) in x.iter().zip(contact) {
+            if c {
+                lo = lo.min(xi + self.back_m);
+                up = up.max(xi + self.front_m);
+            }
+        }
+        if lo.is_finite() { (lo, up) } else { (cbar, cbar) }
+    }
 }
 
 /// Which plane a planar model describes ("can be formulated similarly for the y–z plane",
@@ -283,16 +297,7 @@ impl PlanarSample {
         let hi = plane.horizontal_index();
         let feet = [PlanarKin::from_kin3(&s.feet[0], plane), PlanarKin::from_kin3(&s.feet[1], plane)];
         let cbar = s.rho[0] * feet[0].x + s.rho[1] * feet[1].x;
-        let (mut lo, mut up) = (f64::INFINITY, f64::NEG_INFINITY);
-        for (f, c) in feet.iter().zip(s.contact) {
-            if c {
-                lo = lo.min(f.x + sole.back_m);
-                up = up.max(f.x + sole.front_m);
-            }
-        }
-        if !lo.is_finite() {
-            (lo, up) = (cbar, cbar);
-        }
+        let (lo, up) = sole.cop_range([feet[0].x, feet[1].x], s.contact, cbar);
         let fz = s.force_n[2].max(0.0);
         PlanarSample {
             body: PlanarKin::from_kin3(&s.body, plane),

@@ -49,7 +49,9 @@
 //! gives no numbers for the inertias, the contact damping, the stabilisation gains or the foot
 //! size; ours (marked "(our choice)") are the planar models' estimates of
 //! `prediction::params::ModelParams` (Θ = 4 kg·m², `d_rc = 2 · 1000 N·s/m`, sole 0.24 m ×
-//! 0.11 m), copied, not imported, so that this file does not depend on the planar models. The
+//! 0.11 m), copied, not imported, so that this file does not depend on the planar models — except
+//! the sole's centre ahead of the ankle, `params::SOLE_CENTRE_X_M`, a fact of the robot kept in one
+//! place. The
 //! gains are the running stabilisation's, `local::StabilizationGains` (`K_p` = 2000 / 1500
 //! N·m/rad for φx / φy, `K_d` = 300 N·m·s/rad), as the planar models' are.
 //!
