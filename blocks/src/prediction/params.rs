@@ -38,8 +38,9 @@ pub struct ModelParams {
     pub foot_length_m: f64,
     /// Offset `c` of the sole's centre from the foot's reference point (the point the plan
     /// places: the ankle axis projected onto the sole) along `+h`, m. The sole reaches from
-    /// `c − l/2` to `c + l/2`: it bounds the centre of pressure, hence the feasible moments
-    /// `[T_min, T_max]` ([`SoleSpan`]), and carries the heel/toe contacts of the full model.
+    /// `c − l/2` to `c + l/2`: it bounds the centre of pressure, hence the saturation limits
+    /// `[T_min, T_max]` of (4.16)/(4.20) ([`SoleSpan`]), and carries the heel/toe contacts of
+    /// the full model (4.10).
     /// Chapter 4 centres the foot on its reference point (`c = 0`); the robot's sole
     /// (graphs/robots/lola.urdf) reaches from 0.08 m behind the ankle to 0.16 m in front of it,
     /// so `c = 0.04` m sagittal and 0 lateral (the sole is centred under the ankle). With `c = 0`
