@@ -184,3 +184,28 @@ fn problem_a_prediction_against_the_simulated_robot_after_a_20_ns_push() {
         assert!(sole <= 0.5 * centred, "{label}: RMSE {sole} rad with the robot's sole vs {centred} rad centred");
     }
 }
+
+#[test]
+fn the_prediction_score_block_agrees_with_the_offline_comparison() {
+    // graphs/diagnostics/prediction_fit.ron turns the comparison above into wires
+    // (`PredictionScore`), so that a sweep reports it and `gaitflow tune` can fit the models'
+    // parameters. Its running RMSE must be the offline number of `prediction_rmse` on the same
+    // recording: the same predictions, the same truth, the same fall margin.
+    let window =
+        ["blocks.score_x.params.to_s=Some(9.8)".to_string(), "blocks.score_y.params.to_s=Some(9.8)".to_string(), "seed=1".to_string()];
+    let left = push(15.0).replace("direction_rad: 0.0", &format!("direction_rad: {}", std::f64::consts::FRAC_PI_2));
+    let topics = ["pred_x.prediction", "pred_y.prediction", "robot.inclination_rad", "score_x.*", "score_y.*"];
+    let v = run_recording("diagnostics/prediction_fit.ron", &[&window[..], &[left]].concat(), 10.6, &topics);
+    for (plane, p, s) in [(0, "/pred_x/prediction", "score_x"), (1, "/pred_y/prediction", "score_y")] {
+        let (offline, n) = prediction_rmse(&v, p, plane);
+        let last = |port: &str| v.series(&format!("/{s}/{port}")).last().map(|(_, x)| (*x).clone()).unwrap();
+        let (block, count) = (last("rmse_rad").as_f64().unwrap(), last("count").as_u64().unwrap());
+        eprintln!(
+            "15 N s to the left (fell at {:.3} s), {s}: block {block:.6} rad over {count}, offline {offline:.6} over {n}",
+            v.fell_at_s
+        );
+        assert!(n >= 20, "{s}: only {n} predictions");
+        assert_eq!(count as usize, n, "{s}: the block counted {count} predictions, the offline comparison {n}");
+        assert!((block - offline).abs() < 1e-9, "{s}: block RMSE {block} vs offline {offline}");
+    }
+}

@@ -51,6 +51,7 @@ pub mod modification;
 pub mod params;
 pub mod predictor;
 pub mod reduced;
+pub mod score;
 pub mod spatial;
 
 pub use full::FullModel;
@@ -61,11 +62,13 @@ pub use lipm::{Lipm, LipmVariant};
 pub use params::{ModelParams, Saturation};
 pub use predictor::{PredictionSummary, Predictor, PredictorModel, PredictorParams};
 pub use reduced::{ReducedModel, ReducedRow, ReducedRows};
+pub use score::{PredictionScore, PredictionScoreCore, PredictionScoreParams};
 
 /// Registers the prediction block kinds and their signal types.
 pub fn register(r: &mut gaitflow_framework::Registry) {
     r.add_signal::<PredictionSummary>();
     r.add::<Predictor>();
+    r.add::<PredictionScore>();
 }
 
 #[cfg(test)]

@@ -14,6 +14,20 @@ pub fn set_param_field(text: &str, path: &[&str], value: &str) -> Result<String,
 }
 
 fn set_rec(text: &str, path: &[&str], value: &str) -> Result<String, String> {
+    // A path goes through an optional struct: `Some((a: 1))` with path `a` edits the inner
+    // struct and keeps the `Some( … )` around it.
+    let t = text.trim();
+    if let Some(inner) = t.strip_prefix("Some").map(str::trim_start).and_then(|r| r.strip_prefix('(')).and_then(|r| r.strip_suffix(')')) {
+        let lead = &text[..text.len() - text.trim_start().len()];
+        let trail = &text[text.trim_end().len()..];
+        return Ok(format!("{lead}Some({}){trail}", set_rec(inner, path, value)?));
+    }
+    if t == "None" {
+        return Err(format!(
+            "cannot set field `{}`: the value is `None`; set the whole value first, e.g. `…=Some((field: value, …))`",
+            path[0]
+        ));
+    }
     let fields = match ron_options().from_str::<Ordered>(text) {
         Ok(Ordered(f)) => f,
         Err(_) if is_empty_struct(text) => Vec::new(),
@@ -57,6 +71,21 @@ mod tests {
     fn replaces_keeping_other_fields_verbatim() {
         let t = "(kp: 1.0, ki: 0.1, mode: Back)";
         assert_eq!(set_param_field(t, &["ki"], "0.25").unwrap(), "(kp: 1.0, ki: 0.25, mode: Back)");
+    }
+
+    #[test]
+    fn goes_through_an_optional_struct() {
+        let t = "(plane: Lateral, model_params: Some((foot_length_m: 0.11, kp_nm_per_rad: 1500.0)))";
+        assert_eq!(
+            set_param_field(t, &["model_params", "kp_nm_per_rad"], "1200.0").unwrap(),
+            "(plane: Lateral, model_params: Some((foot_length_m: 0.11, kp_nm_per_rad: 1200.0)))"
+        );
+        assert_eq!(
+            set_param_field(t, &["model_params", "inertia_kg_m2"], "3.0").unwrap(),
+            "(plane: Lateral, model_params: Some((foot_length_m: 0.11, kp_nm_per_rad: 1500.0, inertia_kg_m2: 3.0)))"
+        );
+        let e = set_param_field("(model_params: None)", &["model_params", "kp_nm_per_rad"], "1.0").unwrap_err();
+        assert!(e.contains("`None`") && e.contains("Some(("), "{e}");
     }
 
     #[test]
