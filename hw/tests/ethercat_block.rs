@@ -127,3 +127,70 @@ fn a_missing_raw_interface_fails_at_the_first_step_with_the_reason() {
     println!("first step: {err}");
     assert!(err.contains("gfnoif0"), "{err}");
 }
+
+/// The block stepped at 4 kHz with one bus cycle per step (`bus_cycles_per_tick: 1,
+/// cycles_per_target: 4`), its targets changing every fourth step as a 1 kHz producer's do,
+/// sends the drives the very frames of the 1 kHz block running its four cycles back to back:
+/// after every fourth paced step the feedback, the HIL targets, the states and the counters
+/// are bit-identical to the burst block's after its step, through a scheduled frame loss, the
+/// watchdog fault, quick stop and a reset.
+#[test]
+fn paced_4khz_block_sends_the_same_frames_as_the_1khz_burst() {
+    let paced_params = PARAMS.replacen("(drives: 4,", "(drives: 4, bus_cycles_per_tick: 1, cycles_per_target: 4,", 1);
+    let mut burst = harness(PARAMS).unwrap();
+    let mut paced = Harness::with::<EthercatBus>(
+        &paced_params,
+        HarnessOptions { base_rate_hz: 4000, period_ticks: Some(1), dir: PathBuf::from("."), seed: 0 },
+    )
+    .unwrap();
+    let ports = |h: &mut Harness| {
+        (
+            h.input::<V24>("theta_d"),
+            h.input::<V24>("theta_dot_ff"),
+            h.input::<EventCell<()>>("reset"),
+            h.output::<V24>("theta"),
+            h.output::<V24>("sim_theta_d"),
+            h.output::<[u8; 24]>("drive_state"),
+            h.output::<u64>("bad_cycles"),
+            h.output::<bool>("fault"),
+        )
+    };
+    let b = ports(&mut burst);
+    let p = ports(&mut paced);
+    let bits = |v: &V24| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    let (mut compared, mut faulted) = (0, 0);
+    for k in 0..1500usize {
+        let th = target(k as f64 * 0.001);
+        let v = th * 0.1;
+        if k == 900 {
+            burst.fire(&b.2, ());
+        }
+        burst.set(&b.0, th);
+        burst.set(&b.1, v);
+        burst.step();
+        for j in 0..4 {
+            if k == 900 && j == 0 {
+                paced.fire(&p.2, ());
+            }
+            // The 1 kHz target is visible to the 4 kHz block from the start of its period on.
+            paced.set(&p.0, th);
+            paced.set(&p.1, v);
+            paced.step();
+            if j < 3 {
+                // Between targets the paced block moves on cycle by cycle.
+                continue;
+            }
+            assert_eq!(bits(&paced.get(&p.3)), bits(&burst.get(&b.3)), "theta at tick {k}");
+            assert_eq!(bits(&paced.get(&p.4)), bits(&burst.get(&b.4)), "sim_theta_d at tick {k}");
+            assert_eq!(paced.get(&p.5), burst.get(&b.5), "drive states at tick {k}");
+            assert_eq!(paced.get(&p.6), burst.get(&b.6), "bad cycles at tick {k}");
+            assert_eq!(paced.get(&p.7), burst.get(&b.7), "fault at tick {k}");
+            faulted += usize::from(burst.get(&b.7));
+            compared += 1;
+        }
+    }
+    println!("{compared} ticks compared, {faulted} of them with the bus fault latched");
+    assert!(faulted > 100, "the scheduled loss did not latch the fault: {faulted}");
+    burst.finish().unwrap();
+    paced.finish().unwrap();
+}

@@ -37,7 +37,8 @@
 //! Timing. The simulated sensors already model their own sampling and transport (IMU: 200 Hz
 //! sample-and-hold and 2 ms for fusion + CAN + bus cycle; FTS and switches: 1 ms — see
 //! `gaitflow-blocks`' `sim::sensors`), so by default the gateway forwards every tick
-//! (`imu_period_ticks` = `foot_period_ticks` = 1) and the decoders receive the frames in the
+//! (`imu_period_ticks` = `foot_period_ticks` = 1, counted in the block's own steps, so a
+//! faster base rate of the graph — a 4 kHz EtherCAT group — does not change them) and the decoders receive the frames in the
 //! same tick: wire the gateway's `sent` output to the decoders' ordering input `after` so the
 //! schedule runs robot → gateway → decoders within the tick (without that wire their order
 //! within the tick is not specified by the graph and the decoders may read the frames one tick
@@ -80,9 +81,9 @@ pub struct SimCanGatewayParams {
     pub foot_id_offset: u32,
     pub right: String,
     pub left: String,
-    /// The IMU sample set is sent every this many base ticks (1: every tick).
+    /// The IMU sample set is sent every this many steps of the block (1: every step).
     pub imu_period_ticks: u64,
-    /// The foot boards' messages are sent every this many base ticks.
+    /// The foot boards' messages are sent every this many steps of the block.
     pub foot_period_ticks: u64,
     /// Fault injection: no IMU frame is sent from this time on, s.
     pub imu_silent_from_s: Option<f64>,
@@ -365,6 +366,8 @@ pub struct SimCanGateway {
     transport: Box<dyn CanTransport>,
     imu_period: u64,
     foot_period: u64,
+    /// The block's own period in base ticks (the send periods count the block's steps).
+    own_period: u64,
     imu_silent_from: Option<u64>,
     feet_silent_from: Option<u64>,
     frames: [CanFrame; 10],
@@ -421,6 +424,7 @@ impl BlockKind for SimCanGateway {
             transport,
             imu_period: p.imu_period_ticks,
             foot_period: p.foot_period_ticks,
+            own_period: b.period_s.map_or(1, |s| ((s * f64::from(hz)).round() as u64).max(1)),
             imu_silent_from,
             feet_silent_from,
             frames: [blank; 10],
@@ -450,7 +454,8 @@ impl Block for SimCanGateway {
         let mut counts = EncodeCounts::default();
         let mut n = 0;
         let live = |from: Option<u64>| from.is_none_or(|t| tick < t);
-        if tick.is_multiple_of(self.imu_period) && live(self.imu_silent_from) {
+        let step = tick / self.own_period;
+        if step.is_multiple_of(self.imu_period) && live(self.imu_silent_from) {
             let s = ImuSample {
                 inclination_rad: *cx.get(&self.incl),
                 angular_velocity_rad_per_s: *cx.get(&self.gyro),
@@ -461,7 +466,7 @@ impl Block for SimCanGateway {
             let out = self.frames.first_chunk_mut::<4>().ok_or_else(|| Fault::new("frame buffer"))?;
             n += self.imu.encode(&s, out, &mut counts);
         }
-        if tick.is_multiple_of(self.foot_period) && live(self.feet_silent_from) {
+        if step.is_multiple_of(self.foot_period) && live(self.feet_silent_from) {
             let (w, sw, st) = (*cx.get(&self.wrench), *cx.get(&self.switch), *cx.get(&self.foot_status));
             let out = self.frames[n..].first_chunk_mut::<6>().ok_or_else(|| Fault::new("frame buffer"))?;
             n += self.feet.encode(&w, sw, st, out, &mut counts);

@@ -92,7 +92,12 @@ impl Default for LinkParams {
 pub struct EthercatBusParams {
     pub link: LinkParams,
     pub drives: usize,
+    /// Bus cycles per step of the block: 4 runs four cycles back to back in a 1 kHz step
+    /// (burst timing), 1 runs one cycle per step of a 4 kHz block (paced timing).
     pub bus_cycles_per_tick: u32,
+    /// Bus cycles per control target (the interpolation period in cycles); 0: as many as
+    /// `bus_cycles_per_tick` (a new target every step).
+    pub cycles_per_target: u32,
     /// Encoder counts per motor revolution (one value for all, or one per drive).
     pub counts_per_rev: Vec<f64>,
     /// Gear ratios motor : joint (one value or one per drive).
@@ -116,6 +121,7 @@ impl Default for EthercatBusParams {
             link: LinkParams::default(),
             drives: 24,
             bus_cycles_per_tick: 4,
+            cycles_per_target: 0,
             counts_per_rev: vec![11520.0],
             gear_ratio: vec![100.0],
             direction: vec![1.0],
@@ -240,6 +246,10 @@ pub struct BusCore {
     conv: Conversion,
     n: usize,
     k: u32,
+    /// Bus cycles per control target.
+    cpt: u32,
+    /// Position of the next cycle within the interpolation period, 0..cpt.
+    phase: u32,
     max_step_counts: [f64; MAX_DRIVES],
     watchdog: u32,
     qs_after: u32,
@@ -248,7 +258,14 @@ pub struct BusCore {
     al_op: [bool; MAX_DRIVES],
     /// Commanded position, counts (continuous).
     cmd: [f64; MAX_DRIVES],
-    prev_target: [f64; MAX_DRIVES],
+    /// The interpolation segment: from the previous target to the current one, counts.
+    seg_from: [f64; MAX_DRIVES],
+    seg_to: [f64; MAX_DRIVES],
+    /// Velocity and torque offsets of the current target, held over its period.
+    vel: [i32; MAX_DRIVES],
+    tq: [i16; MAX_DRIVES],
+    /// The current target had a non-finite component.
+    nan_target: bool,
     have_target: bool,
     have_feedback: bool,
     bad_run: u32,
@@ -286,6 +303,13 @@ impl BusCore {
         if p.bus_cycles_per_tick == 0 {
             return Err("bus_cycles_per_tick must be at least 1 (4 for a 4 kHz bus under 1 kHz control)".into());
         }
+        let cpt = if p.cycles_per_target == 0 { p.bus_cycles_per_tick } else { p.cycles_per_target };
+        if cpt % p.bus_cycles_per_tick != 0 {
+            return Err(format!(
+                "cycles_per_target ({cpt}) must be a multiple of bus_cycles_per_tick ({}): a new target may only arrive at the start of a step",
+                p.bus_cycles_per_tick
+            ));
+        }
         if p.watchdog_cycles == 0 {
             return Err("watchdog_cycles must be at least 1".into());
         }
@@ -308,6 +332,8 @@ impl BusCore {
             conv,
             n: p.drives,
             k: p.bus_cycles_per_tick,
+            cpt,
+            phase: 0,
             max_step_counts,
             watchdog: p.watchdog_cycles,
             qs_after: p.quick_stop_after_cycles,
@@ -315,7 +341,11 @@ impl BusCore {
             inp: [DriveInputs::default(); MAX_DRIVES],
             al_op: [false; MAX_DRIVES],
             cmd: [0.0; MAX_DRIVES],
-            prev_target: [0.0; MAX_DRIVES],
+            seg_from: [0.0; MAX_DRIVES],
+            seg_to: [0.0; MAX_DRIVES],
+            vel: [0; MAX_DRIVES],
+            tq: [0; MAX_DRIVES],
+            nan_target: false,
             have_target: false,
             have_feedback: false,
             bad_run: 0,
@@ -359,6 +389,7 @@ impl BusCore {
         self.resetting = true;
         self.bad_run = 0;
         self.have_target = false;
+        self.phase = 0;
     }
 
     /// Opens a raw-socket bus if that has not happened yet.
@@ -398,7 +429,15 @@ impl BusCore {
         (&self.last_sim.0, &self.last_sim.1)
     }
 
-    /// One control tick: `bus_cycles_per_tick` bus cycles (module doc).
+    /// Bus cycles per control target (the interpolation period in cycles).
+    pub fn cycles_per_target(&self) -> u32 {
+        self.cpt
+    }
+
+    /// One step of the block: `bus_cycles_per_tick` bus cycles (module doc). The inputs are
+    /// taken as a new target when the step starts an interpolation period (every step if
+    /// `cycles_per_target` = `bus_cycles_per_tick`, every fourth step of a 4 kHz block
+    /// under 1 kHz targets) and held over the period.
     pub fn tick(&mut self, u: &TickInputs<'_>) -> TickResult {
         let mut r = TickResult { all_good: true, ..TickResult::default() };
         let n = self.n;
@@ -409,26 +448,27 @@ impl BusCore {
             self.bad_run = 0;
             self.counters.resets += 1;
         }
-        let mut target = [0.0; MAX_DRIVES];
-        for (i, tg) in target.iter_mut().enumerate().take(n) {
-            let t = u.theta_d[i];
-            *tg = if t.is_finite() {
-                self.conv.counts(i, t)
-            } else {
-                r.nan_target = true;
-                if self.have_target { self.prev_target[i] } else { self.cmd[i] }
-            };
-        }
-        if !self.have_target {
-            self.prev_target = target;
+        if self.phase == 0 {
+            self.nan_target = false;
+            let mut target = [0.0; MAX_DRIVES];
+            for (i, tg) in target.iter_mut().enumerate().take(n) {
+                let t = u.theta_d[i];
+                *tg = if t.is_finite() {
+                    self.conv.counts(i, t)
+                } else {
+                    self.nan_target = true;
+                    if self.have_target { self.seg_to[i] } else { self.cmd[i] }
+                };
+            }
+            self.seg_from = if self.have_target { self.seg_to } else { target };
+            self.seg_to = target;
             self.have_target = true;
+            for i in 0..n {
+                self.vel[i] = sat_i32(self.conv.counts_per_s(i, u.theta_dot_ff[i]));
+                self.tq[i] = sat_i16(self.conv.per_mille(i, u.torque_ff[i]));
+            }
         }
-        let mut vel = [0i32; MAX_DRIVES];
-        let mut tq = [0i16; MAX_DRIVES];
-        for i in 0..n {
-            vel[i] = sat_i32(self.conv.counts_per_s(i, u.theta_dot_ff[i]));
-            tq[i] = sat_i16(self.conv.per_mille(i, u.torque_ff[i]));
-        }
+        r.nan_target = self.nan_target;
         if let (Some(seg), Some(th)) = (&self.segment, u.sim_theta) {
             let mut s = seg.lock();
             for i in 0..n {
@@ -438,12 +478,14 @@ impl BusCore {
                 }
             }
         }
+        let first_phase = self.phase;
+        self.phase = (self.phase + self.k) % self.cpt;
         if self.master.is_none() {
             r.all_good = false;
             return r;
         }
         for j in 1..=self.k {
-            let a = f64::from(j) / f64::from(self.k);
+            let a = f64::from(first_phase + j) / f64::from(self.cpt);
             for i in 0..n {
                 let st = DriveState::from_statusword(self.inp[i].statusword);
                 let enabled = st == DriveState::OperationEnabled && self.have_feedback;
@@ -461,11 +503,11 @@ impl BusCore {
                     let reset = self.resetting;
                     self.out[i].controlword = next_controlword(st, true, false, reset, self.out[i].controlword);
                     if enabled {
-                        let goal = self.prev_target[i] + (target[i] - self.prev_target[i]) * a;
+                        let goal = self.seg_from[i] + (self.seg_to[i] - self.seg_from[i]) * a;
                         let m = self.max_step_counts[i];
                         self.cmd[i] += (goal - self.cmd[i]).clamp(-m, m);
-                        self.out[i].velocity_offset = vel[i];
-                        self.out[i].torque_offset = tq[i];
+                        self.out[i].velocity_offset = self.vel[i];
+                        self.out[i].torque_offset = self.tq[i];
                     } else {
                         // Not enabled: track the actual position so enabling starts there.
                         self.cmd[i] = f64::from(self.inp[i].position_actual);
@@ -540,7 +582,6 @@ impl BusCore {
                 }
             }
         }
-        self.prev_target = target;
         for i in 0..n {
             self.last_sim.0[i] = self.conv.theta(i, f64::from(self.out[i].target_position));
             self.last_sim.1[i] = self.conv.rad_per_s(i, f64::from(self.out[i].velocity_offset));
