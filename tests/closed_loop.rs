@@ -158,7 +158,8 @@ fn the_hil_graph_is_byte_identical_lockstep_and_threaded() {
     sets.push("record=All");
     let (lockstep, threaded) = lockstep_and_threaded("hil_virtual.ron", &sets, 2.0);
     let rec = Recording::from_mcap(&lockstep).unwrap();
-    assert!(rec.series("/drives/theta").is_some_and(|s| s.len() == 2000), "the drives are not recorded every tick");
+    // The bus block runs in its own 4 kHz group: one recorded sample per bus cycle.
+    assert!(rec.series("/drives/theta").is_some_and(|s| s.len() == 8000), "the drives are not recorded every bus cycle");
     assert!(lockstep == threaded, "the threaded HIL run differs from the lockstep run: {}", first_difference(&lockstep, &threaded));
 }
 

@@ -106,7 +106,10 @@ fn parameter_errors_say_what_is_wrong() {
     for (p, want) in [
         ("(drives: 4, gear_ratio: [1, 2], link: Virtual((drives: 4)))", "gear_ratio: expected 1 value or one per drive (4), found 2"),
         ("(drives: 4, link: Virtual((drives: 3)))", "the virtual segment has 3 drives but the bus expects 4"),
-        ("(drives: 4, distributed_clocks: true, link: Virtual((drives: 4)))", "distributed_clocks"),
+        (
+            "(drives: 4, distributed_clocks: true, sync0_shift_us: 300, link: Virtual((drives: 4)))",
+            "sync0_shift_us must be >= 0 and below the bus cycle (250 µs)",
+        ),
         ("(drives: 4, link: RawSocket(interface: \"\"))", "needs an interface name"),
         ("(drives: 4, direction: [2], link: Virtual((drives: 4)))", "direction of drive 0 must be 1 or -1"),
         ("(drives: 4, bus_cycles: 4)", "bus_cycles"),

@@ -62,7 +62,7 @@
 //! `true` is refused).
 
 use super::cia402::{DriveState, next_controlword};
-use super::master::{BusMaster, BusOptions, CycleOutcome, DriveInputs, DriveOutputs, Link, MAX_DRIVES};
+use super::master::{BusMaster, BusOptions, CycleOutcome, DcOptions, DriveInputs, DriveOutputs, Link, MAX_DRIVES};
 use super::segment::{SegmentParams, SharedSegment, VirtualSegment};
 use gaitflow_framework::prelude::*;
 use nalgebra::SVector;
@@ -112,7 +112,14 @@ pub struct EthercatBusParams {
     pub watchdog_cycles: u32,
     pub quick_stop_after_cycles: u32,
     pub pdu_timeout_us: u64,
+    /// Distributed clocks: every drive on SYNC0 with the bus cycle as period (module doc).
     pub distributed_clocks: bool,
+    /// SYNC0 shift, µs (0 ≤ shift < bus cycle).
+    pub sync0_shift_us: f64,
+    /// Delay of the first SYNC0 pulse after configuration, µs.
+    pub dc_start_delay_us: f64,
+    /// Rounds of static drift compensation during discovery.
+    pub dc_static_sync_iterations: u32,
 }
 
 impl Default for EthercatBusParams {
@@ -132,6 +139,9 @@ impl Default for EthercatBusParams {
             quick_stop_after_cycles: 4,
             pdu_timeout_us: 1000,
             distributed_clocks: false,
+            sync0_shift_us: 0.0,
+            dc_start_delay_us: 100_000.0,
+            dc_static_sync_iterations: 1000,
         }
     }
 }
@@ -246,6 +256,8 @@ pub struct BusCore {
     conv: Conversion,
     n: usize,
     k: u32,
+    /// The bus cycle, s.
+    pub cycle_s: f64,
     /// Bus cycles per control target.
     cpt: u32,
     /// Position of the next cycle within the interpolation period, 0..cpt.
@@ -313,9 +325,6 @@ impl BusCore {
         if p.watchdog_cycles == 0 {
             return Err("watchdog_cycles must be at least 1".into());
         }
-        if p.distributed_clocks {
-            return Err("distributed_clocks: true is not implemented yet (the drives run SM-synchronous); set it to false".into());
-        }
         if !(p.max_motor_speed_rad_s.is_finite() && p.max_motor_speed_rad_s > 0.0) {
             return Err(format!("max_motor_speed_rad_s must be > 0, found {}", p.max_motor_speed_rad_s));
         }
@@ -325,13 +334,32 @@ impl BusCore {
         for (i, m) in max_step_counts.iter_mut().enumerate().take(p.drives) {
             *m = conv.counts_per_s(i, p.max_motor_speed_rad_s).abs() * cycle_s;
         }
-        let opts = BusOptions { drives: p.drives, cycle_s, pdu_timeout: Duration::from_micros(p.pdu_timeout_us), ..BusOptions::default() };
+        let dc = if p.distributed_clocks {
+            let cycle_us = cycle_s * 1e6;
+            if !(p.sync0_shift_us.is_finite() && p.sync0_shift_us >= 0.0 && p.sync0_shift_us < cycle_us) {
+                return Err(format!("sync0_shift_us must be >= 0 and below the bus cycle ({cycle_us} µs), found {}", p.sync0_shift_us));
+            }
+            if !(p.dc_start_delay_us.is_finite() && p.dc_start_delay_us >= 0.0 && p.dc_start_delay_us < 4.0e6) {
+                return Err(format!("dc_start_delay_us must be in 0..4e6 (SYNC0 times are 32-bit ns), found {}", p.dc_start_delay_us));
+            }
+            Some(DcOptions {
+                sync0_period: Duration::from_nanos((cycle_s * 1e9).round() as u64),
+                sync0_shift: Duration::from_nanos((p.sync0_shift_us * 1e3).round() as u64),
+                start_delay: Duration::from_nanos((p.dc_start_delay_us * 1e3).round() as u64),
+                static_sync_iterations: p.dc_static_sync_iterations,
+            })
+        } else {
+            None
+        };
+        let opts =
+            BusOptions { drives: p.drives, cycle_s, pdu_timeout: Duration::from_micros(p.pdu_timeout_us), dc, ..BusOptions::default() };
         let mut core = BusCore {
             master: None,
             pending_link: None,
             conv,
             n: p.drives,
             k: p.bus_cycles_per_tick,
+            cycle_s,
             cpt,
             phase: 0,
             max_step_counts,
@@ -363,6 +391,8 @@ impl BusCore {
                 }
                 let mut sp = sp.clone();
                 sp.cycle_s = cycle_s;
+                // The virtual drives support distributed clocks when the bus uses them.
+                sp.distributed_clocks |= p.distributed_clocks;
                 let seg = VirtualSegment::new(&sp).shared();
                 core.master = Some(BusMaster::open(Link::Virtual(seg.clone()), &opts).map_err(|e| e.to_string())?);
                 core.segment = Some(seg);
@@ -734,6 +764,11 @@ impl Block for EthercatBus {
             "{}: {} bus cycles, {} lost, {} bad working counter, {} errors, longest bad run {}, {} faults latched, {} resets",
             self.link, c.cycles, c.lost, c.bad_wkc, c.errors, c.longest_bad_run, c.faults, c.resets
         );
+        if let Some(m) = &self.core.master
+            && m.has_dc()
+        {
+            s.push_str(&format!(", distributed clocks: SYNC0 every {} µs", self.core.cycle_s * 1e6));
+        }
         if let Some(w) = self.core.latched() {
             s.push_str(&format!(" (fault latched at the end, reason {w})"));
         }

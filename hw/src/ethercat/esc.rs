@@ -12,9 +12,22 @@
 //!
 //! Memory map (the usual one of ET1100-class ESCs): registers below 0x1000, mailbox out
 //! (SM0, MainDevice → device) at 0x1000, mailbox in (SM1) at 0x1080, both 128 bytes; outputs
-//! (SM2) at 0x1100 and inputs (SM3) at 0x1180. Distributed clocks are not emulated: the
-//! device reports no DC support and does not count accesses to the DC registers (0x0900..),
-//! so ethercrab skips DC configuration.
+//! (SM2) at 0x1100 and inputs (SM3) at 0x1180.
+//!
+//! Distributed clocks ([`Esc::enable_dc`]): off by default — the device reports no DC support
+//! and does not count accesses to the DC registers (0x0900..), so ethercrab skips DC
+//! configuration. On, the feature register 0x0008 claims 64-bit DC with enhanced sync
+//! activation, and the DC registers answer what ethercrab's configuration sequence reads and
+//! writes: a write to 0x0900 latches the receive times of ports 0 and 1 (0x0900/0x0904,
+//! local clock, low 32 bits) and of the processing unit (0x0918, 64 bits) for the frame's
+//! pass through this device; 0x0910 reads the local clock plus the system time offset
+//! (0x0920); writes to 0x0910 (the reference clock's time distributed by FRMW) are counted,
+//! not stored (no drift is emulated); the offset, the transmission delay (0x0928), the SYNC0
+//! activation (0x0981), start time (0x0990) and cycle times (0x09A0/0x09A4) are stored as
+//! written. The local clock is the segment's clock ([`Esc::set_clock`]) plus a per-device
+//! offset. SYNC0 is emulated as far as a pulse count ([`DcSnapshot::sync0_pulses`]): pulses
+//! of the configured cycle since the start time in system time; the application still runs
+//! once per process-data frame.
 
 /// Size of the emulated ESC address space (registers + 4 KiB process RAM).
 pub const MEM_SIZE: usize = 0x2000;
@@ -35,6 +48,50 @@ const REG_SII_DATA: usize = 0x0508;
 const REG_FMMU: usize = 0x0600;
 const REG_SM: usize = 0x0800;
 const DC_REGS: std::ops::Range<usize> = 0x0900..0x0A00;
+const REG_DC_PORT_TIMES: usize = 0x0900;
+const REG_DC_SYSTEM_TIME: usize = 0x0910;
+const REG_DC_RECEIVE_TIME: usize = 0x0918;
+const REG_DC_OFFSET: usize = 0x0920;
+const REG_DC_DELAY: usize = 0x0928;
+const REG_DC_ACTIVATION: usize = 0x0981;
+const REG_DC_START_TIME: usize = 0x0990;
+const REG_DC_SYNC0_CYCLE: usize = 0x09A0;
+const REG_DC_SYNC1_CYCLE: usize = 0x09A4;
+
+/// Where a frame passes one device: the device's position in the line and the line's length
+/// (for the emulated receive times: 100 ns per hop).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct DcLine {
+    pub position: usize,
+    pub devices: usize,
+    /// This device's local clock minus the segment's clock, ns.
+    pub clock_offset_ns: u64,
+}
+
+/// What the MainDevice configured in one device's DC registers.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct DcSnapshot {
+    /// 0x0920: system time minus local time, ns.
+    pub system_time_offset_ns: i64,
+    /// 0x0928: transmission delay from the reference clock, ns.
+    pub transmission_delay_ns: u32,
+    /// 0x0981: bit 0 cyclic operation, bit 1 SYNC0, bit 2 SYNC1.
+    pub activation: u8,
+    /// 0x0990: first SYNC0 pulse, system time, ns.
+    pub start_time_ns: u64,
+    /// 0x09A0 / 0x09A4: SYNC0 / SYNC1 cycle, ns.
+    pub sync0_cycle_ns: u32,
+    pub sync1_cycle_ns: u32,
+    /// Writes to 0x0900 (receive-time latches).
+    pub latches: u64,
+    /// Reads of the system time 0x0910, and writes to it (FRMW time distribution).
+    pub system_time_reads: u64,
+    pub system_time_writes: u64,
+    /// The system time now, ns.
+    pub system_time_ns: u64,
+    /// SYNC0 pulses generated up to now (0 unless cyclic operation and SYNC0 are active).
+    pub sync0_pulses: u64,
+}
 
 /// AL states (AL control / AL status low nibble).
 pub mod al {
@@ -170,6 +227,13 @@ pub struct Esc {
     pd_read: bool,
     app: Box<dyn EscApplication>,
     pub stats: EscStats,
+    /// DC emulation (module doc); `None`: no DC support.
+    dc: Option<DcLine>,
+    /// The segment's clock, ns.
+    clock_ns: u64,
+    dc_latches: u64,
+    dc_reads: u64,
+    dc_writes: u64,
 }
 
 fn rd16(m: &[u8], a: usize) -> u16 {
@@ -190,6 +254,11 @@ impl Esc {
             pd_read: false,
             app,
             stats: EscStats::default(),
+            dc: None,
+            clock_ns: 0,
+            dc_latches: 0,
+            dc_reads: 0,
+            dc_writes: 0,
         };
         e.refresh();
         e
@@ -199,6 +268,53 @@ impl Esc {
     pub fn set_last(&mut self, last: bool) {
         self.last = last;
         self.refresh();
+    }
+
+    /// Turns on the DC emulation (module doc).
+    pub fn enable_dc(&mut self, line: DcLine) {
+        self.dc = Some(line);
+        self.refresh();
+    }
+
+    /// Sets the segment's clock (ns) for the frame about to pass.
+    pub fn set_clock(&mut self, ns: u64) {
+        self.clock_ns = ns;
+    }
+
+    fn local_ns(&self, hops: usize) -> u64 {
+        let off = self.dc.map_or(0, |d| d.clock_offset_ns);
+        self.clock_ns.wrapping_add(off).wrapping_add(100 * hops as u64)
+    }
+
+    fn system_ns(&self) -> u64 {
+        let off = i64::from_le_bytes(self.mem[REG_DC_OFFSET..REG_DC_OFFSET + 8].try_into().unwrap_or([0; 8]));
+        self.local_ns(self.dc.map_or(0, |d| d.position)).wrapping_add_signed(off)
+    }
+
+    /// The DC registers as configured (None without DC support).
+    pub fn dc(&self) -> Option<DcSnapshot> {
+        self.dc?;
+        let m = &self.mem[..];
+        let u32_at = |a: usize| u32::from_le_bytes([m[a], m[a + 1], m[a + 2], m[a + 3]]);
+        let u64_at = |a: usize| u64::from_le_bytes(m[a..a + 8].try_into().unwrap_or([0; 8]));
+        let activation = m[REG_DC_ACTIVATION];
+        let start = u64_at(REG_DC_START_TIME);
+        let cycle = u32_at(REG_DC_SYNC0_CYCLE);
+        let now = self.system_ns();
+        let sync0_pulses = if activation & 0x03 == 0x03 && cycle > 0 && now >= start { (now - start) / u64::from(cycle) + 1 } else { 0 };
+        Some(DcSnapshot {
+            system_time_offset_ns: u64_at(REG_DC_OFFSET) as i64,
+            transmission_delay_ns: u32_at(REG_DC_DELAY),
+            activation,
+            start_time_ns: start,
+            sync0_cycle_ns: cycle,
+            sync1_cycle_ns: u32_at(REG_DC_SYNC1_CYCLE),
+            latches: self.dc_latches,
+            system_time_reads: self.dc_reads,
+            system_time_writes: self.dc_writes,
+            system_time_ns: now,
+            sync0_pulses,
+        })
     }
 
     pub fn al_state(&self) -> u8 {
@@ -226,7 +342,9 @@ impl Esc {
         m[0x0005] = 8; // SMs
         m[0x0006] = 8; // RAM KiB
         m[0x0007] = 0x0F; // ports 0, 1 MII
-        m[0x0008..0x000A].copy_from_slice(&0x0001u16.to_le_bytes()); // FMMU bit ops, no DC
+        // FMMU bit ops; with DC: DC supported, 64-bit system time, enhanced DC sync activation.
+        let features: u16 = if self.dc.is_some() { 0x0001 | 0x0004 | 0x0008 | 0x0100 } else { 0x0001 };
+        m[0x0008..0x000A].copy_from_slice(&features.to_le_bytes());
         let dl: u16 = if self.last { 0x0001 | 0x0010 | 0x0200 } else { 0x0001 | 0x0010 | 0x0020 | 0x0200 | 0x0800 };
         m[REG_DL_STATUS..REG_DL_STATUS + 2].copy_from_slice(&dl.to_le_bytes());
         let st = u16::from(self.al_state) | if self.al_error { 0x10 } else { 0 };
@@ -251,7 +369,14 @@ impl Esc {
     pub fn read(&mut self, ado: u16, data: &mut [u8], or: bool) -> bool {
         let a = usize::from(ado);
         if DC_REGS.contains(&a) {
-            return false;
+            if self.dc.is_none() {
+                return false;
+            }
+            if a < REG_DC_SYSTEM_TIME + 8 && a + data.len() > REG_DC_SYSTEM_TIME {
+                self.dc_reads += 1;
+                let now = self.system_ns();
+                self.mem[REG_DC_SYSTEM_TIME..REG_DC_SYSTEM_TIME + 8].copy_from_slice(&now.to_le_bytes());
+            }
         }
         for (i, d) in data.iter_mut().enumerate() {
             let v = self.mem.get(a + i).copied().unwrap_or(0);
@@ -271,7 +396,24 @@ impl Esc {
     pub fn write(&mut self, ado: u16, data: &[u8]) -> bool {
         let a = usize::from(ado);
         if DC_REGS.contains(&a) {
-            return false;
+            let Some(line) = self.dc else { return false };
+            if a == REG_DC_PORT_TIMES {
+                // Latch: port 0 receives the frame on its way out, port 1 (open unless last)
+                // on its way back from the end of the line.
+                self.dc_latches += 1;
+                let fwd = self.local_ns(line.position);
+                let back = if self.last { 0 } else { self.local_ns(2 * (line.devices - 1) - line.position) };
+                let m = &mut self.mem[..];
+                m[REG_DC_PORT_TIMES..REG_DC_PORT_TIMES + 16].fill(0);
+                m[REG_DC_PORT_TIMES..REG_DC_PORT_TIMES + 4].copy_from_slice(&(fwd as u32).to_le_bytes());
+                m[REG_DC_PORT_TIMES + 4..REG_DC_PORT_TIMES + 8].copy_from_slice(&(back as u32).to_le_bytes());
+                m[REG_DC_RECEIVE_TIME..REG_DC_RECEIVE_TIME + 8].copy_from_slice(&fwd.to_le_bytes());
+                return true;
+            }
+            if a == REG_DC_SYSTEM_TIME {
+                self.dc_writes += 1;
+                return true;
+            }
         }
         let n = data.len().min(MEM_SIZE.saturating_sub(a));
         self.mem[a..a + n].copy_from_slice(&data[..n]);

@@ -21,6 +21,16 @@
 //! (ethercrab's `tx_rx_task` on its own thread; needs CAP_NET_RAW) and waits for replies
 //! with ethercrab's PDU timeout.
 //!
+//! Distributed clocks ([`BusOptions::dc`]): ethercrab measures the propagation delays and
+//! writes every DC-capable SubDevice's system time offset and delay during discovery, runs
+//! `static_sync_iterations` rounds of static drift compensation (FRMW of the reference
+//! clock's system time), and — after the CoE configuration, with the process-data image
+//! mapped (PRE-OP with PDI) — [`SubDeviceGroup::configure_dc_sync`] sets every drive to
+//! SYNC0 with the bus cycle as SYNC0 period (registers 0x0981, 0x0990, 0x09A0, 0x0981).
+//! Each cycle then also distributes the reference clock's time (ethercrab's `tx_rx_dc`: an
+//! FRMW of 0x0910 in the process-data frame); [`BusMaster::dc_system_time_ns`] is the
+//! reference clock's system time of the last good cycle.
+//!
 //! ethercrab's MainDevice borrows its frame storage for its whole life, so each BusMaster
 //! allocates the storage and the MainDevice once and never frees them (about 20 KiB per
 //! opened bus; a bus is opened once per block build).
@@ -28,9 +38,9 @@
 use super::cia402::{MODE_CSP, obj};
 use super::segment::SharedSegment;
 use ethercrab::std::ethercat_now;
-use ethercrab::subdevice_group::Op;
+use ethercrab::subdevice_group::{DcConfiguration, HasDc, Op};
 use ethercrab::{
-    DefaultLock, MainDevice, MainDeviceConfig, PduRx, PduStorage, PduTx, RetryBehaviour, SubDeviceGroup, SubDeviceState, Timeouts,
+    DcSync, DefaultLock, MainDevice, MainDeviceConfig, PduRx, PduStorage, PduTx, RetryBehaviour, SubDeviceGroup, SubDeviceState, Timeouts,
 };
 use std::future::Future;
 use std::pin::pin;
@@ -51,6 +61,13 @@ pub const IN_BYTES: usize = 13;
 
 type Storage = PduStorage<FRAMES, FRAME_DATA>;
 type OpGroup = SubDeviceGroup<GROUP_CAP, MAX_PDI, DefaultLock, Op>;
+type OpGroupDc = SubDeviceGroup<GROUP_CAP, MAX_PDI, DefaultLock, Op, HasDc>;
+
+/// The group in OP, with or without a DC configuration.
+enum Group {
+    Plain(OpGroup),
+    Dc(OpGroupDc),
+}
 
 /// What the bus block writes to one drive each bus cycle.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -122,11 +139,32 @@ pub struct BusOptions {
     pub pdu_timeout: Duration,
     /// Time allowed for discovery and the state transitions.
     pub init_timeout: Duration,
+    /// Distributed clocks: SYNC0 on every drive (module doc); `None`: SM-synchronous.
+    pub dc: Option<DcOptions>,
+}
+
+/// Distributed-clock configuration of [`BusOptions::dc`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DcOptions {
+    /// SYNC0 period (the bus cycle).
+    pub sync0_period: Duration,
+    /// SYNC0 shift: how long after the pulse the MainDevice's next frame is due.
+    pub sync0_shift: Duration,
+    /// Delay of the first SYNC0 pulse after configuration.
+    pub start_delay: Duration,
+    /// Rounds of static drift compensation during discovery.
+    pub static_sync_iterations: u32,
 }
 
 impl Default for BusOptions {
     fn default() -> Self {
-        BusOptions { drives: 24, cycle_s: 0.00025, pdu_timeout: Duration::from_micros(1000), init_timeout: Duration::from_secs(10) }
+        BusOptions {
+            drives: 24,
+            cycle_s: 0.00025,
+            pdu_timeout: Duration::from_micros(1000),
+            init_timeout: Duration::from_secs(10),
+            dc: None,
+        }
     }
 }
 
@@ -201,8 +239,9 @@ enum Driver {
 /// The MainDevice and its group of drives in OP (module doc).
 pub struct BusMaster {
     md: &'static MainDevice<'static>,
-    group: OpGroup,
+    group: Group,
     driver: Driver,
+    dc_time: Option<u64>,
     n: usize,
     pub last_error: Option<String>,
     pub names: Vec<String>,
@@ -272,7 +311,10 @@ impl BusMaster {
             mailbox_response: Duration::from_millis(1000),
             ..Timeouts::default()
         };
-        let config = MainDeviceConfig { dc_static_sync_iterations: 0, retry_behaviour: RetryBehaviour::None };
+        let config = MainDeviceConfig {
+            dc_static_sync_iterations: o.dc.map_or(0, |d| d.static_sync_iterations),
+            retry_behaviour: RetryBehaviour::None,
+        };
         let md: &'static MainDevice<'static> = Box::leak(Box::new(MainDevice::new(pdu_loop, timeouts, config)));
         let mut driver = match link {
             Link::Virtual(seg) => {
@@ -298,6 +340,7 @@ impl BusMaster {
         if group.len() != o.drives {
             return Err(BusError::Count { expected: o.drives, found: group.len() });
         }
+        let mut group = group;
         let mut names = Vec::with_capacity(group.len());
         let period_us = (o.cycle_s * 1e6).round().clamp(1.0, 255.0) as u8;
         for i in 0..group.len() {
@@ -326,23 +369,36 @@ impl BusMaster {
             };
             driver.run(fut, true, deadline).ok_or_else(|| tmo(&stage))?.map_err(crab(&stage))?;
         }
-        let group =
-            driver.run(group.into_op(md), true, deadline).ok_or_else(|| tmo("transition to OP"))?.map_err(crab("transition to OP"))?;
-        for (i, sd) in group.iter(md).enumerate() {
-            let io = sd.io_raw();
-            if io.outputs().len() != OUT_BYTES || io.inputs().len() != IN_BYTES {
-                return Err(BusError::Device {
-                    index: i,
-                    name: names.get(i).cloned().unwrap_or_default(),
-                    what: format!(
-                        "expected {OUT_BYTES} output and {IN_BYTES} input bytes of the CSP mapping, found {} and {}",
-                        io.outputs().len(),
-                        io.inputs().len()
-                    ),
-                });
+        let group = match o.dc {
+            None => Group::Plain(
+                driver.run(group.into_op(md), true, deadline).ok_or_else(|| tmo("transition to OP"))?.map_err(crab("transition to OP"))?,
+            ),
+            Some(dc) => {
+                for mut sd in group.iter_mut(md) {
+                    sd.set_dc_sync(DcSync::Sync0);
+                }
+                let pdi = driver
+                    .run(group.into_pre_op_pdi(md), true, deadline)
+                    .ok_or_else(|| tmo("process-data mapping"))?
+                    .map_err(crab("process-data mapping"))?;
+                let conf = DcConfiguration { start_delay: dc.start_delay, sync0_period: dc.sync0_period, sync0_shift: dc.sync0_shift };
+                let pdi = driver
+                    .run(pdi.configure_dc_sync(md, conf), true, deadline)
+                    .ok_or_else(|| tmo("SYNC0 configuration"))?
+                    .map_err(crab("SYNC0 configuration"))?;
+                Group::Dc(
+                    driver
+                        .run(pdi.into_op(md), true, deadline)
+                        .ok_or_else(|| tmo("transition to OP"))?
+                        .map_err(crab("transition to OP"))?,
+                )
             }
+        };
+        match &group {
+            Group::Plain(g) => check_sizes(g, md, &names)?,
+            Group::Dc(g) => check_sizes(g, md, &names)?,
         }
-        Ok(BusMaster { md, group, driver, n: o.drives, last_error: None, names })
+        Ok(BusMaster { md, group, driver, dc_time: None, n: o.drives, last_error: None, names })
     }
 
     pub fn len(&self) -> usize {
@@ -353,6 +409,16 @@ impl BusMaster {
         self.n == 0
     }
 
+    /// Whether the drives run on SYNC0 (distributed clocks configured).
+    pub fn has_dc(&self) -> bool {
+        matches!(self.group, Group::Dc(_))
+    }
+
+    /// The DC reference clock's system time of the last cycle that read it, ns.
+    pub fn dc_system_time_ns(&self) -> Option<u64> {
+        self.dc_time
+    }
+
     /// Working counter of a good cycle.
     pub fn expected_wkc(&self) -> u16 {
         3 * self.n as u16
@@ -361,20 +427,19 @@ impl BusMaster {
     /// One bus cycle: writes `outputs`, exchanges the process data, and on success reads
     /// `inputs` and the AL state of every SubDevice (`al_op[i]`: SubDevice i reported OP).
     pub fn cycle(&mut self, outputs: &[DriveOutputs], inputs: &mut [DriveInputs], al_op: &mut [bool]) -> CycleOutcome {
-        for (i, sd) in self.group.iter(self.md).enumerate() {
-            let Some(o) = outputs.get(i) else { break };
-            let mut io = sd.io_raw_mut();
-            let b = io.outputs();
-            if b.len() >= OUT_BYTES {
-                b[0..4].copy_from_slice(&o.target_position.to_le_bytes());
-                b[4..8].copy_from_slice(&o.velocity_offset.to_le_bytes());
-                b[8..10].copy_from_slice(&o.torque_offset.to_le_bytes());
-                b[10..12].copy_from_slice(&o.controlword.to_le_bytes());
-            }
+        match &self.group {
+            Group::Plain(g) => write_outputs(g, self.md, outputs),
+            Group::Dc(g) => write_outputs(g, self.md, outputs),
         }
         let deadline = Instant::now() + Duration::from_secs(2);
-        let r = self.driver.run(self.group.tx_rx(self.md), false, deadline);
-        let resp = match r {
+        let (md, driver) = (self.md, &mut self.driver);
+        let r = match &self.group {
+            Group::Plain(g) => driver.run(g.tx_rx(md), false, deadline).map(|r| r.map(|x| (x.working_counter, x.subdevice_states, None))),
+            Group::Dc(g) => driver
+                .run(g.tx_rx_dc(md), false, deadline)
+                .map(|r| r.map(|x| (x.working_counter, x.subdevice_states, Some(x.extra.dc_system_time)))),
+        };
+        let (wkc, states, dc_time) = match r {
             None => return CycleOutcome::Lost,
             Some(Err(ethercrab::error::Error::Timeout(_))) => return CycleOutcome::Lost,
             Some(Err(e)) => {
@@ -384,28 +449,72 @@ impl BusMaster {
             Some(Ok(resp)) => resp,
         };
         let expected = self.expected_wkc();
-        if resp.working_counter != expected {
-            return CycleOutcome::BadWkc { got: resp.working_counter, expected };
+        if wkc != expected {
+            return CycleOutcome::BadWkc { got: wkc, expected };
         }
-        for (i, st) in resp.subdevice_states.iter().enumerate() {
+        if dc_time.is_some() {
+            self.dc_time = dc_time;
+        }
+        for (i, st) in states.iter().enumerate() {
             if let Some(a) = al_op.get_mut(i) {
                 *a = *st == SubDeviceState::Op;
             }
         }
-        for (i, sd) in self.group.iter(self.md).enumerate() {
-            let Some(d) = inputs.get_mut(i) else { break };
-            let io = sd.io_raw();
-            let b = io.inputs();
-            if b.len() >= IN_BYTES {
-                *d = DriveInputs {
-                    position_actual: i32::from_le_bytes([b[0], b[1], b[2], b[3]]),
-                    velocity_actual: i32::from_le_bytes([b[4], b[5], b[6], b[7]]),
-                    statusword: u16::from_le_bytes([b[8], b[9]]),
-                    mode_display: b[10] as i8,
-                    current_actual: i16::from_le_bytes([b[11], b[12]]),
-                };
-            }
+        match &self.group {
+            Group::Plain(g) => read_inputs(g, self.md, inputs),
+            Group::Dc(g) => read_inputs(g, self.md, inputs),
         }
         CycleOutcome::Ok
+    }
+}
+
+type AnyGroup<DC> = SubDeviceGroup<GROUP_CAP, MAX_PDI, DefaultLock, Op, DC>;
+
+fn check_sizes<DC>(group: &AnyGroup<DC>, md: &MainDevice<'_>, names: &[String]) -> Result<(), BusError> {
+    for (i, sd) in group.iter(md).enumerate() {
+        let io = sd.io_raw();
+        if io.outputs().len() != OUT_BYTES || io.inputs().len() != IN_BYTES {
+            return Err(BusError::Device {
+                index: i,
+                name: names.get(i).cloned().unwrap_or_default(),
+                what: format!(
+                    "expected {OUT_BYTES} output and {IN_BYTES} input bytes of the CSP mapping, found {} and {}",
+                    io.outputs().len(),
+                    io.inputs().len()
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
+fn write_outputs<DC>(group: &AnyGroup<DC>, md: &MainDevice<'_>, outputs: &[DriveOutputs]) {
+    for (i, sd) in group.iter(md).enumerate() {
+        let Some(o) = outputs.get(i) else { break };
+        let mut io = sd.io_raw_mut();
+        let b = io.outputs();
+        if b.len() >= OUT_BYTES {
+            b[0..4].copy_from_slice(&o.target_position.to_le_bytes());
+            b[4..8].copy_from_slice(&o.velocity_offset.to_le_bytes());
+            b[8..10].copy_from_slice(&o.torque_offset.to_le_bytes());
+            b[10..12].copy_from_slice(&o.controlword.to_le_bytes());
+        }
+    }
+}
+
+fn read_inputs<DC>(group: &AnyGroup<DC>, md: &MainDevice<'_>, inputs: &mut [DriveInputs]) {
+    for (i, sd) in group.iter(md).enumerate() {
+        let Some(d) = inputs.get_mut(i) else { break };
+        let io = sd.io_raw();
+        let b = io.inputs();
+        if b.len() >= IN_BYTES {
+            *d = DriveInputs {
+                position_actual: i32::from_le_bytes([b[0], b[1], b[2], b[3]]),
+                velocity_actual: i32::from_le_bytes([b[4], b[5], b[6], b[7]]),
+                statusword: u16::from_le_bytes([b[8], b[9]]),
+                mode_display: b[10] as i8,
+                current_actual: i16::from_le_bytes([b[11], b[12]]),
+            };
+        }
     }
 }

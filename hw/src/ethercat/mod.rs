@@ -26,6 +26,6 @@ pub mod segment;
 pub use bus_block::{BusCore, EthercatBus, EthercatBusParams, LinkParams, TickInputs};
 pub use cia402::{DriveState, next_controlword};
 pub use drive::{DriveParams, DriveSnapshot, SimDrive};
-pub use esc::{Esc, EscApplication, Identity};
-pub use master::{BusError, BusMaster, BusOptions, CycleOutcome, DriveInputs, DriveOutputs, Link, MAX_DRIVES};
+pub use esc::{DcLine, DcSnapshot, Esc, EscApplication, Identity};
+pub use master::{BusError, BusMaster, BusOptions, CycleOutcome, DcOptions, DriveInputs, DriveOutputs, Link, MAX_DRIVES};
 pub use segment::{CycleWindow, DriveFault, FaultPlan, SegmentParams, SharedSegment, VirtualSegment};

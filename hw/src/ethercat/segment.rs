@@ -16,7 +16,7 @@
 //! that carried logical (process-data) datagrams, including dropped ones.
 
 use super::drive::{DriveParams, DriveSnapshot, SimDrive};
-use super::esc::{Esc, EscStats, Identity, sii_image};
+use super::esc::{DcLine, DcSnapshot, Esc, EscStats, Identity, sii_image};
 use serde::{Deserialize, Serialize};
 use std::sync::{Arc, Mutex, MutexGuard};
 
@@ -70,6 +70,9 @@ pub struct SegmentParams {
     /// Initial motor positions, counts (missing entries: 0).
     pub initial_position_counts: Vec<f64>,
     pub faults: FaultPlan,
+    /// The drives' ESCs support distributed clocks (see [`super::esc`]); the bus block sets
+    /// this when its `distributed_clocks` is on.
+    pub distributed_clocks: bool,
 }
 
 impl Default for SegmentParams {
@@ -81,6 +84,7 @@ impl Default for SegmentParams {
             following_error_window: 50_000,
             initial_position_counts: Vec::new(),
             faults: FaultPlan::default(),
+            distributed_clocks: false,
         }
     }
 }
@@ -103,6 +107,10 @@ pub struct VirtualSegment {
     drop_next: u64,
     corrupt_next: u64,
     capture: Option<Vec<Vec<u8>>>,
+    /// The segment's clock (the ESCs' DC time base), ns: one bus cycle per process-data
+    /// frame, 20 µs per other frame — deterministic, not the wall clock.
+    clock_ns: u64,
+    cycle_ns: u64,
     pub stats: SegmentStats,
 }
 
@@ -128,6 +136,10 @@ impl VirtualSegment {
             drives.push(&mut *app as *mut SimDrive);
             let mut esc = Esc::new(sii_image(identity, "gaitflow virtual CiA402 drive"), app);
             esc.set_last(i + 1 == p.drives);
+            if p.distributed_clocks {
+                // Distinct, deterministic local clocks: device i is (i + 1) ms and 137·i ns ahead.
+                esc.enable_dc(DcLine { position: i, devices: p.drives, clock_offset_ns: 1_000_000 * (i as u64 + 1) + 137 * i as u64 });
+            }
             devices.push(esc);
         }
         VirtualSegment {
@@ -137,6 +149,8 @@ impl VirtualSegment {
             drop_next: 0,
             corrupt_next: 0,
             capture: None,
+            clock_ns: 0,
+            cycle_ns: (p.cycle_s * 1e9).round().max(1.0) as u64,
             stats: SegmentStats::default(),
         }
     }
@@ -153,6 +167,16 @@ impl VirtualSegment {
 
     pub fn is_empty(&self) -> bool {
         self.devices.is_empty()
+    }
+
+    /// The DC registers of device `i` (None without DC support).
+    pub fn dc(&self, i: usize) -> Option<DcSnapshot> {
+        self.devices.get(i).and_then(Esc::dc)
+    }
+
+    /// The segment's clock, ns.
+    pub fn clock_ns(&self) -> u64 {
+        self.clock_ns
     }
 
     pub fn drive(&self, i: usize) -> Option<DriveSnapshot> {
@@ -241,6 +265,10 @@ impl VirtualSegment {
                 self.corrupt_next = self.corrupt_next.saturating_sub(1);
                 self.stats.corrupted += 1;
             }
+        }
+        self.clock_ns += if has_logical { self.cycle_ns } else { 20_000 };
+        for dev in self.devices.iter_mut() {
+            dev.set_clock(self.clock_ns);
         }
         // Pass 2: run every datagram through every device.
         let mut at = 16usize;
