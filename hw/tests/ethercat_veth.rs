@@ -81,3 +81,95 @@ fn bus_over_a_veth_pair_reaches_op_and_follows_a_sine() {
     });
     handle.join().unwrap();
 }
+
+/// Quantiles of the intervals between consecutive stamps, µs: (count, p50, p99, max).
+fn intervals(stamps: &[u64]) -> (usize, f64, f64, f64) {
+    let mut d: Vec<u64> = stamps.windows(2).map(|w| w[1].saturating_sub(w[0])).collect();
+    d.sort_unstable();
+    let q = |p: f64| d.get(((d.len() as f64 - 1.0) * p).round() as usize).map_or(f64::NAN, |&x| x as f64 / 1e3);
+    (d.len(), q(0.5), q(0.99), d.last().map_or(f64::NAN, |&x| x as f64 / 1e3))
+}
+
+/// The bus block in a real-time run (one thread per rate group, `--time-scale 1`) against
+/// the virtual segment on the far end of a veth pair: the interval between the process-data
+/// frames the segment receives (kernel receive timestamps), once with the bus in its own
+/// 4 kHz group (one cycle per 250 µs) and once with the 1 kHz block running its four cycles
+/// back to back. Printed, not asserted (a shared VM is not a real-time host); asserted only
+/// that frames flowed and the drives reached OP. The first second is left out: the raw-socket
+/// bus opens at the block's first step, and the runner catches up the releases that the
+/// opening delayed.
+#[test]
+fn frame_intervals_on_a_veth_pair_in_real_time() {
+    use gaitflow_framework::{RealTimeOptions, Registry, RunOptions, build, load_str};
+    use gaitflow_hw::ethercat::raw::serve_segment_timed;
+    use std::sync::Mutex;
+    let handle = std::thread::spawn(|| {
+        if let Err(why) = private_veth() {
+            println!("SKIPPED: {why}");
+            return;
+        }
+        // SCHED_FIFO where permitted: the serving thread (the drives' stand-in) at 70, spawned
+        // from here and inheriting it; the runner's bus group at 80, the 1 kHz group at 79,
+        // and ethercrab's frame thread, spawned by the bus group's first step, inherits 80.
+        let param = libc::sched_param { sched_priority: 70 };
+        // SAFETY: sets this thread's own policy.
+        let fifo = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } == 0;
+        if !fifo {
+            println!("no SCHED_FIFO ({}): measuring with the default scheduler", std::io::Error::last_os_error());
+        }
+        let rt = RealTimeOptions { fifo_priority: fifo.then_some(80), ..RealTimeOptions::default() };
+        let mut reg = Registry::with_generic_blocks();
+        gaitflow_hw::register(&mut reg);
+        let seconds = 3.0;
+        let mut table = Vec::new();
+        for (label, rates, rate, cycles) in [
+            (
+                "bus group at 4 kHz, 1 cycle per step",
+                "{ \"bus\": 4000, \"local\": 1000 }",
+                "bus",
+                "bus_cycles_per_tick: 1, cycles_per_target: 4",
+            ),
+            ("1 kHz block, 4 cycles per step (burst)", "{ \"local\": 1000 }", "local", "bus_cycles_per_tick: 4"),
+        ] {
+            let n = 4;
+            let seg = VirtualSegment::new(&SegmentParams { drives: n, ..SegmentParams::default() }).shared();
+            let stop = Arc::new(AtomicBool::new(false));
+            let times = Arc::new(Mutex::new(Vec::with_capacity(20_000)));
+            let server = serve_segment_timed("gfec1", seg.clone(), stop.clone(), Some(times.clone())).unwrap();
+            let graph = format!(
+                "(rates: {rates}, duration_s: {seconds}, record: Off, blocks: [
+                    (name: \"target\", kind: \"Constant\", rate: \"local\"),
+                    (name: \"drives\", kind: \"EthercatBus\", rate: \"{rate}\", params: (
+                        link: RawSocket(interface: \"gfec0\"), drives: {n}, {cycles},
+                        pdu_timeout_us: 50000, watchdog_cycles: 1000)),
+                ], wires: [\"target.y -> drives.theta_d\"])"
+            );
+            let spec = load_str(&graph, "veth.ron", std::path::Path::new("."), &[]).unwrap_or_else(|e| panic!("{e}"));
+            let mut p = build(spec, &reg).unwrap_or_else(|e| panic!("{e}"));
+            let ticks = p.default_ticks(seconds);
+            let (report, _) = p.run_realtime::<std::io::Sink>(ticks, None, &RunOptions::default(), &rt).unwrap_or_else(|e| panic!("{e}"));
+            stop.store(true, Ordering::Relaxed);
+            server.join().unwrap();
+            let stamps = times.lock().unwrap().clone();
+            assert!(stamps.len() > 1000, "{label}: only {} process-data frames", stamps.len());
+            let t_end = *stamps.last().unwrap();
+            let from = t_end.saturating_sub(((seconds - 1.0) * 1e9) as u64);
+            let steady: Vec<u64> = stamps.iter().copied().filter(|&t| t >= from).collect();
+            let (k, p50, p99, max) = intervals(&steady);
+            let summary = report.summaries.iter().map(|(b, s)| format!("{b}: {s}")).collect::<Vec<_>>().join("; ");
+            println!("{label}: {} frames in total; {summary}", stamps.len());
+            assert!(seg.lock().al_state(0) == Some(0x08), "{label}: drive 0 not in OP");
+            table.push(format!("| {label} | {k} | {p50:.1} | {p99:.1} | {max:.1} |"));
+        }
+        println!(
+            "\nframe interval on the veth link, last {:.0} s of {seconds} s at --time-scale 1{}, µs:",
+            seconds - 1.0,
+            if fifo { ", SCHED_FIFO 80" } else { "" }
+        );
+        println!("| timing | intervals | p50 | p99 | max |\n|---|---|---|---|---|");
+        for row in &table {
+            println!("{row}");
+        }
+    });
+    handle.join().unwrap();
+}

@@ -309,6 +309,9 @@ impl BusMaster {
             pdu: if virtual_link { Duration::from_secs(2) } else { o.pdu_timeout },
             state_transition: o.init_timeout,
             mailbox_response: Duration::from_millis(1000),
+            // An EEPROM wait spans PDU round trips: not shorter than one PDU timeout (ethercrab's
+            // 10 ms default times out on a loaded machine).
+            eeprom: o.pdu_timeout.max(Duration::from_millis(10)),
             ..Timeouts::default()
         };
         let config = MainDeviceConfig {

@@ -34,6 +34,23 @@ pub fn serve_segment(
     seg: super::SharedSegment,
     stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
 ) -> std::io::Result<std::thread::JoinHandle<u64>> {
+    serve_segment_timed(interface, seg, stop, None)
+}
+
+/// Receive times of the process-data frames a served segment got: the kernel's receive
+/// timestamp of each frame (`SIOCGSTAMPNS`, CLOCK_REALTIME, ns) — when the MainDevice's
+/// frame arrived, not when the serving thread got to it.
+pub type FrameTimes = std::sync::Arc<std::sync::Mutex<Vec<u64>>>;
+
+/// [`serve_segment`], and with `times` the receive time of every process-data frame
+/// (frames that advance the segment's cycle counter) is appended to it.
+#[cfg(target_os = "linux")]
+pub fn serve_segment_timed(
+    interface: &str,
+    seg: super::SharedSegment,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    times: Option<FrameTimes>,
+) -> std::io::Result<std::thread::JoinHandle<u64>> {
     use std::io::Error;
     use std::sync::atomic::Ordering;
     const ETH_P_ECAT: u16 = 0x88A4;
@@ -91,7 +108,26 @@ pub fn serve_segment(
             if from.sll_pkttype == libc::PACKET_OUTGOING {
                 continue; // our own replies
             }
-            let Some(len) = seg.lock().process_frame(&buf[..n as usize], &mut reply) else { continue };
+            let stamp = times.as_ref().map(|_| {
+                let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+                // SIOCGSTAMPNS (linux/sockios.h, 0x8907; not in the libc crate): the receive
+                // time of the last packet read from the socket.
+                const SIOCGSTAMPNS: libc::c_ulong = 0x8907;
+                // SAFETY: the ioctl writes one timespec.
+                let r = unsafe { libc::ioctl(fd, SIOCGSTAMPNS as _, &mut ts as *mut libc::timespec) };
+                if r == 0 { ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64 } else { 0 }
+            });
+            let mut s = seg.lock();
+            let before = s.stats.cycles;
+            let answer = s.process_frame(&buf[..n as usize], &mut reply);
+            let pd = s.stats.cycles != before;
+            drop(s);
+            if let (Some(t), Some(st), true) = (&times, stamp, pd)
+                && let Ok(mut v) = t.lock()
+            {
+                v.push(st);
+            }
+            let Some(len) = answer else { continue };
             let mut to: libc::sockaddr_ll = unsafe { std::mem::zeroed() };
             to.sll_family = libc::AF_PACKET as u16;
             to.sll_protocol = ETH_P_ECAT.to_be();
