@@ -2,9 +2,12 @@
 //! drives coupled to the simulated robot; the robot's sensors → SimCanGateway → in-memory CAN
 //! bus → CanImu / CanFootSensors → controller) against graphs/walk_in_place.ron (controller ↔
 //! simulated robot directly): both walk in place, and the ground-truth CoG and inclination
-//! agree within the stated tolerance. The difference comes from the buses: one EtherCAT tick
-//! of transport each way with interpolated targets, and the CAN quantisation of every sensor
-//! value (no CAN delay: the gateway and decoders run in the robot's tick).
+//! agree within the stated tolerance. The difference comes from the buses: EtherCAT transport
+//! each way with interpolated targets (the bus in its own 4 kHz group: the targets of a tick
+//! reach the drives over the next millisecond, and what the drives received and report
+//! crosses back to the 1 kHz blocks one control tick after the cycle), and the CAN
+//! quantisation of every sensor value (no CAN delay: the gateway and decoders run in the
+//! robot's tick).
 //!
 //! Second test: a cut IMU cable (the gateway stops sending the IMU at 2 s) makes CanImu stale,
 //! its fault reaches the walking state machine, which finishes the step, stops and is in

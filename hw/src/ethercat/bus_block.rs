@@ -4,11 +4,29 @@
 //! interpolating between the control ticks).
 //!
 //! Each step takes the controller's motor-side targets `theta_d` (rad, URDF joint order, the
-//! same ports the simulated robot takes), runs `bus_cycles_per_tick` bus cycles (4 at 1 kHz →
-//! 4 kHz) and publishes the drives' feedback. Between two ticks the target position is
-//! interpolated linearly from the previous tick's target to this tick's (reached at the
-//! last cycle), the velocity offset 0x60B1 (`theta_dot_ff`) and torque offset 0x60B2
-//! (`torque_ff`, in ‰ of `rated_torque_nm`) are held. Conversion per drive `i`:
+//! same ports the simulated robot takes), runs `bus_cycles_per_tick` bus cycles and publishes
+//! the drives' feedback. A target holds for `cycles_per_target` bus cycles (the interpolation
+//! period; default: `bus_cycles_per_tick`); over them the target position is interpolated
+//! linearly from the previous target to the new one (reached at the period's last cycle), the
+//! velocity offset 0x60B1 (`theta_dot_ff`) and torque offset 0x60B2 (`torque_ff`, in ‰ of
+//! `rated_torque_nm`) are held.
+//!
+//! Bus timing — two ways to run the 4 kHz bus under the 1 kHz control:
+//! - **paced** (the shipped graphs): the block in a 4 kHz rate group of its own,
+//!   `bus_cycles_per_tick: 1, cycles_per_target: 4` — one bus cycle per 250 µs release, so in
+//!   a real-time run the frames leave evenly spaced. The 1 kHz targets reach the block
+//!   through the framework's logical execution time: a target of the control tick at k ms is
+//!   visible from (k + 1) ms on, and the block takes its inputs as a new target at the first
+//!   cycle of each interpolation period (releases whose index is a multiple of 4, i.e. at
+//!   whole milliseconds), so the producer must run at the bus rate / `cycles_per_target` with
+//!   its default latency. The drives receive exactly the frames of the burst timing (same
+//!   targets, same cycles; `hw/tests/ethercat_block.rs` compares them bit for bit). What
+//!   changes is when 1 kHz consumers see the feedback: the cycle at k + 0.75 ms is visible
+//!   at (k + 1) ms, one control tick later than in the burst timing, where the feedback of
+//!   the four cycles was available within the same logical tick.
+//! - **burst**: the block in the 1 kHz group, `bus_cycles_per_tick: 4`: the four cycles run
+//!   back to back inside one step (in a real-time run: four frames within microseconds, then
+//!   nothing for ~0.9 ms). Conversion per drive `i`:
 //! `counts = direction_i · θ · counts_per_rev_i / 2π + offset_counts_i`; joint angles
 //! `q = θ / gear_ratio_i` (Table 3.1 gear ratios, 11520 counts per motor revolution in
 //! section 3.2.2; LOLA's values are in `graphs/lola_hw.ron`). A commanded position never
@@ -35,11 +53,20 @@
 //! k come from the inputs of tick k − 1 (the 1 ms transport of targets and feedback), which
 //! also breaks the loops controller → drives → controller.
 //!
-//! Determinism: the bus cycles run inside `step()` on the runner's thread (lockstep; a
-//! free-running bus thread is not implemented), so a lockstep and a real-time run see the same frames in the same
-//! order; with the virtual segment the whole exchange is in process and bit-reproducible.
-//! On the raw socket the bus is opened at the first step (so `gaitflow check` works without
-//! the robot), which blocks until the drives are in OP.
+//! Determinism: the bus cycles run inside `step()` on the thread of the block's rate group,
+//! so a lockstep and a real-time run see the same frames in the same order; with the virtual
+//! segment the whole exchange is in process and bit-reproducible. On the raw socket the bus
+//! is opened at the first step (so `gaitflow check` works without the robot), which blocks
+//! until the drives are in OP; in a real-time run the releases that this delays are then
+//! caught up back to back before the cycles are evenly spaced.
+//!
+//! Distributed clocks (`distributed_clocks: true`): ethercrab configures every drive for
+//! SYNC0 with the bus cycle as period (`sync0_shift_us` after the pulse the frame is due,
+//! first pulse `dc_start_delay_us` after configuration, `dc_static_sync_iterations` rounds
+//! of static drift compensation at discovery — see [`super::master`]), and every cycle
+//! distributes the reference clock's time. The virtual segment then emulates DC-capable ESCs
+//! (see [`super::esc`]). The block does not yet wait on the DC time: its cycles follow the
+//! runner's releases (`CLOCK_MONOTONIC`), not SYNC0 minus the shift.
 //!
 //! Hardware in the loop (virtual link only): outputs `sim_theta_d` / `sim_theta_dot_ff` are
 //! the target position / velocity offset the virtual drives received in the tick's last
@@ -51,15 +78,15 @@
 //! (Vector24, optional), `reset` (pulse). Outputs: `theta`, `theta_dot` (motor rad, rad/s),
 //! `q` (joint rad), `current` (‰ of rated, as the drives report it) (Vector24), `drive_state`
 //! ([u8; 24]), `fault` (bool, latched), `fault_event` (event, u32 reason), `bus_ok` (bool:
-//! every cycle of this tick good), `bad_cycles` (u64, cumulative), `sim_theta_d`,
+//! every cycle of this step good), `bad_cycles` (u64, cumulative), `sim_theta_d`,
 //! `sim_theta_dot_ff` (Vector24).
 //! Params: `link` (`Virtual(drives: 24, cycle_s: 0.00025, tau_s: 0.005, ...)` — see
 //! [`super::SegmentParams`] — or `RawSocket(interface: "eth0")`), `drives` (24),
-//! `bus_cycles_per_tick` (4), `counts_per_rev` (per drive, default 11520), `gear_ratio`
+//! `bus_cycles_per_tick` (4), `cycles_per_target` (0: = `bus_cycles_per_tick`), `counts_per_rev` (per drive, default 11520), `gear_ratio`
 //! (per drive, default 100), `direction` (±1, default 1), `offset_counts` (0), `rated_torque_nm`
 //! (1.0), `max_motor_speed_rad_s` (700), `watchdog_cycles` (4), `quick_stop_after_cycles` (4),
-//! `pdu_timeout_us` (raw socket, 1000), `distributed_clocks` (false; not implemented yet —
-//! `true` is refused).
+//! `pdu_timeout_us` (raw socket, 1000), `distributed_clocks` (false), `sync0_shift_us` (0),
+//! `dc_start_delay_us` (100000), `dc_static_sync_iterations` (1000).
 
 use super::cia402::{DriveState, next_controlword};
 use super::master::{BusMaster, BusOptions, CycleOutcome, DcOptions, DriveInputs, DriveOutputs, Link, MAX_DRIVES};

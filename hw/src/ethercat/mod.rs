@@ -11,9 +11,10 @@
 //!   interface (e.g. the far end of a veth pair);
 //! - [`bus_block`]: the `EthercatBus` block.
 //!
-//! Not implemented: distributed clocks (the virtual drives run SM-synchronous and report no
-//! DC support; the block refuses `distributed_clocks: true`), and a free-running bus thread
-//! (the bus cycles run inside the block's step, on the runner's thread).
+//! Timing: the block runs one bus cycle per step in a 4 kHz rate group of its own (evenly
+//! spaced frames in a real-time run) or four per step in the 1 kHz group (burst); see
+//! [`bus_block`]. Distributed clocks: SYNC0 configured through ethercrab (see [`master`]),
+//! emulated by the virtual segment's ESCs (see [`esc`]).
 
 pub mod bus_block;
 pub mod cia402;
