@@ -82,9 +82,8 @@ fn sync0_is_configured_on_every_drive_and_pulses_with_the_bus_cycle() {
     assert!(op.iter().all(|&o| o));
     assert!(inp.iter().all(|d| DriveState::from_statusword(d.statusword) == DriveState::OperationEnabled));
     let s = seg.lock();
-    for i in 0..N {
+    for (i, before) in configured.iter().enumerate() {
         let d = s.dc(i).unwrap();
-        let before = configured[i];
         let elapsed = d.system_time_ns - before.system_time_ns;
         let expect = (d.system_time_ns - d.start_time_ns) / CYCLE_NS + 1;
         println!("drive {i}: {} SYNC0 pulses after {cycles} cycles ({elapsed} ns)", d.sync0_pulses);

@@ -26,8 +26,9 @@
 //!   the four cycles was available within the same logical tick.
 //! - **burst**: the block in the 1 kHz group, `bus_cycles_per_tick: 4`: the four cycles run
 //!   back to back inside one step (in a real-time run: four frames within microseconds, then
-//!   nothing for ~0.9 ms). Conversion per drive `i`:
-//! `counts = direction_i · θ · counts_per_rev_i / 2π + offset_counts_i`; joint angles
+//!   nothing for ~0.9 ms).
+//!
+//! Conversion per drive `i`: `counts = direction_i · θ · counts_per_rev_i / 2π + offset_counts_i`; joint angles
 //! `q = θ / gear_ratio_i` (Table 3.1 gear ratios, 11520 counts per motor revolution in
 //! section 3.2.2; LOLA's values are in `graphs/lola_hw.ron`). A commanded position never
 //! moves faster than `max_motor_speed_rad_s`, and a drive that becomes enabled starts from
