@@ -1,6 +1,7 @@
 //! The EthercatBus block in the framework's Harness against the virtual segment: ports,
 //! conversion, a scheduled frame loss that latches the watchdog, the fault event, reset,
-//! bit-identical repeated runs, and parameter errors.
+//! bit-identical repeated runs, parameter errors, and the paced 4 kHz block against the 1 kHz
+//! burst (the same frames).
 
 use gaitflow_framework::port::EventCell;
 use gaitflow_framework::testing::{Harness, HarnessOptions};
