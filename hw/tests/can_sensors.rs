@@ -274,3 +274,34 @@ fn kinds_are_registered_with_their_docs() {
         assert!(e.default_params.contains("InMemory"), "{}", e.default_params);
     }
 }
+
+/// SimCanGateway's send periods (`imu_period_ticks`, `foot_period_ticks`) count the block's
+/// own steps: a 1 kHz gateway sends the same frames in the same steps whether the graph's
+/// base tick is 1 ms or 250 µs (a 4 kHz EtherCAT group in the graph).
+#[test]
+fn gateway_send_periods_count_its_own_steps_under_a_faster_base_rate() {
+    use gaitflow_hw::can::SimCanGateway;
+    let mut runs = Vec::new();
+    for (base, period) in [(1000u32, 1u32), (4000, 4)] {
+        let params = format!("(transport: InMemory(name: \"gw_period_{base}\"), imu_period_ticks: 2, foot_period_ticks: 4)");
+        let mut h = Harness::with::<SimCanGateway>(
+            &params,
+            HarnessOptions { base_rate_hz: base, period_ticks: Some(period), dir: graphs(), seed: 0 },
+        )
+        .unwrap();
+        let sent = h.output::<u64>("sent");
+        let (mut per_step, mut last) = (Vec::new(), 0);
+        for _ in 0..20 {
+            h.step();
+            let s = h.get(&sent);
+            per_step.push(s - last);
+            last = s;
+        }
+        println!("base {base} Hz: frames per step {per_step:?}");
+        runs.push(per_step);
+    }
+    assert_eq!(runs[0], runs[1]);
+    let r = &runs[0];
+    // (Counted in base ticks, a period of 2 or 4 would send in every step of the 4 kHz-based run.)
+    assert!(r[0] > r[2] && r[2] > 0 && r[1] == 0 && r[3] == 0 && r[4] == r[0], "IMU every 2 steps, feet every 4: {r:?}");
+}
