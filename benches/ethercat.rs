@@ -3,13 +3,18 @@
 //! frame assembly, the in-process virtual segment (24 emulated ESCs with CiA 402 drives),
 //! reply matching, working-counter and AL-state evaluation, input unpacking — against the
 //! baseline of the virtual segment alone answering the very same frames (what the wire and
-//! the devices cost), measured in the same run.
+//! the devices cost), measured in the same run; and the same cycle with distributed clocks
+//! configured (SYNC0 on every drive, the reference clock's time distributed by an FRMW in
+//! every process-data frame) against the cycle without, in the same run.
 
 mod util;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use gaitflow_hw::ethercat::{BusMaster, BusOptions, CycleOutcome, DriveInputs, DriveOutputs, Link, SegmentParams, VirtualSegment};
+use gaitflow_hw::ethercat::{
+    BusMaster, BusOptions, CycleOutcome, DcOptions, DriveInputs, DriveOutputs, Link, SegmentParams, VirtualSegment,
+};
 use std::hint::black_box;
+use std::time::Duration;
 
 const N: usize = 24;
 
@@ -47,6 +52,28 @@ fn bench(c: &mut Criterion) {
             })
         })
     });
+    let dc_seg = VirtualSegment::new(&SegmentParams { drives: N, distributed_clocks: true, ..SegmentParams::default() }).shared();
+    let dc = DcOptions {
+        sync0_period: Duration::from_micros(250),
+        sync0_shift: Duration::ZERO,
+        start_delay: Duration::from_millis(100),
+        static_sync_iterations: 100,
+    };
+    let mut dc_bus = BusMaster::open(Link::Virtual(dc_seg), &BusOptions { drives: N, dc: Some(dc), ..BusOptions::default() }).unwrap();
+    assert!(dc_bus.has_dc());
+    g.bench_function("ethercrab_cycle_24_drives_dc", |b| {
+        b.iter_custom(|iters| {
+            util::timed("crab_dc", iters, || {
+                k = k.wrapping_add(1);
+                for (i, o) in out.iter_mut().enumerate() {
+                    o.target_position = k + i as i32;
+                }
+                let r = dc_bus.cycle(black_box(&out), &mut inp, &mut op);
+                assert_eq!(r, CycleOutcome::Ok);
+                black_box(&inp);
+            })
+        })
+    });
     let mut reply = vec![0u8; 2048];
     g.bench_function("segment_only_24_drives", |b| {
         b.iter_custom(|iters| {
@@ -65,6 +92,11 @@ fn bench(c: &mut Criterion) {
         cy / sg,
         cy - sg,
         100.0 * (cy - sg) / 250.0
+    );
+    let dc = util::mean_ns("crab_dc") / 1000.0;
+    println!(
+        "ethercat: with distributed clocks (SYNC0, reference time in every frame) {dc:.2} µs vs without {cy:.2} µs: ratio {:.2}x",
+        dc / cy
     );
 }
 
