@@ -4,12 +4,31 @@
 //! interpolating between the control ticks).
 //!
 //! Each step takes the controller's motor-side targets `theta_d` (rad, URDF joint order, the
-//! same ports the simulated robot takes), runs `bus_cycles_per_tick` bus cycles (4 at 1 kHz →
-//! 4 kHz) and publishes the drives' feedback. Between two ticks the target position is
-//! interpolated linearly from the previous tick's target to this tick's (reached at the
-//! last cycle), the velocity offset 0x60B1 (`theta_dot_ff`) and torque offset 0x60B2
-//! (`torque_ff`, in ‰ of `rated_torque_nm`) are held. Conversion per drive `i`:
-//! `counts = direction_i · θ · counts_per_rev_i / 2π + offset_counts_i`; joint angles
+//! same ports the simulated robot takes), runs `bus_cycles_per_tick` bus cycles and publishes
+//! the drives' feedback. A target holds for `cycles_per_target` bus cycles (the interpolation
+//! period; default: `bus_cycles_per_tick`); over them the target position is interpolated
+//! linearly from the previous target to the new one (reached at the period's last cycle), the
+//! velocity offset 0x60B1 (`theta_dot_ff`) and torque offset 0x60B2 (`torque_ff`, in ‰ of
+//! `rated_torque_nm`) are held.
+//!
+//! Bus timing — two ways to run the 4 kHz bus under the 1 kHz control:
+//! - **paced** (the shipped graphs): the block in a 4 kHz rate group of its own,
+//!   `bus_cycles_per_tick: 1, cycles_per_target: 4` — one bus cycle per 250 µs release, so in
+//!   a real-time run the frames leave evenly spaced. The 1 kHz targets reach the block
+//!   through the framework's logical execution time: a target of the control tick at k ms is
+//!   visible from (k + 1) ms on, and the block takes its inputs as a new target at the first
+//!   cycle of each interpolation period (releases whose index is a multiple of 4, i.e. at
+//!   whole milliseconds), so the producer must run at the bus rate / `cycles_per_target` with
+//!   its default latency. The drives receive exactly the frames of the burst timing (same
+//!   targets, same cycles; `hw/tests/ethercat_block.rs` compares them bit for bit). What
+//!   changes is when 1 kHz consumers see the feedback: the cycle at k + 0.75 ms is visible
+//!   at (k + 1) ms, one control tick later than in the burst timing, where the feedback of
+//!   the four cycles was available within the same logical tick.
+//! - **burst**: the block in the 1 kHz group, `bus_cycles_per_tick: 4`: the four cycles run
+//!   back to back inside one step (in a real-time run: four frames within microseconds, then
+//!   nothing for ~0.9 ms).
+//!
+//! Conversion per drive `i`: `counts = direction_i · θ · counts_per_rev_i / 2π + offset_counts_i`; joint angles
 //! `q = θ / gear_ratio_i` (Table 3.1 gear ratios, 11520 counts per motor revolution in
 //! section 3.2.2; LOLA's values are in `graphs/lola_hw.ron`). A commanded position never
 //! moves faster than `max_motor_speed_rad_s`, and a drive that becomes enabled starts from
@@ -35,11 +54,20 @@
 //! k come from the inputs of tick k − 1 (the 1 ms transport of targets and feedback), which
 //! also breaks the loops controller → drives → controller.
 //!
-//! Determinism: the bus cycles run inside `step()` on the runner's thread (lockstep; a
-//! free-running bus thread is not implemented), so a lockstep and a real-time run see the same frames in the same
-//! order; with the virtual segment the whole exchange is in process and bit-reproducible.
-//! On the raw socket the bus is opened at the first step (so `gaitflow check` works without
-//! the robot), which blocks until the drives are in OP.
+//! Determinism: the bus cycles run inside `step()` on the thread of the block's rate group,
+//! so a lockstep and a real-time run see the same frames in the same order; with the virtual
+//! segment the whole exchange is in process and bit-reproducible. On the raw socket the bus
+//! is opened at the first step (so `gaitflow check` works without the robot), which blocks
+//! until the drives are in OP; in a real-time run the releases that this delays are then
+//! caught up back to back before the cycles are evenly spaced.
+//!
+//! Distributed clocks (`distributed_clocks: true`): ethercrab configures every drive for
+//! SYNC0 with the bus cycle as period (`sync0_shift_us` after the pulse the frame is due,
+//! first pulse `dc_start_delay_us` after configuration, `dc_static_sync_iterations` rounds
+//! of static drift compensation at discovery — see [`super::master`]), and every cycle
+//! distributes the reference clock's time. The virtual segment then emulates DC-capable ESCs
+//! (see [`super::esc`]). The block does not yet wait on the DC time: its cycles follow the
+//! runner's releases (`CLOCK_MONOTONIC`), not SYNC0 minus the shift.
 //!
 //! Hardware in the loop (virtual link only): outputs `sim_theta_d` / `sim_theta_dot_ff` are
 //! the target position / velocity offset the virtual drives received in the tick's last
@@ -51,18 +79,18 @@
 //! (Vector24, optional), `reset` (pulse). Outputs: `theta`, `theta_dot` (motor rad, rad/s),
 //! `q` (joint rad), `current` (‰ of rated, as the drives report it) (Vector24), `drive_state`
 //! ([u8; 24]), `fault` (bool, latched), `fault_event` (event, u32 reason), `bus_ok` (bool:
-//! every cycle of this tick good), `bad_cycles` (u64, cumulative), `sim_theta_d`,
+//! every cycle of this step good), `bad_cycles` (u64, cumulative), `sim_theta_d`,
 //! `sim_theta_dot_ff` (Vector24).
 //! Params: `link` (`Virtual(drives: 24, cycle_s: 0.00025, tau_s: 0.005, ...)` — see
 //! [`super::SegmentParams`] — or `RawSocket(interface: "eth0")`), `drives` (24),
-//! `bus_cycles_per_tick` (4), `counts_per_rev` (per drive, default 11520), `gear_ratio`
+//! `bus_cycles_per_tick` (4), `cycles_per_target` (0: = `bus_cycles_per_tick`), `counts_per_rev` (per drive, default 11520), `gear_ratio`
 //! (per drive, default 100), `direction` (±1, default 1), `offset_counts` (0), `rated_torque_nm`
 //! (1.0), `max_motor_speed_rad_s` (700), `watchdog_cycles` (4), `quick_stop_after_cycles` (4),
-//! `pdu_timeout_us` (raw socket, 1000), `distributed_clocks` (false; not implemented yet —
-//! `true` is refused).
+//! `pdu_timeout_us` (raw socket, 1000), `distributed_clocks` (false), `sync0_shift_us` (0),
+//! `dc_start_delay_us` (100000), `dc_static_sync_iterations` (1000).
 
 use super::cia402::{DriveState, next_controlword};
-use super::master::{BusMaster, BusOptions, CycleOutcome, DriveInputs, DriveOutputs, Link, MAX_DRIVES};
+use super::master::{BusMaster, BusOptions, CycleOutcome, DcOptions, DriveInputs, DriveOutputs, Link, MAX_DRIVES};
 use super::segment::{SegmentParams, SharedSegment, VirtualSegment};
 use gaitflow_framework::prelude::*;
 use nalgebra::SVector;
@@ -92,7 +120,12 @@ impl Default for LinkParams {
 pub struct EthercatBusParams {
     pub link: LinkParams,
     pub drives: usize,
+    /// Bus cycles per step of the block: 4 runs four cycles back to back in a 1 kHz step
+    /// (burst timing), 1 runs one cycle per step of a 4 kHz block (paced timing).
     pub bus_cycles_per_tick: u32,
+    /// Bus cycles per control target (the interpolation period in cycles); 0: as many as
+    /// `bus_cycles_per_tick` (a new target every step).
+    pub cycles_per_target: u32,
     /// Encoder counts per motor revolution (one value for all, or one per drive).
     pub counts_per_rev: Vec<f64>,
     /// Gear ratios motor : joint (one value or one per drive).
@@ -107,7 +140,14 @@ pub struct EthercatBusParams {
     pub watchdog_cycles: u32,
     pub quick_stop_after_cycles: u32,
     pub pdu_timeout_us: u64,
+    /// Distributed clocks: every drive on SYNC0 with the bus cycle as period (module doc).
     pub distributed_clocks: bool,
+    /// SYNC0 shift, µs (0 ≤ shift < bus cycle).
+    pub sync0_shift_us: f64,
+    /// Delay of the first SYNC0 pulse after configuration, µs.
+    pub dc_start_delay_us: f64,
+    /// Rounds of static drift compensation during discovery.
+    pub dc_static_sync_iterations: u32,
 }
 
 impl Default for EthercatBusParams {
@@ -116,6 +156,7 @@ impl Default for EthercatBusParams {
             link: LinkParams::default(),
             drives: 24,
             bus_cycles_per_tick: 4,
+            cycles_per_target: 0,
             counts_per_rev: vec![11520.0],
             gear_ratio: vec![100.0],
             direction: vec![1.0],
@@ -126,6 +167,9 @@ impl Default for EthercatBusParams {
             quick_stop_after_cycles: 4,
             pdu_timeout_us: 1000,
             distributed_clocks: false,
+            sync0_shift_us: 0.0,
+            dc_start_delay_us: 100_000.0,
+            dc_static_sync_iterations: 1000,
         }
     }
 }
@@ -240,6 +284,12 @@ pub struct BusCore {
     conv: Conversion,
     n: usize,
     k: u32,
+    /// The bus cycle, s.
+    pub cycle_s: f64,
+    /// Bus cycles per control target.
+    cpt: u32,
+    /// Position of the next cycle within the interpolation period, 0..cpt.
+    phase: u32,
     max_step_counts: [f64; MAX_DRIVES],
     watchdog: u32,
     qs_after: u32,
@@ -248,7 +298,14 @@ pub struct BusCore {
     al_op: [bool; MAX_DRIVES],
     /// Commanded position, counts (continuous).
     cmd: [f64; MAX_DRIVES],
-    prev_target: [f64; MAX_DRIVES],
+    /// The interpolation segment: from the previous target to the current one, counts.
+    seg_from: [f64; MAX_DRIVES],
+    seg_to: [f64; MAX_DRIVES],
+    /// Velocity and torque offsets of the current target, held over its period.
+    vel: [i32; MAX_DRIVES],
+    tq: [i16; MAX_DRIVES],
+    /// The current target had a non-finite component.
+    nan_target: bool,
     have_target: bool,
     have_feedback: bool,
     bad_run: u32,
@@ -286,11 +343,15 @@ impl BusCore {
         if p.bus_cycles_per_tick == 0 {
             return Err("bus_cycles_per_tick must be at least 1 (4 for a 4 kHz bus under 1 kHz control)".into());
         }
+        let cpt = if p.cycles_per_target == 0 { p.bus_cycles_per_tick } else { p.cycles_per_target };
+        if cpt % p.bus_cycles_per_tick != 0 {
+            return Err(format!(
+                "cycles_per_target ({cpt}) must be a multiple of bus_cycles_per_tick ({}): a new target may only arrive at the start of a step",
+                p.bus_cycles_per_tick
+            ));
+        }
         if p.watchdog_cycles == 0 {
             return Err("watchdog_cycles must be at least 1".into());
-        }
-        if p.distributed_clocks {
-            return Err("distributed_clocks: true is not implemented yet (the drives run SM-synchronous); set it to false".into());
         }
         if !(p.max_motor_speed_rad_s.is_finite() && p.max_motor_speed_rad_s > 0.0) {
             return Err(format!("max_motor_speed_rad_s must be > 0, found {}", p.max_motor_speed_rad_s));
@@ -301,13 +362,34 @@ impl BusCore {
         for (i, m) in max_step_counts.iter_mut().enumerate().take(p.drives) {
             *m = conv.counts_per_s(i, p.max_motor_speed_rad_s).abs() * cycle_s;
         }
-        let opts = BusOptions { drives: p.drives, cycle_s, pdu_timeout: Duration::from_micros(p.pdu_timeout_us), ..BusOptions::default() };
+        let dc = if p.distributed_clocks {
+            let cycle_us = cycle_s * 1e6;
+            if !(p.sync0_shift_us.is_finite() && p.sync0_shift_us >= 0.0 && p.sync0_shift_us < cycle_us) {
+                return Err(format!("sync0_shift_us must be >= 0 and below the bus cycle ({cycle_us} µs), found {}", p.sync0_shift_us));
+            }
+            if !(p.dc_start_delay_us.is_finite() && p.dc_start_delay_us >= 0.0 && p.dc_start_delay_us < 4.0e6) {
+                return Err(format!("dc_start_delay_us must be in 0..4e6 (SYNC0 times are 32-bit ns), found {}", p.dc_start_delay_us));
+            }
+            Some(DcOptions {
+                sync0_period: Duration::from_nanos((cycle_s * 1e9).round() as u64),
+                sync0_shift: Duration::from_nanos((p.sync0_shift_us * 1e3).round() as u64),
+                start_delay: Duration::from_nanos((p.dc_start_delay_us * 1e3).round() as u64),
+                static_sync_iterations: p.dc_static_sync_iterations,
+            })
+        } else {
+            None
+        };
+        let opts =
+            BusOptions { drives: p.drives, cycle_s, pdu_timeout: Duration::from_micros(p.pdu_timeout_us), dc, ..BusOptions::default() };
         let mut core = BusCore {
             master: None,
             pending_link: None,
             conv,
             n: p.drives,
             k: p.bus_cycles_per_tick,
+            cycle_s,
+            cpt,
+            phase: 0,
             max_step_counts,
             watchdog: p.watchdog_cycles,
             qs_after: p.quick_stop_after_cycles,
@@ -315,7 +397,11 @@ impl BusCore {
             inp: [DriveInputs::default(); MAX_DRIVES],
             al_op: [false; MAX_DRIVES],
             cmd: [0.0; MAX_DRIVES],
-            prev_target: [0.0; MAX_DRIVES],
+            seg_from: [0.0; MAX_DRIVES],
+            seg_to: [0.0; MAX_DRIVES],
+            vel: [0; MAX_DRIVES],
+            tq: [0; MAX_DRIVES],
+            nan_target: false,
             have_target: false,
             have_feedback: false,
             bad_run: 0,
@@ -333,6 +419,8 @@ impl BusCore {
                 }
                 let mut sp = sp.clone();
                 sp.cycle_s = cycle_s;
+                // The virtual drives support distributed clocks when the bus uses them.
+                sp.distributed_clocks |= p.distributed_clocks;
                 let seg = VirtualSegment::new(&sp).shared();
                 core.master = Some(BusMaster::open(Link::Virtual(seg.clone()), &opts).map_err(|e| e.to_string())?);
                 core.segment = Some(seg);
@@ -359,6 +447,7 @@ impl BusCore {
         self.resetting = true;
         self.bad_run = 0;
         self.have_target = false;
+        self.phase = 0;
     }
 
     /// Opens a raw-socket bus if that has not happened yet.
@@ -398,7 +487,15 @@ impl BusCore {
         (&self.last_sim.0, &self.last_sim.1)
     }
 
-    /// One control tick: `bus_cycles_per_tick` bus cycles (module doc).
+    /// Bus cycles per control target (the interpolation period in cycles).
+    pub fn cycles_per_target(&self) -> u32 {
+        self.cpt
+    }
+
+    /// One step of the block: `bus_cycles_per_tick` bus cycles (module doc). The inputs are
+    /// taken as a new target when the step starts an interpolation period (every step if
+    /// `cycles_per_target` = `bus_cycles_per_tick`, every fourth step of a 4 kHz block
+    /// under 1 kHz targets) and held over the period.
     pub fn tick(&mut self, u: &TickInputs<'_>) -> TickResult {
         let mut r = TickResult { all_good: true, ..TickResult::default() };
         let n = self.n;
@@ -409,26 +506,27 @@ impl BusCore {
             self.bad_run = 0;
             self.counters.resets += 1;
         }
-        let mut target = [0.0; MAX_DRIVES];
-        for (i, tg) in target.iter_mut().enumerate().take(n) {
-            let t = u.theta_d[i];
-            *tg = if t.is_finite() {
-                self.conv.counts(i, t)
-            } else {
-                r.nan_target = true;
-                if self.have_target { self.prev_target[i] } else { self.cmd[i] }
-            };
-        }
-        if !self.have_target {
-            self.prev_target = target;
+        if self.phase == 0 {
+            self.nan_target = false;
+            let mut target = [0.0; MAX_DRIVES];
+            for (i, tg) in target.iter_mut().enumerate().take(n) {
+                let t = u.theta_d[i];
+                *tg = if t.is_finite() {
+                    self.conv.counts(i, t)
+                } else {
+                    self.nan_target = true;
+                    if self.have_target { self.seg_to[i] } else { self.cmd[i] }
+                };
+            }
+            self.seg_from = if self.have_target { self.seg_to } else { target };
+            self.seg_to = target;
             self.have_target = true;
+            for i in 0..n {
+                self.vel[i] = sat_i32(self.conv.counts_per_s(i, u.theta_dot_ff[i]));
+                self.tq[i] = sat_i16(self.conv.per_mille(i, u.torque_ff[i]));
+            }
         }
-        let mut vel = [0i32; MAX_DRIVES];
-        let mut tq = [0i16; MAX_DRIVES];
-        for i in 0..n {
-            vel[i] = sat_i32(self.conv.counts_per_s(i, u.theta_dot_ff[i]));
-            tq[i] = sat_i16(self.conv.per_mille(i, u.torque_ff[i]));
-        }
+        r.nan_target = self.nan_target;
         if let (Some(seg), Some(th)) = (&self.segment, u.sim_theta) {
             let mut s = seg.lock();
             for i in 0..n {
@@ -438,12 +536,14 @@ impl BusCore {
                 }
             }
         }
+        let first_phase = self.phase;
+        self.phase = (self.phase + self.k) % self.cpt;
         if self.master.is_none() {
             r.all_good = false;
             return r;
         }
         for j in 1..=self.k {
-            let a = f64::from(j) / f64::from(self.k);
+            let a = f64::from(first_phase + j) / f64::from(self.cpt);
             for i in 0..n {
                 let st = DriveState::from_statusword(self.inp[i].statusword);
                 let enabled = st == DriveState::OperationEnabled && self.have_feedback;
@@ -461,11 +561,11 @@ impl BusCore {
                     let reset = self.resetting;
                     self.out[i].controlword = next_controlword(st, true, false, reset, self.out[i].controlword);
                     if enabled {
-                        let goal = self.prev_target[i] + (target[i] - self.prev_target[i]) * a;
+                        let goal = self.seg_from[i] + (self.seg_to[i] - self.seg_from[i]) * a;
                         let m = self.max_step_counts[i];
                         self.cmd[i] += (goal - self.cmd[i]).clamp(-m, m);
-                        self.out[i].velocity_offset = vel[i];
-                        self.out[i].torque_offset = tq[i];
+                        self.out[i].velocity_offset = self.vel[i];
+                        self.out[i].torque_offset = self.tq[i];
                     } else {
                         // Not enabled: track the actual position so enabling starts there.
                         self.cmd[i] = f64::from(self.inp[i].position_actual);
@@ -540,7 +640,6 @@ impl BusCore {
                 }
             }
         }
-        self.prev_target = target;
         for i in 0..n {
             self.last_sim.0[i] = self.conv.theta(i, f64::from(self.out[i].target_position));
             self.last_sim.1[i] = self.conv.rad_per_s(i, f64::from(self.out[i].velocity_offset));
@@ -693,6 +792,11 @@ impl Block for EthercatBus {
             "{}: {} bus cycles, {} lost, {} bad working counter, {} errors, longest bad run {}, {} faults latched, {} resets",
             self.link, c.cycles, c.lost, c.bad_wkc, c.errors, c.longest_bad_run, c.faults, c.resets
         );
+        if let Some(m) = &self.core.master
+            && m.has_dc()
+        {
+            s.push_str(&format!(", distributed clocks: SYNC0 every {} µs", self.core.cycle_s * 1e6));
+        }
         if let Some(w) = self.core.latched() {
             s.push_str(&format!(" (fault latched at the end, reason {w})"));
         }
