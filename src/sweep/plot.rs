@@ -1,7 +1,5 @@
-//! Plots of a sweep with plotters, each as SVG (with text) and PNG. The PNG files carry no
-//! text: the bitmap backend needs a font feature of plotters (system fonts through font-kit,
-//! or a registered TTF), which this build does not enable so that it needs no system font
-//! library; the SVG files have the titles, axis labels and legends.
+//! Plots of a sweep with plotters, each as SVG and PNG, both with their titles, axis labels and
+//! legends (drawn with the font bundled in the binary, `crate::font`).
 //!
 //! - `survival.{svg,png}`: survival fraction vs push impulse per variant (grid or bisection rows).
 //! - `traces.{svg,png}`: the trace wire (default the true inclination φx, φy) of the runs chosen
@@ -55,8 +53,10 @@ fn bounds(series: &[Series]) -> (f64, f64, f64, f64) {
     (x0, x1, y0, y1)
 }
 
-/// Line (and marker) chart of `series` on any backend; `text` = draw captions and labels.
-fn lines<DB: DrawingBackend>(
+/// Line (and marker) chart of `series` on any backend; `text` = draw the title, axis and tick
+/// labels and the legend (without it: a frame and a light grid only, which tests compare
+/// against to see that the text is there). Also the chart of `gaitflow plot`.
+pub(crate) fn lines<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     title: &str,
     xl: &str,
@@ -99,7 +99,7 @@ where
             chart.draw_series(pts.iter().map(|&p| Circle::new(p, 4, c.filled()))).map_err(|e| anyhow!("{e}"))?;
         }
     }
-    if text && series.len() > 1 {
+    if text && !series.is_empty() {
         chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(|e| anyhow!("{e}"))?;
     }
     root.present().map_err(|e| anyhow!("{e}"))?;
@@ -172,6 +172,7 @@ fn both(
     draw_svg: impl Fn(&DrawingArea<SVGBackend, Shift>) -> Result<()>,
     draw_png: impl Fn(&DrawingArea<BitMapBackend, Shift>) -> Result<()>,
 ) -> Result<Vec<PathBuf>> {
+    crate::font::register()?;
     let svg = dir.join(format!("{stem}.svg"));
     let png = dir.join(format!("{stem}.png"));
     {
@@ -319,7 +320,7 @@ pub fn write_plots(dir: &Path, t: &Table, outcomes: &[Outcome], trace_wire: &str
             dir,
             "survival",
             |r| lines(r, title, "impulse [N s]", "fraction survived", &surv, true, true),
-            |r| lines(r, title, "", "", &surv, true, false),
+            |r| lines(r, title, "impulse [N s]", "fraction survived", &surv, true, true),
         )?);
     }
     let traces: Vec<Series> = outcomes
@@ -338,7 +339,7 @@ pub fn write_plots(dir: &Path, t: &Table, outcomes: &[Outcome], trace_wire: &str
             dir,
             "traces",
             |r| lines(r, &title, "t [s]", trace_wire, &traces, false, true),
-            |r| lines(r, &title, "", "", &traces, false, false),
+            |r| lines(r, &title, "t [s]", trace_wire, &traces, false, true),
         )?);
     }
     for o in outcomes {
@@ -353,12 +354,12 @@ pub fn write_plots(dir: &Path, t: &Table, outcomes: &[Outcome], trace_wire: &str
             dir,
             &format!("feet_run{}", o.index),
             |r| lines(r, &title, "x [m]", "y [m]", &series, false, true),
-            |r| lines(r, &title, "", "", &series, false, false),
+            |r| lines(r, &title, "x [m]", "y [m]", &series, false, true),
         )?);
     }
     if let Some(grid) = verdict_grid(t, None) {
         let title = format!("walked (green) / fell (red): {} × {}", grid.0, grid.1);
-        files.extend(both(dir, "verdicts", |r| verdict_map(r, &grid, &title, true), |r| verdict_map(r, &grid, &title, false))?);
+        files.extend(both(dir, "verdicts", |r| verdict_map(r, &grid, &title, true), |r| verdict_map(r, &grid, &title, true))?);
         // One map per level of a third axis.
         if let (Some(seed), Some(third)) = (t.col("seed"), t.header.get(4)) {
             let mut levels: Vec<String> = Vec::new();
@@ -372,7 +373,7 @@ pub fn write_plots(dir: &Path, t: &Table, outcomes: &[Outcome], trace_wire: &str
                 let Some(g) = verdict_grid(t, Some((third, l))) else { continue };
                 let title = format!("walked (green) / fell (red) at {third} = {l}");
                 let stem = format!("verdicts_{}", l.chars().map(|c| if c.is_ascii_alphanumeric() { c } else { '_' }).collect::<String>());
-                files.extend(both(dir, &stem, |r| verdict_map(r, &g, &title, true), |r| verdict_map(r, &g, &title, false))?);
+                files.extend(both(dir, &stem, |r| verdict_map(r, &g, &title, true), |r| verdict_map(r, &g, &title, true))?);
             }
         }
     }
@@ -417,7 +418,7 @@ pub fn write_plots(dir: &Path, t: &Table, outcomes: &[Outcome], trace_wire: &str
             dir,
             &format!("rmse_{col}"),
             |r| bars(r, &title, col, &groups, &series, true),
-            |r| bars(r, &title, col, &groups, &series, false),
+            |r| bars(r, &title, col, &groups, &series, true),
         )?);
     }
     Ok(files)

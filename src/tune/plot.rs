@@ -1,5 +1,5 @@
-//! The convergence plot of a tune log: best-so-far and median objective per generation (SVG
-//! with text; see `crate::sweep::plot` for why PNGs carry none).
+//! The convergence plot of a tune log: best-so-far and median objective per generation (SVG,
+//! its text laid out with the bundled font, `crate::font`).
 
 use anyhow::{Result, anyhow};
 use plotters::prelude::*;
@@ -25,6 +25,7 @@ pub fn convergence(path: &Path, title: &str, ylabel: &str, best: &[(f64, f64)], 
     }
     let pad = 0.05 * (y1 - y0);
     let x1 = best.iter().map(|p| p.0).fold(1.0, f64::max);
+    crate::font::register()?;
     let root = SVGBackend::new(path, (800, 500)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
     let mut chart = ChartBuilder::on(&root)
