@@ -277,8 +277,17 @@ fn plots_are_written_as_svg_and_png() {
     assert_eq!(names, ["survival.svg", "survival.png", "rmse_rate_rmse_x.svg", "rmse_rate_rmse_x.png"]);
     let svg = std::fs::read_to_string(&files[0]).unwrap();
     assert!(svg.contains("<svg") && svg.contains("survival vs push impulse"), "{svg}");
-    let png = std::fs::read(&files[1]).unwrap();
-    assert_eq!(&png[1..4], b"PNG");
+    // The PNGs carry their text (the bundled font): the title's glyphs in rows 22..46, where a
+    // chart without text has only its frame's two sides.
+    for png in [&files[1], &files[3]] {
+        let mut reader = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(png).unwrap())).read_info().unwrap();
+        let mut buf = vec![0; reader.output_buffer_size()];
+        let info = reader.next_frame(&mut buf).unwrap();
+        let px = if info.color_type == png::ColorType::Rgba { 4 } else { 3 };
+        let row = info.width as usize * px;
+        let dark = buf[22 * row..46 * row].chunks(px).filter(|p| p[..3].iter().all(|c| *c < 128)).count();
+        assert!(dark > 200, "{}: only {dark} dark pixels where the title is", png.display());
+    }
 }
 
 #[test]
