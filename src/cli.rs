@@ -1,4 +1,4 @@
-//! The `gaitflow` command line: run, check, dot, blocks, test, replay, sweep, robot, echo.
+//! The `gaitflow` command line: run, check, dot, blocks, test, replay, sweep, robot, echo, plot.
 //!
 //! A downstream crate gets the whole CLI with its own block kinds added by calling
 //! [`main`] from its binary with a registry it extended (see `examples/custom_block/`):
@@ -186,6 +186,17 @@ enum Cmd {
         #[arg(long)]
         to: Option<f64>,
     },
+    /// Plot recorded channels against time, to SVG or PNG.
+    ///
+    /// Each series is `TOPIC` or `TOPIC:FIELD`, as in `gaitflow echo`: FIELD is a
+    /// dot-separated path into the message, struct fields by name and vector elements by index
+    /// (`/robot/true_cog_m:2`, `/fsm/state:step.length_x_m`). A vector or struct plots every number
+    /// in it, one line each, named by its full path. Booleans plot as 0/1. Time is on x in seconds;
+    /// --t0/--t1 cut a window. Example:
+    ///
+    ///   gaitflow run graphs/push_in_place.ron --duration 3 --record rec.mcap
+    ///   gaitflow plot rec.mcap /robot/true_cog_m:0 /robot/true_cog_m:1 -o cog.svg --t0 1
+    Plot(crate::plot::PlotArgs),
     /// Replay a recorded block's outputs into a graph in place of that block.
     Replay {
         /// The recording (MCAP).
@@ -583,6 +594,7 @@ fn real_main() -> Result<ExitCode> {
             }
         }
         Cmd::Echo { recording, topics, every, from, to } => cmd_echo(&recording, &topics, every, from, to)?,
+        Cmd::Plot(a) => crate::plot::run(&a)?,
         Cmd::Replay { recording, graph, replace, set, duration, record, quiet } => {
             let mut spec = load(&graph, &set)?;
             let rec_path = std::fs::canonicalize(&recording).with_context(|| format!("cannot read recording {}", recording.display()))?;

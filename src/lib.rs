@@ -20,6 +20,7 @@ pub fn registry() -> Registry {
 }
 pub mod cli;
 mod font;
+pub mod plot;
 mod robot;
 pub mod sweep;
 pub mod tune;
