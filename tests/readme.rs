@@ -1,5 +1,6 @@
-//! The README, executed: every command and graph snippet in README.md runs in the test suite,
-//! so a README that drifts from the code fails CI.
+//! The README, executed: every command and graph snippet in README.md — and in the docs it
+//! moved its long parts to, [`DOCS`] — runs in the test suite, so a guide that drifts from the
+//! code fails CI.
 //!
 //! - Concrete `gaitflow …` commands (fenced `sh` blocks, plain fenced blocks, inline code,
 //!   `cargo run --release -- …`, the command inside `sbatch --wrap '…'`) run in README order
@@ -27,6 +28,10 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::process::Command;
+
+/// The files run, in this order, in one scratch folder (so the docs' commands may use what
+/// the README's wrote, e.g. the main job's `push_in_place.mcap`).
+const DOCS: [&str; 3] = ["README.md", "docs/results.md", "docs/walking-stack.md"];
 
 /// Shortened simulation time of executed runs, s.
 const SHORT_S: &str = "0.3";
@@ -229,8 +234,13 @@ fn glob_exists(p: &str) -> bool {
 
 #[test]
 fn readme_commands_and_snippets_run() {
-    let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
-    let items = parse(&readme);
+    let items: Vec<(&str, Item)> = DOCS
+        .iter()
+        .flat_map(|f| {
+            let text = std::fs::read_to_string(root().join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+            parse(&text).into_iter().map(move |i| (*f, i))
+        })
+        .collect();
     let dir = tempfile::tempdir().unwrap();
     for d in ["graphs", "tests", "framework"] {
         std::os::unix::fs::symlink(root().join(d), dir.path().join(d)).unwrap();
@@ -238,7 +248,7 @@ fn readme_commands_and_snippets_run() {
     let mut helps = BTreeMap::new();
     let mut last_sub = String::new();
     let (mut failures, mut ran, mut checked) = (Vec::new(), 0, 0);
-    for item in &items {
+    for (file, item) in &items {
         match item {
             Item::Command(n, cmd) => {
                 if NOT_RUN.iter().any(|(c, _)| cmd.starts_with(c)) && !is_template(cmd) {
@@ -248,14 +258,14 @@ fn readme_commands_and_snippets_run() {
                     let w: Vec<&str> = cmd.split_whitespace().collect();
                     let kind = if cmd.starts_with("cargo test") { "test" } else { "bench" };
                     let Some(i) = w.iter().position(|x| *x == format!("--{kind}")) else {
-                        failures.push(format!("README.md:{n}: `{cmd}`: no --{kind} NAME"));
+                        failures.push(format!("{file}:{n}: `{cmd}`: no --{kind} NAME"));
                         continue;
                     };
                     if !is_template(cmd) && !target_exists(kind, w[i + 1]) {
-                        failures.push(format!("README.md:{n}: `{cmd}`: no {kind} target {}", w[i + 1]));
+                        failures.push(format!("{file}:{n}: `{cmd}`: no {kind} target {}", w[i + 1]));
                     }
                     if kind == "test" && !(cmd.contains("--workspace") && cmd.contains("--locked")) {
-                        failures.push(format!("README.md:{n}: `{cmd}`: without --workspace --locked it rebuilds the workspace (README)"));
+                        failures.push(format!("{file}:{n}: `{cmd}`: without --workspace --locked it rebuilds the workspace (README)"));
                     }
                     checked += 1;
                     continue;
@@ -288,22 +298,22 @@ fn readme_commands_and_snippets_run() {
                     for flag in cmd.split(|c: char| c.is_whitespace() || "[]|".contains(c)).filter(|w| w.starts_with('-')) {
                         let flag = flag.split('=').next().unwrap();
                         if !h.contains(flag) {
-                            failures.push(format!("README.md:{n}: `{cmd}`: `gaitflow {last_sub} --help` has no {flag}"));
+                            failures.push(format!("{file}:{n}: `{cmd}`: `gaitflow {last_sub} --help` has no {flag}"));
                         }
                     }
                     checked += 1;
                     continue;
                 }
                 let Some(line) = runnable(cmd) else {
-                    failures.push(format!("README.md:{n}: `{cmd}`: not understood by this runner"));
+                    failures.push(format!("{file}:{n}: `{cmd}`: not understood by this runner"));
                     continue;
                 };
                 let (ok, out) = sh(dir.path(), &line);
-                eprintln!("README.md:{n}: {} {line}", if ok { "ok    " } else { "FAILED" });
+                eprintln!("{file}:{n}: {} {line}", if ok { "ok    " } else { "FAILED" });
                 ran += 1;
                 if !ok {
                     failures.push(format!(
-                        "README.md:{n}: `{line}` failed:\n{}",
+                        "{file}:{n}: `{line}` failed:\n{}",
                         out.lines().rev().take(12).collect::<Vec<_>>().into_iter().rev().collect::<Vec<_>>().join("\n")
                     ));
                 }
@@ -313,28 +323,28 @@ fn readme_commands_and_snippets_run() {
                 checked += 1;
                 if !results.iter().any(|r| r.0) {
                     failures.push(format!(
-                        "README.md:{n}: `{set}` is accepted by none of {graphs:?}: {:?}",
+                        "{file}:{n}: `{set}` is accepted by none of {graphs:?}: {:?}",
                         results.iter().map(|r| &r.1).collect::<Vec<_>>()
                     ));
                 }
             }
             Item::Ron(n, text) => {
-                let r = gaitflow_framework::load_str(text, &format!("README.md:{n}"), &root().join("graphs"), &[])
+                let r = gaitflow_framework::load_str(text, &format!("{file}:{n}"), &root().join("graphs"), &[])
                     .map_err(|e| e.to_string())
                     .and_then(|spec| gaitflow_framework::build(spec, &gaitflow::registry()).map_err(|e| e.to_string()))
                     .and_then(|mut p| {
                         p.run_to_mcap(100, None, &gaitflow_framework::RunOptions::default()).map(|_| ()).map_err(|e| e.to_string())
                     });
                 ran += 1;
-                eprintln!("README.md:{n}: {} ron snippet", if r.is_ok() { "ok    " } else { "FAILED" });
+                eprintln!("{file}:{n}: {} ron snippet", if r.is_ok() { "ok    " } else { "FAILED" });
                 if let Err(e) = r {
-                    failures.push(format!("README.md:{n}: the ron snippet does not run: {e}"));
+                    failures.push(format!("{file}:{n}: the ron snippet does not run: {e}"));
                 }
             }
             Item::Path(n, p) => {
                 checked += 1;
                 if !glob_exists(p) {
-                    failures.push(format!("README.md:{n}: `{p}` does not exist"));
+                    failures.push(format!("{file}:{n}: `{p}` does not exist"));
                 }
             }
         }
