@@ -192,10 +192,12 @@ enum Cmd {
     /// dot-separated path into the message, struct fields by name and vector elements by index
     /// (`/robot/true_cog_m:2`, `/fsm/state:step.length_x_m`). A vector or struct plots every number
     /// in it, one line each, named by its full path. Booleans plot as 0/1. Time is on x in seconds;
-    /// --t0/--t1 cut a window. Example:
+    /// --t0/--t1 cut a window. For example, record three seconds of the main job, then plot
+    /// the CoG's x and y from t = 1 s:
     ///
-    ///   gaitflow run graphs/push_in_place.ron --duration 3 --record rec.mcap
-    ///   gaitflow plot rec.mcap /robot/true_cog_m:0 /robot/true_cog_m:1 -o cog.svg --t0 1
+    /// gaitflow run graphs/push_in_place.ron --duration 3 --record rec.mcap
+    ///
+    /// gaitflow plot rec.mcap /robot/true_cog_m:0 /robot/true_cog_m:1 -o cog.svg --t0 1
     Plot(crate::plot::PlotArgs),
     /// Replay a recorded block's outputs into a graph in place of that block.
     Replay {
