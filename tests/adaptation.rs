@@ -39,7 +39,7 @@ fn footstep_adaptation_against_adaptation_off_on_a_20_ns_push() {
     // topple it (tests/closed_loop.rs). Same push (20 N s from behind at 5.8 s), same seeds.
     //
     // What holds (release CLI, 14 s, seeds 1-8, pushes of 140.0 N and of push(20.0) =
-    // 139.99967 N peak): see the README's scenario table, which states the counts. Which seeds
+    // 139.99967 N peak): see the scenario table of docs/results.md, which states the counts. Which seeds
     // stay upright flips with round-off-sized changes (a push 3e-6 N smaller keeps seed 3 up;
     // this test profile and the release build differ too), so what is asserted is the robust
     // part: adaptation_off falls with every seed, and the adapted stack stands or falls at

@@ -4,7 +4,7 @@
 //! 20 N s push and seeds. The table (fell, time of the fall, max |φ| after the push, how it
 //! fell) is printed (`--nocapture`).
 //!
-//! Asserted through the recorded signals (README, scenario table, push_in_place_cog.ron):
+//! Asserted through the recorded signals (docs/results.md, scenario table, push_in_place_cog.ron):
 //! adaptation_off falls sagittally; Problem B with the Newton update (the graph's default)
 //! holds the sagittal tilt after the push (|φx| <= 0.06 rad until a fall), falls — if at all —
 //! at least 0.6 s later than adaptation_off, and then sideways; its optimiser ran at every

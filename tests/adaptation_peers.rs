@@ -5,7 +5,7 @@
 //! half-sine 0.2244 s at 5.8 s, push_in_place_adapt.ron's header), seeds 1–8, 14 s.
 //! Fall counts, times to fall and max |φ| are printed (`--nocapture`). Asserted, through the
 //! recorded monitor and footstep-modification signals: adaptation_off falls with every seed
-//! and the capture-point stepper stands with every seed (README, scenario table); the
+//! and the capture-point stepper stands with every seed (docs/results.md, scenario table); the
 //! capture point answers the push with a step change several times larger than any it makes
 //! while walking undisturbed (counted from the push on); it is deterministic; and without a
 //! push it walks in place as the plain stack does, its step changes staying small.

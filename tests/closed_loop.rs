@@ -78,7 +78,7 @@ fn steps_onto_an_unknown_board() {
 
 #[test]
 fn walks_over_5_mm_rough_ground_and_falls_on_10_mm() {
-    // README, scenario table: the ±5 mm height field of rough_terrain.ron is walked through,
+    // docs/results.md, scenario table: the ±5 mm height field of rough_terrain.ron is walked through,
     // the same field at ±1 cm topples the local control alone (the graph's header).
     let v = run("rough_terrain.ron", &[]);
     upright(&v, 0.05);
@@ -92,7 +92,7 @@ fn walks_over_5_mm_rough_ground_and_falls_on_10_mm() {
 
 #[test]
 fn stands_through_a_10_ns_push_and_falls_from_a_20_ns_one() {
-    // README, scenario table: 10 N s from behind (70 N half-sine) stands, max |φx| 0.015 rad
+    // docs/results.md, scenario table: 10 N s from behind (70 N half-sine) stands, max |φx| 0.015 rad
     // (measured 0.0162, release CLI); 20 N s (140 N) falls (measured 8.16-8.20 s, seeds 1-8,
     // tests/adaptation.rs runs more seeds).
     let v = run("push_in_place.ron", &[]);

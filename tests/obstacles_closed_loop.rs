@@ -222,7 +222,7 @@ fn obstacle_constrained_footholds_keep_the_feet_off_the_obstacle() {
     let free = run(&[CAPTURE_POINT, "blocks.safe.params.obstacles=[]", "blocks.robot.params.terrain=[]"]);
     let (free_worst, _) = report("obstacle_push.ron, capture point, without the obstacle constraint, no box in the simulator", &free);
 
-    // README (scenario table): the graph's Problem A steps stay short of the box while it is
+    // docs/results.md (scenario table): the graph's Problem A steps stay short of the box while it is
     // upright (nothing projected); with the capture point the robot stands. Whether Problem A itself stands is
     // not asserted: measured at main of 2026-12-25 it falls sideways with 7 of seeds 1-8 (seed
     // 1 at 11.6 s, only seed 3 stands; at main of 2026-12-13, seeds 1, 7 and 8 stood), and
