@@ -9,8 +9,8 @@
 //! - `rmse_<metric>.{svg,png}`: RMSE bars per scenario (first axis) and variant (Fig. 5.12).
 //! - `verdicts.{svg,png}`: a map of the first axis (x) against the second (y): per cell a
 //!   disc coloured by the fraction of its runs (over every other axis, variant and seed) that
-//!   did not fall — green all walked, red all fell, orange some of each — with `k/n` beside it
-//!   (SVG). Drawn when the sweep has two axes and the `Fell` metric (e.g. the walking envelope,
+//!   did not fall — green all walked, red all fell, orange some of each — with `k/n` beside it.
+//!   Drawn when the sweep has two axes and the `Fell` metric (e.g. the walking envelope,
 //!   `graphs/sweeps/envelope.ron`); with a third axis also `verdicts_<level>.{svg,png}`, the
 //!   map of the runs at each of its levels.
 
