@@ -19,6 +19,8 @@ pub fn registry() -> Registry {
     r
 }
 pub mod cli;
+mod font;
+pub mod plot;
 mod robot;
 pub mod sweep;
 pub mod tune;
