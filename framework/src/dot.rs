@@ -1,6 +1,7 @@
 //! Graphviz export: one cluster per rate group, blocks labelled with their kind, wires
 //! labelled with their ports, cross-group wires dashed with their logical latency, triggers
-//! dotted.
+//! dotted. A graph with subsystem instances is drawn as one cluster per instance instead
+//! (nested instances as nested clusters), each block labelled with its rate group.
 
 use crate::build::Program;
 use std::collections::BTreeMap;
@@ -16,7 +17,13 @@ pub fn to_dot(p: &Program) -> String {
         "digraph gaitflow {\n  rankdir=LR;\n  node [shape=box, style=rounded, fontname=\"Helvetica\"];\n  edge [fontname=\"Helvetica\", fontsize=10];\n",
     );
     let mut group_of: BTreeMap<&str, usize> = BTreeMap::new();
+    if !p.spec.instances.is_empty() {
+        instance_clusters(p, &mut o, &mut group_of);
+    }
     for (g, names) in p.schedule.iter().enumerate() {
+        if !p.spec.instances.is_empty() {
+            break;
+        }
         let gi = &p.groups[g];
         let _ = writeln!(
             o,
@@ -70,4 +77,55 @@ pub fn to_dot(p: &Program) -> String {
     }
     o.push_str("}\n");
     o
+}
+
+/// One node line for block `n` at position `pos` of rate group `g`.
+fn node(p: &Program, n: &str, g: usize, pos: usize, with_group: bool) -> String {
+    let b = p.spec.block(n);
+    let kind = b.map(|b| b.kind.as_str()).unwrap_or("?");
+    let trig = b.and_then(|b| b.trigger.as_ref()).map(|t| format!("\\non {}", esc(&t.to_string()))).unwrap_or_default();
+    let short = n.rsplit('/').next().unwrap_or(n);
+    let group = if with_group { format!(" @ {}", esc(&p.groups[g].name)) } else { String::new() };
+    format!("\"{}\" [label=\"{}\\n{}{}\\n#{}{}\"];", esc(n), esc(short), esc(kind), trig, pos + 1, group)
+}
+
+/// Instances as (nested) clusters; blocks outside any instance at the top level.
+fn instance_clusters<'p>(p: &'p Program, o: &mut String, group_of: &mut BTreeMap<&'p str, usize>) {
+    let mut nodes: Vec<(&str, String)> = Vec::new();
+    for (g, names) in p.schedule.iter().enumerate() {
+        for (pos, n) in names.iter().enumerate() {
+            group_of.insert(n, g);
+            nodes.push((n.as_str(), node(p, n, g, pos, true)));
+        }
+    }
+    fn emit(p: &Program, o: &mut String, prefix: &str, depth: usize, nodes: &[(&str, String)], next: &mut usize) {
+        let pad = "  ".repeat(depth + 1);
+        for (n, line) in nodes {
+            let parent = n.rsplit_once('/').map_or("", |(a, _)| a);
+            // A block named `a/b` without an instance `a` is drawn at the top.
+            let parent = if p.spec.instances.iter().any(|i| i.path == parent) { parent } else { "" };
+            if parent == prefix {
+                let _ = writeln!(o, "{pad}{line}");
+            }
+        }
+        for i in &p.spec.instances {
+            let parent = i.path.rsplit_once('/').map_or("", |(a, _)| a);
+            if parent != prefix {
+                continue;
+            }
+            let file = i.file.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
+            let _ = writeln!(
+                o,
+                "{pad}subgraph cluster_{} {{\n{pad}  label=\"{} ({})\";\n{pad}  style=rounded;",
+                *next,
+                esc(&i.path),
+                esc(&file)
+            );
+            *next += 1;
+            emit(p, o, &i.path, depth + 1, nodes, next);
+            let _ = writeln!(o, "{pad}}}");
+        }
+    }
+    let mut next = 0;
+    emit(p, o, "", 0, &nodes, &mut next);
 }

@@ -1,7 +1,8 @@
 //! RON loading: syntax, includes, ablation edits and `--set` paths, with file/line/column on
 //! every error.
 
-use super::{BlockSpec, GraphSpec, PortRef, RateSpec, RecordSpec, WireSpec, ron_options, valid_ident};
+use super::subsys::{self, Ctx};
+use super::{BlockSpec, GraphSpec, PortRef, RateSpec, RecordSpec, WireSpec, ron_options, valid_block_name, valid_ident};
 use crate::diag::{Diagnostic, Diagnostics, Location, suggest};
 use crate::registry::ParamsText;
 use ron::value::RawValue;
@@ -37,6 +38,12 @@ struct FileRaw<'a> {
     remove_wires: Vec<&'a RawValue>,
     #[serde(borrow, default)]
     set: Option<&'a RawValue>,
+    #[serde(borrow, default)]
+    instances: Option<&'a RawValue>,
+    #[serde(borrow, default)]
+    inputs: Option<&'a RawValue>,
+    #[serde(borrow, default)]
+    outputs: Option<&'a RawValue>,
 }
 
 #[derive(Deserialize)]
@@ -79,7 +86,7 @@ impl<'de: 'a, 'a> Deserialize<'de> for Ordered<'a> {
 }
 
 /// One source text with its name and line index.
-struct Source<'s> {
+pub(super) struct Source<'s> {
     file: Arc<str>,
     text: &'s str,
     /// Byte offset of the start of every line (so locating is O(log n), not O(n)).
@@ -102,15 +109,15 @@ impl<'s> Source<'s> {
         let col = self.text.get(ls..off).map_or(1, |seg| seg.chars().count() + 1);
         Location::new(&self.file, line, col)
     }
-    fn raw_loc(&self, raw: &RawValue) -> Location {
+    pub(super) fn raw_loc(&self, raw: &RawValue) -> Location {
         let t = raw.get_ron();
         let trimmed = t.trim_start();
         self.loc_of(&t[t.len() - trimmed.len()..])
     }
-    fn err_at(&self, raw: &RawValue, e: ron::error::SpannedError) -> Diagnostic {
+    pub(super) fn err_at(&self, raw: &RawValue, e: ron::error::SpannedError) -> Diagnostic {
         Diagnostic::new(Some(self.raw_loc(raw).relative(e.span.start.line, e.span.start.col)), e.code.to_string())
     }
-    fn string(&self, raw: &RawValue, what: &str) -> Result<String, Diagnostic> {
+    pub(super) fn string(&self, raw: &RawValue, what: &str) -> Result<String, Diagnostic> {
         ron_options()
             .from_str::<String>(raw.get_ron())
             .map_err(|_| Diagnostic::new(Some(self.raw_loc(raw)), format!("expected {what} as a string, found `{}`", raw.get_ron().trim())))
@@ -121,7 +128,7 @@ impl<'s> Source<'s> {
 /// applied last.
 pub fn load_file(path: &Path, sets: &[String]) -> Result<GraphSpec, Diagnostics> {
     let mut stack = Vec::new();
-    let mut spec = load_rec(path, &mut stack, None)?;
+    let mut spec = load_rec(path, &mut stack, None, "", "include")?;
     spec.file = path.display().to_string();
     apply_cli_sets(&mut spec, sets)?;
     Ok(spec)
@@ -130,7 +137,7 @@ pub fn load_file(path: &Path, sets: &[String]) -> Result<GraphSpec, Diagnostics>
 /// Parses a graph from a string (`name` is used in messages; includes resolve against `dir`).
 pub fn load_str(text: &str, name: &str, dir: &Path, sets: &[String]) -> Result<GraphSpec, Diagnostics> {
     let mut stack = Vec::new();
-    let mut spec = parse_text(text, name, dir, &mut stack)?;
+    let mut spec = parse_text(text, name, dir, &mut stack, "")?;
     spec.file = name.to_string();
     apply_cli_sets(&mut spec, sets)?;
     Ok(spec)
@@ -166,11 +173,20 @@ fn read_text(path: &Path, from: Option<Location>) -> Result<String, Diagnostic> 
     })
 }
 
-fn load_rec(path: &Path, stack: &mut Vec<PathBuf>, from: Option<Location>) -> Result<GraphSpec, Diagnostics> {
+/// Loads `path` as an include or (`what` = "instance") as a subsystem instance with instance
+/// path `inst`; `stack` holds the files being loaded, so a cycle through includes or instances
+/// is an error.
+pub(super) fn load_rec(
+    path: &Path,
+    stack: &mut Vec<PathBuf>,
+    from: Option<Location>,
+    inst: &str,
+    what: &str,
+) -> Result<GraphSpec, Diagnostics> {
     let canon = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
     if let Some(i) = stack.iter().position(|p| *p == canon) {
         let chain: Vec<String> = stack[i..].iter().chain(std::iter::once(&canon)).map(|p| p.display().to_string()).collect();
-        return Err(Diagnostic::new(from, format!("include cycle: {}", chain.join(" -> "))).into());
+        return Err(Diagnostic::new(from, format!("{what} cycle: {}", chain.join(" -> "))).into());
     }
     if stack.len() >= MAX_INCLUDE_DEPTH {
         return Err(Diagnostic::new(from, format!("includes nested deeper than {MAX_INCLUDE_DEPTH} files")).into());
@@ -178,12 +194,12 @@ fn load_rec(path: &Path, stack: &mut Vec<PathBuf>, from: Option<Location>) -> Re
     let text = read_text(path, from)?;
     stack.push(canon);
     let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
-    let r = parse_text(&text, &path.display().to_string(), &dir, stack);
+    let r = parse_text(&text, &path.display().to_string(), &dir, stack, inst);
     stack.pop();
     r
 }
 
-fn parse_text(text: &str, name: &str, dir: &Path, stack: &mut Vec<PathBuf>) -> Result<GraphSpec, Diagnostics> {
+fn parse_text(text: &str, name: &str, dir: &Path, stack: &mut Vec<PathBuf>, inst: &str) -> Result<GraphSpec, Diagnostics> {
     let src = Source::new(name, text);
     let raw: FileRaw = ron_options()
         .from_str(text)
@@ -196,7 +212,7 @@ fn parse_text(text: &str, name: &str, dir: &Path, stack: &mut Vec<PathBuf>) -> R
             let loc = src.raw_loc(inc);
             let p = src.string(inc, "an include path")?;
             let path = dir.join(&p);
-            load_rec(&path, stack, Some(loc))?
+            load_rec(&path, stack, Some(loc), inst, "include")?
         }
         None => GraphSpec::default(),
     };
@@ -204,6 +220,7 @@ fn parse_text(text: &str, name: &str, dir: &Path, stack: &mut Vec<PathBuf>) -> R
     // Ablation edits on the included graph.
     for r in &raw.remove {
         match src.string(r, "a block name") {
+            Ok(n) if subsys::remove_instance(&mut spec, &n).is_some() => {}
             Ok(n) => {
                 if spec.block(&n).is_none() {
                     errs.push(Diagnostic::new(
@@ -227,14 +244,18 @@ fn parse_text(text: &str, name: &str, dir: &Path, stack: &mut Vec<PathBuf>) -> R
     }
     for r in &raw.remove_wires {
         let w = src.string(r, "a wire").and_then(|s| WireSpec::parse(&s, None).map_err(|e| Diagnostic::new(Some(src.raw_loc(r)), e)));
+        let w = w.and_then(|w| {
+            let text = w.text();
+            subsys::resolve_wire(&spec, WireSpec { loc: Some(src.raw_loc(r)), ..w }).map(|ws| (text, ws))
+        });
         match w {
-            Ok(w) => {
+            Ok((text, ws)) => {
                 let before = spec.wires.len();
-                spec.wires.retain(|x| !(x.from == w.from && x.to == w.to));
+                spec.wires.retain(|x| !ws.iter().any(|w| x.from == w.from && x.to == w.to));
                 if spec.wires.len() == before {
                     errs.push(Diagnostic::new(
                         Some(src.raw_loc(r)),
-                        format!("cannot remove wire \"{}\": the included graph has no such wire", w.text()),
+                        format!("cannot remove wire \"{text}\": the included graph has no such wire"),
                     ));
                 }
             }
@@ -275,8 +296,24 @@ fn parse_text(text: &str, name: &str, dir: &Path, stack: &mut Vec<PathBuf>) -> R
         spec.record = r;
     }
 
+    if let Some(insts) = raw.instances {
+        let cx = Ctx { src: &src, dir, inst, has_include: raw.include.is_some() };
+        subsys::instantiate_all(&cx, insts, stack, &mut spec, &mut errs);
+    }
+
     for b in &raw.blocks {
-        match parse_block(&src, b, dir) {
+        match parse_block(&src, b, dir).and_then(|mut bs| {
+            if let Some(t) = bs.trigger.take() {
+                bs.trigger = Some(subsys::resolve_trigger(&spec, t, &bs.loc)?);
+            }
+            if spec.instances.iter().any(|i| i.path == bs.name) {
+                return Err(Diagnostic::new(
+                    bs.loc.clone(),
+                    format!("block {:?} has the name of an instance of this graph (a wire `{}.port` would be ambiguous)", bs.name, bs.name),
+                ));
+            }
+            Ok(bs)
+        }) {
             Ok(bs) => {
                 if let Some(old) = spec.blocks.iter_mut().find(|x| x.name == bs.name) {
                     if raw.include.is_none() {
@@ -303,7 +340,10 @@ fn parse_text(text: &str, name: &str, dir: &Path, stack: &mut Vec<PathBuf>) -> R
             .string(w, "a wire \"producer.port -> consumer.port\"")
             .and_then(|s| WireSpec::parse(&s, Some(loc.clone())).map_err(|e| Diagnostic::new(Some(loc), e)))
         {
-            Ok(w) => spec.wires.push(w),
+            Ok(w) => match subsys::resolve_wire(&spec, w) {
+                Ok(ws) => spec.wires.extend(ws),
+                Err(e) => errs.push(e),
+            },
             Err(e) => errs.push(e),
         }
     }
@@ -322,6 +362,14 @@ fn parse_text(text: &str, name: &str, dir: &Path, stack: &mut Vec<PathBuf>) -> R
         }
     }
 
+    // Exported ports, checked against the blocks and instances declared above.
+    if let Some(i) = raw.inputs {
+        subsys::parse_inputs(&src, i, &mut spec, &mut errs);
+    }
+    if let Some(o) = raw.outputs {
+        subsys::parse_outputs(&src, o, &mut spec, &mut errs);
+    }
+
     if errs.is_empty() { Ok(spec) } else { Err(Diagnostics(errs)) }
 }
 
@@ -335,7 +383,7 @@ fn upsert_rate(spec: &mut GraphSpec, r: RateSpec) {
 fn parse_block(src: &Source, raw: &RawValue, dir: &Path) -> Result<BlockSpec, Diagnostic> {
     let loc = src.raw_loc(raw);
     let b: BlockRaw = ron_options().from_str(raw.get_ron()).map_err(|e| src.err_at(raw, e))?;
-    if !valid_ident(&b.name) {
+    if !valid_block_name(&b.name) {
         return Err(Diagnostic::new(Some(loc), format!("block name {:?} is not an identifier ([A-Za-z_][A-Za-z0-9_]*)", b.name)));
     }
     let kind = src.string(b.kind, "the block kind")?;

@@ -29,6 +29,7 @@
 mod edit;
 mod emit;
 mod load;
+mod subsys;
 
 pub use edit::set_param_field;
 pub use load::{MAX_FILE_BYTES, MAX_INCLUDE_DEPTH, load_file, load_str};
@@ -112,8 +113,8 @@ impl PortRef {
     pub fn parse(s: &str) -> Result<PortRef, String> {
         let s = s.trim();
         match s.split_once('.') {
-            Some((b, p)) if valid_ident(b) && valid_ident(p) => Ok(PortRef { block: b.into(), port: p.into() }),
-            _ => Err(format!("expected `block.port` (identifiers), found {s:?}")),
+            Some((b, p)) if valid_block_name(b) && valid_ident(p) => Ok(PortRef { block: b.into(), port: p.into() }),
+            _ => Err(format!("expected `block.port` (identifiers; a block in an instance is `instance/block`), found {s:?}")),
         }
     }
 }
@@ -124,13 +125,16 @@ pub struct WireSpec {
     pub from: PortRef,
     pub to: PortRef,
     pub loc: Option<Location>,
+    /// For a wire written against an instance's exported ports: the wire as written
+    /// (`robot.feet -> estimator.feet`), so that replacing the instance can re-resolve it.
+    pub via: Option<(PortRef, PortRef)>,
 }
 
 impl WireSpec {
     /// Parses `"a.out -> b.in"`.
     pub fn parse(s: &str, loc: Option<Location>) -> Result<WireSpec, String> {
         let (a, b) = s.split_once("->").ok_or_else(|| format!("expected a wire \"producer.port -> consumer.port\", found {s:?}"))?;
-        Ok(WireSpec { from: PortRef::parse(a)?, to: PortRef::parse(b)?, loc })
+        Ok(WireSpec { from: PortRef::parse(a)?, to: PortRef::parse(b)?, loc, via: None })
     }
     pub fn text(&self) -> String {
         format!("{} -> {}", self.from, self.to)
@@ -148,6 +152,44 @@ pub struct GraphSpec {
     pub blocks: Vec<BlockSpec>,
     pub wires: Vec<WireSpec>,
     pub record: RecordSpec,
+    /// Every instance of a subsystem, nested ones included (`left`, `left/inner`), in
+    /// declaration order; their blocks are already flattened into `blocks`.
+    pub instances: Vec<InstanceSpec>,
+    /// Exported input ports of this graph (when it is instantiated as a subsystem).
+    pub inputs: Vec<ExportIn>,
+    /// Exported output ports of this graph.
+    pub outputs: Vec<ExportOut>,
+}
+
+/// One instance of a subsystem graph file, flattened into its parent.
+#[derive(Clone, Debug)]
+pub struct InstanceSpec {
+    /// Instance path: `left`, or `left/inner` for an instance nested in `left`.
+    pub path: String,
+    /// The subsystem file, as resolved.
+    pub file: PathBuf,
+    /// Where the instance is declared.
+    pub loc: Option<Location>,
+    /// Its exported inputs and outputs, resolved to flattened block names.
+    pub inputs: Vec<ExportIn>,
+    pub outputs: Vec<ExportOut>,
+}
+
+/// An exported input: one name fanned out to the inputs it feeds (possibly none: an input a
+/// variant of the subsystem accepts and ignores).
+#[derive(Clone, Debug)]
+pub struct ExportIn {
+    pub name: String,
+    pub targets: Vec<PortRef>,
+    pub loc: Option<Location>,
+}
+
+/// An exported output: one name for one output port.
+#[derive(Clone, Debug)]
+pub struct ExportOut {
+    pub name: String,
+    pub source: PortRef,
+    pub loc: Option<Location>,
 }
 
 impl GraphSpec {
@@ -174,6 +216,12 @@ impl GraphSpec {
     pub fn set(&mut self, path: &str, value: &str, origin: Option<Location>) -> Result<(), String> {
         load::apply_set(self, path, value, origin)
     }
+}
+
+/// A block name: identifiers joined by `/` (the instance path of a flattened subsystem
+/// block, `left/pid`).
+pub fn valid_block_name(s: &str) -> bool {
+    s.split('/').all(valid_ident)
 }
 
 /// `[A-Za-z_][A-Za-z0-9_]*`
