@@ -31,9 +31,13 @@ fn every_shipped_graph_checks() {
     let reg = gaitflow::registry();
     let mut failures = Vec::new();
     for f in &files {
+        // Parts (graphs/parts/) are subsystems: their exported inputs are wired only where
+        // they are instantiated (graphs/push_in_place_parts.ron builds them all), so alone they
+        // must load, not build.
+        let part = f.parent().is_some_and(|d| d.ends_with("graphs/parts"));
         let r = gaitflow_framework::load_file(f, &[])
             .map_err(|e| e.to_string())
-            .and_then(|s| gaitflow_framework::build(s, &reg).map_err(|e| e.to_string()));
+            .and_then(|s| if part { Ok(()) } else { gaitflow_framework::build(s, &reg).map(|_| ()).map_err(|e| e.to_string()) });
         if let Err(e) = r {
             failures.push(format!("{}:\n{e}", f.display()));
         }

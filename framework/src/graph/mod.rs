@@ -20,11 +20,17 @@
 //!     remove: ["blockname"],
 //!     remove_wires: ["a.x -> b.y"],
 //!     set: { "blocks.pid.params.kp": 2.5, "blocks.est.kind": "LowPass" },
+//!     // subsystems: instances of other graph files, flattened to `left/block` names
+//!     instances: { "left": (file: "leg.ron", set: { "blocks.pid.params.kp": 2.0 }) },
+//!     // this file's exported ports, when another graph instantiates it
+//!     inputs: { "setpoint": "pid.setpoint", "w": ["a.w", "b.w"] },
+//!     outputs: { "force": "pid.u" },
 //! )
 //! ```
 //!
 //! Blocks in an including file replace included blocks of the same name (keeping their
-//! wires) or are appended; wires are appended.
+//! wires) or are appended; wires are appended. Wires may name an instance's exported ports
+//! (`left.force -> plant.force`); see `subsys.rs` and docs/design.md ("Subsystems").
 
 mod edit;
 mod emit;
