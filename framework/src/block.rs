@@ -1,11 +1,26 @@
 //! The block trait, its build context and its step context.
 
-use crate::port::{AnyValue, ErasedOut, EventIn, EventOut, In, Out, Ports, PulseSource};
-use crate::registry::Registry;
+use crate::port::{AnySlot, AnyValue, ErasedOut, EventIn, EventOut, In, Out, Ports, PulseSource};
 use crate::signal::Signal;
 use serde::{Serialize, de::DeserializeOwned};
 use std::borrow::Cow;
 use std::path::Path;
+use std::sync::Arc;
+
+/// The signal types known by name (what a block may ask of the registry while it is built;
+/// implemented by [`crate::registry::Registry`], a higher layer).
+pub trait SignalTypes {
+    /// A default-valued slot of the signal type `type_name`.
+    fn signal(&self, type_name: &str) -> Option<&Arc<dyn AnySlot>>;
+    /// Every registered type name.
+    fn signal_names(&self) -> Box<dyn Iterator<Item = &str> + '_>;
+}
+
+/// Nanoseconds of logical time at base tick `tick`.
+#[inline]
+pub fn tick_ns(tick: u64, base_rate_hz: u32) -> u64 {
+    ((u128::from(tick) * 1_000_000_000u128) / u128::from(base_rate_hz)) as u64
+}
 
 /// Per-block deterministic random number generator (seeded from the graph seed and the block
 /// name; see [`block_rng`]).
@@ -85,7 +100,9 @@ pub struct Build<'a> {
     pub base_rate_hz: u32,
     /// Folder of the graph file that declared the block (relative file params resolve here).
     pub dir: &'a Path,
-    pub registry: &'a Registry,
+    /// The signal types of the registry building the graph (a replay source makes ports of a
+    /// type it learns from a recording).
+    pub registry: &'a dyn SignalTypes,
     pub(crate) ports: Ports,
 }
 

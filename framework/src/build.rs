@@ -5,12 +5,20 @@
 use crate::block::{Block, Build, Rng, block_rng};
 use crate::diag::{Diagnostic, Diagnostics, Location, suggest};
 use crate::graph::{GraphSpec, PortRef};
-use crate::port::{AnySlot, Dir, PortDecl, Ports};
+use crate::port::{AnySlot, AnyValue, Dir, PortDecl, Ports};
 use crate::registry::{BuildError, BuildFn, Generic, Registry};
 use petgraph::graph::{DiGraph, NodeIndex};
 use std::cmp::Reverse;
 use std::collections::{BTreeMap, BinaryHeap};
 use std::sync::Arc;
+
+/// A value on its way to another rate group: visible there from base tick `visible` on.
+/// (Declared here, with the program that holds the values in flight between runs.)
+pub(crate) struct Transfer {
+    pub visible: u64,
+    pub mirror: usize,
+    pub value: Box<dyn AnyValue>,
+}
 
 /// A rate group of a built program.
 #[derive(Clone, Debug)]
@@ -113,7 +121,7 @@ pub struct Program {
     /// `(group, block names in execution order)`
     pub schedule: Vec<Vec<String>>,
     pub(crate) execs: Vec<GroupExec>,
-    pub(crate) pending: Vec<Vec<crate::exec::Transfer>>,
+    pub(crate) pending: Vec<Vec<Transfer>>,
     pub(crate) next_tick: u64,
 }
 

@@ -4,15 +4,10 @@
 
 use crate::block::{Cx, block_rng};
 use crate::build::{GroupExec, OutLink};
-use crate::port::{AnySlot, AnyValue};
+use crate::port::AnySlot;
 use std::time::Instant;
 
-/// A value on its way to another rate group: visible there from base tick `visible` on.
-pub(crate) struct Transfer {
-    pub visible: u64,
-    pub mirror: usize,
-    pub value: Box<dyn AnyValue>,
-}
+pub(crate) use crate::build::Transfer;
 
 /// Where a group's tick puts its cross-group values and recorded values. The lockstep sink
 /// takes boxed snapshots; the real-time runner's copies into preallocated ring frames.

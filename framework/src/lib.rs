@@ -5,6 +5,10 @@
 //! possible) or in real time (one thread per rate group) with identical results: values cross
 //! rate groups with logical-execution-time semantics. Every wire can be recorded to MCAP.
 //! This crate knows nothing about robots.
+//!
+//! Its modules form layers, each using only lower ones (foundation → signals and ports → block
+//! → registry → block library → graph model → build → execution → recording → runners);
+//! docs/design.md ("Layers") draws them and tests/layers.rs enforces the order.
 
 pub mod block;
 pub mod blocks;
@@ -23,6 +27,7 @@ pub mod rt;
 pub mod runner;
 pub mod signal;
 pub mod testing;
+pub mod text;
 
 pub use block::{Block, BlockKind, Build, Cx, Fault, Rng};
 pub use build::{ChannelInfo, GroupInfo, Program, build};

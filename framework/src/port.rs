@@ -370,7 +370,7 @@ impl Default for Ports {
 
 impl Ports {
     fn check_name(&mut self, name: &str) {
-        if !crate::graph::valid_ident(name) {
+        if !crate::text::valid_ident(name) {
             self.errors.push(format!("port name {name:?} is not an identifier ([A-Za-z_][A-Za-z0-9_]*)"));
         } else if self.decls.iter().any(|d| d.name == name) {
             self.errors.push(format!("port {name:?} declared twice"));

@@ -41,11 +41,7 @@ const OP_METADATA_INDEX: u8 = 0x0D;
 const OP_SUMMARY_OFFSET: u8 = 0x0E;
 const OP_DATA_END: u8 = 0x0F;
 
-/// Nanoseconds of logical time at base tick `tick`.
-#[inline]
-pub fn tick_ns(tick: u64, base_rate_hz: u32) -> u64 {
-    ((u128::from(tick) * 1_000_000_000u128) / u128::from(base_rate_hz)) as u64
-}
+pub use crate::block::tick_ns;
 
 // ---- little-endian record encoding -----------------------------------------------------------
 

@@ -40,7 +40,7 @@ pub trait GenericKind: BlockKind {
 /// Whether `params` set the field `field` to a value that parses as a `T` (for
 /// [`GenericKind::fits_params`] of blocks with a value param of the generic type).
 pub fn params_value_is<T: Signal>(params: &ParamsText, field: &str) -> bool {
-    let Ok(ron::Value::Map(m)) = crate::graph::ron_options().from_str::<ron::Value>(&params.text) else { return false };
+    let Ok(ron::Value::Map(m)) = crate::text::ron_options().from_str::<ron::Value>(&params.text) else { return false };
     m.iter().any(|(k, v)| matches!(k, ron::Value::String(s) if s == field) && v.clone().into_rust::<T>().is_ok())
 }
 
@@ -133,7 +133,7 @@ pub fn parse_params<P: serde::de::DeserializeOwned + Default>(p: &ParamsText) ->
     if p.text.trim().is_empty() {
         return Ok(P::default());
     }
-    match crate::graph::ron_options().from_str::<P>(&p.text) {
+    match crate::text::ron_options().from_str::<P>(&p.text) {
         Ok(v) => Ok(v),
         Err(e) => {
             let loc = p.origin.as_ref().map(|o| if p.edited { o.clone() } else { o.relative(e.span.start.line, e.span.start.col) });
@@ -156,14 +156,6 @@ impl Registry {
     /// An empty registry.
     pub fn new() -> Self {
         Self::default()
-    }
-
-    /// A registry with the framework's generic blocks and basic signal types.
-    pub fn with_generic_blocks() -> Self {
-        let mut r = Self::new();
-        crate::blocks::register(&mut r);
-        r.add::<crate::replay::McapReplay>();
-        r
     }
 
     /// Registers a block kind. A later registration of the same name replaces the earlier.
@@ -219,16 +211,10 @@ impl Registry {
         self
     }
 
-    /// Registers a signal type so replay sources can create ports of it by name, and so the
-    /// framework's blocks that work on any signal type (`UnitDelay`, `ZeroOrderHold`,
-    /// `Switch`, `Constant`) can carry it.
-    pub fn add_signal<T: Signal>(&mut self) -> &mut Self {
+    /// Registers a signal type by name only; [`Registry::add_signal`] (in the block library's
+    /// layer, `blocks/mod.rs`) also adds the any-type kinds for it.
+    pub(crate) fn insert_signal<T: Signal>(&mut self) {
         self.signals.insert(T::type_name().into_owned(), Slot::new(T::default()));
-        // Event cells travel on event wires, which these blocks do not have.
-        if T::default().__event_seq().is_none() {
-            crate::blocks::add_any_signal_kinds::<T>(self);
-        }
-        self
     }
 
     pub fn kind(&self, name: &str) -> Option<&KindEntry> {
@@ -250,5 +236,14 @@ impl Registry {
 
     pub fn signal_names(&self) -> impl Iterator<Item = &str> {
         self.signals.keys().map(|s| s.as_str())
+    }
+}
+
+impl crate::block::SignalTypes for Registry {
+    fn signal(&self, type_name: &str) -> Option<&Arc<dyn AnySlot>> {
+        Registry::signal(self, type_name)
+    }
+    fn signal_names(&self) -> Box<dyn Iterator<Item = &str> + '_> {
+        Box::new(Registry::signal_names(self))
     }
 }

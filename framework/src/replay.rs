@@ -11,10 +11,10 @@
 //! Params: `file` (path, relative to the graph file), `block` (optional recorded block name),
 //! `topics` (list of `(topic, port)`, default empty).
 
+use crate::block::tick_ns;
 use crate::golden::Recording;
 use crate::port::{AnyValue, ErasedOut};
 use crate::prelude::*;
-use crate::record::tick_ns;
 
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

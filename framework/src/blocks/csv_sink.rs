@@ -59,7 +59,7 @@ impl BlockKind for CsvSink {
             return Err(format!("time_column must be a non-empty name without commas, found {:?}", p.time_column));
         }
         for (i, c) in p.columns.iter().enumerate() {
-            if !crate::graph::valid_ident(c) {
+            if !crate::text::valid_ident(c) {
                 return Err(format!("columns[{i}] must be an identifier ([A-Za-z_][A-Za-z0-9_]*), found {c:?}"));
             }
             if *c == p.time_column || p.columns[..i].contains(c) {

@@ -93,7 +93,7 @@ pub fn port_name(column: &str) -> Option<String> {
     if name.starts_with(|c: char| c.is_ascii_digit()) {
         name.insert(0, '_');
     }
-    crate::graph::valid_ident(&name).then_some(name)
+    crate::text::valid_ident(&name).then_some(name)
 }
 
 /// Parses CSV `text` (see the module doc); `file` names the file in error messages.

@@ -76,6 +76,30 @@ pub use zero_order_hold::ZeroOrderHold;
 pub(crate) use crate::testing;
 
 /// Registers the generic blocks and the basic signal types.
+// The registry's constructors and methods that need the block library live here, with the
+// library, so the registry itself (a lower layer) knows no block.
+impl Registry {
+    /// A registry with the framework's generic blocks and basic signal types.
+    pub fn with_generic_blocks() -> Self {
+        let mut r = Self::new();
+        register(&mut r);
+        r.add::<crate::replay::McapReplay>();
+        r
+    }
+
+    /// Registers a signal type so replay sources can create ports of it by name, and so the
+    /// framework's blocks that work on any signal type (`UnitDelay`, `ZeroOrderHold`,
+    /// `Switch`, `Constant`) can carry it.
+    pub fn add_signal<T: crate::signal::Signal>(&mut self) -> &mut Self {
+        self.insert_signal::<T>();
+        // Event cells travel on event wires, which these blocks do not have.
+        if T::default().__event_seq().is_none() {
+            add_any_signal_kinds::<T>(self);
+        }
+        self
+    }
+}
+
 pub fn register(r: &mut Registry) {
     r.add_signal::<f64>().add_signal::<bool>().add_signal::<i64>().add_signal::<u64>().add_signal::<u32>();
     r.add_signal::<crate::port::EventCell<()>>().add_signal::<crate::port::EventCell<f64>>();

@@ -37,6 +37,7 @@ mod emit;
 mod load;
 mod subsys;
 
+pub use crate::text::{ron_options, valid_block_name, valid_ident};
 pub use edit::set_param_field;
 pub use load::{MAX_FILE_BYTES, MAX_INCLUDE_DEPTH, load_file, load_str};
 
@@ -222,22 +223,4 @@ impl GraphSpec {
     pub fn set(&mut self, path: &str, value: &str, origin: Option<Location>) -> Result<(), String> {
         load::apply_set(self, path, value, origin)
     }
-}
-
-/// A block name: identifiers joined by `/` (the instance path of a flattened subsystem
-/// block, `left/pid`).
-pub fn valid_block_name(s: &str) -> bool {
-    s.split('/').all(valid_ident)
-}
-
-/// `[A-Za-z_][A-Za-z0-9_]*`
-pub fn valid_ident(s: &str) -> bool {
-    let mut c = s.chars();
-    matches!(c.next(), Some(ch) if ch.is_ascii_alphabetic() || ch == '_') && c.all(|ch| ch.is_ascii_alphanumeric() || ch == '_')
-}
-
-/// RON options used for every graph and params text (recursion-limited, so deeply nested input
-/// fails cleanly instead of overflowing the stack).
-pub fn ron_options() -> ron::Options {
-    ron::Options::default().with_recursion_limit(64).with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME)
 }
