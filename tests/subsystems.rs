@@ -119,3 +119,20 @@ fn dot_draws_the_parts_as_clusters() {
     }
     assert_eq!(dot.matches("subgraph cluster_").count(), 5, "{dot}");
 }
+
+#[test]
+fn the_parts_graph_is_byte_identical_lockstep_and_threaded() {
+    // The whole MCAP file this time: flattening leaves determinism to the unchanged runners.
+    let sets = vec!["duration_s=2.0".to_string(), "record=All".to_string()];
+    let reg = gaitflow::registry();
+    let run = |rt: Option<gaitflow_framework::RealTimeOptions>| {
+        let spec = load_file(&graph("push_in_place_parts.ron"), &sets).unwrap_or_else(|e| panic!("{e}"));
+        let mut p = build(spec, &reg).unwrap_or_else(|e| panic!("{e}"));
+        let ticks = p.default_ticks(2.0);
+        p.run_to_mcap(ticks, rt.as_ref(), &RunOptions::default()).unwrap().1
+    };
+    let lockstep = run(None);
+    let threaded = run(Some(gaitflow_framework::RealTimeOptions { time_scale: None, ..Default::default() }));
+    assert!(lockstep.len() > 1_000_000, "{} bytes recorded", lockstep.len());
+    assert!(lockstep == threaded, "the threaded run of the parts graph differs from the lockstep run");
+}
