@@ -30,7 +30,7 @@ pub use diag::{Diagnostic, Diagnostics, Location};
 pub use exec::RunError;
 pub use graph::{GraphSpec, load_file, load_str};
 pub use port::{ErasedOut, EventIn, EventOut, In, Out, Ports, PulseIn};
-pub use record::McapRecorder;
+pub use record::{McapRecorder, RecordTap};
 pub use registry::{GenericKind, Registry};
 pub use report::RunReport;
 pub use runner::{RealTimeOptions, RunOptions};

@@ -161,6 +161,14 @@ impl Drop for Compressor {
     }
 }
 
+/// Sees every message the recorder writes, as it writes it (see [`McapRecorder::set_tap`]): a
+/// live view forwards them. It runs on the recorder's thread (the lockstep runner's own
+/// thread, or the real-time runner's recorder thread) and must not block.
+pub trait RecordTap: Send {
+    /// One message: recorder channel index, logical time in ns, the message's JSON bytes.
+    fn message(&mut self, channel: usize, log_time_ns: u64, data: &[u8]);
+}
+
 /// Writes recorded channels to an MCAP file.
 pub struct McapRecorder<W: Write> {
     out: Out<W>,
@@ -186,6 +194,7 @@ pub struct McapRecorder<W: Write> {
     pending: std::collections::VecDeque<PendingChunk>,
     /// Returned chunk buffers for reuse.
     spare: Vec<Vec<u8>>,
+    tap: Option<Box<dyn RecordTap>>,
 }
 
 impl<W: Write> McapRecorder<W> {
@@ -212,6 +221,7 @@ impl<W: Write> McapRecorder<W> {
             compressor,
             pending: std::collections::VecDeque::new(),
             spare: Vec::new(),
+            tap: None,
         };
         let mut head = MAGIC.to_vec();
         let mut c = Vec::new();
@@ -290,9 +300,18 @@ impl<W: Write> McapRecorder<W> {
         Ok(())
     }
 
+    /// Shows every message written from now on to `tap` as well. What is written to the file
+    /// does not change.
+    pub fn set_tap(&mut self, tap: Box<dyn RecordTap>) {
+        self.tap = Some(tap);
+    }
+
     /// Writes one message already encoded as JSON.
     pub fn write_encoded(&mut self, channel: usize, tick: u64, data: &[u8]) -> Result<(), RunError> {
         let t = tick_ns(tick, self.base_rate_hz);
+        if let Some(tap) = self.tap.as_mut() {
+            tap.message(channel, t, data);
+        }
         self.seq[channel] = self.seq[channel].wrapping_add(1);
         self.counts[channel] += 1;
         self.first_time.get_or_insert(t);

@@ -24,6 +24,9 @@ pub struct RunOptions {
     /// Called about every `progress_every` ticks with the current tick (lockstep only).
     pub progress: Option<std::sync::Arc<dyn Fn(u64) + Send + Sync>>,
     pub progress_every: u64,
+    /// Lockstep only: pace the ticks to the wall clock, this many wall seconds per logical
+    /// second (1.0 = real time; a live view needs it). `None`: as fast as possible.
+    pub pace: Option<f64>,
 }
 
 /// Options of the real-time runner.
@@ -175,7 +178,11 @@ impl Program {
         let mut out: Vec<(usize, Transfer)> = Vec::new();
         let every = opts.progress_every.max(1);
         let t0 = Instant::now();
+        let epoch = crate::rt::now_ns();
         for m in start..end {
+            if let Some(s) = opts.pace {
+                crate::rt::sleep_until_ns(epoch + ((m - start) as f64 * 1e9 / f64::from(self.base_rate_hz) * s) as u64, 0);
+            }
             for g in 0..self.execs.len() {
                 if m % periods[g] != 0 {
                     continue;
