@@ -52,8 +52,8 @@ struct RunArgs {
     /// Run one thread per rate group against wall-clock deadlines instead of lockstep.
     #[arg(long)]
     realtime: bool,
-    /// With --realtime: wall seconds per simulated second (default 1.0).
-    #[arg(long, requires = "realtime")]
+    /// With --realtime or --live: wall seconds per simulated second (default 1.0).
+    #[arg(long)]
     time_scale: Option<f64>,
     /// With --realtime: no sleeping, threads run as fast as their dependencies allow.
     #[arg(long, requires = "realtime", conflicts_with = "time_scale")]
@@ -68,6 +68,17 @@ struct RunArgs {
     /// root, CAP_IPC_LOCK or a large enough memlock limit.
     #[arg(long, requires = "realtime")]
     mlockall: bool,
+    /// Serve the recorded channels live over the Foxglove WebSocket protocol: open
+    /// `ws://ADDR:PORT` in Foxglove (default 127.0.0.1:8765, this machine only; 0.0.0.0:PORT
+    /// lets other machines watch). Read-only: clients cannot publish, set parameters or call
+    /// services. A lockstep run is paced to real time (or --time-scale). Write the graph
+    /// before --live, or use --live=ADDR:PORT.
+    #[arg(long, value_name = "ADDR:PORT", num_args = 0..=1, default_missing_value = crate::live::DEFAULT_ADDR)]
+    live: Option<String>,
+    /// With --live: forward at most HZ messages per second and channel (in simulated time),
+    /// for a viewer that cannot keep up with every tick; the recording keeps every message.
+    #[arg(long, requires = "live", value_name = "HZ")]
+    live_rate: Option<f64>,
     /// Do not time the blocks (saves two clock reads per block step).
     #[arg(long)]
     no_profile: bool,
@@ -225,7 +236,39 @@ fn make(spec: GraphSpec) -> Result<Program> {
     build(spec, registry()).map_err(|e| anyhow!("{e}"))
 }
 
-fn run_program(p: &mut Program, a: &RunArgs) -> Result<RunReport> {
+/// Starts the live view if `--live` asks for it, after checking the flags that go with it.
+fn start_live(p: &Program, a: &RunArgs) -> Result<Option<crate::live::LiveServer>> {
+    if let Some(s) = a.time_scale {
+        if !(a.realtime || a.live.is_some()) {
+            bail!("--time-scale paces a --realtime or a --live run; give one of them");
+        }
+        if !(s.is_finite() && s > 0.0) {
+            bail!("--time-scale must be a positive number of wall seconds per simulated second, found {s}");
+        }
+    }
+    let Some(addr) = &a.live else { return Ok(None) };
+    let addr: std::net::SocketAddr = addr.parse().map_err(|_| {
+        anyhow!(
+            "--live {addr}: expected ADDR:PORT, e.g. {} (write the graph before --live, or --live=ADDR:PORT)",
+            crate::live::DEFAULT_ADDR
+        )
+    })?;
+    let opts = crate::live::LiveOptions { addr, max_rate_hz: a.live_rate, ..Default::default() };
+    let server = crate::live::LiveServer::start(&p.channels, &opts)?;
+    if p.channels.is_empty() {
+        eprintln!("live view: the graph records no wire, so there is nothing to show (add `record: [...]` to the graph)");
+    }
+    eprintln!(
+        "live view: {} ({} channels; in Foxglove: Open connection → Foxglove WebSocket){}",
+        server.url(),
+        p.channels.len(),
+        if addr.ip().is_loopback() { "" } else { "; reachable from other machines (read-only)" }
+    );
+    Ok(Some(server))
+}
+
+fn run_program(p: &mut Program, a: &RunArgs) -> Result<(RunReport, Option<crate::live::LiveStats>)> {
+    let live = start_live(p, a)?;
     let ticks = match a.duration {
         Some(d) if !(d.is_finite() && d >= 0.0) => bail!("--duration must be a non-negative number of seconds, found {d}"),
         Some(d) => p.ticks_for(d),
@@ -245,15 +288,25 @@ fn run_program(p: &mut Program, a: &RunArgs) -> Result<RunReport> {
         profile: !a.no_profile,
         progress: bar2.map(|b| Arc::new(move |t: u64| b.set_position(t)) as Arc<dyn Fn(u64) + Send + Sync>),
         progress_every: (ticks / 200).max(1),
+        pace: live.as_ref().map(|_| a.time_scale.unwrap_or(1.0)),
     };
     let graph = p.spec.to_ron();
-    let rec = match &a.record {
+    let mut rec = match &a.record {
         Some(path) => {
             let f = std::fs::File::create(path).with_context(|| format!("cannot create recording {}", path.display()))?;
-            Some(McapRecorder::new(std::io::BufWriter::new(f), &p.channels, p.base_rate_hz, &graph)?)
+            let w: Box<dyn std::io::Write + Send> = Box::new(std::io::BufWriter::new(f));
+            Some(McapRecorder::new(w, &p.channels, p.base_rate_hz, &graph)?)
+        }
+        // The live view takes its messages from the recorder; without --record they go
+        // nowhere else.
+        None if live.is_some() => {
+            Some(McapRecorder::new(Box::new(std::io::sink()) as Box<dyn std::io::Write + Send>, &p.channels, p.base_rate_hz, &graph)?)
         }
         None => None,
     };
+    if let (Some(r), Some(l)) = (rec.as_mut(), live.as_ref()) {
+        r.set_tap(Box::new(l.tap()));
+    }
     let report = if a.realtime {
         let rt = RealTimeOptions {
             time_scale: if a.free_run { None } else { Some(a.time_scale.unwrap_or(1.0)) },
@@ -283,14 +336,21 @@ fn run_program(p: &mut Program, a: &RunArgs) -> Result<RunReport> {
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    Ok(report)
+    Ok((report, live.map(|l| l.finish())))
 }
 
-fn print_summary(p: &Program, report: &RunReport, record: Option<&Path>) {
+fn print_summary(p: &Program, report: &RunReport, record: Option<&Path>, live: Option<crate::live::LiveStats>) {
     use std::io::Write;
     // A closed pipe (`gaitflow run ... | head`) is not an error worth a panic.
     let mut out = std::io::stdout().lock();
     let _ = write!(out, "{report}");
+    if let Some(l) = live {
+        let _ = writeln!(
+            out,
+            "live view: {} messages for subscribed channels, {} forwarded, {} dropped (queue to the server full)",
+            l.offered, l.forwarded, l.dropped
+        );
+    }
     if let Some(path) = record {
         let size = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
         let _ = writeln!(out, "recorded {} channels to {} ({:.1} kB)", p.channels.len(), path.display(), size as f64 / 1e3);
@@ -480,8 +540,8 @@ fn real_main() -> Result<ExitCode> {
     match cli.cmd {
         Cmd::Run(a) => {
             let mut p = make(load(&a.g.graph, &a.g.set)?)?;
-            let report = run_program(&mut p, &a)?;
-            print_summary(&p, &report, a.record.as_deref());
+            let (report, live) = run_program(&mut p, &a)?;
+            print_summary(&p, &report, a.record.as_deref(), live);
         }
         Cmd::Check { graphs, set, print } => {
             if graphs.is_empty() {
@@ -610,11 +670,13 @@ fn real_main() -> Result<ExitCode> {
                 fifo: None,
                 cpus: vec![],
                 mlockall: false,
+                live: None,
+                live_rate: None,
                 no_profile: false,
                 quiet,
             };
-            let report = run_program(&mut p, &a)?;
-            print_summary(&p, &report, record.as_deref());
+            let (report, live) = run_program(&mut p, &a)?;
+            print_summary(&p, &report, record.as_deref(), live);
         }
     }
     Ok(ExitCode::SUCCESS)

@@ -19,6 +19,7 @@ pub fn registry() -> Registry {
     r
 }
 pub mod cli;
+pub mod live;
 mod robot;
 pub mod sweep;
 pub mod tune;
