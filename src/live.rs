@@ -13,7 +13,7 @@
 //! (`crossbeam::queue::ArrayQueue`); when the pool is empty — the server side is behind — the
 //! message is dropped and counted, so the run never waits for the live view. A channel no
 //! client subscribes to costs one atomic load per message. One thread of its own
-//! (`gf-live`) runs a single-threaded tokio runtime with the server and drains the queue into
+//! (`gf-live`, nice 10) runs a single-threaded tokio runtime with the server and drains the queue into
 //! the SDK's channels; the SDK queues per client and drops the oldest messages of a slow
 //! client.
 //!
@@ -232,6 +232,14 @@ impl Drop for LiveServer {
 /// The server thread: a single-threaded tokio runtime running the SDK's server and the loop
 /// that moves queued messages into the SDK's channels.
 fn serve(server: WebSocketServer, sh: Arc<Shared>, want: SocketAddr, ready: std::sync::mpsc::Sender<Result<SocketAddr, String>>) {
+    // Below the control threads even when they run without real-time priority: nice 10 for
+    // this thread (best effort; a failure leaves it at the default).
+    #[cfg(target_os = "linux")]
+    // SAFETY: plain libc calls on the calling thread's id.
+    unsafe {
+        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+        libc::setpriority(libc::PRIO_PROCESS, tid, 10);
+    }
     let rt = match tokio::runtime::Builder::new_current_thread().enable_all().build() {
         Ok(rt) => rt,
         Err(e) => {
