@@ -21,6 +21,7 @@ pub fn registry() -> Registry {
 pub mod cli;
 mod font;
 pub mod plot;
+pub mod live;
 mod robot;
 pub mod sweep;
 pub mod tune;
