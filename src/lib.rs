@@ -20,8 +20,8 @@ pub fn registry() -> Registry {
 }
 pub mod cli;
 mod font;
-pub mod plot;
 pub mod live;
+pub mod plot;
 mod robot;
 pub mod sweep;
 pub mod tune;

@@ -52,9 +52,25 @@
 //! the robot); for a foot near flat on the ground the two agree. While the input is unwired
 //! (it then reads NaN) or non-finite, the check is skipped.
 //!
-//! A late contact does not hold the machine: the SS phase ends at its planned time, and
+//! A late contact does not end the SS phase later: the SS phase ends at its planned time, and
 //! `state.late_contact` reports that the swing foot had no sensed contact then (only once any
 //! contact was ever sensed, i.e. when sensors are wired).
+//!
+//! Late-contact hold (not in the thesis; off by default, `late_contact_hold_max_s: 0`): when a
+//! DS is due to end while the foot that is to carry the robot through the next SS (the stance
+//! foot, the other one than the step's swing foot) has no load (`F_z` not above
+//! `contact_force_threshold_n`), the machine does not lift the only loaded foot: it restarts
+//! the step's DS for `late_contact_hold_step_s` (`step_start` fires again for the same step,
+//! so the pattern generator replans from the current state with the swing foot kept down and
+//! every later step shifted), and repeats while the stance foot stays unloaded, up to
+//! `late_contact_hold_max_s` in all; then the SS starts as planned. Only with sensors wired (a
+//! contact was ever sensed), and never while halted. Why it exists: after a lateral push the
+//! roll lifts the foot that just landed, and the machine lifts the other, loaded one, so the
+//! robot drops onto a foot that is still in the air (docs/robustness.md, class 1). Why it is
+//! off: measured on the full stack it does not pay (docs/robustness.md, "Late-contact hold") —
+//! it delays the fall of that push but postpones recovery steps elsewhere, and over 32 pushes
+//! it loses runs (12 N s: 2 falls without, 4 with a 0.1 s and 5 with a 0.2 s hold) and saves
+//! none.
 //!
 //! Faults (optional input `fault`, bool, level; optional pulse input `reset`). The hardware
 //! blocks raise fault outputs (EtherCAT bus watchdog / drive fault / SubDevice left OP; a
@@ -85,7 +101,8 @@
 //! `use_contact_switches` (true), `early_contact` (true: enable the event-based transition),
 //! `early_contact_min_ss_fraction` (0.5, estimate), `fallback_stop_ds_s` (0.8 s),
 //! `contact_max_tangential_ratio` (1) and `check_force_contacts` (false), see Contact
-//! plausibility.
+//! plausibility; `late_contact_hold_max_s` (0: off) and `late_contact_hold_step_s` (0.02 s),
+//! see Late-contact hold.
 
 use crate::local::FootWrenches;
 use crate::signals::{Foot, Step, StepEvent, StepKind, StepPlan, WalkingPhase, WalkingState};
@@ -110,6 +127,11 @@ pub struct StateMachineParams {
     pub contact_max_tangential_ratio: f64,
     /// Apply the plausibility check to the force path (`F_z` above the threshold) too.
     pub check_force_contacts: bool,
+    /// Late-contact hold (module doc): the longest time the lift-off of a step's swing foot
+    /// is postponed while its stance foot carries no load, s; 0 (the default) turns it off.
+    pub late_contact_hold_max_s: f64,
+    /// The DS is extended in pieces of this length while the hold lasts, s.
+    pub late_contact_hold_step_s: f64,
 }
 
 impl Default for StateMachineParams {
@@ -122,6 +144,8 @@ impl Default for StateMachineParams {
             fallback_stop_ds_s: 0.8,
             contact_max_tangential_ratio: 1.0,
             check_force_contacts: false,
+            late_contact_hold_max_s: 0.0,
+            late_contact_hold_step_s: 0.02,
         }
     }
 }
@@ -139,6 +163,12 @@ impl StateMachineParams {
         }
         if !(self.contact_max_tangential_ratio.is_finite() && self.contact_max_tangential_ratio > 0.0) {
             return Err(format!("contact_max_tangential_ratio must be finite and > 0, found {}", self.contact_max_tangential_ratio));
+        }
+        if !(self.late_contact_hold_max_s.is_finite() && self.late_contact_hold_max_s >= 0.0) {
+            return Err(format!("late_contact_hold_max_s must be finite and >= 0, found {}", self.late_contact_hold_max_s));
+        }
+        if !(self.late_contact_hold_step_s.is_finite() && self.late_contact_hold_step_s > 0.0) {
+            return Err(format!("late_contact_hold_step_s must be finite and > 0, found {}", self.late_contact_hold_step_s));
         }
         Ok(())
     }
@@ -176,6 +206,11 @@ pub struct WalkingStateMachine {
     halted: bool,
     /// The fault input of the current control period.
     fault_now: bool,
+    /// Time the lift-off of the current step has been postponed (late-contact hold), s.
+    held_s: f64,
+    /// Steps whose lift-off was postponed, and the longest hold, s.
+    holds: u64,
+    max_hold_s: f64,
 }
 
 impl WalkingStateMachine {
@@ -189,6 +224,9 @@ impl WalkingStateMachine {
             sensed_any: false,
             halted: false,
             fault_now: false,
+            held_s: 0.0,
+            holds: 0,
+            max_hold_s: 0.0,
         })
     }
 
@@ -212,6 +250,9 @@ impl WalkingStateMachine {
         self.sensed_any = false;
         self.halted = false;
         self.fault_now = false;
+        self.held_s = 0.0;
+        self.holds = 0;
+        self.max_hold_s = 0.0;
     }
 
     /// The fault input for the next [`step`](Self::step) (level; see the module doc). A fault
@@ -242,6 +283,18 @@ impl WalkingStateMachine {
         let switched = self.p.use_contact_switches && s.switch_closed[i];
         let plausible = || self.plausible(s.force_n.map(|w| w[i]));
         if self.p.check_force_contacts { (loaded || switched) && plausible() } else { loaded || (switched && plausible()) }
+    }
+
+    /// The foot carries load: its vertical force exceeds `contact_force_threshold_n` (a closed
+    /// switch alone does not count; without a finite force, the contact of [`Self::contact`]).
+    fn loaded(&self, foot: Foot, s: &ContactSense) -> bool {
+        let f = s.force_z_n[foot.index()];
+        if f.is_finite() { f > self.p.contact_force_threshold_n } else { self.contact(foot, s) }
+    }
+
+    /// Steps whose lift-off the late-contact hold postponed, and the longest hold, s.
+    pub fn late_contact_holds(&self) -> (u64, f64) {
+        (self.holds, self.max_hold_s)
     }
 
     /// The contact plausibility check of the module doc: true without a finite force.
@@ -349,8 +402,26 @@ impl WalkingStateMachine {
             }
             WalkingPhase::StartWalking | WalkingPhase::DoubleSupport => {
                 if due {
-                    let ss = self.current.ss_duration_s;
-                    self.set_phase(WalkingPhase::SingleSupport, t, ss, &mut ev);
+                    let stance = self.current.swing_foot.other();
+                    let room = self.p.late_contact_hold_max_s - self.held_s;
+                    let kind_walks = matches!(self.current.kind, StepKind::Start | StepKind::Walk);
+                    if kind_walks && self.sensed_any && !self.loaded(stance, sense) && room > eps && !self.halted {
+                        // Late-contact hold: restart this step's DS for one more piece; the
+                        // pattern generator replans from here, keeping the swing foot down.
+                        let piece = self.p.late_contact_hold_step_s.min(room);
+                        if self.held_s == 0.0 {
+                            self.holds += 1;
+                        }
+                        self.held_s += piece;
+                        self.max_hold_s = self.max_hold_s.max(self.held_s);
+                        let mut s = self.current;
+                        s.ds_duration_s = piece;
+                        self.start_step(s, t, false, &mut ev);
+                    } else {
+                        self.held_s = 0.0;
+                        let ss = self.current.ss_duration_s;
+                        self.set_phase(WalkingPhase::SingleSupport, t, ss, &mut ev);
+                    }
                 }
             }
             WalkingPhase::SingleSupport => {
@@ -450,6 +521,12 @@ impl Block for WalkingStateMachineBlock {
 
     fn reset(&mut self) {
         self.fsm.reset();
+    }
+
+    fn summary(&self) -> Option<String> {
+        // Only where the hold is on, so that other graphs' summaries stay as they were.
+        let (n, max) = self.fsm.late_contact_holds();
+        (self.fsm.p.late_contact_hold_max_s > 0.0).then(|| format!("late-contact hold: {n} lift-offs postponed, longest {max:.3} s"))
     }
 }
 
@@ -564,6 +641,53 @@ mod tests {
         assert!(ph.contains(&(1601, WalkingPhase::SingleSupport)), "the DS after an early contact ends at its planned time: {ph:?}");
         let start2 = ev.iter().find_map(|(k, e)| e.step_start.filter(|s| s.index == 2).map(|s| (*k, s.early_contact)));
         assert_eq!(start2, Some((1300, true)));
+    }
+
+    #[test]
+    fn late_contact_hold_keeps_the_only_loaded_foot_down() {
+        // Step 2 (DS [1.441, 1.601), swing left) stands on the right foot in its SS; the right
+        // foot (step 1's swing) carries no load until 1.65 s. The left foot is loaded throughout.
+        let sense = |t: f64| {
+            let mut s = ContactSense::default();
+            s.force_z_n[1] = 300.0;
+            if !(0.8..1.65).contains(&t) {
+                s.force_z_n[0] = 300.0;
+            }
+            s
+        };
+        let ss_start =
+            |ev: &[(u64, FsmEvents)]| phases(ev).into_iter().find(|(k, p)| *k > 1441 && *p == WalkingPhase::SingleSupport).map(|x| x.0);
+        let starts =
+            |ev: &[(u64, FsmEvents)]| ev.iter().filter_map(|(k, e)| e.step_start.filter(|s| s.index == 2).map(|_| *k)).collect::<Vec<_>>();
+        // Off (the default): the left foot lifts at the planned 1.601 s although the right
+        // carries nothing.
+        let (ev, _) = run(&plan_from(1), 2500, sense);
+        assert_eq!(ss_start(&ev), Some(1601));
+        assert_eq!(starts(&ev), [1441]);
+        // On: the DS is restarted in 20 ms pieces until the right foot is loaded (seen at 1.661).
+        let on = StateMachineParams { late_contact_hold_max_s: 0.1, ..Default::default() };
+        let mut m = WalkingStateMachine::new(on.clone()).unwrap();
+        let mut ev = Vec::new();
+        for k in 0..2500u64 {
+            let t = k as f64 * 1e-3;
+            let e = m.step(t, 1e-3, &plan_from(1), &sense(t));
+            if e != FsmEvents::default() {
+                ev.push((k, e));
+            }
+        }
+        assert_eq!(ss_start(&ev), Some(1661));
+        assert_eq!(starts(&ev), [1441, 1601, 1621, 1641]);
+        assert_eq!(m.late_contact_holds().0, 1);
+        assert!((m.late_contact_holds().1 - 0.06).abs() < 1e-9);
+        // The held step keeps its index, swing foot and SS; its DS is the piece.
+        let held = ev.iter().find(|(k, _)| *k == 1641).and_then(|(_, e)| e.step_start).unwrap();
+        assert_eq!((held.index, held.swing_foot, held.early_contact), (2, Foot::Left, false));
+        // The hold is bounded: at most 30 ms, then the SS starts although the foot is unloaded.
+        let (ev, _) = run_with(StateMachineParams { late_contact_hold_max_s: 0.03, ..Default::default() }, &plan_from(1), 2500, sense);
+        assert_eq!(ss_start(&ev), Some(1631));
+        // Without sensors (no contact ever sensed) nothing is held.
+        let (ev, _) = run_with(on, &plan_from(1), 2500, |_| ContactSense::default());
+        assert_eq!(ss_start(&ev), Some(1601));
     }
 
     #[test]
