@@ -232,7 +232,9 @@ fn every_shipped_tune_file_loads_and_every_graph_beside_them_builds() {
             gaitflow::framework::build(g, &gaitflow::registry()).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
         }
     }
-    assert_eq!(tunes, 3, "one tune file per demonstration");
+    // PID to a golden log, feedforward learning, push recovery, and the lateral prediction fit
+    // with its widened second round.
+    assert_eq!(tunes, 5, "one tune file per demonstration");
 }
 
 /// A tune file on the push graph with a bisecting objective and a filtered constraint.
