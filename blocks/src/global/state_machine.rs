@@ -559,6 +559,17 @@ mod tests {
         n: u64,
         sense: impl Fn(f64) -> ContactSense,
     ) -> (Vec<(u64, FsmEvents)>, WalkingState) {
+        let (out, m) = run_machine(params, plan, n, sense);
+        (out, *m.state())
+    }
+
+    /// `run_with`, returning the machine itself (for its counters).
+    fn run_machine(
+        params: StateMachineParams,
+        plan: &StepPlan,
+        n: u64,
+        sense: impl Fn(f64) -> ContactSense,
+    ) -> (Vec<(u64, FsmEvents)>, WalkingStateMachine) {
         let mut m = WalkingStateMachine::new(params).unwrap_or_else(|e| panic!("{e}"));
         let mut out = Vec::new();
         for k in 0..n {
@@ -568,7 +579,7 @@ mod tests {
                 out.push((k, ev));
             }
         }
-        (out, *m.state())
+        (out, m)
     }
 
     /// (tick, early contact) of the first touch-down among `ev`.
@@ -666,15 +677,7 @@ mod tests {
         assert_eq!(starts(&ev), [1441]);
         // On: the DS is restarted in 20 ms pieces until the right foot is loaded (seen at 1.661).
         let on = StateMachineParams { late_contact_hold_max_s: 0.1, ..Default::default() };
-        let mut m = WalkingStateMachine::new(on.clone()).unwrap();
-        let mut ev = Vec::new();
-        for k in 0..2500u64 {
-            let t = k as f64 * 1e-3;
-            let e = m.step(t, 1e-3, &plan_from(1), &sense(t));
-            if e != FsmEvents::default() {
-                ev.push((k, e));
-            }
-        }
+        let (ev, m) = run_machine(on.clone(), &plan_from(1), 2500, sense);
         assert_eq!(ss_start(&ev), Some(1661));
         assert_eq!(starts(&ev), [1441, 1601, 1621, 1641]);
         assert_eq!(m.late_contact_holds().0, 1);
