@@ -285,18 +285,31 @@ fn export_target(spec: &GraphSpec, p: PortRef, output: bool, loc: &Location) -> 
     Ok(vec![p])
 }
 
-/// Parses `inputs: { "name": "block.port" | ["block.port", ...] }`.
-pub(super) fn parse_inputs(src: &Source, raw: &RawValue, spec: &mut GraphSpec, errs: &mut Vec<Diagnostic>) {
+/// The entries of an `inputs:`/`outputs:` map (`what`: "input" or "output") whose names are
+/// identifiers, with their locations; a map that does not parse, or a bad name, is reported.
+fn export_entries<'a>(src: &Source, raw: &'a RawValue, what: &str, errs: &mut Vec<Diagnostic>) -> Vec<(String, &'a RawValue, Location)> {
     let list = match ron_options().from_str::<Ordered>(raw.get_ron()) {
         Ok(Ordered(l)) => l,
-        Err(e) => return errs.push(src.err_at(raw, e)),
+        Err(e) => {
+            errs.push(src.err_at(raw, e));
+            return Vec::new();
+        }
     };
+    let mut out = Vec::with_capacity(list.len());
     for (name, v) in list {
         let loc = src.raw_loc(v);
-        if !valid_ident(&name) {
-            errs.push(Diagnostic::new(Some(loc), format!("exported input name {name:?} is not an identifier")));
-            continue;
+        if valid_ident(&name) {
+            out.push((name, v, loc));
+        } else {
+            errs.push(Diagnostic::new(Some(loc), format!("exported {what} name {name:?} is not an identifier")));
         }
+    }
+    out
+}
+
+/// Parses `inputs: { "name": "block.port" | ["block.port", ...] }`.
+pub(super) fn parse_inputs(src: &Source, raw: &RawValue, spec: &mut GraphSpec, errs: &mut Vec<Diagnostic>) {
+    for (name, v, loc) in export_entries(src, raw, "input", errs) {
         let texts: Vec<String> = match ron_options().from_str::<String>(v.get_ron()) {
             Ok(s) => vec![s],
             Err(_) => match ron_options().from_str::<Vec<String>>(v.get_ron()) {
@@ -341,16 +354,7 @@ pub(super) fn parse_inputs(src: &Source, raw: &RawValue, spec: &mut GraphSpec, e
 
 /// Parses `outputs: { "name": "block.port" }`.
 pub(super) fn parse_outputs(src: &Source, raw: &RawValue, spec: &mut GraphSpec, errs: &mut Vec<Diagnostic>) {
-    let list = match ron_options().from_str::<Ordered>(raw.get_ron()) {
-        Ok(Ordered(l)) => l,
-        Err(e) => return errs.push(src.err_at(raw, e)),
-    };
-    for (name, v) in list {
-        let loc = src.raw_loc(v);
-        if !valid_ident(&name) {
-            errs.push(Diagnostic::new(Some(loc), format!("exported output name {name:?} is not an identifier")));
-            continue;
-        }
+    for (name, v, loc) in export_entries(src, raw, "output", errs) {
         let r = src
             .string(v, "an exported output \"block.port\"")
             .and_then(|s| PortRef::parse(&s).map_err(|e| Diagnostic::new(Some(loc.clone()), format!("exported output {name:?}: {e}"))))
