@@ -52,6 +52,13 @@
 //! the robot); for a foot near flat on the ground the two agree. While the input is unwired
 //! (it then reads NaN) or non-finite, the check is skipped.
 //!
+//! Early-contact confirmation (not in the thesis; off by default, `early_contact_confirm_s:
+//! 0`): an early contact ends the SS phase only once the swing foot's contact has lasted
+//! `early_contact_confirm_s` without a break (counted from the first tick it is seen after
+//! the arming fraction); a foot that lands on a bump and tips off it again within that time
+//! does not start the DS. The planned SS end is never delayed by it. See docs/robustness.md,
+//! class 4, for what it was measured to do.
+//!
 //! A late contact does not end the SS phase later: the SS phase ends at its planned time, and
 //! `state.late_contact` reports that the swing foot had no sensed contact then (only once any
 //! contact was ever sensed, i.e. when sensors are wired).
@@ -102,7 +109,7 @@
 //! `early_contact_min_ss_fraction` (0.5, estimate), `fallback_stop_ds_s` (0.8 s),
 //! `contact_max_tangential_ratio` (1) and `check_force_contacts` (false), see Contact
 //! plausibility; `late_contact_hold_max_s` (0: off) and `late_contact_hold_step_s` (0.02 s),
-//! see Late-contact hold.
+//! see Late-contact hold; `early_contact_confirm_s` (0: off), see Early-contact confirmation.
 
 use crate::local::FootWrenches;
 use crate::signals::{Foot, Step, StepEvent, StepKind, StepPlan, WalkingPhase, WalkingState};
@@ -132,6 +139,10 @@ pub struct StateMachineParams {
     pub late_contact_hold_max_s: f64,
     /// The DS is extended in pieces of this length while the hold lasts, s.
     pub late_contact_hold_step_s: f64,
+    /// Early-contact confirmation (module doc): an early contact ends the SS phase only once
+    /// the swing foot's contact has lasted this long without a break, s; 0 (the default): at
+    /// the first tick with contact.
+    pub early_contact_confirm_s: f64,
 }
 
 impl Default for StateMachineParams {
@@ -146,6 +157,7 @@ impl Default for StateMachineParams {
             check_force_contacts: false,
             late_contact_hold_max_s: 0.0,
             late_contact_hold_step_s: 0.02,
+            early_contact_confirm_s: 0.0,
         }
     }
 }
@@ -169,6 +181,9 @@ impl StateMachineParams {
         }
         if !(self.late_contact_hold_step_s.is_finite() && self.late_contact_hold_step_s > 0.0) {
             return Err(format!("late_contact_hold_step_s must be finite and > 0, found {}", self.late_contact_hold_step_s));
+        }
+        if !(self.early_contact_confirm_s.is_finite() && self.early_contact_confirm_s >= 0.0) {
+            return Err(format!("early_contact_confirm_s must be finite and >= 0, found {}", self.early_contact_confirm_s));
         }
         Ok(())
     }
@@ -211,6 +226,8 @@ pub struct WalkingStateMachine {
     /// Steps whose lift-off was postponed, and the longest hold, s.
     holds: u64,
     max_hold_s: f64,
+    /// Start of the swing foot's current unbroken contact in SS (early-contact confirmation).
+    contact_since_s: Option<f64>,
 }
 
 impl WalkingStateMachine {
@@ -227,6 +244,7 @@ impl WalkingStateMachine {
             held_s: 0.0,
             holds: 0,
             max_hold_s: 0.0,
+            contact_since_s: None,
         })
     }
 
@@ -253,6 +271,7 @@ impl WalkingStateMachine {
         self.held_s = 0.0;
         self.holds = 0;
         self.max_hold_s = 0.0;
+        self.contact_since_s = None;
     }
 
     /// The fault input for the next [`step`](Self::step) (level; see the module doc). A fault
@@ -310,6 +329,7 @@ impl WalkingStateMachine {
         self.state.phase_start_s = t;
         self.state.phase_end_s = t + duration.max(0.0);
         self.state.time_in_phase_s = 0.0;
+        self.contact_since_s = None;
         self.state.planned_contact = match phase {
             WalkingPhase::SingleSupport => {
                 let mut c = [true, true];
@@ -428,10 +448,13 @@ impl WalkingStateMachine {
                 let swing = self.current.swing_foot;
                 let contact = self.contact(swing, sense);
                 let armed = t >= self.state.phase_start_s + self.p.early_contact_min_ss_fraction * self.current.ss_duration_s - eps;
+                // The unbroken contact counts from the first tick it is seen once armed.
+                self.contact_since_s = if contact && armed { Some(self.contact_since_s.unwrap_or(t)) } else { None };
+                let confirmed = self.contact_since_s.is_some_and(|t0| t - t0 >= self.p.early_contact_confirm_s - eps);
                 if due {
                     let late = self.p.early_contact && self.sensed_any && !contact;
                     self.touch_down(plan, t, false, late, &mut ev);
-                } else if self.p.early_contact && armed && contact {
+                } else if self.p.early_contact && confirmed {
                     self.touch_down(plan, t, true, false, &mut ev);
                 }
             }
@@ -652,6 +675,39 @@ mod tests {
         assert!(ph.contains(&(1601, WalkingPhase::SingleSupport)), "the DS after an early contact ends at its planned time: {ph:?}");
         let start2 = ev.iter().find_map(|(k, e)| e.step_start.filter(|s| s.index == 2).map(|s| (*k, s.early_contact)));
         assert_eq!(start2, Some((1300, true)));
+    }
+
+    #[test]
+    fn early_contact_confirmation_waits_for_an_unbroken_contact() {
+        // Step 1 swings the right foot in SS [0.801, 1.441). It touches a bump at 1.20 s for
+        // 8 ms, loses contact, and lands for good at 1.30 s. The left foot stays loaded.
+        let sense = |t: f64| {
+            let mut s = ContactSense::default();
+            s.force_z_n[1] = 300.0;
+            if t < 0.8 || (1.2..1.208).contains(&t) || t >= 1.30 {
+                s.force_z_n[0] = 300.0;
+            }
+            s
+        };
+        // Off (the default): the 8 ms touch on the bump ends the SS.
+        let (ev, _) = run(&plan_from(1), 1600, sense);
+        assert_eq!(first_touch_down(&ev), Some((1200, true)));
+        // 10 ms confirmation: the bump is ignored; the landing counts 10 ms after it starts.
+        let p = StateMachineParams { early_contact_confirm_s: 0.01, ..Default::default() };
+        let (ev, _) = run_with(p.clone(), &plan_from(1), 1600, sense);
+        assert_eq!(first_touch_down(&ev), Some((1310, true)));
+        // A contact that only begins within the confirmation time of the planned end does not
+        // delay the planned touch-down.
+        let late = |t: f64| {
+            let mut s = sense(t);
+            s.force_z_n[0] = if t < 0.8 || t >= 1.436 { 300.0 } else { 0.0 };
+            s
+        };
+        let (ev, _) = run_with(p, &plan_from(1), 1600, late);
+        assert_eq!(first_touch_down(&ev), Some((1441, false)));
+        // Bad values are refused with the reason.
+        let e = WalkingStateMachine::new(StateMachineParams { early_contact_confirm_s: -1.0, ..Default::default() }).unwrap_err();
+        assert!(e.contains("early_contact_confirm_s") && e.contains("-1"), "{e}");
     }
 
     #[test]
