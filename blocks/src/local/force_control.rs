@@ -40,6 +40,14 @@
 //! `blend_time_s`. Offsets are limited to `max_offset_m` / `max_offset_rad`. A non-finite
 //! measurement switches that foot to position control and raises the fault flag.
 //!
+//! Contact search (not in the thesis; off by default, `contact_search_speed_m_per_s: 0`): the
+//! law above assumes the foot is in contact — a foot that should carry load (weight `s_i > 0`,
+//! target `F_z` above `contact_search_force_n`) but measures less than that is lowered at least
+//! at `contact_search_speed_m_per_s` (times `s_i`), within `max_offset_m`. Without it a foot a
+//! few millimetres above the ground closes the gap at `K_λ ΔF_z / c_z` ≈ 7 mm/s (300 N missing):
+//! after a touch-down on a bump the foot tipped off, its double support passed with 0 N on it
+//! and the robot dropped onto it when the other foot lifted (docs/robustness.md, class 4).
+//!
 //! Defaults: the lumped stiffness of the sole contact model, six points per foot with the
 //! thesis's `k_c = 1.5·10⁵ N/m` each (section 4.3.6) at heel (x = −0.08 m), ball (0.09 m)
 //! and toe (0.16 m), y = ±0.055 m about the sole reference point (graphs/robots/lola.urdf):
@@ -55,7 +63,8 @@
 //! `weight` (`[f64; 2]`, the force-control weights `s_i`), `fault` (bool).
 //! Params: `stiffness_z_n_per_m`, `stiffness_roll_nm_per_rad`, `stiffness_pitch_nm_per_rad`,
 //! `k_lambda_per_s` (`[z, roll, pitch]`), `rho_full`, `blend_time_s`, `max_offset_m`,
-//! `max_offset_rad`, `force_rate_feedforward` (false).
+//! `max_offset_rad`, `force_rate_feedforward` (false), `contact_search_speed_m_per_s` (0: off),
+//! `contact_search_force_n` (30 N).
 
 use super::FootWrenches;
 use crate::signals::{ForceDistribution, TaskSpaceSample};
@@ -84,6 +93,11 @@ pub struct ForceControlParams {
     pub max_offset_rad: f64,
     /// Add the `Λ̇_mod` feedforward term (finite difference of the target).
     pub force_rate_feedforward: bool,
+    /// Contact search (module doc): the least downward speed of a force-controlled foot that
+    /// carries less than `contact_search_force_n` while its target is more, m/s; 0: off.
+    pub contact_search_speed_m_per_s: f64,
+    /// Vertical force below which a foot counts as out of contact for the search, N.
+    pub contact_search_force_n: f64,
 }
 
 impl Default for ForceControlParams {
@@ -98,6 +112,8 @@ impl Default for ForceControlParams {
             max_offset_m: 0.04,
             max_offset_rad: 0.15,
             force_rate_feedforward: false,
+            contact_search_speed_m_per_s: 0.0,
+            contact_search_force_n: 30.0,
         }
     }
 }
@@ -117,6 +133,12 @@ impl ForceControlParams {
             if !v.is_finite() || v <= 0.0 {
                 return Err(format!("{n} must be finite and > 0, found {v}"));
             }
+        }
+        if !(self.contact_search_speed_m_per_s.is_finite() && self.contact_search_speed_m_per_s >= 0.0) {
+            return Err(format!("contact_search_speed_m_per_s must be finite and >= 0, found {}", self.contact_search_speed_m_per_s));
+        }
+        if !(self.contact_search_force_n.is_finite() && self.contact_search_force_n > 0.0) {
+            return Err(format!("contact_search_force_n must be finite and > 0, found {}", self.contact_search_force_n));
         }
         for k in self.k_lambda_per_s {
             if !k.is_finite() || k < 0.0 {
@@ -230,7 +252,13 @@ impl HybridForceController {
                 s = 0.0;
                 self.fault = true;
             }
-            let force = if s > 0.0 { self.force_law(&tgt[i], &meas, &rate[i]) } else { Vector3::zeros() };
+            let mut force = if s > 0.0 { self.force_law(&tgt[i], &meas, &rate[i]) } else { Vector3::zeros() };
+            if s > 0.0 && p.contact_search_speed_m_per_s > 0.0 && meas[0] < p.contact_search_force_n && tgt[i][0] > p.contact_search_force_n
+            {
+                // Out of contact: the contact model's gain does not hold; lower the foot at
+                // least at the search speed until it carries load.
+                force[0] = force[0].min(-p.contact_search_speed_m_per_s);
+            }
             let mut xd = force * s - self.offset[i] * ((1.0 - s) / p.blend_time_s);
             let mut x = self.offset[i] + xd * dt;
             let lim = [p.max_offset_m, p.max_offset_rad, p.max_offset_rad];
@@ -307,5 +335,49 @@ impl Block for HybridForceControl {
 
     fn reset(&mut self) {
         self.alg.reset();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Runs the controller for `n` 1 ms steps with both feet planned on the ground, the left
+    /// carrying all of the target load (`ρ = [0, 1]`, 600 N) and measuring `left_fz_n`; returns
+    /// the left foot's vertical offset.
+    fn left_offset_after(p: ForceControlParams, n: usize, left_fz_n: f64) -> f64 {
+        let mut c = HybridForceController::new(p);
+        let w_d = TaskSpaceSample::default();
+        let mut target = FootWrenches::default();
+        target.force_n[1].z = 600.0;
+        let mut measured = FootWrenches::default();
+        measured.force_n[0].z = 600.0;
+        measured.force_n[1].z = left_fz_n;
+        let rho = ForceDistribution { rho: [0.0, 1.0], planned_contact: [true, true] };
+        let mut w_mod = TaskSpaceSample::default();
+        for _ in 0..n {
+            c.step(1e-3, &w_d, &target, &measured, &rho, &mut w_mod);
+        }
+        assert_eq!(w_mod.pos.foot_rel_cog_m[1].z, c.offsets()[1][0]);
+        c.offsets()[1][0]
+    }
+
+    #[test]
+    fn contact_search_lowers_an_unloaded_foot_at_the_search_speed() {
+        // Off: the contact-model law, ẋ = −K_λ ΔF / c_z = −20 · 600 / 9e5 m/s.
+        let off = left_offset_after(ForceControlParams::default(), 100, 0.0);
+        assert!((off + 0.1 * 20.0 * 600.0 / 9.0e5).abs() < 1e-9, "{off}");
+        // On: at least 0.1 m/s down while the foot measures less than 30 N.
+        let on = ForceControlParams { contact_search_speed_m_per_s: 0.1, ..Default::default() };
+        let x = left_offset_after(on.clone(), 100, 0.0);
+        assert!((x + 0.01).abs() < 1e-9, "{x}");
+        // Bounded by max_offset_m.
+        assert!((left_offset_after(on.clone(), 1000, 0.0) + 0.04).abs() < 1e-12);
+        // A foot in contact (above the search force) follows the law as without the search.
+        let loaded = left_offset_after(on.clone(), 100, 200.0);
+        assert_eq!(loaded, left_offset_after(ForceControlParams::default(), 100, 200.0));
+        // Bad values are refused with the reason.
+        let e = ForceControlParams { contact_search_speed_m_per_s: -0.1, ..on }.validate().unwrap_err();
+        assert!(e.contains("contact_search_speed_m_per_s"), "{e}");
     }
 }
