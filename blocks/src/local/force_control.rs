@@ -42,8 +42,10 @@
 //!
 //! Contact search (not in the thesis; off by default, `contact_search_speed_m_per_s: 0`): the
 //! law above assumes the foot is in contact — a foot that should carry load (weight `s_i > 0`,
-//! target `F_z` above `contact_search_force_n`) but measures less than that is lowered at least
-//! at `contact_search_speed_m_per_s` (times `s_i`), within `max_offset_m`. Without it a foot a
+//! target `F_z` above `contact_search_target_n`) but measures less than
+//! `contact_search_force_n` is lowered at least at `contact_search_speed_m_per_s` (times `s_i`),
+//! within `max_offset_m`. The offset it leaves stays while the foot is in contact (the law
+//! only acts on force errors), which is what uneven ground needs and what costs lateral pushes. Without it a foot a
 //! few millimetres above the ground closes the gap at `K_λ ΔF_z / c_z` ≈ 7 mm/s (300 N missing):
 //! after a touch-down on a bump the foot tipped off, its double support passed with 0 N on it
 //! and the robot dropped onto it when the other foot lifted (docs/robustness.md, class 4).
@@ -64,7 +66,7 @@
 //! Params: `stiffness_z_n_per_m`, `stiffness_roll_nm_per_rad`, `stiffness_pitch_nm_per_rad`,
 //! `k_lambda_per_s` (`[z, roll, pitch]`), `rho_full`, `blend_time_s`, `max_offset_m`,
 //! `max_offset_rad`, `force_rate_feedforward` (false), `contact_search_speed_m_per_s` (0: off),
-//! `contact_search_force_n` (30 N).
+//! `contact_search_force_n` (30 N), `contact_search_target_n` (30 N).
 
 use super::FootWrenches;
 use crate::signals::{ForceDistribution, TaskSpaceSample};
@@ -98,6 +100,8 @@ pub struct ForceControlParams {
     pub contact_search_speed_m_per_s: f64,
     /// Vertical force below which a foot counts as out of contact for the search, N.
     pub contact_search_force_n: f64,
+    /// The search starts only once the foot's target `F_z` exceeds this, N.
+    pub contact_search_target_n: f64,
 }
 
 impl Default for ForceControlParams {
@@ -114,6 +118,7 @@ impl Default for ForceControlParams {
             force_rate_feedforward: false,
             contact_search_speed_m_per_s: 0.0,
             contact_search_force_n: 30.0,
+            contact_search_target_n: 30.0,
         }
     }
 }
@@ -139,6 +144,12 @@ impl ForceControlParams {
         }
         if !(self.contact_search_force_n.is_finite() && self.contact_search_force_n > 0.0) {
             return Err(format!("contact_search_force_n must be finite and > 0, found {}", self.contact_search_force_n));
+        }
+        if !(self.contact_search_target_n.is_finite() && self.contact_search_target_n >= self.contact_search_force_n) {
+            return Err(format!(
+                "contact_search_target_n must be finite and >= contact_search_force_n ({}), found {}",
+                self.contact_search_force_n, self.contact_search_target_n
+            ));
         }
         for k in self.k_lambda_per_s {
             if !k.is_finite() || k < 0.0 {
@@ -253,7 +264,10 @@ impl HybridForceController {
                 self.fault = true;
             }
             let mut force = if s > 0.0 { self.force_law(&tgt[i], &meas, &rate[i]) } else { Vector3::zeros() };
-            if s > 0.0 && p.contact_search_speed_m_per_s > 0.0 && meas[0] < p.contact_search_force_n && tgt[i][0] > p.contact_search_force_n
+            if s > 0.0
+                && p.contact_search_speed_m_per_s > 0.0
+                && meas[0] < p.contact_search_force_n
+                && tgt[i][0] > p.contact_search_target_n
             {
                 // Out of contact: the contact model's gain does not hold; lower the foot at
                 // least at the search speed until it carries load.
@@ -376,8 +390,13 @@ mod tests {
         // A foot in contact (above the search force) follows the law as without the search.
         let loaded = left_offset_after(on.clone(), 100, 200.0);
         assert_eq!(loaded, left_offset_after(ForceControlParams::default(), 100, 200.0));
+        // The search waits for a target above contact_search_target_n: 600 N is not above 700 N.
+        let late = ForceControlParams { contact_search_target_n: 700.0, ..on.clone() };
+        assert_eq!(left_offset_after(late, 100, 0.0), off);
         // Bad values are refused with the reason.
-        let e = ForceControlParams { contact_search_speed_m_per_s: -0.1, ..on }.validate().unwrap_err();
+        let e = ForceControlParams { contact_search_speed_m_per_s: -0.1, ..on.clone() }.validate().unwrap_err();
         assert!(e.contains("contact_search_speed_m_per_s"), "{e}");
+        let e = ForceControlParams { contact_search_target_n: 10.0, ..on }.validate().unwrap_err();
+        assert!(e.contains("contact_search_target_n") && e.contains("10"), "{e}");
     }
 }
