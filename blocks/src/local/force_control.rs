@@ -45,7 +45,9 @@
 //! target `F_z` above `contact_search_target_n`) but measures less than
 //! `contact_search_force_n` is lowered at least at `contact_search_speed_m_per_s` (times `s_i`),
 //! within `max_offset_m`. The offset it leaves stays while the foot is in contact (the law
-//! only acts on force errors), which is what uneven ground needs and what costs lateral pushes. Without it a foot a
+//! only acts on force errors), which is what uneven ground needs and what costs lateral pushes;
+//! with `contact_search_decay_s > 0` the part the search added returns to the plan with that
+//! time constant while the foot measures at least `contact_search_force_n`. Without it a foot a
 //! few millimetres above the ground closes the gap at `K_λ ΔF_z / c_z` ≈ 7 mm/s (300 N missing):
 //! after a touch-down on a bump the foot tipped off, its double support passed with 0 N on it
 //! and the robot dropped onto it when the other foot lifted (docs/robustness.md, class 4).
@@ -66,7 +68,8 @@
 //! Params: `stiffness_z_n_per_m`, `stiffness_roll_nm_per_rad`, `stiffness_pitch_nm_per_rad`,
 //! `k_lambda_per_s` (`[z, roll, pitch]`), `rho_full`, `blend_time_s`, `max_offset_m`,
 //! `max_offset_rad`, `force_rate_feedforward` (false), `contact_search_speed_m_per_s` (0: off),
-//! `contact_search_force_n` (30 N), `contact_search_target_n` (30 N).
+//! `contact_search_force_n` (30 N), `contact_search_target_n` (30 N), `contact_search_decay_s`
+//! (0: the searched height stays).
 
 use super::FootWrenches;
 use crate::signals::{ForceDistribution, TaskSpaceSample};
@@ -102,6 +105,9 @@ pub struct ForceControlParams {
     pub contact_search_force_n: f64,
     /// The search starts only once the foot's target `F_z` exceeds this, N.
     pub contact_search_target_n: f64,
+    /// Time constant with which the height a search added returns to the plan while the foot
+    /// carries load, s; 0: it stays.
+    pub contact_search_decay_s: f64,
 }
 
 impl Default for ForceControlParams {
@@ -119,6 +125,7 @@ impl Default for ForceControlParams {
             contact_search_speed_m_per_s: 0.0,
             contact_search_force_n: 30.0,
             contact_search_target_n: 30.0,
+            contact_search_decay_s: 0.0,
         }
     }
 }
@@ -150,6 +157,9 @@ impl ForceControlParams {
                 "contact_search_target_n must be finite and >= contact_search_force_n ({}), found {}",
                 self.contact_search_force_n, self.contact_search_target_n
             ));
+        }
+        if !(self.contact_search_decay_s.is_finite() && self.contact_search_decay_s >= 0.0) {
+            return Err(format!("contact_search_decay_s must be finite and >= 0, found {}", self.contact_search_decay_s));
         }
         for k in self.k_lambda_per_s {
             if !k.is_finite() || k < 0.0 {
@@ -184,6 +194,8 @@ pub struct HybridForceController {
     offset: [Vector3<f64>; 2],
     rate: [Vector3<f64>; 2],
     weight: [f64; 2],
+    /// The part of each foot's vertical offset that the contact search added (≤ 0), m.
+    searched: [f64; 2],
     last_target: Option<[Vector3<f64>; 2]>,
     fault: bool,
 }
@@ -195,6 +207,7 @@ impl HybridForceController {
             offset: [Vector3::zeros(); 2],
             rate: [Vector3::zeros(); 2],
             weight: [0.0; 2],
+            searched: [0.0; 2],
             last_target: None,
             fault: false,
         }
@@ -271,9 +284,17 @@ impl HybridForceController {
             {
                 // Out of contact: the contact model's gain does not hold; lower the foot at
                 // least at the search speed until it carries load.
-                force[0] = force[0].min(-p.contact_search_speed_m_per_s);
+                let law = force[0];
+                force[0] = law.min(-p.contact_search_speed_m_per_s);
+                self.searched[i] += (force[0] - law) * s * dt;
             }
             let mut xd = force * s - self.offset[i] * ((1.0 - s) / p.blend_time_s);
+            if p.contact_search_decay_s > 0.0 && meas[0] >= p.contact_search_force_n && self.searched[i] < 0.0 {
+                // Loaded again: what the search added returns to the plan.
+                let up = -self.searched[i] / p.contact_search_decay_s;
+                xd[0] += up;
+                self.searched[i] += up * dt;
+            }
             let mut x = self.offset[i] + xd * dt;
             let lim = [p.max_offset_m, p.max_offset_rad, p.max_offset_rad];
             for k in 0..3 {
@@ -285,6 +306,8 @@ impl HybridForceController {
             self.offset[i] = x;
             self.rate[i] = xd;
             self.weight[i] = s;
+            // The searched part is never more than the offset itself (the blend back in swing).
+            self.searched[i] = self.searched[i].max(x[0].min(0.0));
         }
         *w_mod = *w_d;
         for i in 0..2 {
@@ -374,6 +397,44 @@ mod tests {
         }
         assert_eq!(w_mod.pos.foot_rel_cog_m[1].z, c.offsets()[1][0]);
         c.offsets()[1][0]
+    }
+
+    #[test]
+    fn the_height_a_search_added_decays_once_the_foot_is_loaded() {
+        let p = ForceControlParams { contact_search_speed_m_per_s: 0.1, contact_search_decay_s: 1.0, ..Default::default() };
+        let mut c = HybridForceController::new(p);
+        let w_d = TaskSpaceSample::default();
+        let mut target = FootWrenches::default();
+        target.force_n[1].z = 600.0;
+        let mut measured = FootWrenches::default();
+        let rho = ForceDistribution { rho: [0.0, 1.0], planned_contact: [true, true] };
+        let mut w_mod = TaskSpaceSample::default();
+        // 100 ms without load: 10 mm down (the law's own 0.13 mm included).
+        for _ in 0..100 {
+            c.step(1e-3, &w_d, &target, &measured, &rho, &mut w_mod);
+        }
+        let searched = c.searched[1];
+        assert!((searched + 0.01 - 0.1 * 20.0 * 600.0 / 9.0e5).abs() < 1e-9, "{searched}");
+        // Loaded as targeted (no force error): the searched part returns, time constant 1 s.
+        measured.force_n[1].z = 600.0;
+        let before = c.offsets()[1][0];
+        for _ in 0..1000 {
+            c.step(1e-3, &w_d, &target, &measured, &rho, &mut w_mod);
+        }
+        let expected = before - searched * (1.0 - (1.0f64 - 1e-3).powi(1000));
+        assert!((c.offsets()[1][0] - expected).abs() < 1e-9, "{} vs {expected}", c.offsets()[1][0]);
+        // Without the decay it stays.
+        let mut keep = HybridForceController::new(ForceControlParams { contact_search_speed_m_per_s: 0.1, ..Default::default() });
+        measured.force_n[1].z = 0.0;
+        for _ in 0..100 {
+            keep.step(1e-3, &w_d, &target, &measured, &rho, &mut w_mod);
+        }
+        measured.force_n[1].z = 600.0;
+        let held = keep.offsets()[1][0];
+        for _ in 0..1000 {
+            keep.step(1e-3, &w_d, &target, &measured, &rho, &mut w_mod);
+        }
+        assert_eq!(keep.offsets()[1][0], held);
     }
 
     #[test]
