@@ -515,6 +515,27 @@ impl MotionGrid {
         self.beyond_motion
     }
 
+    /// A copy of `src` in which `foot` has landed early (step timing): on the grid points
+    /// `from..to` (the advanced touch-down `t1'` up to the planned one `t1`) the foot stands at
+    /// rest where the plan has it at `to` (its landing point, on the ground) and is in
+    /// contact; every other sample, and so the plan's later times, stay as they are (what
+    /// the state machine and the pattern generator do after an early contact: the DS starts
+    /// at once, the ZMP stays on the old stance foot until `t1`). A new id.
+    pub fn land_early(&mut self, src: &MotionGrid, from: usize, to: usize, foot: usize) {
+        self.t0_s = src.t0_s;
+        self.dt_s = src.dt_s;
+        self.beyond_motion = src.beyond_motion;
+        self.samples.clear();
+        self.samples.extend_from_slice(&src.samples);
+        self.id = NEXT_GRID_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let (foot, to) = (foot.min(1), to.min(self.samples.len().saturating_sub(1)));
+        let Some(landed) = self.samples.get(to).map(|s| s.feet[foot].p) else { return };
+        for s in &mut self.samples[from.min(to)..to] {
+            s.feet[foot] = crate::signals::Kin3 { p: landed, ..Default::default() };
+            s.contact[foot] = true;
+        }
+    }
+
     /// Samples `from..=to` projected onto `plane` into `out` (the projection of
     /// `PredictionInput::fill_from`: the sole's extent `sole` bounds the moments).
     pub fn project(&self, from: usize, to: usize, plane: Plane, sole: SoleSpan, out: &mut PredictionInput) {
@@ -538,6 +559,10 @@ pub struct SetupReport {
     pub p0_m: f64,
     /// The initial integration predicted a fall before `t1`.
     pub fell_before_t1: bool,
+    /// `∫ ½ zᵀ Q z dt` over the initial integration `[t0, t1]` (rectangle rule on its grid, as
+    /// the shooting cost; reduced model only, 0 for the pendulums): with it the cost of
+    /// solves whose `t1` differ is the same integral over `[t0, t2]` (step timing, optimizer).
+    pub head_cost: f64,
 }
 
 /// Problem A for one plane (module doc). Buffers are reused across solves.
@@ -692,6 +717,7 @@ impl PlanarFootstep {
         let crit = self.fall_criteria();
         let integ = Integrator::Euler { dt_s: dt };
         let mut fell_before_t1 = false;
+        let mut head_cost = 0.0;
         let z1 = if let Some(lipm) = &self.lipm {
             // Pendulum (4.5) / (4.35): x_c(t0) from the measured φ, φ̇ (Lipm::initial_state);
             // z_r(t1) is reported as the equivalent inclination [0, φ, 0, φ̇] (lipm.rs).
@@ -722,6 +748,8 @@ impl PlanarFootstep {
                     return Err(ProblemAError::InitialIntegration { plane, t0_s: t0, t1_s: t1 });
                 }
                 fell_before_t1 = r.fell;
+                let n = self.traj.states.len();
+                head_cost = self.traj.states[..n.saturating_sub(1)].iter().map(|x| quad(x, &self.params.q) * dt).sum();
                 last
             } else {
                 x0
@@ -745,8 +773,13 @@ impl PlanarFootstep {
             let omega = (p.gravity_m_per_s2 / zc).sqrt();
             self.params.k_step_a * (dx + dxd / omega)
         };
-        let rep =
-            SetupReport { windows: *w, z1: [z1[0], z1[1], z1[2], z1[3]], p0_m: if p0.is_finite() { p0 } else { 0.0 }, fell_before_t1 };
+        let rep = SetupReport {
+            windows: *w,
+            z1: [z1[0], z1[1], z1[2], z1[3]],
+            p0_m: if p0.is_finite() { p0 } else { 0.0 },
+            fell_before_t1,
+            head_cost: if head_cost.is_finite() { head_cost } else { f64::INFINITY },
+        };
         self.setup = Some(rep);
         Ok(rep)
     }

@@ -134,6 +134,11 @@ pub struct FootModification {
     pub origin_yaw_rad: f64,
     /// `[ΔL_x, ΔL_y]` in `T`, m.
     pub dl_m: [f64; 2],
+    /// How much earlier than `touch_down_s` the swing foot is to land, s (≥ 0; 0: the planned
+    /// timing). The step-timing adaptation of Problem A (`FootstepOptimizer`, `step_timing`)
+    /// and the DCM peer set it; `FootTrajectoryModifier` lands the foot at
+    /// `touch_down_s − touch_down_advance_s` on `L_id + ΔL`.
+    pub touch_down_advance_s: f64,
     /// `[Δc_φx, Δc_φy]` (6.28), (6.29).
     pub dc_phi: [f64; 2],
     /// First term of (6.31), m (the modifier adds `Δz_st` of (6.30)).

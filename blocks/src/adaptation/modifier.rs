@@ -122,6 +122,25 @@ pub struct LegModifier {
     dz_last: [f64; 2],
     good: [[Kin1; 5]; 2],
     replans: u64,
+    /// Step timing (module doc, "Early landing"): the landing being advanced, the blend
+    /// `b(t)` from 0 to 1, the last term `e(t)` added (`[x, y, z]`, planning frame) and the
+    /// vertical offsets of the feet the pattern generator is to absorb at its next plan.
+    advance: Option<Advance>,
+    blend: Replanned,
+    e: [Kin1; 3],
+    absorb_z: [f64; 2],
+}
+
+/// An advanced landing (module doc, "Early landing").
+#[derive(Clone, Copy, Debug)]
+struct Advance {
+    foot: usize,
+    /// Planned touch-down `t1` and advanced one `t1'`, s.
+    t1_s: f64,
+    land_s: f64,
+    /// The foot's planned landing point (the motion's at `t1`), planning frame; `None` until
+    /// the first evaluation with the motion.
+    p1: Option<Vector3<f64>>,
 }
 
 impl LegModifier {
@@ -137,6 +156,10 @@ impl LegModifier {
             dz_last: [0.0; 2],
             good: [[Kin1::default(); 5]; 2],
             replans: 0,
+            advance: None,
+            blend: Replanned::at_rest(0.0),
+            e: [Kin1::default(); 3],
+            absorb_z: [0.0; 2],
         })
     }
 
@@ -151,12 +174,17 @@ impl LegModifier {
         if motion.samples.is_empty() || self.motion_t0 == Some(motion.t0_s) {
             return;
         }
+        // An advanced landing belongs to the previous motion: its term joins the coordinates
+        // (the pattern generator got it with the published offset).
+        self.fold_advance();
         if self.motion_t0.is_some() && self.params.pattern_absorbs_offsets {
             for (c, d) in self.coords.iter_mut().zip(self.published) {
                 c[X].shift(d.x);
                 c[Y].shift(d.y);
+                c[Z].shift(d.z);
             }
         }
+        self.absorb_z = [0.0; 2];
         for (z, c) in self.dz_last.iter_mut().zip(&self.coords) {
             *z = c[Z].eval(now).p;
         }
@@ -164,8 +192,50 @@ impl LegModifier {
         self.motion_step = motion.step_index;
     }
 
+    /// Ends an advanced landing: its last term `e` is added to the foot's coordinates, which
+    /// then hold it; its vertical part stays published for the pattern generator's next plan.
+    fn fold_advance(&mut self) {
+        let Some(a) = self.advance.take() else { return };
+        for (ax, e) in [X, Y, Z].into_iter().zip(self.e) {
+            self.coords[a.foot][ax].shift(-e.p);
+        }
+        if self.params.pattern_absorbs_offsets {
+            self.absorb_z[a.foot] = self.e[2].p;
+        }
+        self.e = [Kin1::default(); 3];
+        self.blend = Replanned::at_rest(0.0);
+    }
+
+    /// The advanced landing in progress: `(foot, t1', t1)`.
+    pub fn advance(&self) -> Option<(usize, f64, f64)> {
+        self.advance.map(|a| (a.foot, a.land_s, a.t1_s))
+    }
+
+    /// The early-landing term `e(t) = b(t) (p_1 − p(t))` at `now` for the foot of the advance
+    /// (module doc), from the current motion; kept for [`apply`](Self::apply). Zero without
+    /// an advance.
+    pub fn advance_term(&mut self, now: f64, motion: &PlannedMotion) -> [Kin1; 3] {
+        let Some(a) = self.advance.as_mut() else {
+            self.e = [Kin1::default(); 3];
+            return self.e;
+        };
+        let p1 = *a.p1.get_or_insert_with(|| motion.sample_at(a.t1_s).0.feet[a.foot].p);
+        let f = motion.sample_at(now).0.feet[a.foot];
+        let b = self.blend.eval(now);
+        let mut e = [Kin1::default(); 3];
+        for (i, ei) in e.iter_mut().enumerate() {
+            let (d, dd, ddd) = (p1[i] - f.p[i], -f.v[i], -f.a[i]);
+            *ei = Kin1 { p: b.p * d, v: b.v * d + b.p * dd, a: b.a * d + 2.0 * b.v * dd + b.p * ddd };
+        }
+        if e.iter().all(|k| k.p.is_finite() && k.v.is_finite() && k.a.is_finite()) {
+            self.e = e;
+        }
+        self.e
+    }
+
     /// Early contact: stop every coordinate within `early_contact_stop_s`.
     pub fn on_early_contact(&mut self, now: f64) {
+        self.fold_advance();
         let t = self.params.early_contact_stop_s;
         for c in self.coords.iter_mut().flatten() {
             c.stop(now, t);
@@ -195,7 +265,11 @@ impl LegModifier {
         let dx = lim(cs * m.dl_m[0] - sn * m.dl_m[1], p.max_offset_m[0]);
         let dy = lim(sn * m.dl_m[0] + cs * m.dl_m[1], p.max_offset_m[1]);
         let (t_ds, t_c) = (m.lift_off_s, m.touch_down_s);
-        let (end_h, end) = (t_c - p.lead_horizontal_s, t_c - p.lead_s);
+        let tau = if m.touch_down_advance_s.is_finite() { m.touch_down_advance_s.clamp(0.0, (t_c - t_ds).max(0.0)) } else { 0.0 };
+        // Step timing: the foot is to stand on L_id + ΔL at t1' = t1 − τ, so the modification
+        // ends there (module doc, "Early landing").
+        let t_land = t_c - tau;
+        let (end_h, end) = ((t_c - p.lead_horizontal_s).min(t_land), (t_c - p.lead_s).min(t_land));
         let minr = p.min_replan_s;
         let mut n = 0u64;
         n += u64::from(self.coords[sw][X].replan(now, t_ds, end_h, dx, minr));
@@ -210,6 +284,22 @@ impl LegModifier {
             let (roll, pitch) = foot_roll_pitch(m.dc_phi[0], m.dc_phi[1]);
             n += u64::from(self.coords[sw][ROLL].replan(now, t_ds, end, lim(roll, p.max_angle_rad), minr));
             n += u64::from(self.coords[sw][PITCH].replan(now, t_ds, end, lim(pitch, p.max_angle_rad), minr));
+        }
+        if tau > 0.0 {
+            if self.blend.replan(now, t_ds, t_land, 1.0, minr) {
+                n += 1;
+                let p1 = self.advance.filter(|a| a.foot == sw && a.t1_s == t_c).and_then(|a| a.p1);
+                self.advance = Some(Advance { foot: sw, t1_s: t_c, land_s: t_land, p1 });
+            }
+        } else if self.advance.is_some() && now < self.advance.map(|a| a.land_s).unwrap_or(now) {
+            // Back to the planned timing while the foot is still on its way down: the blend
+            // returns to 0 (a foot already standing at t1' stays there).
+            if self.blend.replan(now, t_ds, t_c - p.lead_s, 0.0, minr) {
+                n += 1;
+                if let Some(a) = self.advance.as_mut() {
+                    a.land_s = t_c;
+                }
+            }
         }
         self.replans += n;
         true
@@ -234,8 +324,11 @@ impl LegModifier {
     /// Adds the modification `d` to `w` (6.34) if `w` is valid, and records the published
     /// foothold offset (always: the pattern generator reads it).
     pub fn apply(&mut self, d: &[[Kin1; 5]; 2], w: &mut TaskSpaceSample) -> FootholdOffset {
+        let adv = self.advance.map(|a| a.foot);
         for (i, di) in d.iter().enumerate() {
-            self.published[i] = Vector3::new(di[X].p, di[Y].p, 0.0);
+            let e = if adv == Some(i) { self.e } else { [Kin1::default(); 3] };
+            let z = if adv == Some(i) && self.params.pattern_absorbs_offsets { e[2].p } else { self.absorb_z[i] };
+            self.published[i] = Vector3::new(di[X].p + e[0].p, di[Y].p + e[1].p, z);
             if !w.valid {
                 continue;
             }
@@ -250,7 +343,7 @@ impl LegModifier {
                     1 => c.v,
                     _ => c.a,
                 };
-                s.foot_rel_cog_m[i] += Vector3::new(g(&di[X]), g(&di[Y]), g(&di[Z]));
+                s.foot_rel_cog_m[i] += Vector3::new(g(&di[X]) + g(&e[0]), g(&di[Y]) + g(&e[1]), g(&di[Z]) + g(&e[2]));
                 s.foot_orient_rad[i].x += g(&di[ROLL]);
                 s.foot_orient_rad[i].y += g(&di[PITCH]);
             }
@@ -310,6 +403,7 @@ impl Block for FootTrajectoryModifier {
             self.core.on_early_contact(now);
         }
         self.core.on_modification(now, &m);
+        self.core.advance_term(now, cx.get(&self.motion));
         let (d, bad) = self.core.eval(now);
         let mut w = *cx.get(&self.w_d);
         let offset = self.core.apply(&d, &mut w);

@@ -46,7 +46,7 @@
 use super::FootModification;
 use super::ModifiedStepCounter;
 use super::coupled::{CoupledParams, SpatialFootstep, to_local, to_planning};
-use super::footstep::{MotionGrid, PlanarFootstep, ProblemAParams, StepWindows};
+use super::footstep::{MotionGrid, PlanarFootstep, PredictorModel, ProblemAParams, StepWindows};
 use super::newton::SolveStatus;
 use crate::obstacles::{
     SafeFootholdsParams, SafeRegions, Scene, SwingSide, closest_valid, closest_valid_exact, find_convex_regions, penalty,
@@ -80,7 +80,76 @@ pub struct OptimizerParams {
     pub obstacles: Option<SafeFootholdsParams>,
     /// Penalty weight `β` of (6.92), 1/m².
     pub penalty_beta: f64,
+    /// Step-timing adaptation (module doc, "Step timing"): the touch-down time is a variable
+    /// of Problem A too. Off by default (docs/robustness.md, "Step timing", has the numbers).
+    pub step_timing: bool,
+    /// Its settings.
+    pub timing: StepTimingParams,
 }
+
+/// Settings of the step-timing adaptation (module doc, "Step timing").
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StepTimingParams {
+    /// Largest advance `τ_max` of the touch-down, s.
+    pub max_advance_s: f64,
+    /// Advances tried besides 0: `τ_j = j τ_max / candidates` (rounded to the grid), j = 1..
+    pub candidates: usize,
+    /// Weight `S_τ` of `½ S_τ τ²`, 1/s².
+    pub s_tau: f64,
+    /// Swing-foot speed the leg can reach, m/s (from the joint speed limits, module doc).
+    pub foot_speed_max_m_per_s: f64,
+    /// The state machine's `early_contact_min_ss_fraction`: no touch-down before this part of
+    /// the SS has passed (an earlier contact would not start the DS).
+    pub min_ss_fraction: f64,
+    /// Margin after that instant, s (the contact must be sensed once it is armed).
+    pub arm_margin_s: f64,
+    /// Time from the solve until the modifier starts to act on it, s (one 50 Hz period of
+    /// logical execution time).
+    pub latency_s: f64,
+}
+
+impl Default for StepTimingParams {
+    fn default() -> Self {
+        StepTimingParams {
+            max_advance_s: 0.15,
+            candidates: 3,
+            s_tau: 0.5,
+            foot_speed_max_m_per_s: 3.4,
+            min_ss_fraction: 0.5,
+            arm_margin_s: 0.01,
+            latency_s: 0.02,
+        }
+    }
+}
+
+impl StepTimingParams {
+    pub fn validate(&self) -> Result<(), String> {
+        for (n, v) in [
+            ("timing.max_advance_s", self.max_advance_s),
+            ("timing.s_tau", self.s_tau),
+            ("timing.arm_margin_s", self.arm_margin_s),
+            ("timing.latency_s", self.latency_s),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{n}: expected a finite value >= 0, found {v}"));
+            }
+        }
+        if !(self.foot_speed_max_m_per_s.is_finite() && self.foot_speed_max_m_per_s > 0.0) {
+            return Err(format!("timing.foot_speed_max_m_per_s: expected > 0, found {}", self.foot_speed_max_m_per_s));
+        }
+        if !(0.0..=1.0).contains(&self.min_ss_fraction) {
+            return Err(format!("timing.min_ss_fraction: expected a value in [0, 1], found {}", self.min_ss_fraction));
+        }
+        if !(1..=8).contains(&self.candidates) {
+            return Err(format!("timing.candidates: expected 1..=8, found {}", self.candidates));
+        }
+        Ok(())
+    }
+}
+
+/// Peak speed of a rest-to-rest quintic over distance `d` in time `T` is `1.875 d / T`.
+const QUINTIC_PEAK: f64 = 1.875;
 
 /// How Problem A is solved (module doc).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -110,6 +179,8 @@ impl Default for OptimizerParams {
             coupled: CoupledParams::default(),
             obstacles: None,
             penalty_beta: 1000.0,
+            step_timing: false,
+            timing: StepTimingParams::default(),
         }
     }
 }
@@ -129,6 +200,23 @@ pub struct FootstepOptimizerCore {
     scene_key: Option<((u64, u64, usize), u64)>,
     regions: SafeRegions,
     projections: u64,
+    /// Step timing: per advance candidate the grid with the swing foot landed early and the
+    /// two plane solvers on it (their horizons are cached per step), and the key the grids
+    /// were built for.
+    timing_grids: Vec<MotionGrid>,
+    timing_planes: Vec<[PlanarFootstep; 2]>,
+    timing_key: Option<((u64, u64, usize), u64, usize)>,
+}
+
+/// The result of a step-timing candidate.
+#[derive(Clone, Copy, Debug, Default)]
+struct TimingChoice {
+    tau_s: f64,
+    dl_m: [f64; 2],
+    cost0: [f64; 2],
+    cost: [f64; 2],
+    phi_t1: [f64; 2],
+    fall: bool,
 }
 
 /// The invalid area of the step being modified (module doc, `obstacles`).
@@ -177,7 +265,30 @@ impl FootstepOptimizerCore {
             ));
         }
         let spatial = SpatialFootstep::new(params.coupled.clone())?;
+        let (mut timing_grids, mut timing_planes) = (Vec::new(), Vec::new());
+        if params.step_timing {
+            params.timing.validate()?;
+            if params.mode != ProblemAMode::Decoupled {
+                return Err(format!("step_timing: needs mode Decoupled, found {:?}", params.mode));
+            }
+            if params.sagittal.model != PredictorModel::Reduced || params.lateral.model != PredictorModel::Reduced {
+                return Err("step_timing: needs the reduced model in both planes (sagittal.model, lateral.model = Reduced)".into());
+            }
+            if (params.lateral.integrator_dt_s - params.sagittal.integrator_dt_s).abs() > 1e-12 {
+                return Err("step_timing: needs the same integrator_dt_s in both planes (one motion grid)".into());
+            }
+            for _ in 0..params.timing.candidates {
+                timing_grids.push(MotionGrid::with_capacity(grid.samples().len()));
+                timing_planes.push([
+                    PlanarFootstep::new(Plane::Sagittal, params.sagittal.clone()).map_err(|e| format!("sagittal: {e}"))?,
+                    PlanarFootstep::new(Plane::Lateral, params.lateral.clone()).map_err(|e| format!("lateral: {e}"))?,
+                ]);
+            }
+        }
         Ok(FootstepOptimizerCore {
+            timing_grids,
+            timing_planes,
+            timing_key: None,
             spatial,
             step_scene: None,
             scene_key: None,
@@ -239,6 +350,112 @@ impl FootstepOptimizerCore {
             });
     }
 
+    /// Step timing (module doc): Problem A on the grids with the swing foot landed `τ_j`
+    /// early; the candidate whose whole-horizon cost plus `½ S_τ τ²` is lowest and below
+    /// `base` (the planned timing's) and that the foot can reach in time. Also returns the cost
+    /// evaluations spent, `[sagittal, lateral]`.
+    #[allow(clippy::too_many_arguments)]
+    fn step_timing(
+        &mut self,
+        w: &StepWindows,
+        key: (u64, u64, usize),
+        k0: usize,
+        n1: usize,
+        n2: usize,
+        incl: [f64; 2],
+        rate: [f64; 2],
+        bounds: [(f64, f64); 2],
+        enabled: [bool; 2],
+        base: f64,
+        committed_s: f64,
+    ) -> (Option<TimingChoice>, [u32; 2]) {
+        let tp = self.params.timing.clone();
+        let dt = self.params.sagittal.integrator_dt_s;
+        let sw = w.swing_foot.min(1);
+        let mut evals = [0u32; 2];
+        if n1 >= self.grid.len() || n2 >= self.grid.len() {
+            return (None, evals);
+        }
+        let per = ((tp.max_advance_s / tp.candidates as f64 / dt).round() as usize).max(1);
+        let tkey = (key, w.step_index, n1);
+        let rebuild = self.timing_key != Some(tkey);
+        // Earliest touch-down the state machine accepts, and the first instant the modifier acts.
+        let t_armed = w.lift_off_s + tp.min_ss_fraction * (w.t1_s - w.lift_off_s).max(0.0) + tp.arm_margin_s;
+        let t0 = self.grid.time(k0);
+        let t_act = t0 + tp.latency_s;
+        let k_act = (((t_act - self.grid.time(0)) / dt).round().max(0.0) as usize).min(n1);
+        let landed = self.grid.samples()[n1].feet[sw].p;
+        let now = self.grid.samples()[k_act].feet[sw].p;
+        let mut best: Option<TimingChoice> = None;
+        let mut best_total = base;
+        for j in 0..tp.candidates {
+            let m = (j + 1) * per;
+            let Some(n1p) = n1.checked_sub(m) else { break };
+            let t1p = self.grid.time(n1p);
+            let tau = w.t1_s - t1p;
+            if rebuild {
+                // Every candidate's grid, also one not feasible now (the key holds for the step).
+                self.timing_grids[j].land_early(&self.grid, n1p, n1, sw);
+            }
+            if !(tau > 0.0 && tau <= tp.max_advance_s + 0.5 * dt) || t1p < t_armed || n1p <= k_act {
+                continue;
+            }
+            let wj = StepWindows { t1_s: t1p, ..*w };
+            let mut c = TimingChoice { tau_s: tau, ..Default::default() };
+            let mut total = 0.5 * tp.s_tau * tau * tau;
+            let mut ok = true;
+            for (k, pl) in self.timing_planes[j].iter_mut().enumerate() {
+                let plane = pl.plane();
+                let Ok(rep) = pl.setup_on_grid(&self.timing_grids[j], k0, n1p, n2, &wj, plane.model_angle(incl), plane.model_angle(rate))
+                else {
+                    ok = false;
+                    break;
+                };
+                c.phi_t1[k] = -rep.z1[1];
+                if enabled[k] {
+                    let sol = pl.solve(bounds[k].0, bounds[k].1, None);
+                    evals[k] += sol.evaluations;
+                    if !(sol.cost.is_finite() && sol.p[0].is_finite() && sol.status != SolveStatus::NonFinite) {
+                        ok = false;
+                        break;
+                    }
+                    c.dl_m[k] = sol.p[0];
+                    c.cost0[k] = sol.cost0;
+                    c.cost[k] = sol.cost;
+                    c.fall |= pl.last_fell() || rep.fell_before_t1;
+                    total += rep.head_cost + sol.cost;
+                } else {
+                    evals[k] += 1;
+                    total += rep.head_cost + pl.cost(0.0);
+                }
+            }
+            if !ok || !total.is_finite() {
+                continue;
+            }
+            // Reach: the foot goes from where the plan has it when the modifier acts to the
+            // modified foothold on the ground by t1' — a rest-to-rest quintic on top of the
+            // plan's own swing speed must stay within the leg's foot speed (module doc). An
+            // advance already being executed (the last call's) is not re-checked: the foot is
+            // then closer than the plan says.
+            let target = landed + nalgebra::Vector3::new(c.dl_m[0], c.dl_m[1], 0.0);
+            let d = (target - now).norm();
+            let v_plan = self.grid.samples()[k_act..=n1p].iter().map(|s| s.feet[sw].v.norm()).fold(0.0, f64::max);
+            let reach = QUINTIC_PEAK * d / (t1p - t_act) + v_plan <= tp.foot_speed_max_m_per_s;
+            let is_committed = (tau - committed_s).abs() < 0.5 * dt;
+            if !(reach || is_committed) {
+                continue;
+            }
+            if total < best_total {
+                best_total = total;
+                best = Some(c);
+            }
+        }
+        if rebuild {
+            self.timing_key = Some(tkey);
+        }
+        (best, evals)
+    }
+
     /// One adaptation call at `t0` with the estimated inclination and rate `[φx, φy]`.
     pub fn update(&mut self, motion: &PlannedMotion, t0: f64, incl: [f64; 2], rate: [f64; 2]) -> FootModification {
         let Some(w) = (if motion.samples.is_empty() { None } else { StepWindows::find(motion, t0) }) else {
@@ -286,6 +503,9 @@ impl FootstepOptimizerCore {
         let n2 = ((idx(w.t2_s) + 1e-9).floor().max(0.0) as usize).min(self.grid.len().saturating_sub(1));
         let coupled = self.params.mode != ProblemAMode::Decoupled;
         self.update_scene(motion, &w, key);
+        // Step timing: the whole-horizon cost of the planned timing per plane (None: a plane
+        // failed, the timing stays as planned).
+        let mut base_total: Option<f64> = Some(0.0);
         for (k, pl) in self.planes.iter_mut().enumerate() {
             if coupled && shared {
                 break;
@@ -299,6 +519,9 @@ impl FootstepOptimizerCore {
                 Ok(rep) => {
                     phi_t1[k] = -rep.z1[1];
                     if !enabled[k] {
+                        if self.params.step_timing {
+                            base_total = base_total.map(|b| b + rep.head_cost + pl.cost(0.0));
+                        }
                         continue;
                     }
                     let sol = pl.solve(bounds[k].0, bounds[k].1, None);
@@ -310,17 +533,36 @@ impl FootstepOptimizerCore {
                         out.cost0[k] = sol.cost0;
                         out.cost[k] = sol.cost;
                         out.fall_predicted |= pl.last_fell() || rep.fell_before_t1;
+                        base_total = base_total.map(|b| b + rep.head_cost + sol.cost);
                     } else {
                         out.fault = true;
                         out.dl_m[k] = if same_step { self.last.dl_m[k] } else { 0.0 };
                         out.cost0[k] = 0.0;
                         out.cost[k] = 0.0;
+                        base_total = None;
                     }
                 }
                 Err(_) => {
                     out.fault = true;
                     out.dl_m[k] = if same_step { self.last.dl_m[k] } else { 0.0 };
+                    base_total = None;
                 }
+            }
+        }
+        if self.params.step_timing && shared && !coupled {
+            if let Some(base) = base_total.filter(|b| b.is_finite()) {
+                let committed = if same_step { self.last.touch_down_advance_s } else { 0.0 };
+                let (choice, evals) = self.step_timing(&w, key, k0, n1, n2, incl, rate, bounds, enabled, base, committed);
+                if let Some(c) = choice {
+                    out.dl_m = c.dl_m;
+                    out.cost0 = c.cost0;
+                    out.cost = c.cost;
+                    out.fall_predicted = c.fall;
+                    out.touch_down_advance_s = c.tau_s;
+                    phi_t1 = c.phi_t1;
+                }
+                out.evaluations[0] += evals[0];
+                out.evaluations[1] += evals[1];
             }
         }
         if coupled && !shared {
