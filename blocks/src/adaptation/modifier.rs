@@ -271,6 +271,10 @@ impl LegModifier {
         let t_land = t_c - tau;
         let (end_h, end) = ((t_c - p.lead_horizontal_s).min(t_land), (t_c - p.lead_s).min(t_land));
         let minr = p.min_replan_s;
+        // A foot whose advanced landing is (nearly) reached stays where it is put down.
+        if self.advance.is_some_and(|a| a.foot == sw && now >= a.land_s - minr) {
+            return true;
+        }
         let mut n = 0u64;
         n += u64::from(self.coords[sw][X].replan(now, t_ds, end_h, dx, minr));
         n += u64::from(self.coords[sw][Y].replan(now, t_ds, end_h, dy, minr));

@@ -386,8 +386,11 @@ impl FootstepOptimizerCore {
         let k_act = (((t_act - self.grid.time(0)) / dt).round().max(0.0) as usize).min(n1);
         let landed = self.grid.samples()[n1].feet[sw].p;
         let now = self.grid.samples()[k_act].feet[sw].p;
+        // An advance once taken for a step only grows: the foot is already on its way down, and
+        // a retreat to a later touch-down would chatter between the candidates (the costs of
+        // neighbouring advances are close).
         let mut best: Option<TimingChoice> = None;
-        let mut best_total = base;
+        let mut best_total = if committed_s > 0.0 { f64::INFINITY } else { base };
         for j in 0..tp.candidates {
             let m = (j + 1) * per;
             let Some(n1p) = n1.checked_sub(m) else { break };
@@ -397,7 +400,7 @@ impl FootstepOptimizerCore {
                 // Every candidate's grid, also one not feasible now (the key holds for the step).
                 self.timing_grids[j].land_early(&self.grid, n1p, n1, sw);
             }
-            if !(tau > 0.0 && tau <= tp.max_advance_s + 0.5 * dt) || t1p < t_armed || n1p <= k_act {
+            if !(tau > 0.0 && tau <= tp.max_advance_s + 0.5 * dt) || t1p < t_armed || n1p <= k_act || tau < committed_s - 0.5 * dt {
                 continue;
             }
             let wj = StepWindows { t1_s: t1p, ..*w };
@@ -452,6 +455,18 @@ impl FootstepOptimizerCore {
         }
         if rebuild {
             self.timing_key = Some(tkey);
+        }
+        if best.is_none() && committed_s > 0.0 {
+            // The committed touch-down is too close to re-plan: keep it announced (the modifier
+            // then leaves the landed foot where it is).
+            best = Some(TimingChoice {
+                tau_s: committed_s,
+                dl_m: self.last.dl_m,
+                cost0: self.last.cost0,
+                cost: self.last.cost,
+                phi_t1: self.last.predicted_inclination_t1_rad,
+                fall: self.last.fall_predicted,
+            });
         }
         (best, evals)
     }
