@@ -201,8 +201,10 @@ impl ModifiedStepCounter {
     }
 }
 
-/// Horizontal foot position offsets handed to the pattern generator (module doc), planning
-/// frame, m (`z` is always 0).
+/// Foot position offsets handed to the pattern generator (module doc), planning frame, m:
+/// horizontal; `z` is 0 except for a foot landed early by the step timing
+/// (`FootTrajectoryModifier`, "Early landing"), whose height the pattern generator then takes
+/// over too.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct FootholdOffset {
     pub feet_m: [Vector3<f64>; 2],

@@ -19,6 +19,21 @@
 //! Early contact (event `step_start` with `early_contact`): every moving coordinate is brought
 //! to rest within `early_contact_stop_s` ("stopped in a few timesteps").
 //!
+//! Early landing (step timing, `touch_down_advance_s = τ > 0` in Γ): the swing foot is to
+//! stand on `L_id + ΔL`, on the ground, from `t1' = t1 − τ`. Its coordinates then end at
+//! `t1'` (instead of `t1 − t_lead`), and a term `e(t) = b(t) (p_1 − p(t))` is added to its
+//! position, where `p(t)` is the foot's planned position, `p_1` the planned landing point
+//! (`p(t1)`) and `b` a C² [`Replanned`] blend from 0 to 1 at `t1'` (velocity and acceleration
+//! by the product rule). From `t1'` on, `p + e = p_1`: the foot stands at rest at the
+//! modified foothold at the planned landing height; where no ground is found there (no
+//! contact), it waits there and the step ends as planned at `t1` (`e(t1) = 0`). A Γ with
+//! `τ = 0` while the foot is still on its way down blends back to the plan. The hand-over:
+//! at the early contact (or at the next planned motion) `e` is added to the foot's
+//! coordinates, and its horizontal and vertical parts are in `foot_offset` (its `z` is
+//! otherwise 0), so the pattern generator plans on from the landed foot's real position —
+//! also its height, which its own plan has in the air at `t1'` — and the coordinates are
+//! rebased by the same amount (`pattern_absorbs_offsets`).
+//!
 //! Output (6.34): `w_adapted = w_d + [Δw_legs; 0]` for position, velocity and acceleration
 //! (feet relative to the CoG and foot orientations; the CoG and upper body unchanged).
 //! Foothold hand-over (see `adaptation` module doc): output `foot_offset` is the horizontal

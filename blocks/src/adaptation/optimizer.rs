@@ -42,6 +42,55 @@
 //!   in every mode the result is then validated and, if invalid, projected onto the closest
 //!   valid foothold (6.6.3; the only obstacle handling of the decoupled mode, "restrict
 //!   optimization result").
+//!
+//! ## Step timing
+//!
+//! Thesis 8.2 ("Adapt step time"): with `step_timing: true` the remaining duration of the
+//! current step is a variable too. The touch-down `t1' = t1 − τ`, `τ ∈ [0, τ_max]`
+//! (`timing.max_advance_s`, 0.15 s), is searched on a grid `τ_j = j τ_max / n`, `j = 1..n`
+//! (`timing.candidates`, 3; rounded to the 3 ms integration grid), with the Newton solve of
+//! `ΔL` (6.11)–(6.15) for each `τ_j` (both planes, decoupled):
+//!
+//! - **Prediction** for `τ_j` ([`MotionGrid::land_early`]): the ideal plan is integrated from
+//!   `t0` to `t1'` (step 1 of `footstep`, (6.3) with `t_a = t1'`); from `t1'` on the swing
+//!   foot stands on `L_id + ΔL` (on the ground, at rest, in contact); every other part of the
+//!   plan — the stance foot's ZMP and force until `t1`, the next lift-off and `t2` — stays as
+//!   planned. That is what the global control does after an early contact: the state machine
+//!   starts the DS at once and lengthens it by `t1 − t1'` (`early_by_s`), and the pattern
+//!   generator keeps the ZMP on the old stance foot until `t1` and then moves on as planned,
+//!   from the feet where they are (checked in `WalkingStateMachine` and
+//!   `IdealPatternGenerator::timeline`). What the prediction does not carry: the pattern
+//!   generator's new CoG plan from the state at `t1'` (it replans the CoG; the prediction keeps
+//!   the ideal one).
+//! - **Cost**: the shooting cost (6.1) starts at `t1`; to compare different `t1'` the total is
+//!   the integral from `t0`: `J(ΔL, τ) = ∫_{t0}^{t1'} ½ zᵀQz dt + J_A(ΔL; t1') + ½ S_τ τ²`
+//!   summed over the planes (the first term is the initial integration's, `SetupReport::
+//!   head_cost`; it does not depend on `ΔL`, so for a fixed `τ` the minimiser over `ΔL` is that
+//!   of (6.1)). `S_τ` (`timing.s_tau`, 0.5 1/s²) makes an advance cost: it is taken only
+//!   when the prediction gains more than `½ S_τ τ²` (0.0025 for 0.1 s; an undisturbed step
+//!   costs ≈ 0.0002). The lowest total wins; `τ = 0` is the ordinary solve.
+//! - **Bounds**: (a) the state machine counts a contact as a touch-down only after
+//!   `early_contact_min_ss_fraction` of the SS (`timing.min_ss_fraction`, 0.5, must match the
+//!   state machine's) plus `timing.arm_margin_s` (0.01 s); (b) the modifier acts one 50 Hz
+//!   period later (`timing.latency_s`, 0.02 s), so `t1'` must lie after `t0 + 0.02 s`; (c) the
+//!   swing leg's speed: the foot must go from where the plan has it then to `L_id + ΔL` on the
+//!   ground by `t1'`; the modifier adds a rest-to-rest quintic blend (peak speed `1.875 d/T`) to
+//!   the plan's own swing, so `1.875 d / (t1' − t0 − 0.02) + max |v_plan| ≤ v_max`.
+//!   `v_max` (`timing.foot_speed_max_m_per_s`, 3.4 m/s) is from the joint speed limits of
+//!   graphs/robots/lola.urdf: the slowest leg joints (hip rotation and adduction) reach
+//!   8.16 rad/s; with the shortest lever a foot translation needs, the shank (knee to ankle,
+//!   0.42 m), 8.16 · 0.42 ≈ 3.4 m/s of foot speed need no joint beyond its limit (an estimate
+//!   on the safe side: at the hip the lever is ≈ 1 m; the simulator does not enforce joint
+//!   speed limits, so this bound is the only one). An advance already being executed is
+//!   not re-checked against (c) (the foot is closer than the plan says).
+//! - **Commitment**: once an advance is taken for a step it only grows (the costs of
+//!   neighbouring advances are close and the choice chattered in closed loop); when the
+//!   committed `t1'` is too near to be re-planned it stays announced.
+//!
+//! Output: `touch_down_advance_s` = `τ` of the winner, its `ΔL`, costs, fall flag and
+//! `φ(t1')` (as `predicted_inclination_t1_rad`); `evaluations` include the candidates'.
+//! Needs `mode: Decoupled`, the reduced model in both planes and one integrator step (a
+//! located error otherwise). Cost: `1 + n` Problem A solves per call.
 
 use super::FootModification;
 use super::ModifiedStepCounter;
