@@ -613,21 +613,23 @@ impl FootstepOptimizerCore {
                 }
             }
         }
-        if self.params.step_timing && shared && !coupled {
-            if let Some(base) = base_total.filter(|b| b.is_finite()) {
-                let committed = if same_step { self.last.touch_down_advance_s } else { 0.0 };
-                let (choice, evals) = self.step_timing(&w, key, k0, n1, n2, incl, rate, bounds, enabled, base, committed);
-                if let Some(c) = choice {
-                    out.dl_m = c.dl_m;
-                    out.cost0 = c.cost0;
-                    out.cost = c.cost;
-                    out.fall_predicted = c.fall;
-                    out.touch_down_advance_s = c.tau_s;
-                    phi_t1 = c.phi_t1;
-                }
-                out.evaluations[0] += evals[0];
-                out.evaluations[1] += evals[1];
+        if self.params.step_timing
+            && shared
+            && !coupled
+            && let Some(base) = base_total.filter(|b| b.is_finite())
+        {
+            let committed = if same_step { self.last.touch_down_advance_s } else { 0.0 };
+            let (choice, evals) = self.step_timing(&w, key, k0, n1, n2, incl, rate, bounds, enabled, base, committed);
+            if let Some(c) = choice {
+                out.dl_m = c.dl_m;
+                out.cost0 = c.cost0;
+                out.cost = c.cost;
+                out.fall_predicted = c.fall;
+                out.touch_down_advance_s = c.tau_s;
+                phi_t1 = c.phi_t1;
             }
+            out.evaluations[0] += evals[0];
+            out.evaluations[1] += evals[1];
         }
         if coupled && !shared {
             // The coupled problem needs the shared grid (validated in `new` for the coupled
