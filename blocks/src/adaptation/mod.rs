@@ -14,6 +14,7 @@
 //! | [`optimizer`] | estimated state + planned motion → Γ, fall flag, evaluations | Fig. 6.9 | `FootstepOptimizer` | 50 Hz |
 //! | [`modifier`] | Γ → `Δw_legs(t)`, `w_d + Δw` (6.34), early-contact stop, foothold hand-over | (6.33), (6.34) | `FootTrajectoryModifier` | 1 kHz |
 //! | [`capture_point`] | peer method: capture-point footstep heuristic → the same Γ | (2.19) | `CapturePointStepper` | 50 Hz |
+//! | [`dcm_stepper`] | peer method: DCM step adjustment with step timing (Khadiv et al. 2020), clarabel QP → the same Γ | — | `DcmStepper` | 50 Hz |
 //! | [`cog`] | Problem B: CoG trajectory optimisation, costates + conjugate gradient; Algorithm 3 with the parameter `p` (gradient or Newton update) | (6.35)–(6.47), (6.48)–(6.68), (6.77)–(6.80) | — | — |
 //! | [`cog_param`] | Algorithm 3 on the scalar example, closed form, Table 6.4 | (6.64)–(6.76) | — | — |
 //! | [`cog_mpc`] | Problem B as MPC in both planes: warm start, 3 iterations, `u` and `p` out | (6.81), Fig. 6.19 | `CogOptimizerMpc` | 50 Hz |
@@ -93,6 +94,7 @@ pub mod cog_modifier;
 pub mod cog_mpc;
 pub mod cog_param;
 pub mod coupled;
+pub mod dcm_stepper;
 pub mod footstep;
 pub mod inclination;
 pub mod modifier;
@@ -105,6 +107,7 @@ pub use cog::{CogOptimizer, CogParams, CogReport, ParamUpdate};
 pub use cog_modifier::{CogModifierParams, CogTrajectoryModifier};
 pub use cog_mpc::{CogMpcCore, CogMpcParams, CogOptimizerMpc};
 pub use cog_param::{ScalarExample, ScalarIterate, ScalarOptimum};
+pub use dcm_stepper::{DcmProblem, DcmSolution, DcmStepper, DcmStepperCore, DcmStepperParams, solve_dcm_step};
 pub use footstep::{PlanarFootstep, ProblemAParams, StepWindows};
 pub use modifier::{FootTrajectoryModifier, ModifierParams};
 pub use newton::{NewtonParams, Solution, SolveStatus, minimize};
@@ -134,6 +137,10 @@ pub struct FootModification {
     pub origin_yaw_rad: f64,
     /// `[ΔL_x, ΔL_y]` in `T`, m.
     pub dl_m: [f64; 2],
+    /// How much earlier than `touch_down_s` the swing foot should land, s: ≥ 0, 0 = the
+    /// planned timing, never NaN (step-timing adaptation; `DcmStepper` sets it, the other
+    /// adapters leave it 0).
+    pub touch_down_advance_s: f64,
     /// `[Δc_φx, Δc_φy]` (6.28), (6.29).
     pub dc_phi: [f64; 2],
     /// First term of (6.31), m (the modifier adds `Δz_st` of (6.30)).
@@ -240,7 +247,7 @@ gaitflow_framework::impl_signal!(CogModification, "gaitflow::CogModification");
 /// Registers the adaptation block kinds and signal types.
 pub fn register(r: &mut gaitflow_framework::Registry) {
     r.add_signal::<FootModification>().add_signal::<FootholdOffset>().add_signal::<CogModification>();
-    r.add::<FootstepOptimizer>().add::<FootTrajectoryModifier>().add::<CapturePointStepper>();
+    r.add::<FootstepOptimizer>().add::<FootTrajectoryModifier>().add::<CapturePointStepper>().add::<DcmStepper>();
     r.add::<CogOptimizerMpc>().add::<CogTrajectoryModifier>();
 }
 
