@@ -98,3 +98,37 @@ fn capture_point_peer_is_deterministic_and_quiet_without_a_push() {
     assert!(calm.max_inclination_rad.iter().all(|x| *x < 0.03), "{}", calm.summary);
     assert!(dl.iter().all(|x| *x < 0.02), "step changes without a push: {dl:?} m");
 }
+
+/// The DCM step-adjustment peer (graphs/ablation/dcm_stepper.ron: the full stack, EKF-fed,
+/// with `DcmStepper` in place of Problem A) on the same 20 N s push from behind: it stands
+/// with every seed where adaptation_off falls with every seed, answers the push with a step
+/// change, and asks for an earlier touch-down (recorded; the modifier of this branch does not
+/// realise it yet).
+#[test]
+fn dcm_stepper_peer_stands_a_20_ns_push_that_topples_adaptation_off() {
+    let mut table = Vec::new();
+    for seed in 1..=4u64 {
+        let sets = [PUSH_20NS.to_string(), format!("seed={seed}")];
+        let off = common::run("ablation/adaptation_off.ron", &sets, 14.0);
+        let dcm = run("ablation/dcm_stepper.ron", &sets, 14.0);
+        let after = dcm.max_step_change_between(5.8, 7.4);
+        let before = dcm.max_step_change_between(1.0, 5.8);
+        let advance = dcm
+            .series("/adapt/modification")
+            .iter()
+            .filter(|(t, v)| *t >= 5.8 && *t < 7.4 && v["valid"].as_bool() == Some(true))
+            .map(|(_, v)| v["touch_down_advance_s"].as_f64().unwrap_or(f64::NAN))
+            .fold(0.0f64, f64::max);
+        eprintln!(
+            "seed {seed}: adaptation_off fell at {:.2} s; dcm_stepper fell at {:.2} s, max |φ| [{:.4}, {:.4}] rad, max |ΔL_x| before {:.4} m, after {:.4} m, max advance after {:.3} s\n{}",
+            off.fell_at_s, dcm.fell_at_s, dcm.max_inclination_rad[0], dcm.max_inclination_rad[1], before[0], after[0], advance, dcm.summary
+        );
+        table.push((seed, off.fell_at_s, dcm.fell_at_s, before[0], after[0], advance));
+    }
+    for (seed, off, dcm, before, after, advance) in table {
+        assert!(off >= 0.0, "seed {seed}: adaptation_off must fall on 20 N s");
+        assert!(dcm < 0.0, "seed {seed}: the DCM stepper must stand 20 N s (fell at {dcm:.2} s)");
+        assert!(after >= 0.05 && after >= 3.0 * before, "seed {seed}: |ΔL_x| {after:.4} m after the push, {before:.4} m before");
+        assert!(advance.is_finite() && advance > 0.0, "seed {seed}: no touch-down advance after the push ({advance})");
+    }
+}

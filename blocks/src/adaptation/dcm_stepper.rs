@@ -11,14 +11,20 @@
 //!
 //! - `ω = √(g / h_c)` with `h_c` as the capture-point stepper takes it (`com_height_m`, or the
 //!   planned CoG height above the stance foot, at least 0.1 m);
-//! - the planned DCM relative to the stance foot at `t0`, `ξ_p = c − f_st + ċ / ω` (planned
+//! - the DCM dynamics below hold while the CoP is on the stance foot, i.e. in the swing. The
+//!   problem is therefore posed at `t_s = max(t0, lift-off)`: before lift-off (in DS, or
+//!   standing before the first step) the planned quantities are those at lift-off, the
+//!   measured error is taken as it is now (the DS's CoP shift is the stabilisation's), and
+//!   the remaining duration is the swing's (without this, a swing planned 2 s ahead would
+//!   blow any error up by `e^{2ω}`);
+//! - the planned DCM relative to the stance foot at `t_s`, `ξ_p = c − f_st + ċ / ω` (planned
 //!   CoG `c`, `ċ` and stance foot `f_st` of the motion, `T`), and the measured DCM error from
 //!   the estimated inclination and rate as the capture-point stepper computes it
 //!   (`capture_point_offset`, horizon 0: `Δξ = h_c sin φ + h_c cos φ φ̇ / ω` per plane, the
 //!   model angle `φ` of `Plane::model_angle`), so it is fed by the same state source (in the
 //!   full stack the EKF); `ξ = ξ_p + Δξ`;
 //! - the nominal values of the step: the ideal foothold `u_p` (swing foot at `t1` relative to
-//!   the stance foot, `T`), the planned remaining duration `T_p = t1 − t0` and
+//!   the stance foot, `T`), the planned remaining duration `T_p = t1 − t_s` and
 //!   `τ_p = e^{ω T_p}`, and the nominal DCM offset `b_p = ξ_p τ_p − u_p` — the offset the
 //!   planned motion itself reaches at `t1` under the LIPM with the CoP on the stance foot
 //!   (Khadiv's `b_nom` is the offset of a periodic LIPM gait; this stack's plan is not exactly
@@ -32,8 +38,8 @@
 //!   Khadiv's equality), written `Δu + Δb − ξ τ = −ξ_p τ_p`; the step box of the
 //!   FootstepOptimizer on `Δu` (`bounds_x_m`, `bounds_y_outward_m`, `bounds_y_inward_m` with
 //!   the same defaults: the inward limit keeps the feet from colliding); and
-//!   `e^{ω T_lo} ≤ τ ≤ e^{ω T_hi}` with `T_lo = max(min_swing_s − (t0 − lift-off), 0)` and
-//!   `T_hi = min(max_swing_s − (t0 − lift-off), T_p)`: the swing lasts between `min_swing_s` and
+//!   `e^{ω T_lo} ≤ τ ≤ e^{ω T_hi}` with `T_lo = max(min_swing_s − (t_s − lift-off), 0)` and
+//!   `T_hi = min(max_swing_s − (t_s − lift-off), T_p)`: the swing lasts between `min_swing_s` and
 //!   `max_swing_s`, and it can only land *earlier* than planned — Γ expresses the timing as
 //!   an advance ≥ 0. Without `adapt_timing`, or when `T_lo ≥ T_hi` (the planned swing is already
 //!   shorter than `min_swing_s`), `τ = τ_p` (an equality).
@@ -349,7 +355,10 @@ impl DcmStepperCore {
     pub fn problem(&self, motion: &PlannedMotion, w: &StepWindows, t0: f64, incl: [f64; 2], rate: [f64; 2]) -> DcmProblem {
         let swing = Foot::from_index(w.swing_foot);
         let st = swing.other().index();
-        let (s0, _) = motion.local_sample_at(t0);
+        // Before lift-off (DS, or standing before the first step) the DCM is taken from the
+        // lift-off on: the planned DCM there, the measured error as it is now (module doc).
+        let ts = t0.max(w.lift_off_s);
+        let (s0, _) = motion.local_sample_at(ts);
         let (s1, _) = motion.local_sample_at(w.t1_s);
         let h_c = match self.params.com_height_m {
             Some(h) => h,
@@ -367,8 +376,8 @@ impl DcmStepperCore {
             dcm[k] = planned[k] + dxi;
             step[k] = s1.feet[w.swing_foot.min(1)].p[k] - s1.feet[st].p[k];
         }
-        let elapsed = t0 - w.lift_off_s;
-        let tp = (w.t1_s - t0).max(0.0);
+        let elapsed = ts - w.lift_off_s;
+        let tp = (w.t1_s - ts).max(0.0);
         DcmProblem {
             omega,
             dcm_m: dcm,
