@@ -29,13 +29,20 @@
 //!   planned motion itself reaches at `t1` under the LIPM with the CoP on the stance foot
 //!   (Khadiv's `b_nom` is the offset of a periodic LIPM gait; this stack's plan is not exactly
 //!   one, and the plan-consistent offset makes a robot on its plan get no modification);
-//! - the QP over `x = [Δu_x, Δu_y, Δb_x, Δb_y, τ]`, `u = u_p + Δu` (next foothold), `b = b_p +
+//! - the QP over `x = [Δu_x, Δu_y, Δb_x, Δb_y, τ, c_x, c_y]`, `u = u_p + Δu` (next foothold), `b = b_p +
 //!   Δb` (DCM offset at touch-down), `τ = e^{ω T}` (`T` the remaining step duration):
 //!
 //!   `min  α_u,x Δu_x² + α_u,y Δu_y² + α_τ (τ − τ_p)² + α_b,x Δb_x² + α_b,y Δb_y²`
 //!
-//!   subject to the DCM dynamics `u + b = ξ τ` (the LIPM's `ξ(t0 + T) − f_st = ξ e^{ω T}`,
-//!   Khadiv's equality), written `Δu + Δb − ξ τ = −ξ_p τ_p`; the step box of the
+//!   `+ α_c,x c_x² + α_c,y c_y²`
+//!
+//!   subject to the DCM dynamics `u + b = ξ τ − c (τ_p − 1)` (the LIPM's `ξ(t0 + T) − f_st =
+//!   c + (ξ − c) e^{ω T}` with the CoP held at `f_st + c`, Khadiv's equality for `c = 0`; the
+//!   CoP term linearised at `τ_p`), written `Δu + Δb − ξ τ + c (τ_p − 1) = −ξ_p τ_p`;
+//!   `|c| ≤ cop_margin_m` (default 0: the CoP stays at the ankle, the passive-ankle robot
+//!   Khadiv et al. designed for; a margin lets the QP count on the stance foot's CoP — the
+//!   inertial stabilisation's ankle strategy — before it steps, the combination of DCM
+//!   tracking and step adjustment of Khadiv et al., Humanoids 2016); the step box of the
 //!   FootstepOptimizer on `Δu` (`bounds_x_m`, `bounds_y_outward_m`, `bounds_y_inward_m` with
 //!   the same defaults: the inward limit keeps the feet from colliding); and
 //!   `e^{ω T_lo} ≤ τ ≤ e^{ω T_hi}` with `T_lo = max(min_swing_s − (t_s − lift-off), 0)` and
@@ -71,7 +78,8 @@
 //!
 //! Params: `weight_step` (`α_u`, `[1, 1]` 1/m²), `weight_tau` (`α_τ`, 0.01), `weight_offset`
 //! (`α_b`, `[100, 100]` 1/m²): stepping is cheap, the DCM offset nearly fixed, and a change of
-//! `τ` by 1 (≈ 0.1 s at `T_p` = 0.4 s) weighs as a 0.1 m step change. Landing earlier shrinks
+//! `τ` by 1 (≈ 0.1 s at `T_p` = 0.4 s) weighs as a 0.1 m step change; `cop_margin_m`
+//! (`[0, 0]`), `weight_cop` (`α_c`, `[0.1, 0.1]` 1/m²: the CoP is used before the step). Landing earlier shrinks
 //! the step needed by `ξ Δτ`: it pays where the DCM is far from the stance foot (walking, a
 //! large push), hardly for a small error walking in place; `adapt_timing` (true),
 //! `min_swing_s` (0.45), `max_swing_s` (2.0), `com_height_m` (`None`), `gravity_m_per_s2`
@@ -99,6 +107,11 @@ pub struct DcmStepperParams {
     pub weight_tau: f64,
     /// `α_b` `[x, y]`: weight of the DCM offset's change, 1/m².
     pub weight_offset: [f64; 2],
+    /// Largest CoP offset `c` on the stance foot `[x, y]` the QP may count on, m (0: the CoP
+    /// stays at the ankle, Khadiv's passive-ankle case).
+    pub cop_margin_m: [f64; 2],
+    /// `α_c` `[x, y]`: weight of the CoP offset, 1/m².
+    pub weight_cop: [f64; 2],
     /// Optimise `τ` (false: planned timing).
     pub adapt_timing: bool,
     /// Shortest / longest swing (lift-off to touch-down), s.
@@ -123,6 +136,8 @@ impl Default for DcmStepperParams {
             weight_step: [1.0, 1.0],
             weight_tau: 0.01,
             weight_offset: [100.0, 100.0],
+            cop_margin_m: [0.0, 0.0],
+            weight_cop: [0.1, 0.1],
             adapt_timing: true,
             min_swing_s: 0.45,
             max_swing_s: 2.0,
@@ -139,7 +154,12 @@ impl Default for DcmStepperParams {
 
 impl DcmStepperParams {
     pub fn validate(&self) -> Result<(), String> {
-        for (n, v) in [("weight_step", &self.weight_step[..]), ("weight_offset", &self.weight_offset[..])] {
+        if !self.cop_margin_m.iter().all(|x| x.is_finite() && *x >= 0.0 && *x <= 0.2) {
+            return Err(format!("cop_margin_m: expected finite values in [0, 0.2] m, found {:?}", self.cop_margin_m));
+        }
+        for (n, v) in
+            [("weight_step", &self.weight_step[..]), ("weight_offset", &self.weight_offset[..]), ("weight_cop", &self.weight_cop[..])]
+        {
             if !v.iter().all(|x| x.is_finite() && *x > 0.0) {
                 return Err(format!("{n}: expected finite weights > 0, found {v:?}"));
             }
@@ -212,6 +232,8 @@ pub struct DcmSolution {
     pub remaining_s: f64,
     /// `T_p − remaining_s`, ≥ 0, s.
     pub advance_s: f64,
+    /// CoP offset `c` the QP counts on, m.
+    pub cop_m: [f64; 2],
     /// Optimal cost.
     pub cost: f64,
     pub iterations: u32,
@@ -244,20 +266,30 @@ pub fn solve_dcm_step(p: &DcmStepperParams, pr: &DcmProblem) -> Result<DcmSoluti
     let tau_p = (w * tp).exp();
     let [lo, hi] = pr.remaining_range_s;
     let fixed = !p.adapt_timing || lo >= hi - 1e-9;
-    // x = [Δu_x, Δu_y, Δb_x, Δb_y, τ]; ½ xᵀ P x + qᵀ x = Σ α (x − x_p)² − const.
-    let diag = [p.weight_step[0], p.weight_step[1], p.weight_offset[0], p.weight_offset[1], p.weight_tau];
-    let pm = CscMatrix::new(5, 5, vec![0, 1, 2, 3, 4, 5], vec![0, 1, 2, 3, 4], diag.iter().map(|a| 2.0 * a).collect());
-    let q = vec![0.0, 0.0, 0.0, 0.0, -2.0 * p.weight_tau * tau_p];
+    // x = [Δu_x, Δu_y, Δb_x, Δb_y, τ, c_x, c_y]; ½ xᵀ P x + qᵀ x = Σ α (x − x_p)² − const.
+    let diag = [p.weight_step[0], p.weight_step[1], p.weight_offset[0], p.weight_offset[1], p.weight_tau, p.weight_cop[0], p.weight_cop[1]];
+    let pm = CscMatrix::new(7, 7, (0..=7).collect(), (0..7).collect(), diag.iter().map(|a| 2.0 * a).collect());
+    let q = vec![0.0, 0.0, 0.0, 0.0, -2.0 * p.weight_tau * tau_p, 0.0, 0.0];
     // Rows: 2 DCM equalities (+ 1 for a fixed τ), then the inequalities A x ≤ b.
     let (mut ri, mut ci, mut v, mut b) = (Vec::with_capacity(12), Vec::with_capacity(12), Vec::with_capacity(12), Vec::with_capacity(9));
     let mut row = 0;
     for k in 0..2 {
-        // Δu_k + Δb_k − ξ_k τ = −ξ_p,k τ_p
-        ri.extend([row, row, row]);
-        ci.extend([k, 2 + k, 4]);
-        v.extend([1.0, 1.0, -pr.dcm_m[k]]);
+        // Δu_k + Δb_k − ξ_k τ + c_k (τ_p − 1) = −ξ_p,k τ_p
+        ri.extend([row, row, row, row]);
+        ci.extend([k, 2 + k, 4, 5 + k]);
+        v.extend([1.0, 1.0, -pr.dcm_m[k], tau_p - 1.0]);
         b.push(-pr.planned_dcm_m[k] * tau_p);
         row += 1;
+    }
+    for k in 0..2 {
+        if p.cop_margin_m[k] <= 0.0 {
+            // c_k = 0
+            ri.push(row);
+            ci.push(5 + k);
+            v.push(1.0);
+            b.push(0.0);
+            row += 1;
+        }
     }
     let tau_range = [(w * lo.max(0.0)).exp(), (w * hi.max(0.0)).exp()];
     if fixed {
@@ -283,7 +315,17 @@ pub fn solve_dcm_step(p: &DcmStepperParams, pr: &DcmProblem) -> Result<DcmSoluti
         b.extend([tau_range[1], -tau_range[0]]);
         row += 2;
     }
-    let am = CscMatrix::new_from_triplets(row, 5, ri, ci, v);
+    for k in 0..2 {
+        let m = p.cop_margin_m[k];
+        if m > 0.0 {
+            ri.extend([row, row + 1]);
+            ci.extend([5 + k, 5 + k]);
+            v.extend([1.0, -1.0]);
+            b.extend([m, m]);
+            row += 2;
+        }
+    }
+    let am = CscMatrix::new_from_triplets(row, 7, ri, ci, v);
     let cones = [SupportedConeT::ZeroConeT(n_eq), SupportedConeT::NonnegativeConeT(row - n_eq)];
     let settings = DefaultSettings { verbose: false, ..DefaultSettings::default() };
     let mut solver = DefaultSolver::new(&pm, &q, &am, &b, &cones, settings).map_err(|e| format!("clarabel setup: {e:?}"))?;
@@ -301,8 +343,9 @@ pub fn solve_dcm_step(p: &DcmStepperParams, pr: &DcmProblem) -> Result<DcmSoluti
     let advance_s = if fixed { 0.0 } else { (tp - remaining_s).max(0.0) };
     let dl_m = [x[0].clamp(pr.bounds_m[0].0, pr.bounds_m[0].1), x[1].clamp(pr.bounds_m[1].0, pr.bounds_m[1].1)];
     let offset_m = [pr.planned_dcm_m[0] * tau_p - pr.nominal_step_m[0] + x[2], pr.planned_dcm_m[1] * tau_p - pr.nominal_step_m[1] + x[3]];
-    let cost = (0..4).map(|i| diag[i] * x[i] * x[i]).sum::<f64>() + p.weight_tau * (tau - tau_p).powi(2);
-    let out = DcmSolution { dl_m, offset_m, tau, remaining_s, advance_s, cost, iterations: s.iterations };
+    let cop_m = [x[5].clamp(-p.cop_margin_m[0], p.cop_margin_m[0]), x[6].clamp(-p.cop_margin_m[1], p.cop_margin_m[1])];
+    let cost = [0, 1, 2, 3, 5, 6].iter().map(|&i| diag[i] * x[i] * x[i]).sum::<f64>() + p.weight_tau * (tau - tau_p).powi(2);
+    let out = DcmSolution { dl_m, offset_m, tau, remaining_s, advance_s, cop_m, cost, iterations: s.iterations };
     if [out.remaining_s, out.advance_s, out.cost, out.offset_m[0], out.offset_m[1]].iter().all(|v| v.is_finite()) {
         Ok(out)
     } else {
@@ -629,6 +672,20 @@ mod tests {
     }
 
     #[test]
+    fn a_cop_margin_absorbs_a_small_error_before_the_step_moves() {
+        let p = DcmStepperParams { cop_margin_m: [0.02, 0.02], ..DcmStepperParams::default() };
+        let pr = problem([0.01, 0.0]);
+        // The CoP held 0.02 m forward counters an error of up to 0.02 (τ_p − 1) / τ_p ≈ 0.0137 m.
+        let s = solve_dcm_step(&p, &pr).unwrap();
+        assert!(s.dl_m[0].abs() < 2e-3 && s.cop_m[0] > 0.005 && s.cop_m[0] <= 0.02 + 1e-9, "{s:?}");
+        // Beyond the margin the step takes the rest, less than without the margin.
+        let big = solve_dcm_step(&p, &problem([0.05, 0.0])).unwrap();
+        let none = solve_dcm_step(&DcmStepperParams::default(), &problem([0.05, 0.0])).unwrap();
+        assert!((big.cop_m[0] - 0.02).abs() < 1e-4 && big.dl_m[0] > 0.03 && big.dl_m[0] < none.dl_m[0] - 0.02, "{big:?} vs {none:?}");
+        assert_eq!(none.cop_m, [0.0, 0.0]);
+    }
+
+    #[test]
     fn a_collapsed_timing_range_keeps_the_planned_timing() {
         let p = DcmStepperParams::default();
         let mut pr = problem([0.05, 0.0]);
@@ -648,6 +705,8 @@ mod tests {
         assert!(e.contains("weight_tau"), "{e}");
         let e = DcmStepperParams { max_swing_s: 0.1, ..DcmStepperParams::default() }.validate().unwrap_err();
         assert!(e.contains("max_swing_s"), "{e}");
+        let e = DcmStepperParams { cop_margin_m: [f64::NAN, 0.0], ..DcmStepperParams::default() }.validate().unwrap_err();
+        assert!(e.contains("cop_margin_m"), "{e}");
         let e = DcmStepperParams { bounds_x_m: [0.1, 0.3], ..DcmStepperParams::default() }.validate().unwrap_err();
         assert!(e.contains("bounds_x_m"), "{e}");
     }
