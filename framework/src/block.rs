@@ -63,6 +63,16 @@ pub trait Block: Send + 'static {
     /// Returns the block to its initial state (the runtime resets the port values itself).
     fn reset(&mut self) {}
 
+    /// Called at the start of every run before the block's first release, on the thread
+    /// that will step it (a real-time run: the rate group's thread, after its priority and
+    /// CPU are set and before the release clock starts, so no release is delayed by it).
+    /// May block, allocate and do I/O: open a bus, a socket, wait for devices. A run that
+    /// continues an earlier one calls it again, so it must do nothing when already prepared.
+    /// An error stops the run before any block steps and is reported with the block's name.
+    fn prepare(&mut self) -> Result<(), Fault> {
+        Ok(())
+    }
+
     /// Called once after the last tick (flush a sink, report). May do I/O.
     fn finish(&mut self) -> Result<(), Fault> {
         Ok(())

@@ -23,6 +23,8 @@ pub(crate) trait Sink {
 pub enum RunError {
     #[error("block {block:?} faulted at tick {tick} (t = {time_s:.3} s): {message}")]
     Fault { block: String, tick: u64, time_s: f64, message: String },
+    #[error("block {block:?} could not start: {message}")]
+    Prepare { block: String, message: String },
     #[error("recording failed: {0}")]
     Record(String),
     #[error("{0}")]
@@ -111,6 +113,14 @@ impl GroupExec {
             for (src, latch) in &b.latches {
                 latch.copy_from(&**src);
             }
+        }
+        Ok(())
+    }
+
+    /// Prepares every block of the group ([`crate::Block::prepare`]), in execution order.
+    pub fn prepare(&mut self) -> Result<(), RunError> {
+        for b in &mut self.blocks {
+            b.block.prepare().map_err(|f| RunError::Prepare { block: b.name.clone(), message: f.0.into_owned() })?;
         }
         Ok(())
     }

@@ -186,6 +186,53 @@ pub fn prefault_stack() {
     std::hint::black_box(&buf);
 }
 
+// ---- start gate --------------------------------------------------------------------------
+
+/// Where the rate-group threads meet after preparing their blocks and before the release
+/// clock starts: the last thread to arrive takes the epoch, so a slow preparation (a bus
+/// that takes seconds to reach OP) delays the first release instead of the releases being
+/// caught up back to back afterwards. A thread that failed, or could not start, aborts the
+/// gate and every waiting thread returns `None`.
+pub(crate) struct StartGate {
+    state: std::sync::Mutex<(usize, bool, Option<u64>)>,
+    cv: std::sync::Condvar,
+    parties: usize,
+}
+
+impl StartGate {
+    pub fn new(parties: usize) -> Self {
+        StartGate { state: std::sync::Mutex::new((0, false, None)), cv: std::sync::Condvar::new(), parties }
+    }
+
+    /// Arrives (`ok`: this thread's preparation succeeded) and waits for the others; the
+    /// epoch is `now + lead_ns` when the last one arrives. `None` if any party aborted.
+    pub fn arrive(&self, ok: bool, lead_ns: u64) -> Option<u64> {
+        let mut g = self.state.lock().unwrap_or_else(|e| e.into_inner());
+        if !ok {
+            g.1 = true;
+            self.cv.notify_all();
+            return None;
+        }
+        g.0 += 1;
+        if g.0 == self.parties && !g.1 {
+            g.2 = Some(now_ns() + lead_ns);
+            self.cv.notify_all();
+        }
+        while g.2.is_none() && !g.1 {
+            g = self.cv.wait(g).unwrap_or_else(|e| e.into_inner());
+        }
+        g.2
+    }
+
+    /// Makes every waiting and later arriving thread return `None` (no effect once the
+    /// epoch is taken).
+    pub fn abort(&self) {
+        let mut g = self.state.lock().unwrap_or_else(|e| e.into_inner());
+        g.1 = true;
+        self.cv.notify_all();
+    }
+}
+
 // ---- hand-over rings -----------------------------------------------------------------------
 
 /// The counters of a single-producer/single-consumer ring of `cap` preallocated frames.

@@ -11,7 +11,7 @@ use crate::exec::{RunError, Sink, Timing, Transfer};
 use crate::port::AnySlot;
 use crate::record::McapRecorder;
 use crate::report::{BlockReport, GroupReport, RunReport};
-use crate::rt::{Frames, Gate, LatencyHist, WakeLatency};
+use crate::rt::{Frames, Gate, LatencyHist, StartGate, WakeLatency};
 use std::io::Write;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -177,6 +177,9 @@ impl Program {
         let mut releases = vec![0u64; self.execs.len()];
         let mut out: Vec<(usize, Transfer)> = Vec::new();
         let every = opts.progress_every.max(1);
+        for e in &mut self.execs {
+            e.prepare()?;
+        }
         let t0 = Instant::now();
         let epoch = crate::rt::now_ns();
         for m in start..end {
@@ -290,13 +293,17 @@ impl Program {
         let boxed: Vec<Vec<Transfer>> = self.pending.iter_mut().map(std::mem::take).collect();
         let scale = rt.time_scale;
         let spin_ns = u64::from(rt.spin_us) * 1000;
-        let epoch = crate::rt::now_ns() + 2_000_000;
-        let tick_wall = |m: u64| -> Option<u64> { scale.map(|s| epoch + ((m - start) as f64 * 1e9 / f64::from(base) * s) as u64) };
+        // The release clock starts when every group has prepared its blocks (see `StartGate`),
+        // 2 ms after the last one did.
+        let start_gate = StartGate::new(ng);
+        let tick_wall =
+            |epoch: u64, m: u64| -> Option<u64> { scale.map(|s| epoch + ((m - start) as f64 * 1e9 / f64::from(base) * s) as u64) };
         let profile = opts.profile;
 
         let execs = &mut self.execs;
         let rings = &rings;
         let rec_rings = &rec_rings;
+        let start_gate = &start_gate;
         let results = std::thread::scope(|scope| -> Result<_, RunError> {
             let mut handles = Vec::new();
             for (g, (exec, boxed)) in execs.iter_mut().zip(boxed).enumerate() {
@@ -316,6 +323,7 @@ impl Program {
                         let mut guard = GoneOnDrop {
                             produces: outs.iter().map(|&i| &rings[i].gate).chain(rec_ring.map(|r| &r.gate)).collect(),
                             consumes: ins.iter().map(|&i| &rings[i].gate).collect(),
+                            start: Some(start_gate),
                             ok: false,
                         };
                         for g in &guard.produces {
@@ -324,7 +332,15 @@ impl Program {
                         for g in &guard.consumes {
                             g.register_consumer();
                         }
-                        setup_thread(&name, g, prio, &cpus)?;
+                        // Scheduling, then the blocks' preparation (opening a bus) on this
+                        // thread, then the common start: no release waits for a preparation.
+                        let prepared = setup_thread(&name, g, prio, &cpus).and_then(|()| exec.prepare());
+                        let epoch = start_gate.arrive(prepared.is_ok(), 2_000_000);
+                        prepared?;
+                        let Some(epoch) = epoch else {
+                            return Err(RunError::Runner(format!("rate group {name:?} did not start: another group failed to")));
+                        };
+                        let tick_wall = |m: u64| tick_wall(epoch, m);
                         let mut link_to = vec![(usize::MAX, usize::MAX); exec.out_links.len()];
                         for (k, &ri) in outs.iter().enumerate() {
                             for (pos, &li) in rings[ri].links.iter().enumerate() {
@@ -435,6 +451,7 @@ impl Program {
                             r.gate.producer_done();
                             r.gate.consumer_done();
                         }
+                        start_gate.abort();
                         RunError::Runner(format!("{what}: {e}"))
                     })?;
                 handles.push(h);
@@ -444,7 +461,7 @@ impl Program {
                 let periods = periods.clone();
                 scope.spawn(move || -> Result<McapRecorder<W>, RunError> {
                     let gates: Vec<&Gate> = rec_rings.iter().flatten().map(|r| &r.gate).collect();
-                    let _guard = GoneOnDrop { produces: Vec::new(), consumes: gates, ok: false };
+                    let _guard = GoneOnDrop { produces: Vec::new(), consumes: gates, start: None, ok: false };
                     for g in &_guard.consumes {
                         g.register_consumer();
                     }
@@ -765,12 +782,18 @@ impl Sink for ThreadSink<'_> {
 struct GoneOnDrop<'a> {
     produces: Vec<&'a Gate>,
     consumes: Vec<&'a Gate>,
+    /// The start gate of a rate-group thread: a thread that ends (or panics) before
+    /// arriving must not leave the others waiting at it.
+    start: Option<&'a StartGate>,
     ok: bool,
 }
 
 impl Drop for GoneOnDrop<'_> {
     fn drop(&mut self) {
         crate::rt::mark_control_thread(None);
+        if let Some(s) = self.start {
+            s.abort();
+        }
         for g in &self.produces {
             g.producer_done();
         }

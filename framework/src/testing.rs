@@ -23,6 +23,8 @@ pub struct Harness {
     base_rate_hz: u32,
     period_ticks: u32,
     rng: Rng,
+    /// Whether [`Block::prepare`] ran (before the first step, as in a run).
+    prepared: bool,
 }
 
 /// Handle on a harness-driven input.
@@ -69,13 +71,18 @@ impl Harness {
         if let Some(e) = b.ports.errors.first() {
             return Err(e.clone());
         }
+        // Prepared at once (a block opening a socket is ready to receive as soon as the test
+        // has its harness, as in a run where every block is prepared before the first step).
+        let mut block: Box<dyn Block> = Box::new(block);
+        block.prepare().map_err(|f| format!("prepare: {f}"))?;
         Ok(Harness {
-            block: Box::new(block),
+            block,
             ports: b.ports,
             tick: 0,
             base_rate_hz: o.base_rate_hz,
             period_ticks: o.period_ticks.unwrap_or(1),
             rng: block_rng(o.seed, "dut"),
+            prepared: true,
         })
     }
 
@@ -128,10 +135,21 @@ impl Harness {
     }
 
     pub fn try_step(&mut self) -> Result<(), Fault> {
+        if !self.prepared {
+            self.prepare()?;
+        }
         let mut cx = Cx { tick: self.tick, base_rate_hz: self.base_rate_hz, period_ticks: self.period_ticks, rng: &mut self.rng };
         let r = self.block.step(&mut cx);
         self.tick += u64::from(self.period_ticks);
         r
+    }
+
+    /// Runs [`Block::prepare`] (the first step does it too, as a run does before its first
+    /// release); an error is returned as it would stop a run.
+    pub fn prepare(&mut self) -> Result<(), Fault> {
+        self.block.prepare()?;
+        self.prepared = true;
+        Ok(())
     }
 
     pub fn step_n(&mut self, n: usize) {

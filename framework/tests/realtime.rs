@@ -1,6 +1,7 @@
 //! The real-time runner's timing report: the wake-up latency (actual − planned release time)
 //! of every release per rate group, in the run summary and as recording metadata; runs that
-//! continue across runner changes.
+//! continue across runner changes; blocks prepared (a bus opened) before the release clock
+//! starts.
 
 mod common;
 use common::*;
@@ -83,4 +84,62 @@ fn a_threaded_run_continues_in_lockstep_with_what_it_left_in_flight() {
     let mut rec = rec.unwrap();
     p.run_lockstep(115, Some(&mut rec), &RunOptions::default()).unwrap();
     assert_same_mcap(&whole, &rec.finish().unwrap().into_inner());
+}
+
+/// A 1 kHz group and a 50 Hz group whose block takes 300 ms to prepare.
+fn slow_start_graph(fail: bool) -> String {
+    format!(
+        r#"(
+    rates: {{ "fast": 1000, "slow": 50 }},
+    blocks: [
+        (name: "src", kind: "TickOut", rate: "fast", params: (offset: 1.0)),
+        (name: "bus", kind: "SlowStart", rate: "slow", params: (delay_ms: 300, fail: {fail})),
+        (name: "g", kind: "Gain", rate: "fast", params: (k: 1.0)),
+    ],
+    wires: ["src.y -> g.u"],
+    record: All,
+)"#
+    )
+}
+
+fn last(rec: &gaitflow_framework::golden::Recording, topic: &str) -> f64 {
+    by_tick(rec, topic, 1000.0).last().unwrap_or_else(|| panic!("{topic} recorded")).1
+}
+
+#[test]
+fn blocks_are_prepared_on_their_own_thread_before_the_release_clock_starts() {
+    let mut p = program(&slow_start_graph(false));
+    let rt = RealTimeOptions { time_scale: Some(1.0), ..Default::default() };
+    let (report, bytes) = p.run_to_mcap(200, Some(&rt), &RunOptions::default()).unwrap();
+    let rec = gaitflow_framework::golden::Recording::from_mcap(&bytes).unwrap();
+    assert_eq!(last(&rec, "/bus/n"), 1.0, "prepared once");
+    assert_eq!(last(&rec, "/bus/same_thread"), 1.0, "prepared on the thread of its rate group");
+    // Had the clock started before the 300 ms preparation, the first ~300 releases of the
+    // fast group would have woken ~300 ms late and been caught up back to back.
+    let fast = report.groups.iter().find(|g| g.name == "fast").unwrap();
+    let w = fast.wake.as_ref().unwrap();
+    println!("{report}");
+    assert!(w.max_us < 150_000.0, "the fast group woke up to {} µs late: the releases waited for the preparation", w.max_us);
+    // A continued run prepares again (the block must do nothing if already prepared).
+    let (_, bytes) = p.run_to_mcap(100, None, &RunOptions::default()).unwrap();
+    let rec = gaitflow_framework::golden::Recording::from_mcap(&bytes).unwrap();
+    assert_eq!(last(&rec, "/bus/n"), 2.0);
+}
+
+#[test]
+fn a_failed_preparation_stops_either_runner_before_any_step_naming_the_block() {
+    for rt in [
+        None,
+        Some(RealTimeOptions { time_scale: Some(1.0), ..Default::default() }),
+        Some(RealTimeOptions { time_scale: None, ..Default::default() }),
+    ] {
+        let mut p = program(&slow_start_graph(true));
+        let err = p.run_to_mcap(200, rt.as_ref(), &RunOptions::default()).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "block \"bus\" could not start: no device answered on the test link",
+            "{}",
+            if rt.is_some() { "threaded" } else { "lockstep" }
+        );
+    }
 }

@@ -95,9 +95,10 @@ fn intervals(stamps: &[u64]) -> (usize, f64, f64, f64) {
 /// frames the segment receives (kernel receive timestamps), once with the bus in its own
 /// 4 kHz group (one cycle per 250 µs) and once with the 1 kHz block running its four cycles
 /// back to back. Printed, not asserted (a shared VM is not a real-time host); asserted only
-/// that frames flowed and the drives reached OP. The first second is left out: the raw-socket
-/// bus opens at the block's first step, and the runner catches up the releases that the
-/// opening delayed.
+/// that frames flowed and the drives reached OP. The first second is printed on its own: the
+/// raw-socket bus opens when the block is prepared, before the runner's release clock starts,
+/// so the first second has no burst of releases caught up after the opening (intervals below
+/// 100 µs count them: a paced 4 kHz bus has none unless a release came late).
 #[test]
 fn frame_intervals_on_a_veth_pair_in_real_time() {
     use gaitflow_framework::{RealTimeOptions, Registry, RunOptions, build, load_str};
@@ -110,7 +111,7 @@ fn frame_intervals_on_a_veth_pair_in_real_time() {
         }
         // SCHED_FIFO where permitted: the serving thread (the drives' stand-in) at 70, spawned
         // from here and inheriting it; the runner's bus group at 80, the 1 kHz group at 79,
-        // and ethercrab's frame thread, spawned by the bus group's first step, inherits 80.
+        // and ethercrab's frame thread, spawned when the bus group prepares the bus, inherits 80.
         let param = libc::sched_param { sched_priority: 70 };
         // SAFETY: sets this thread's own policy.
         let fifo = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } == 0;
@@ -152,21 +153,25 @@ fn frame_intervals_on_a_veth_pair_in_real_time() {
             server.join().unwrap();
             let stamps = times.lock().unwrap().clone();
             assert!(stamps.len() > 1000, "{label}: only {} process-data frames", stamps.len());
+            // The stamps of the run's cycles: the frames after the opening (the last frame
+            // of the opening, OP reached, is followed by the first release 2 ms later).
+            let t0 = *stamps.first().unwrap();
             let t_end = *stamps.last().unwrap();
+            let first_s = t0 + 1_000_000_000;
             let from = t_end.saturating_sub(((seconds - 1.0) * 1e9) as u64);
+            let first: Vec<u64> = stamps.iter().copied().filter(|&t| t <= first_s).collect();
             let steady: Vec<u64> = stamps.iter().copied().filter(|&t| t >= from).collect();
-            let (k, p50, p99, max) = intervals(&steady);
             let summary = report.summaries.iter().map(|(b, s)| format!("{b}: {s}")).collect::<Vec<_>>().join("; ");
             println!("{label}: {} frames in total; {summary}", stamps.len());
             assert!(seg.lock().al_state(0) == Some(0x08), "{label}: drive 0 not in OP");
-            table.push(format!("| {label} | {k} | {p50:.1} | {p99:.1} | {max:.1} |"));
+            for (window, st) in [("first 1 s", &first), (&*format!("last {:.0} s", seconds - 1.0), &steady)] {
+                let (k, p50, p99, max) = intervals(st);
+                let short = st.windows(2).filter(|w| w[1].saturating_sub(w[0]) < 100_000).count();
+                table.push(format!("| {label} | {window} | {k} | {short} | {p50:.1} | {p99:.1} | {max:.1} |"));
+            }
         }
-        println!(
-            "\nframe interval on the veth link, last {:.0} s of {seconds} s at --time-scale 1{}, µs:",
-            seconds - 1.0,
-            if fifo { ", SCHED_FIFO 80" } else { "" }
-        );
-        println!("| timing | intervals | p50 | p99 | max |\n|---|---|---|---|---|");
+        println!("\nframe interval on the veth link, {seconds} s at --time-scale 1{}, µs:", if fifo { ", SCHED_FIFO 80" } else { "" });
+        println!("| timing | window | intervals | of them < 100 µs | p50 | p99 | max |\n|---|---|---|---|---|---|---|");
         for row in &table {
             println!("{row}");
         }

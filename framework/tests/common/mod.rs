@@ -138,9 +138,64 @@ impl Block for Alloc {
     }
 }
 
+/// Takes `delay_ms` to prepare (like a bus that needs time to reach OP), or fails to
+/// (`fail`); outputs how often it was prepared, and whether that happened on the thread that
+/// steps it.
+pub struct SlowStart {
+    delay_ms: u64,
+    fail: bool,
+    prepared: u32,
+    thread: Option<std::thread::ThreadId>,
+    steps: u64,
+    n: Out<f64>,
+    same_thread: Out<f64>,
+}
+#[derive(Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct SlowStartParams {
+    pub delay_ms: u64,
+    pub fail: bool,
+}
+impl BlockKind for SlowStart {
+    const KIND: &'static str = "SlowStart";
+    const SOURCE: &'static str = "//! Prepares slowly.";
+    type Params = SlowStartParams;
+    fn build(p: SlowStartParams, b: &mut Build<'_>) -> Result<Self, String> {
+        Ok(SlowStart {
+            delay_ms: p.delay_ms,
+            fail: p.fail,
+            prepared: 0,
+            thread: None,
+            steps: 0,
+            n: b.output("n", "times prepared before this step"),
+            same_thread: b.output("same_thread", "1 if prepared on the stepping thread, else 0"),
+        })
+    }
+}
+impl Block for SlowStart {
+    fn prepare(&mut self) -> Result<(), Fault> {
+        std::thread::sleep(std::time::Duration::from_millis(self.delay_ms));
+        if self.fail {
+            return Err(Fault::new("no device answered on the test link"));
+        }
+        self.prepared += 1;
+        self.thread = Some(std::thread::current().id());
+        Ok(())
+    }
+    fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
+        if self.fail {
+            return Err(Fault::new("stepped although its preparation failed"));
+        }
+        self.steps += 1;
+        cx.set(&self.n, f64::from(self.prepared));
+        cx.set(&self.same_thread, if self.thread == Some(std::thread::current().id()) { 1.0 } else { 0.0 });
+        Ok(())
+    }
+}
+
 pub fn registry() -> Registry {
     let mut r = Registry::with_generic_blocks();
-    r.add::<TickOut>().add::<Emit>().add::<Count>().add::<Busy>().add::<Alloc>();
+    r.add::<TickOut>().add::<Emit>().add::<Count>().add::<Busy>().add::<Alloc>().add::<SlowStart>();
     r
 }
 

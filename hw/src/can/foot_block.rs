@@ -33,7 +33,7 @@
 use super::dbc::CanDatabase;
 use super::foot::FootDecoder;
 use super::monitor::timeout_ticks;
-use super::transport::{CanError, CanTransport, TransportParams, drain};
+use super::transport::{CanError, CanTransport, DeferredTransport, TransportParams, drain};
 use gaitflow_framework::prelude::*;
 
 /// Params of [`CanFootSensors`] (see the module doc).
@@ -72,7 +72,7 @@ impl Default for CanFootSensorsParams {
 /// The foot sensor block (ports in the module doc).
 pub struct CanFootSensors {
     dec: FootDecoder,
-    transport: Box<dyn CanTransport>,
+    transport: DeferredTransport,
     max_frames: usize,
     frames: u64,
     last_error: Option<CanError>,
@@ -100,7 +100,7 @@ impl BlockKind for CanFootSensors {
         let ticks = timeout_ticks(p.timeout_s, b.base_rate_hz)?;
         let db = CanDatabase::load(&b.path(&p.dbc)).map_err(|e| e.to_string())?;
         let dec = FootDecoder::new(&db, [&p.right, &p.left], p.id_offset, ticks).map_err(|e| e.to_string())?;
-        let transport = p.transport.open().map_err(|e| format!("transport: {e}"))?;
+        let transport = DeferredTransport::new(p.transport.clone()).map_err(|e| format!("transport: {e}"))?;
         Ok(CanFootSensors {
             dec,
             transport,
@@ -126,11 +126,16 @@ impl BlockKind for CanFootSensors {
 }
 
 impl Block for CanFootSensors {
+    /// Opens the transport (a socket) before the run's first release.
+    fn prepare(&mut self) -> Result<(), Fault> {
+        self.transport.open().map_err(|e| Fault::new(format!("transport: {e}")))
+    }
+
     fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
         let tick = cx.tick();
         let before = self.dec.errors.total();
         let dec = &mut self.dec;
-        let d = drain(self.transport.as_mut(), self.max_frames, |f| {
+        let d = drain(&mut self.transport, self.max_frames, |f| {
             dec.handle(f, tick);
         });
         self.frames += d.frames as u64;

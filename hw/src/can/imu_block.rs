@@ -33,7 +33,7 @@
 use super::dbc::CanDatabase;
 use super::imu::ImuDecoder;
 use super::monitor::timeout_ticks;
-use super::transport::{CanError, CanTransport, TransportParams, drain};
+use super::transport::{CanError, CanTransport, DeferredTransport, TransportParams, drain};
 use gaitflow_framework::prelude::*;
 use nalgebra::{Vector2, Vector3};
 
@@ -67,7 +67,7 @@ impl Default for CanImuParams {
 /// The IMU block (ports in the module doc).
 pub struct CanImu {
     dec: ImuDecoder,
-    transport: Box<dyn CanTransport>,
+    transport: DeferredTransport,
     max_frames: usize,
     frames: u64,
     last_error: Option<CanError>,
@@ -95,7 +95,7 @@ impl BlockKind for CanImu {
         let ticks = timeout_ticks(p.timeout_s, b.base_rate_hz)?;
         let db = CanDatabase::load(&b.path(&p.dbc)).map_err(|e| e.to_string())?;
         let dec = ImuDecoder::new(&db, p.id_offset, ticks).map_err(|e| e.to_string())?;
-        let transport = p.transport.open().map_err(|e| format!("transport: {e}"))?;
+        let transport = DeferredTransport::new(p.transport.clone()).map_err(|e| format!("transport: {e}"))?;
         Ok(CanImu {
             dec,
             transport,
@@ -121,11 +121,16 @@ impl BlockKind for CanImu {
 }
 
 impl Block for CanImu {
+    /// Opens the transport (a socket) before the run's first release.
+    fn prepare(&mut self) -> Result<(), Fault> {
+        self.transport.open().map_err(|e| Fault::new(format!("transport: {e}")))
+    }
+
     fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
         let tick = cx.tick();
         let before = self.dec.errors.total();
         let dec = &mut self.dec;
-        let d = drain(self.transport.as_mut(), self.max_frames, |f| {
+        let d = drain(&mut self.transport, self.max_frames, |f| {
             dec.handle(f, tick);
         });
         self.frames += d.frames as u64;

@@ -38,5 +38,5 @@ pub use memory::{InMemoryBus, InMemoryEndpoint};
 pub use monitor::{Accepted, CounterCheck, Freshness, MessageMonitor, TrackedMessage};
 pub use sim_gateway::{FootEncoder, ImuEncoder, ImuSample, SimCanGateway, roll_pitch_from_inclinations};
 pub use socketcan::SocketCanTransport;
-pub use transport::{CanError, CanTransport, Drained, TransportParams, drain};
+pub use transport::{CanError, CanTransport, DeferredTransport, Drained, TransportParams, drain};
 pub use udp::{UdpStats, UdpTransport};

@@ -66,7 +66,7 @@
 
 use super::dbc::{CanDatabase, DbcError, MessageSpec};
 use super::frame::{CanFrame, CanId};
-use super::transport::{CanError, CanTransport, TransportParams};
+use super::transport::{CanError, CanTransport, DeferredTransport, TransportParams};
 use gaitflow_framework::prelude::*;
 use nalgebra::{Vector2, Vector3};
 
@@ -363,7 +363,7 @@ impl FootEncoder {
 pub struct SimCanGateway {
     imu: ImuEncoder,
     feet: FootEncoder,
-    transport: Box<dyn CanTransport>,
+    transport: DeferredTransport,
     imu_period: u64,
     foot_period: u64,
     /// The block's own period in base ticks (the send periods count the block's steps).
@@ -416,7 +416,7 @@ impl BlockKind for SimCanGateway {
         let hz = b.base_rate_hz;
         let imu_silent_from = silent_tick("imu_silent_from_s", p.imu_silent_from_s, hz)?;
         let feet_silent_from = silent_tick("feet_silent_from_s", p.feet_silent_from_s, hz)?;
-        let transport = p.transport.open().map_err(|e| format!("transport: {e}"))?;
+        let transport = DeferredTransport::new(p.transport.clone()).map_err(|e| format!("transport: {e}"))?;
         let blank = CanFrame::from_array(CanId::Standard(0), [0; 8], 0);
         Ok(SimCanGateway {
             imu,
@@ -449,6 +449,11 @@ impl BlockKind for SimCanGateway {
 }
 
 impl Block for SimCanGateway {
+    /// Opens the transport (a socket) before the run's first release.
+    fn prepare(&mut self) -> Result<(), Fault> {
+        self.transport.open().map_err(|e| Fault::new(format!("transport: {e}")))
+    }
+
     fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
         let tick = cx.tick();
         let mut counts = EncodeCounts::default();

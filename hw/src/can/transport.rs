@@ -100,6 +100,85 @@ impl TransportParams {
     }
 }
 
+impl TransportParams {
+    /// Checks what can be checked without opening (addresses parse, a name is given), so
+    /// that a graph with a bad transport fails to build while `gaitflow check` opens nothing.
+    pub fn validate(&self) -> Result<(), CanError> {
+        match self {
+            TransportParams::InMemory { .. } => {}
+            TransportParams::Udp { bind, peer } => {
+                bind.parse::<std::net::SocketAddr>().map_err(|_| CanError::Address { what: "bind", text: bind.clone() })?;
+                peer.parse::<std::net::SocketAddr>().map_err(|_| CanError::Address { what: "peer", text: peer.clone() })?;
+            }
+            TransportParams::SocketCan { .. } => {}
+        }
+        Ok(())
+    }
+
+    fn describe(&self) -> String {
+        match self {
+            TransportParams::InMemory { name } => format!("in-memory bus {name:?}"),
+            TransportParams::Udp { bind, peer } => format!("udp {bind} -> {peer}"),
+            TransportParams::SocketCan { interface } => format!("SocketCAN {interface}"),
+        }
+    }
+}
+
+/// A transport opened when the block is prepared (before the run's first release, see
+/// `Block::prepare`), not when the graph is built: until then it receives nothing and
+/// refuses to send.
+pub struct DeferredTransport {
+    params: TransportParams,
+    open: Option<Box<dyn CanTransport>>,
+}
+
+impl DeferredTransport {
+    /// Validates the params (see [`TransportParams::validate`]); opens nothing.
+    pub fn new(params: TransportParams) -> Result<DeferredTransport, CanError> {
+        params.validate()?;
+        Ok(DeferredTransport { params, open: None })
+    }
+
+    /// Opens the transport unless it is open already.
+    pub fn open(&mut self) -> Result<(), CanError> {
+        if self.open.is_none() {
+            self.open = Some(self.params.open()?);
+        }
+        Ok(())
+    }
+
+    pub fn is_open(&self) -> bool {
+        self.open.is_some()
+    }
+}
+
+impl CanTransport for DeferredTransport {
+    fn send(&mut self, frame: &CanFrame) -> Result<(), CanError> {
+        match &mut self.open {
+            Some(t) => t.send(frame),
+            None => Err(CanError::Send("the transport is not open yet (the block was not prepared)")),
+        }
+    }
+    fn send_all(&mut self, frames: &[CanFrame]) -> Result<(), CanError> {
+        match &mut self.open {
+            Some(t) => t.send_all(frames),
+            None => Err(CanError::Send("the transport is not open yet (the block was not prepared)")),
+        }
+    }
+    fn try_recv(&mut self) -> Result<Option<CanFrame>, CanError> {
+        match &mut self.open {
+            Some(t) => t.try_recv(),
+            None => Ok(None),
+        }
+    }
+    fn describe(&self) -> String {
+        match &self.open {
+            Some(t) => t.describe(),
+            None => format!("{} (not opened)", self.params.describe()),
+        }
+    }
+}
+
 /// Outcome of [`drain`].
 #[derive(Debug, Default)]
 pub struct Drained {

@@ -57,9 +57,10 @@
 //! Determinism: the bus cycles run inside `step()` on the thread of the block's rate group,
 //! so a lockstep and a real-time run see the same frames in the same order; with the virtual
 //! segment the whole exchange is in process and bit-reproducible. On the raw socket the bus
-//! is opened at the first step (so `gaitflow check` works without the robot), which blocks
-//! until the drives are in OP; in a real-time run the releases that this delays are then
-//! caught up back to back before the cycles are evenly spaced.
+//! is opened when the block is prepared (`Block::prepare`: before the run's first release,
+//! on the bus group's thread; not at build, so `gaitflow check` works without the robot),
+//! which blocks until the drives are in OP; the runner starts its release clock only after
+//! that, so the first cycles are as evenly spaced as the later ones.
 //!
 //! Distributed clocks (`distributed_clocks: true`): ethercrab configures every drive for
 //! SYNC0 with the bus cycle as period (`sync0_shift_us` after the pulse the frame is due,
@@ -719,14 +720,23 @@ impl BlockKind for EthercatBus {
 }
 
 impl Block for EthercatBus {
-    fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
+    /// Opens a raw-socket bus (discovery, CoE configuration, distributed clocks, OP) before
+    /// the run's first release, on the bus group's thread (so ethercrab's frame thread
+    /// inherits its priority). A virtual segment is open from the build on.
+    fn prepare(&mut self) -> Result<(), Fault> {
+        if let Some(e) = &self.connect_error {
+            return Err(Fault::new(e.clone()));
+        }
         if self.core.master.is_none()
-            && self.connect_error.is_none()
             && let Err(e) = self.core.connect()
         {
             self.connect_error = Some(e.clone());
             return Err(Fault::new(e));
         }
+        Ok(())
+    }
+
+    fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
         let reset = cx.pulses(&self.reset) > 0;
         let sim = *cx.get(&self.sim_theta);
         let sim_wired = sim.iter().all(|x| x.is_finite());
