@@ -123,13 +123,34 @@ fn parameter_errors_say_what_is_wrong() {
 }
 
 #[test]
-fn a_missing_raw_interface_fails_at_the_first_step_with_the_reason() {
-    // The raw-socket link opens at the first step (so `gaitflow check` works without the
-    // robot); a missing interface is a fault with the OS's reason.
-    let mut h = harness("(drives: 2, link: RawSocket(interface: \"gfnoif0\"))").unwrap();
-    let err = h.try_step().err().map(|f| f.to_string()).unwrap_or_default();
-    println!("first step: {err}");
-    assert!(err.contains("gfnoif0"), "{err}");
+fn a_missing_raw_interface_fails_when_the_run_prepares_the_bus_with_the_reason() {
+    // The raw-socket link opens when the run prepares its blocks, not at build (so `gaitflow
+    // check` works without the robot); a missing interface stops the run before its first
+    // step, naming the block and the OS's reason, in either runner.
+    use gaitflow_framework::{RealTimeOptions, Registry, RunOptions, build, load_str};
+    let mut reg = Registry::with_generic_blocks();
+    gaitflow_hw::register(&mut reg);
+    let graph = r#"(rates: { "local": 1000 }, record: Off, blocks: [
+        (name: "target", kind: "Constant", rate: "local"),
+        (name: "drives", kind: "EthercatBus", rate: "local", params: (drives: 2, link: RawSocket(interface: "gfnoif0"))),
+    ], wires: ["target.y -> drives.theta_d"])"#;
+    let rt = RealTimeOptions { time_scale: None, ..RealTimeOptions::default() };
+    for threaded in [false, true] {
+        let spec = load_str(graph, "noif.ron", std::path::Path::new("."), &[]).unwrap();
+        let mut p = build(spec, &reg).expect("builds without opening the link");
+        let err = if threaded {
+            p.run_realtime::<std::io::Sink>(10, None, &RunOptions::default(), &rt).err()
+        } else {
+            p.run_lockstep::<std::io::Sink>(10, None, &RunOptions::default()).err()
+        }
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+        println!("threaded {threaded}: {err}");
+        assert!(err.starts_with("block \"drives\" could not start: ") && err.contains("gfnoif0"), "{err}");
+    }
+    // The test harness prepares at construction: the error is there.
+    let e = harness("(drives: 2, link: RawSocket(interface: \"gfnoif0\"))").err().unwrap_or_default();
+    assert!(e.contains("gfnoif0"), "{e}");
 }
 
 /// The block stepped at 4 kHz with one bus cycle per step (`bus_cycles_per_tick: 1,

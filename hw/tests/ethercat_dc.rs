@@ -2,10 +2,10 @@
 //! the configuration sequence a MainDevice runs (receive-time latch, system time offsets and
 //! transmission delays, static drift compensation, SYNC0 cycle / start time / activation),
 //! the reference clock's time distributed in every cycle, and the SYNC0 pulses the
-//! configured drives then generate; DC requested of drives without DC support is refused with
-//! the reason.
+//! configured drives then generate; the sync-manager parameters 0x1C32/0x1C33 each drive
+//! received over CoE; DC requested of drives without DC support is refused with the reason.
 
-use gaitflow_hw::ethercat::cia402::{DriveState, next_controlword};
+use gaitflow_hw::ethercat::cia402::{DriveState, next_controlword, sync_type};
 use gaitflow_hw::ethercat::{
     BusMaster, BusOptions, CycleOutcome, DcOptions, DriveInputs, DriveOutputs, Link, SegmentParams, VirtualSegment,
 };
@@ -94,6 +94,54 @@ fn sync0_is_configured_on_every_drive_and_pulses_with_the_bus_cycle() {
 }
 
 #[test]
+fn every_drive_gets_dc_sync0_and_the_bus_cycle_in_its_sync_manager_parameters() {
+    let seg = VirtualSegment::new(&SegmentParams { drives: N, distributed_clocks: true, ..SegmentParams::default() }).shared();
+    let before: Vec<_> = (0..N).map(|i| seg.lock().drive(i).unwrap()).collect();
+    assert!(before.iter().all(|d| d.sync_outputs.sync_type == sync_type::SM && d.sync_inputs.sync_type == sync_type::SM2_EVENT));
+    let _bus =
+        BusMaster::open(Link::Virtual(seg.clone()), &BusOptions { drives: N, dc: Some(dc_options()), ..BusOptions::default() }).unwrap();
+    for i in 0..N {
+        let d = seg.lock().drive(i).unwrap();
+        println!("drive {i}: 0x1C32 {:?}, 0x1C33 {:?}", d.sync_outputs, d.sync_inputs);
+        for sp in [d.sync_outputs, d.sync_inputs] {
+            assert_eq!(sp.sync_type, sync_type::DC_SYNC0, "drive {i}");
+            assert_eq!(u64::from(sp.cycle_ns), CYCLE_NS, "drive {i}");
+            assert_eq!(sp.writes, 2, "drive {i}: type and cycle time written once each");
+        }
+    }
+    // Without distributed clocks nothing is written: the drives stay SM-synchronous.
+    let seg = VirtualSegment::new(&SegmentParams { drives: 2, distributed_clocks: true, ..SegmentParams::default() }).shared();
+    let _bus = BusMaster::open(Link::Virtual(seg.clone()), &BusOptions { drives: 2, ..BusOptions::default() }).unwrap();
+    let d = seg.lock().drive(1).unwrap();
+    assert_eq!((d.sync_outputs.sync_type, d.sync_outputs.writes, d.sync_inputs.writes), (sync_type::SM, 0, 0));
+}
+
+#[test]
+fn a_drive_that_refuses_the_sync_mode_stops_the_opening_with_a_clear_error() {
+    let seg = VirtualSegment::new(&SegmentParams { drives: 4, distributed_clocks: true, no_dc_sync: vec![2], ..SegmentParams::default() })
+        .shared();
+    let err = BusMaster::open(Link::Virtual(seg), &BusOptions { drives: 4, dc: Some(dc_options()), ..BusOptions::default() })
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    println!("{err}");
+    assert!(
+        err.starts_with("EtherCAT SubDevice 2 (gaitflow virtual CiA402 drive): refused synchronization type DC SYNC0 (2) in 0x1C32:01"),
+        "{err}"
+    );
+    assert!(err.contains("0x06090030") || err.to_lowercase().contains("range"), "the SDO abort is named: {err}");
+    // A cycle time below the drive's minimum (125 µs) is refused too.
+    let seg = VirtualSegment::new(&SegmentParams { drives: 2, distributed_clocks: true, ..SegmentParams::default() }).shared();
+    let fast = DcOptions { sync0_period: Duration::from_micros(100), sync0_shift: Duration::ZERO, ..dc_options() };
+    let err = BusMaster::open(Link::Virtual(seg), &BusOptions { drives: 2, cycle_s: 0.0001, dc: Some(fast), ..BusOptions::default() })
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    println!("{err}");
+    assert!(err.contains("refused the cycle time 100000 ns in 0x1C32:02"), "{err}");
+}
+
+#[test]
 fn distributed_clocks_on_drives_without_dc_support_are_refused() {
     let seg = VirtualSegment::new(&SegmentParams { drives: 2, ..SegmentParams::default() }).shared();
     let err = BusMaster::open(Link::Virtual(seg), &BusOptions { drives: 2, dc: Some(dc_options()), ..BusOptions::default() })
@@ -101,7 +149,9 @@ fn distributed_clocks_on_drives_without_dc_support_are_refused() {
         .map(|e| e.to_string())
         .unwrap_or_default();
     println!("{err}");
-    assert!(err.contains("SYNC0 configuration"), "{err}");
+    // The drives' sync-manager parameters refuse DC SYNC0 before ethercrab would find no DC
+    // support in the ESCs.
+    assert!(err.contains("refused synchronization type DC SYNC0 (2) in 0x1C32:01"), "{err}");
 }
 
 #[test]

@@ -34,6 +34,22 @@ pub mod obj {
     pub const TXPDO_ASSIGN: u16 = 0x1C13;
     pub const RXPDO_MAP: u16 = 0x1600;
     pub const TXPDO_MAP: u16 = 0x1A00;
+    /// Sync manager 2 (outputs) / 3 (inputs) parameters (ETG.1020): sub 1 synchronization
+    /// type (u16), 2 cycle time (u32, ns), 3 shift time (u32, ns), 4 synchronization types
+    /// supported (u16), 5 minimum cycle time (u32, ns).
+    pub const SM_OUTPUT_PARAMS: u16 = 0x1C32;
+    pub const SM_INPUT_PARAMS: u16 = 0x1C33;
+}
+
+/// Synchronization types of 0x1C32/0x1C33 sub 1 (ETG.1020).
+pub mod sync_type {
+    pub const FREE_RUN: u16 = 0x00;
+    /// Synchronous with the SM2 (outputs) event.
+    pub const SM: u16 = 0x01;
+    /// DC mode, synchronous with SYNC0.
+    pub const DC_SYNC0: u16 = 0x02;
+    /// 0x1C33 only: inputs latched with the SM2 event.
+    pub const SM2_EVENT: u16 = 0x22;
 }
 
 /// Cyclic synchronous position mode (0x6060 value).

@@ -6,7 +6,10 @@
 //!   bit lengths), controlword 0x6040, statusword 0x6041, modes 0x6060/0x6061, position
 //!   actual 0x6064, following-error window 0x6065, velocity actual 0x606C, current actual
 //!   0x6078, target position 0x607A, velocity offset 0x60B1, torque offset 0x60B2,
-//!   interpolation period 0x60C2, error code 0x603F.
+//!   interpolation period 0x60C2, error code 0x603F, and the sync-manager parameters
+//!   0x1C32/0x1C33 (ETG.1020: synchronization type, cycle time, shift time, supported types,
+//!   minimum cycle time; type and cycle time writable in PRE-OP only, DC SYNC0 refused by a
+//!   drive built without DC support, cycle times below the minimum refused).
 //! - The CiA 402 power state machine of [`super::cia402`].
 //! - Motor model, first order, the servo model of thesis section 3.3.3: in operation enabled
 //!   and CSP the position follows `ṗ = v_off + (p_target − p)/τ` (exact discretisation per
@@ -21,7 +24,7 @@
 //! By default the drive maps only controlword + target position / statusword + position
 //! actual; the bus block writes the full CSP mapping over SDO in PRE-OP.
 
-use super::cia402::{DriveState, MODE_CSP, obj};
+use super::cia402::{DriveState, MODE_CSP, obj, sync_type};
 use super::esc::{EscApplication, Identity, abort, al};
 
 /// Mappable objects: (index, bits, in RxPDO?).
@@ -53,6 +56,21 @@ pub struct DriveParams {
     pub initial_position_counts: f64,
     /// Current-actual proxy gain, ‰ per count of position error.
     pub current_per_count: f64,
+    /// The drive accepts DC SYNC0 as synchronization type in 0x1C32/0x1C33.
+    pub dc_sync: bool,
+    /// Minimum cycle time (0x1C32:05), ns.
+    pub min_cycle_ns: u32,
+}
+
+/// What a drive holds in one sync manager's parameter object (0x1C32 or 0x1C33).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SyncParams {
+    /// Synchronization type (sub 1), see [`super::cia402::sync_type`].
+    pub sync_type: u16,
+    /// Cycle time (sub 2), ns.
+    pub cycle_ns: u32,
+    /// SDO writes to sub 1 or 2 accepted so far.
+    pub writes: u32,
 }
 
 impl Default for DriveParams {
@@ -64,6 +82,8 @@ impl Default for DriveParams {
             following_error_window: 50_000,
             initial_position_counts: 0.0,
             current_per_count: 0.5,
+            dc_sync: true,
+            min_cycle_ns: 125_000,
         }
     }
 }
@@ -80,6 +100,9 @@ pub struct DriveSnapshot {
     pub controlword: u16,
     pub error_code: u16,
     pub cycles: u64,
+    /// 0x1C32 (outputs) and 0x1C33 (inputs) as the MainDevice left them.
+    pub sync_outputs: SyncParams,
+    pub sync_inputs: SyncParams,
 }
 
 /// The simulated drive (module doc).
@@ -108,6 +131,8 @@ pub struct SimDrive {
     external_position: Option<f64>,
     cycles: u64,
     target_log: [i32; 8],
+    /// 0x1C32, 0x1C33.
+    sync: [SyncParams; 2],
 }
 
 fn map_entry(index: u16, bits: u8) -> u32 {
@@ -147,6 +172,10 @@ impl SimDrive {
             external_position: None,
             cycles: 0,
             target_log: [0; 8],
+            sync: [
+                SyncParams { sync_type: sync_type::SM, ..SyncParams::default() },
+                SyncParams { sync_type: sync_type::SM2_EVENT, ..SyncParams::default() },
+            ],
         }
     }
 
@@ -181,6 +210,8 @@ impl SimDrive {
             controlword: self.cw,
             error_code: self.error_code,
             cycles: self.cycles,
+            sync_outputs: self.sync[0],
+            sync_inputs: self.sync[1],
         }
     }
 
@@ -287,6 +318,20 @@ impl EscApplication for SimDrive {
             (obj::TXPDO_MAP, 0) => v8(self.tx_n),
             (obj::RXPDO_MAP, s @ 1..=8) => v32(self.rx_map[usize::from(s - 1)]),
             (obj::TXPDO_MAP, s @ 1..=8) => v32(self.tx_map[usize::from(s - 1)]),
+            (obj::SM_OUTPUT_PARAMS | obj::SM_INPUT_PARAMS, sub) => {
+                let sp = self.sync[usize::from(index == obj::SM_INPUT_PARAMS)];
+                let cycle = if sp.cycle_ns == 0 { (self.p.cycle_s * 1e9).round() as u32 } else { sp.cycle_ns };
+                match sub {
+                    0 => v8(5),
+                    1 => v16(sp.sync_type),
+                    2 => v32(cycle),
+                    3 => v32(0),
+                    // Free run, SM-synchronous, and with DC support DC SYNC0 (bits 2..4 = 001).
+                    4 => v16(0x0003 | if self.p.dc_sync { 0x0004 } else { 0 }),
+                    5 => v32(self.p.min_cycle_ns),
+                    _ => Err(abort::NO_SUBINDEX),
+                }
+            }
             (obj::INTERPOLATION_PERIOD, 0) => v8(2),
             (obj::INTERPOLATION_PERIOD, 1) => v8(self.interp.0),
             (obj::INTERPOLATION_PERIOD, 2) => v8(self.interp.1 as u8),
@@ -363,6 +408,34 @@ impl EscApplication for SimDrive {
                 self.fe_window = raw;
                 Ok(())
             }
+            (obj::SM_OUTPUT_PARAMS | obj::SM_INPUT_PARAMS, 1 | 2) => {
+                if al_state != al::PREOP {
+                    return Err(abort::STATE);
+                }
+                let inputs = index == obj::SM_INPUT_PARAMS;
+                let sp = &mut self.sync[usize::from(inputs)];
+                if sub == 1 {
+                    let t = raw as u16;
+                    let ok = match t {
+                        sync_type::FREE_RUN | sync_type::SM => true,
+                        sync_type::DC_SYNC0 => self.p.dc_sync,
+                        sync_type::SM2_EVENT => inputs,
+                        _ => false,
+                    };
+                    if !ok {
+                        return Err(abort::VALUE_RANGE);
+                    }
+                    sp.sync_type = t;
+                } else {
+                    if raw < self.p.min_cycle_ns {
+                        return Err(abort::VALUE_TOO_LOW);
+                    }
+                    sp.cycle_ns = raw;
+                }
+                sp.writes += 1;
+                Ok(())
+            }
+            (obj::SM_OUTPUT_PARAMS | obj::SM_INPUT_PARAMS, _) => Err(abort::READ_ONLY),
             (obj::INTERPOLATION_PERIOD, 1) => {
                 self.interp.0 = raw as u8;
                 Ok(())

@@ -119,6 +119,7 @@ pub mod abort {
     pub const PDO_LENGTH: u32 = 0x0604_0042;
     pub const NO_SUBINDEX: u32 = 0x0609_0011;
     pub const VALUE_RANGE: u32 = 0x0609_0030;
+    pub const VALUE_TOO_LOW: u32 = 0x0609_0032;
     pub const STATE: u32 = 0x0800_0022;
 }
 

@@ -21,7 +21,12 @@
 //! (ethercrab's `tx_rx_task` on its own thread; needs CAP_NET_RAW) and waits for replies
 //! with ethercrab's PDU timeout.
 //!
-//! Distributed clocks ([`BusOptions::dc`]): ethercrab measures the propagation delays and
+//! Distributed clocks ([`BusOptions::dc`]): in PRE-OP, after the CSP configuration, every
+//! drive's sync-manager parameters (ETG.1020) get synchronization type DC SYNC0 (2) and the
+//! bus cycle as cycle time, ns: 0x1C32:01/02 (outputs), 0x1C33:01/02 (inputs); a drive that
+//! refuses either write stops the opening with a [`BusError::Device`] naming the drive, the
+//! object and the SDO abort. The shift times (0x1C32:03) are left to the drive (read-only on
+//! many). Then ethercrab measures the propagation delays and
 //! writes every DC-capable SubDevice's system time offset and delay during discovery, runs
 //! `static_sync_iterations` rounds of static drift compensation (FRMW of the reference
 //! clock's system time), and — after the CoE configuration, with the process-data image
@@ -35,7 +40,7 @@
 //! allocates the storage and the MainDevice once and never frees them (about 20 KiB per
 //! opened bus; a bus is opened once per block build).
 
-use super::cia402::{MODE_CSP, obj};
+use super::cia402::{MODE_CSP, obj, sync_type};
 use super::segment::SharedSegment;
 use ethercrab::std::ethercat_now;
 use ethercrab::subdevice_group::{DcConfiguration, HasDc, Op};
@@ -371,6 +376,27 @@ impl BusMaster {
                 Ok::<(), ethercrab::error::Error>(())
             };
             driver.run(fut, true, deadline).ok_or_else(|| tmo(&stage))?.map_err(crab(&stage))?;
+            if let Some(dc) = o.dc {
+                // ETG.1020 sync-manager parameters: outputs (SM2) and inputs (SM3) on SYNC0
+                // with the bus cycle, in PRE-OP before SAFE-OP.
+                let cycle_ns = u32::try_from(dc.sync0_period.as_nanos()).unwrap_or(u32::MAX);
+                let name = sd.name().to_string();
+                for index in [obj::SM_OUTPUT_PARAMS, obj::SM_INPUT_PARAMS] {
+                    let refused = |what: String| {
+                        let name = name.clone();
+                        move |e: ethercrab::error::Error| BusError::Device { index: i, name, what: format!("{what} ({e})") }
+                    };
+                    let st = format!("sync mode of SubDevice {i} ({index:#06X})");
+                    driver
+                        .run(sd.sdo_write(index, 1, sync_type::DC_SYNC0), true, deadline)
+                        .ok_or_else(|| tmo(&st))?
+                        .map_err(refused(format!("refused synchronization type DC SYNC0 (2) in {index:#06X}:01")))?;
+                    driver
+                        .run(sd.sdo_write(index, 2, cycle_ns), true, deadline)
+                        .ok_or_else(|| tmo(&st))?
+                        .map_err(refused(format!("refused the cycle time {cycle_ns} ns in {index:#06X}:02")))?;
+                }
+            }
         }
         let group = match o.dc {
             None => Group::Plain(

@@ -73,6 +73,9 @@ pub struct SegmentParams {
     /// The drives' ESCs support distributed clocks (see [`super::esc`]); the bus block sets
     /// this when its `distributed_clocks` is on.
     pub distributed_clocks: bool,
+    /// Drives (indices) whose firmware has no DC synchronization type: their 0x1C32/0x1C33
+    /// refuse DC SYNC0 (as every drive of a segment without `distributed_clocks` does).
+    pub no_dc_sync: Vec<usize>,
 }
 
 impl Default for SegmentParams {
@@ -85,6 +88,7 @@ impl Default for SegmentParams {
             initial_position_counts: Vec::new(),
             faults: FaultPlan::default(),
             distributed_clocks: false,
+            no_dc_sync: Vec::new(),
         }
     }
 }
@@ -130,6 +134,7 @@ impl VirtualSegment {
                 tau_s: p.tau_s,
                 following_error_window: p.following_error_window,
                 initial_position_counts: p.initial_position_counts.get(i).copied().unwrap_or(0.0),
+                dc_sync: p.distributed_clocks && !p.no_dc_sync.contains(&i),
                 ..DriveParams::default()
             };
             let mut app = Box::new(SimDrive::new(dp));
