@@ -149,6 +149,8 @@ pub struct Cx<'a> {
     pub(crate) base_rate_hz: u32,
     pub(crate) period_ticks: u32,
     pub(crate) rng: &'a mut Rng,
+    /// What [`Cx::follow_clock`] reported in this release.
+    pub(crate) clock_error: &'a mut Option<i64>,
 }
 
 impl<'a> Cx<'a> {
@@ -246,6 +248,18 @@ impl<'a> Cx<'a> {
     #[inline(always)]
     pub fn dt_s(&self) -> f64 {
         f64::from(self.period_ticks) / f64::from(self.base_rate_hz)
+    }
+
+    /// Reports that this release came `error_ns` late (negative: early) against an external
+    /// clock the block follows — a bus whose devices run on their own clock (EtherCAT
+    /// distributed clocks), a camera trigger. In a paced real-time run the runner moves the
+    /// release clock of the whole program to follow it (see [`crate::rt::PhaseLock`]); the
+    /// first group to report owns the clock, reports of other groups are ignored. Lockstep
+    /// and free runs ignore it, and it never changes logical time, so recordings do not
+    /// depend on it.
+    #[inline(always)]
+    pub fn follow_clock(&mut self, error_ns: i64) {
+        *self.clock_error = Some(error_ns);
     }
 
     /// The block's own seeded generator.

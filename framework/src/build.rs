@@ -110,6 +110,8 @@ pub(crate) struct GroupExec {
     pub out_links: Vec<OutLink>,
     /// Smallest latency of any link from group `g` into this group, per producer group.
     pub inbound_min_latency: BTreeMap<usize, u32>,
+    /// The external-clock error a block reported in the last release ([`crate::Cx::follow_clock`]).
+    pub clock_error: Option<i64>,
 }
 
 /// A checked, scheduled graph, ready for a runner.
@@ -751,6 +753,7 @@ pub fn build(spec: GraphSpec, registry: &Registry) -> Result<Program, Diagnostic
             mirrors: mirrors_it.next().unwrap_or_default(),
             out_links: links_it.next().unwrap_or_default(),
             inbound_min_latency: inbound_it.next().unwrap_or_default(),
+            clock_error: None,
         });
     }
     Ok(Program {

@@ -62,6 +62,7 @@ impl GroupExec {
     pub fn tick(&mut self, m: u64, base_rate_hz: u32, sink: &mut dyn Sink, timing: Option<&mut Timing>) -> Result<(), RunError> {
         let period = self.info.period;
         let mut timing = timing;
+        self.clock_error = None;
         for (bi, b) in self.blocks.iter_mut().enumerate() {
             if let Some((slot, last)) = &mut b.trigger {
                 let seq = slot.event_seq().unwrap_or(0);
@@ -70,7 +71,7 @@ impl GroupExec {
                 }
                 *last = seq;
             }
-            let mut cx = Cx { tick: m, base_rate_hz, period_ticks: period, rng: &mut b.rng };
+            let mut cx = Cx { tick: m, base_rate_hz, period_ticks: period, rng: &mut b.rng, clock_error: &mut self.clock_error };
             crate::rt::set_stepping_block(Some(bi));
             let r = match timing.as_deref_mut() {
                 Some(t) => {

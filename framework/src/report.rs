@@ -23,6 +23,9 @@ pub struct GroupReport {
     pub max_late_us: f64,
     /// Wake-up latency of the releases (actual − planned start), paced real-time runs only.
     pub wake: Option<crate::rt::WakeLatency>,
+    /// The group whose block the release clock followed ([`crate::Cx::follow_clock`]):
+    /// corrections applied and the release clock's offset at the end, µs (paced runs only).
+    pub clock: Option<(u64, f64)>,
 }
 
 #[derive(Clone, Debug, Default)]
@@ -66,6 +69,10 @@ impl RunReport {
                 o["wake_p999_us"] = w.p999_us.into();
                 o["wake_max_us"] = w.max_us.into();
             }
+            if let Some((n, off)) = g.clock {
+                o["clock_corrections"] = n.into();
+                o["clock_offset_us"] = off.into();
+            }
             m.insert(format!("group.{}", g.name), o.to_string());
         }
         m
@@ -102,6 +109,11 @@ impl fmt::Display for RunReport {
                         g.name, g.hz, w.samples, w.p50_us, w.p99_us, w.p999_us, w.max_us
                     )?;
                 }
+            }
+        }
+        for g in &self.groups {
+            if let Some((n, off)) = g.clock {
+                writeln!(f, "release clock followed group {}'s external clock: {n} corrections, offset {off:.1} us at the end", g.name)?;
             }
         }
         if !self.blocks.is_empty() {

@@ -186,6 +186,48 @@ pub fn prefault_stack() {
     std::hint::black_box(&buf);
 }
 
+// ---- following an external clock ---------------------------------------------------------
+
+/// How a paced real-time run follows an external clock ([`crate::Cx::follow_clock`]): every
+/// reported error (positive: the release came late against that clock) moves the release
+/// clock of the whole program by `−gain × error`, at most `max_step_ns` per release. The
+/// offset integrates the errors, so a constant phase error goes to zero and a constant
+/// frequency difference `d` (ns per release) leaves `d / gain`; the small gain averages the
+/// releases' own wake-up jitter, which is in every measured error. Errors of releases that
+/// woke more than half a period late are not used (their phase says nothing about the
+/// clock). All groups keep one release clock, so their logical-time relations hold.
+#[derive(Clone, Debug)]
+pub struct PhaseLock {
+    pub gain: f64,
+    pub max_step_ns: i64,
+    offset_ns: i64,
+    updates: u64,
+}
+
+impl PhaseLock {
+    /// Gain 1/8, steps up to an eighth of the reporting group's period.
+    pub fn new(period_ns: u64) -> PhaseLock {
+        PhaseLock { gain: 0.125, max_step_ns: (period_ns / 8).max(1) as i64, offset_ns: 0, updates: 0 }
+    }
+
+    /// Takes one measured error; returns the new offset of the release clock, ns.
+    pub fn update(&mut self, error_ns: i64) -> i64 {
+        let step = (error_ns as f64 * self.gain).round() as i64;
+        self.offset_ns -= step.clamp(-self.max_step_ns, self.max_step_ns);
+        self.updates += 1;
+        self.offset_ns
+    }
+
+    /// The release clock's offset so far, ns (negative: releases come earlier).
+    pub fn offset_ns(&self) -> i64 {
+        self.offset_ns
+    }
+
+    pub fn updates(&self) -> u64 {
+        self.updates
+    }
+}
+
 // ---- start gate --------------------------------------------------------------------------
 
 /// Where the rate-group threads meet after preparing their blocks and before the release
@@ -434,5 +476,48 @@ mod tests {
         .join()
         .unwrap();
         assert_eq!(control_thread_releases(), None);
+    }
+
+    /// A phase 100 µs late against the external clock plus a frequency difference of 50 ns
+    /// per release: the loop removes the phase, leaves the drift's d / gain, and never steps
+    /// more than its limit.
+    #[test]
+    fn phase_lock_removes_a_phase_offset_and_tracks_a_drift() {
+        let period = 250_000u64;
+        let mut lock = PhaseLock::new(period);
+        let mut last = 0i64;
+        let mut e = 0i64;
+        for k in 0..4000i64 {
+            // Where the release lands against the external clock: initial phase, drift, and
+            // the release clock's correction so far.
+            e = 100_000 + 50 * k + lock.offset_ns();
+            let off = lock.update(e);
+            assert!((off - last).abs() <= period as i64 / 8, "step {} at release {k}", off - last);
+            last = off;
+        }
+        // (The steps are whole ns: any error that rounds to a 50 ns step is steady.)
+        assert!((e - 400).abs() <= 4, "steady error {e} ns, expected d / gain = 400 ns");
+        assert_eq!(lock.updates(), 4000);
+    }
+
+    #[test]
+    fn start_gate_gives_everyone_the_same_epoch_or_nobody_one() {
+        let g = StartGate::new(3);
+        let epochs: Vec<Option<u64>> = std::thread::scope(|s| {
+            let hs: Vec<_> = (0..3).map(|_| s.spawn(|| g.arrive(true, 1000))).collect();
+            hs.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        assert!(epochs[0].is_some() && epochs.iter().all(|e| *e == epochs[0]), "{epochs:?}");
+        let g = StartGate::new(3);
+        let epochs: Vec<Option<u64>> = std::thread::scope(|s| {
+            let hs: Vec<_> = (0..3)
+                .map(|i| {
+                    let g = &g;
+                    s.spawn(move || g.arrive(i != 1, 1000))
+                })
+                .collect();
+            hs.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        assert_eq!(epochs, vec![None, None, None]);
     }
 }

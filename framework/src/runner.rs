@@ -14,6 +14,7 @@ use crate::report::{BlockReport, GroupReport, RunReport};
 use crate::rt::{Frames, Gate, LatencyHist, StartGate, WakeLatency};
 use std::io::Write;
 use std::sync::Arc;
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 /// Options common to both runners.
@@ -148,6 +149,7 @@ impl Program {
                 deadline_misses: s.misses,
                 max_late_us: s.late_max_us,
                 wake: s.wake.clone(),
+                clock: s.clock,
             })
             .collect();
         let summaries =
@@ -304,6 +306,10 @@ impl Program {
         let rings = &rings;
         let rec_rings = &rec_rings;
         let start_gate = &start_gate;
+        // The release clock's offset when a block follows an external clock (see
+        // `PhaseLock`), and the group that owns it (the first to report).
+        let clock_offset = &std::sync::atomic::AtomicI64::new(0);
+        let clock_owner = &std::sync::atomic::AtomicUsize::new(usize::MAX);
         let results = std::thread::scope(|scope| -> Result<_, RunError> {
             let mut handles = Vec::new();
             for (g, (exec, boxed)) in execs.iter_mut().zip(boxed).enumerate() {
@@ -340,7 +346,10 @@ impl Program {
                         let Some(epoch) = epoch else {
                             return Err(RunError::Runner(format!("rate group {name:?} did not start: another group failed to")));
                         };
-                        let tick_wall = |m: u64| tick_wall(epoch, m);
+                        let tick_wall = |m: u64| tick_wall(epoch, m).map(|t| t.saturating_add_signed(clock_offset.load(Ordering::Relaxed)));
+                        let period_ns = scale.map_or(0, |s| (periods[g] as f64 * 1e9 / f64::from(base) * s) as u64);
+                        let mut phase_lock = crate::rt::PhaseLock::new(period_ns);
+                        let mut woke_late = 0u64;
                         let mut link_to = vec![(usize::MAX, usize::MAX); exec.out_links.len()];
                         for (k, &ri) in outs.iter().enumerate() {
                             for (pos, &li) in rings[ri].links.iter().enumerate() {
@@ -380,7 +389,8 @@ impl Program {
                         while m < end {
                             if let Some(at) = tick_wall(m) {
                                 let woke = crate::rt::sleep_until_ns(at, spin_ns);
-                                wake.record(woke - at);
+                                woke_late = woke - at;
+                                wake.record(woke_late);
                             }
                             // Everything visible at m from other groups: all their releases k <= m - L.
                             for (j, &ri) in ins.iter().enumerate() {
@@ -422,6 +432,14 @@ impl Program {
                             sink.begin(m);
                             exec.tick(m, base, &mut sink, timing.as_mut())?;
                             sink.end();
+                            if let Some(e) = exec.clock_error.take()
+                                && scale.is_some()
+                                && woke_late < period_ns / 2
+                                && (clock_owner.load(Ordering::Relaxed) == g
+                                    || clock_owner.compare_exchange(usize::MAX, g, Ordering::Relaxed, Ordering::Relaxed).is_ok())
+                            {
+                                clock_offset.store(phase_lock.update(e), Ordering::Relaxed);
+                            }
                             if releases == 0 {
                                 sink.warm(exec);
                             }
@@ -438,7 +456,8 @@ impl Program {
                         }
                         crate::rt::mark_control_thread(None);
                         guard.ok = true;
-                        let stats = GroupStats { releases, misses, late_max_us: late_max, wake: wake.summary() };
+                        let clock = (phase_lock.updates() > 0).then(|| (phase_lock.updates(), phase_lock.offset_ns() as f64 / 1e3));
+                        let stats = GroupStats { releases, misses, late_max_us: late_max, wake: wake.summary(), clock };
                         Ok(GroupOutcome { timing, stats, boxed, pending, received })
                     })
                     .map_err(|e| {
@@ -591,6 +610,8 @@ struct GroupStats {
     misses: u64,
     late_max_us: f64,
     wake: Option<WakeLatency>,
+    /// Corrections of the release clock from this group's reports, and the offset, µs.
+    clock: Option<(u64, f64)>,
 }
 
 /// What a rate-group thread returns: its timing and statistics, and what it leaves pending.

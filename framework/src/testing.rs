@@ -25,6 +25,7 @@ pub struct Harness {
     rng: Rng,
     /// Whether [`Block::prepare`] ran (before the first step, as in a run).
     prepared: bool,
+    clock_error: Option<i64>,
 }
 
 /// Handle on a harness-driven input.
@@ -83,6 +84,7 @@ impl Harness {
             period_ticks: o.period_ticks.unwrap_or(1),
             rng: block_rng(o.seed, "dut"),
             prepared: true,
+            clock_error: None,
         })
     }
 
@@ -138,10 +140,22 @@ impl Harness {
         if !self.prepared {
             self.prepare()?;
         }
-        let mut cx = Cx { tick: self.tick, base_rate_hz: self.base_rate_hz, period_ticks: self.period_ticks, rng: &mut self.rng };
+        self.clock_error = None;
+        let mut cx = Cx {
+            tick: self.tick,
+            base_rate_hz: self.base_rate_hz,
+            period_ticks: self.period_ticks,
+            rng: &mut self.rng,
+            clock_error: &mut self.clock_error,
+        };
         let r = self.block.step(&mut cx);
         self.tick += u64::from(self.period_ticks);
         r
+    }
+
+    /// What the last step reported with [`Cx::follow_clock`].
+    pub fn clock_error(&self) -> Option<i64> {
+        self.clock_error
     }
 
     /// Runs [`Block::prepare`] (the first step does it too, as a run does before its first

@@ -143,3 +143,42 @@ fn a_failed_preparation_stops_either_runner_before_any_step_naming_the_block() {
         );
     }
 }
+
+#[test]
+fn a_block_following_an_external_clock_moves_the_release_clock_of_a_paced_run_only() {
+    let graph = r#"(
+    rates: { "fast": 1000, "slow": 50 },
+    blocks: [
+        (name: "f", kind: "Follower", rate: "fast", params: (error_us: 20.0)),
+        (name: "src", kind: "TickOut", rate: "fast", params: (offset: 1.0)),
+        (name: "g", kind: "Gain", rate: "slow", params: (k: 0.5)),
+        (name: "back", kind: "Gain", rate: "fast", params: (k: 2.0)),
+        (name: "f2", kind: "Follower", rate: "slow", params: (error_us: -500.0)),
+    ],
+    wires: ["src.y -> g.u", "g.y -> back.u"],
+    record: All,
+)"#;
+    let rt = RealTimeOptions { time_scale: Some(1.0), ..Default::default() };
+    let (report, paced) = program(graph).run_to_mcap(300, Some(&rt), &RunOptions::default()).unwrap();
+    println!("{report}");
+    // Every release 20 µs late against the clock: the release clock moves earlier by an
+    // eighth of it per applied report. One group owns the clock (whichever reported first);
+    // the other group's reports are ignored.
+    let owners: Vec<_> = report.groups.iter().filter_map(|g| g.clock.map(|c| (g.name.clone(), c))).collect();
+    assert_eq!(owners.len(), 1, "{owners:?}");
+    let (owner, (n, offset_us)) = &owners[0];
+    assert!(*n > 0);
+    if owner == "fast" {
+        assert!((offset_us + *n as f64 * 2.5).abs() < 0.01, "{offset_us} µs after {n} reports of +20 µs");
+    } else {
+        assert!((offset_us - *n as f64 * 62.5).abs() < 0.01, "{offset_us} µs after {n} reports of -500 µs");
+    }
+    assert!(report.to_string().contains("release clock followed group"));
+    // Logical time is untouched: the recording is the lockstep run's, which ignores the reports.
+    let (lockstep, bytes) = program(graph).run_to_mcap(300, None, &RunOptions::default()).unwrap();
+    assert!(lockstep.groups.iter().all(|g| g.clock.is_none()));
+    assert_same_mcap(&bytes, &paced);
+    let free = RealTimeOptions { time_scale: None, ..Default::default() };
+    let (report, _) = program(graph).run_to_mcap(300, Some(&free), &RunOptions::default()).unwrap();
+    assert!(report.groups.iter().all(|g| g.clock.is_none()), "a free run has no release clock to move");
+}

@@ -180,3 +180,108 @@ fn the_bus_block_runs_on_sync0_when_distributed_clocks_are_on() {
     .unwrap_or_default();
     assert!(bad.contains("sync0_shift_us"), "{bad}");
 }
+
+/// Drives `cycles` bus cycles of a 2-drive segment whose DC clock runs `drift_ppm` fast
+/// against a simulated host clock; each frame is sent at the host time the release clock
+/// gives (k periods, plus the release clock's offset, plus a deterministic ±5 µs wake-up
+/// jitter). With `follow`, every measured SYNC0 phase error goes through the runner's
+/// `PhaseLock`, as in a paced real-time run. Returns the phase errors, ns, and the offset.
+fn simulated_run(drift_ppm: f64, cycles: u64, follow: bool) -> (Vec<i64>, i64) {
+    use gaitflow_framework::rt::PhaseLock;
+    use gaitflow_hw::ethercat::SegmentClock;
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicU64, Ordering};
+    let host = Arc::new(AtomicU64::new(5_000_000_000));
+    let mut seg = VirtualSegment::new(&SegmentParams {
+        drives: 2,
+        distributed_clocks: true,
+        clock: SegmentClock::Host(drift_ppm),
+        ..SegmentParams::default()
+    });
+    let h = host.clone();
+    seg.set_host_time_source(move || h.load(Ordering::Relaxed));
+    let seg = seg.shared();
+    let dc = DcOptions { static_sync_iterations: 20, start_delay: Duration::from_millis(1), ..dc_options() };
+    let mut bus = BusMaster::open(Link::Virtual(seg.clone()), &BusOptions { drives: 2, dc: Some(dc), ..BusOptions::default() }).unwrap();
+    let mut lock = PhaseLock::new(CYCLE_NS);
+    let (out, mut inp, mut op) = (vec![DriveOutputs::default(); 2], vec![DriveInputs::default(); 2], vec![false; 2]);
+    let t0 = host.load(Ordering::Relaxed) + 10_000_000;
+    let mut rng: u64 = 0x9E37_79B9_7F4A_7C15;
+    let mut errors = Vec::with_capacity(cycles as usize);
+    for k in 0..cycles {
+        rng = rng.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+        let jitter = (rng >> 33) % 10_000;
+        host.store((t0 + k * CYCLE_NS + jitter).saturating_add_signed(lock.offset_ns()), Ordering::Relaxed);
+        assert_eq!(bus.cycle(&out, &mut inp, &mut op), CycleOutcome::Ok);
+        let e = bus.sync0_phase_error_ns().expect("a host-clock segment reports the phase");
+        errors.push(e);
+        if follow {
+            lock.update(e);
+        }
+    }
+    (errors, lock.offset_ns())
+}
+
+/// The bus cycles follow SYNC0 through a long run with a drifting clock: 60 simulated
+/// seconds (240 000 cycles) with the drives' clock 100 ppm fast — 6 ms, 24 whole cycles of
+/// slip — the phase error stays within the wake-up jitter once locked, and the release
+/// clock's offset took up the drift. Without following, the same run slips through every
+/// phase.
+#[test]
+fn the_release_clock_follows_sync0_over_a_long_run_with_a_drifting_clock() {
+    let cycles = 240_000;
+    let (errors, offset) = simulated_run(100.0, cycles, true);
+    let locked = &errors[4000..];
+    let max = locked.iter().map(|e| e.unsigned_abs()).max().unwrap();
+    let mean = locked.iter().sum::<i64>() as f64 / locked.len() as f64;
+    let drift_ns = (cycles * CYCLE_NS) as f64 * 100e-6;
+    println!(
+        "following: first error {} µs, after 1 s max |e| {:.2} µs, mean {:.2} µs; offset {:.1} µs (drift {:.1} µs)",
+        errors[0] as f64 / 1e3,
+        max as f64 / 1e3,
+        mean / 1e3,
+        offset as f64 / 1e3,
+        drift_ns / 1e3
+    );
+    // The ±5 µs jitter around its mean, plus the drift's steady error (25 ns/cycle / gain).
+    assert!(max < 8_000, "phase error up to {max} ns after locking");
+    // The release clock moved by the drift (earlier: the drives' clock runs fast), to within
+    // a few cycles' worth of the steady error and jitter.
+    assert!((offset as f64 + drift_ns).abs() < 10_000.0, "offset {offset} ns against a drift of {drift_ns} ns");
+    let (free, _) = simulated_run(100.0, cycles, false);
+    let spread = free.iter().max().unwrap() - free.iter().min().unwrap();
+    println!("not following: the phase error spans {:.1} µs of the 250 µs cycle", spread as f64 / 1e3);
+    assert!(spread > 200_000, "without following, the frames slip through the SYNC0 cycle ({spread} ns)");
+}
+
+/// The same through the real-time runner: the bus in its 4 kHz group against a virtual
+/// segment whose DC clock follows the host's monotonic clock 500 ppm fast, 3 s at
+/// `--time-scale 1`. The release clock's offset and the phase errors are printed; asserted
+/// only that the runner applied the block's reports and moved its clock earlier (the drives'
+/// clock runs fast), which no machine load reverses.
+#[test]
+fn a_real_time_run_follows_a_drifting_sync0() {
+    use gaitflow_framework::{RealTimeOptions, Registry, RunOptions, build, load_str};
+    let mut reg = Registry::with_generic_blocks();
+    gaitflow_hw::register(&mut reg);
+    let seconds = 3.0;
+    let graph = format!(
+        "(rates: {{ \"bus\": 4000, \"local\": 1000 }}, duration_s: {seconds}, record: Off, blocks: [
+            (name: \"target\", kind: \"Constant\", rate: \"local\"),
+            (name: \"drives\", kind: \"EthercatBus\", rate: \"bus\", params: (
+                drives: 2, bus_cycles_per_tick: 1, cycles_per_target: 4, distributed_clocks: true,
+                sync0_shift_us: 50, dc_static_sync_iterations: 50, watchdog_cycles: 1000,
+                link: Virtual((drives: 2, clock: Host(500.0))))),
+        ], wires: [\"target.y -> drives.theta_d\"])"
+    );
+    let spec = load_str(&graph, "drift.ron", std::path::Path::new("."), &[]).unwrap_or_else(|e| panic!("{e}"));
+    let mut p = build(spec, &reg).unwrap_or_else(|e| panic!("{e}"));
+    let ticks = p.default_ticks(seconds);
+    let (report, _) = p.run_realtime::<std::io::Sink>(ticks, None, &RunOptions::default(), &RealTimeOptions::default()).unwrap();
+    println!("{report}");
+    let bus = report.groups.iter().find(|g| g.name == "bus").unwrap();
+    let (corrections, offset_us) = bus.clock.expect("the bus group's reports moved the release clock");
+    assert!(corrections > 1000, "{corrections} corrections");
+    assert!(offset_us < 0.0, "the drives' clock runs fast: releases come earlier ({offset_us} µs)");
+    assert!(report.groups.iter().filter(|g| g.clock.is_some()).count() == 1, "one group owns the clock");
+}

@@ -193,9 +193,36 @@ impl Block for SlowStart {
     }
 }
 
+/// Reports a constant error against an external clock every step (`Cx::follow_clock`).
+pub struct Follower {
+    error_ns: i64,
+    y: Out<f64>,
+}
+#[derive(Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct FollowerParams {
+    pub error_us: f64,
+}
+impl BlockKind for Follower {
+    const KIND: &'static str = "Follower";
+    const SOURCE: &'static str = "//! Follows a clock.";
+    type Params = FollowerParams;
+    fn build(p: FollowerParams, b: &mut Build<'_>) -> Result<Self, String> {
+        Ok(Follower { error_ns: (p.error_us * 1e3) as i64, y: b.output("y", "the tick") })
+    }
+}
+impl Block for Follower {
+    fn step(&mut self, cx: &mut Cx<'_>) -> Result<(), Fault> {
+        cx.follow_clock(self.error_ns);
+        let t = cx.tick() as f64;
+        cx.set(&self.y, t);
+        Ok(())
+    }
+}
+
 pub fn registry() -> Registry {
     let mut r = Registry::with_generic_blocks();
-    r.add::<TickOut>().add::<Emit>().add::<Count>().add::<Busy>().add::<Alloc>().add::<SlowStart>();
+    r.add::<TickOut>().add::<Emit>().add::<Count>().add::<Busy>().add::<Alloc>().add::<SlowStart>().add::<Follower>();
     r
 }
 

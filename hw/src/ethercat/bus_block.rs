@@ -66,9 +66,22 @@
 //! SYNC0 with the bus cycle as period (`sync0_shift_us` after the pulse the frame is due,
 //! first pulse `dc_start_delay_us` after configuration, `dc_static_sync_iterations` rounds
 //! of static drift compensation at discovery — see [`super::master`]), and every cycle
-//! distributes the reference clock's time. The virtual segment then emulates DC-capable ESCs
-//! (see [`super::esc`]). The block does not yet wait on the DC time: its cycles follow the
-//! runner's releases (`CLOCK_MONOTONIC`), not SYNC0 minus the shift.
+//! distributes the reference clock's time; in PRE-OP each drive's sync-manager parameters
+//! 0x1C32/0x1C33 are set to DC SYNC0 with the bus cycle. The virtual segment then emulates
+//! DC-capable ESCs (see [`super::esc`]).
+//!
+//! Following SYNC0 (`follow_sync0`, on by default with distributed clocks): the runner
+//! releases the bus group by its own clock (`CLOCK_MONOTONIC`), the drives latch at SYNC0 by
+//! the reference drive's clock, and the two drift apart (tens of ppm: a cycle of slip within
+//! seconds to minutes). So each step the block reports how late its first frame passed the
+//! reference clock against where ethercrab's DC cycle timing wants it (`sync0_shift_us`
+//! after a SYNC0 pulse, the point where ethercrab's `next_cycle_wait` is exactly one period;
+//! wrapped to ± half a cycle) with `Cx::follow_clock`, and a paced real-time run moves the
+//! release clock of the whole program to keep that error near zero (the framework's
+//! `PhaseLock`). Reported only when the DC time relates to when frames are sent: on a raw
+//! socket, or on a virtual segment with `clock: Host(drift_ppm)`; on the default
+//! deterministic frame clock the phase is constant and nothing is reported. The summary
+//! gives the phase errors after the first second.
 //!
 //! Hardware in the loop (virtual link only): outputs `sim_theta_d` / `sim_theta_dot_ff` are
 //! the target position / velocity offset the virtual drives received in the tick's last
@@ -88,7 +101,7 @@
 //! (per drive, default 100), `direction` (±1, default 1), `offset_counts` (0), `rated_torque_nm`
 //! (1.0), `max_motor_speed_rad_s` (700), `watchdog_cycles` (4), `quick_stop_after_cycles` (4),
 //! `pdu_timeout_us` (raw socket, 1000), `distributed_clocks` (false), `sync0_shift_us` (0),
-//! `dc_start_delay_us` (100000), `dc_static_sync_iterations` (1000).
+//! `dc_start_delay_us` (100000), `dc_static_sync_iterations` (1000), `follow_sync0` (true).
 
 use super::cia402::{DriveState, next_controlword};
 use super::master::{BusMaster, BusOptions, CycleOutcome, DcOptions, DriveInputs, DriveOutputs, Link, MAX_DRIVES};
@@ -149,6 +162,8 @@ pub struct EthercatBusParams {
     pub dc_start_delay_us: f64,
     /// Rounds of static drift compensation during discovery.
     pub dc_static_sync_iterations: u32,
+    /// With distributed clocks: make the runner's release clock follow SYNC0 (module doc).
+    pub follow_sync0: bool,
 }
 
 impl Default for EthercatBusParams {
@@ -171,6 +186,7 @@ impl Default for EthercatBusParams {
             sync0_shift_us: 0.0,
             dc_start_delay_us: 100_000.0,
             dc_static_sync_iterations: 1000,
+            follow_sync0: true,
         }
     }
 }
@@ -314,6 +330,8 @@ pub struct BusCore {
     latched_cycles: u32,
     resetting: bool,
     pub counters: BusCounters,
+    follow_sync0: bool,
+    pub sync0_phase: PhaseStats,
     pub segment: Option<SharedSegment>,
     last_sim: ([f64; MAX_DRIVES], [f64; MAX_DRIVES]),
 }
@@ -334,6 +352,25 @@ pub struct TickResult {
     /// Set in the tick the fault latched: the reason.
     pub new_fault: Option<u32>,
     pub nan_target: bool,
+    /// SYNC0 phase error of the step's first cycle, ns (module doc), when it is followed.
+    pub phase_error_ns: Option<i64>,
+}
+
+/// The SYNC0 phase errors the block reported (module doc).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PhaseStats {
+    pub reports: u64,
+    pub last_ns: i64,
+    /// Over the reports after the first second of cycles (the lock-in).
+    pub max_abs_ns: u64,
+    pub sum_sq_ns2: f64,
+    pub counted: u64,
+}
+
+impl PhaseStats {
+    pub fn rms_ns(&self) -> f64 {
+        if self.counted == 0 { 0.0 } else { (self.sum_sq_ns2 / self.counted as f64).sqrt() }
+    }
 }
 
 impl BusCore {
@@ -410,6 +447,8 @@ impl BusCore {
             latched_cycles: 0,
             resetting: false,
             counters: BusCounters::default(),
+            follow_sync0: p.follow_sync0 && p.distributed_clocks,
+            sync0_phase: PhaseStats::default(),
             segment: None,
             last_sim: ([0.0; MAX_DRIVES], [0.0; MAX_DRIVES]),
         };
@@ -589,6 +628,21 @@ impl BusCore {
             let Some(master) = self.master.as_mut() else { break };
             let outcome = master.cycle(&self.out[..n], &mut self.inp[..n], &mut self.al_op[..n]);
             self.counters.cycles += 1;
+            if j == 1
+                && self.follow_sync0
+                && outcome == CycleOutcome::Ok
+                && let Some(e) = master.sync0_phase_error_ns()
+            {
+                r.phase_error_ns = Some(e);
+                let ph = &mut self.sync0_phase;
+                ph.reports += 1;
+                ph.last_ns = e;
+                if ph.reports as f64 * self.cycle_s * f64::from(self.k) > 1.0 {
+                    ph.max_abs_ns = ph.max_abs_ns.max(e.unsigned_abs());
+                    ph.sum_sq_ns2 += (e as f64) * (e as f64);
+                    ph.counted += 1;
+                }
+            }
             let good = match outcome {
                 CycleOutcome::Ok => {
                     self.have_feedback = true;
@@ -747,6 +801,9 @@ impl Block for EthercatBus {
             sim_theta: if sim_wired { Some(&sim) } else { None },
             reset,
         });
+        if let Some(e) = r.phase_error_ns {
+            cx.follow_clock(e);
+        }
         let n = self.core.drives();
         let conv = self.core.conversion();
         let mut theta = V24::zeros();
@@ -806,6 +863,16 @@ impl Block for EthercatBus {
             && m.has_dc()
         {
             s.push_str(&format!(", distributed clocks: SYNC0 every {} µs", self.core.cycle_s * 1e6));
+            let ph = self.core.sync0_phase;
+            if ph.reports > 0 {
+                s.push_str(&format!(
+                    "; SYNC0 phase error of the frames (followed by the release clock): last {:.1} µs, after the first second rms {:.1} µs, max |e| {:.1} µs ({} cycles)",
+                    ph.last_ns as f64 / 1e3,
+                    ph.rms_ns() / 1e3,
+                    ph.max_abs_ns as f64 / 1e3,
+                    ph.counted
+                ));
+            }
         }
         if let Some(w) = self.core.latched() {
             s.push_str(&format!(" (fault latched at the end, reason {w})"));

@@ -247,6 +247,13 @@ pub struct BusMaster {
     group: Group,
     driver: Driver,
     dc_time: Option<u64>,
+    /// SYNC0 phase error of the last good DC cycle, ns (see [`BusMaster::sync0_phase_error_ns`]).
+    phase_error: Option<i64>,
+    /// SYNC0 period and shift, ns.
+    dc_period_ns: u64,
+    dc_shift_ns: u64,
+    /// The DC time relates to the host's time (a real link, or a virtual segment on a host clock).
+    dc_follows_host: bool,
     n: usize,
     pub last_error: Option<String>,
     pub names: Vec<String>,
@@ -308,6 +315,10 @@ impl BusMaster {
         let (tx, rx, pdu_loop) =
             storage.try_split().map_err(|()| BusError::Link { link: "storage".into(), reason: "frame storage already split".into() })?;
         let virtual_link = matches!(link, Link::Virtual(_));
+        let dc_follows_host = match &link {
+            Link::Virtual(seg) => seg.lock().follows_host_time(),
+            Link::RawSocket { .. } => true,
+        };
         let timeouts = Timeouts {
             // In process a reply is there before the future is polled again; the timeout only
             // guards against a stalled process (lost frames are detected without it).
@@ -427,7 +438,20 @@ impl BusMaster {
             Group::Plain(g) => check_sizes(g, md, &names)?,
             Group::Dc(g) => check_sizes(g, md, &names)?,
         }
-        Ok(BusMaster { md, group, driver, dc_time: None, n: o.drives, last_error: None, names })
+        let (dc_period_ns, dc_shift_ns) = o.dc.map_or((0, 0), |d| (d.sync0_period.as_nanos() as u64, d.sync0_shift.as_nanos() as u64));
+        Ok(BusMaster {
+            md,
+            group,
+            driver,
+            dc_time: None,
+            phase_error: None,
+            dc_period_ns,
+            dc_shift_ns,
+            dc_follows_host,
+            n: o.drives,
+            last_error: None,
+            names,
+        })
     }
 
     pub fn len(&self) -> usize {
@@ -448,6 +472,15 @@ impl BusMaster {
         self.dc_time
     }
 
+    /// How late the last good cycle's frame passed the DC reference clock against where
+    /// ethercrab's cycle timing wants it — `sync0_shift` after a SYNC0 pulse (its
+    /// `next_cycle_wait` is one period exactly then) — in ns, wrapped to ±half a period;
+    /// positive: late. `None` without distributed clocks, or when the DC time does not relate
+    /// to when the frame was sent (a virtual segment on its deterministic frame clock).
+    pub fn sync0_phase_error_ns(&self) -> Option<i64> {
+        self.phase_error.filter(|_| self.dc_follows_host)
+    }
+
     /// Working counter of a good cycle.
     pub fn expected_wkc(&self) -> u16 {
         3 * self.n as u16
@@ -466,7 +499,7 @@ impl BusMaster {
             Group::Plain(g) => driver.run(g.tx_rx(md), false, deadline).map(|r| r.map(|x| (x.working_counter, x.subdevice_states, None))),
             Group::Dc(g) => driver
                 .run(g.tx_rx_dc(md), false, deadline)
-                .map(|r| r.map(|x| (x.working_counter, x.subdevice_states, Some(x.extra.dc_system_time)))),
+                .map(|r| r.map(|x| (x.working_counter, x.subdevice_states, Some((x.extra.dc_system_time, x.extra.cycle_start_offset))))),
         };
         let (wkc, states, dc_time) = match r {
             None => return CycleOutcome::Lost,
@@ -481,8 +514,11 @@ impl BusMaster {
         if wkc != expected {
             return CycleOutcome::BadWkc { got: wkc, expected };
         }
-        if dc_time.is_some() {
-            self.dc_time = dc_time;
+        if let Some((t, offset)) = dc_time {
+            self.dc_time = Some(t);
+            let p = self.dc_period_ns as i64;
+            let e = (offset.as_nanos() as i64 - self.dc_shift_ns as i64).rem_euclid(p.max(1));
+            self.phase_error = Some(if e >= p / 2 { e - p } else { e });
         }
         for (i, st) in states.iter().enumerate() {
             if let Some(a) = al_op.get_mut(i) {

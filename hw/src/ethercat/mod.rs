@@ -29,4 +29,4 @@ pub use cia402::{DriveState, next_controlword};
 pub use drive::{DriveParams, DriveSnapshot, SimDrive};
 pub use esc::{DcLine, DcSnapshot, Esc, EscApplication, Identity};
 pub use master::{BusError, BusMaster, BusOptions, CycleOutcome, DcOptions, DriveInputs, DriveOutputs, Link, MAX_DRIVES};
-pub use segment::{CycleWindow, DriveFault, FaultPlan, SegmentParams, SharedSegment, VirtualSegment};
+pub use segment::{CycleWindow, DriveFault, FaultPlan, SegmentClock, SegmentParams, SharedSegment, VirtualSegment};

@@ -14,6 +14,13 @@
 //! run), corrupt the working counter of process-data datagrams (the frame comes back with a
 //! count one lower), and make a drive fault at a given cycle. "Cycle" counts the frames
 //! that carried logical (process-data) datagrams, including dropped ones.
+//!
+//! Clock ([`SegmentClock`]): by default the ESCs' time base advances one bus cycle per
+//! process-data frame and 20 µs per other frame — deterministic, whenever the frames come.
+//! `Host(drift_ppm)` makes it follow the host's monotonic clock instead, running `drift_ppm`
+//! parts per million fast (a drive's crystal against the MainDevice's), so that the phase of
+//! the MainDevice's frames against SYNC0 means what it means on a real bus; a test can drive
+//! that host time itself ([`VirtualSegment::set_host_time_source`]).
 
 use super::drive::{DriveParams, DriveSnapshot, SimDrive};
 use super::esc::{DcLine, DcSnapshot, Esc, EscStats, Identity, sii_image};
@@ -55,6 +62,16 @@ pub struct FaultPlan {
     pub drive_faults: Vec<DriveFault>,
 }
 
+/// Time base of the segment's ESCs (module doc).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub enum SegmentClock {
+    /// One bus cycle per process-data frame, 20 µs per other frame (deterministic).
+    #[default]
+    Frames,
+    /// The host's monotonic clock, `drift_ppm` parts per million fast.
+    Host(f64),
+}
+
 /// Params of a virtual segment.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -76,6 +93,8 @@ pub struct SegmentParams {
     /// Drives (indices) whose firmware has no DC synchronization type: their 0x1C32/0x1C33
     /// refuse DC SYNC0 (as every drive of a segment without `distributed_clocks` does).
     pub no_dc_sync: Vec<usize>,
+    /// The ESCs' time base (module doc).
+    pub clock: SegmentClock,
 }
 
 impl Default for SegmentParams {
@@ -89,6 +108,7 @@ impl Default for SegmentParams {
             faults: FaultPlan::default(),
             distributed_clocks: false,
             no_dc_sync: Vec::new(),
+            clock: SegmentClock::Frames,
         }
     }
 }
@@ -115,6 +135,10 @@ pub struct VirtualSegment {
     /// frame, 20 µs per other frame — deterministic, not the wall clock.
     clock_ns: u64,
     cycle_ns: u64,
+    clock: SegmentClock,
+    /// Host time of the first frame, ns, and where the host time comes from.
+    host_epoch: Option<u64>,
+    host_time: Box<dyn FnMut() -> u64 + Send>,
     pub stats: SegmentStats,
 }
 
@@ -156,6 +180,9 @@ impl VirtualSegment {
             capture: None,
             clock_ns: 0,
             cycle_ns: (p.cycle_s * 1e9).round().max(1.0) as u64,
+            clock: p.clock,
+            host_epoch: None,
+            host_time: Box::new(gaitflow_framework::rt::now_ns),
             stats: SegmentStats::default(),
         }
     }
@@ -177,6 +204,19 @@ impl VirtualSegment {
     /// The DC registers of device `i` (None without DC support).
     pub fn dc(&self, i: usize) -> Option<DcSnapshot> {
         self.devices.get(i).and_then(Esc::dc)
+    }
+
+    /// Where a `Host` clock reads the host's time, ns (default: the monotonic clock); a test
+    /// simulating hours of drift in seconds hands in its own.
+    pub fn set_host_time_source(&mut self, f: impl FnMut() -> u64 + Send + 'static) {
+        self.host_time = Box::new(f);
+        self.host_epoch = None;
+    }
+
+    /// Whether the ESCs' clock follows the host's time (`SegmentClock::Host`), so that a
+    /// frame's phase against SYNC0 depends on when it was sent.
+    pub fn follows_host_time(&self) -> bool {
+        matches!(self.clock, SegmentClock::Host(_))
     }
 
     /// The segment's clock, ns.
@@ -271,7 +311,16 @@ impl VirtualSegment {
                 self.stats.corrupted += 1;
             }
         }
-        self.clock_ns += if has_logical { self.cycle_ns } else { 20_000 };
+        self.clock_ns = match self.clock {
+            SegmentClock::Frames => self.clock_ns + if has_logical { self.cycle_ns } else { 20_000 },
+            SegmentClock::Host(ppm) => {
+                let now = (self.host_time)();
+                let t0 = *self.host_epoch.get_or_insert(now);
+                let t = now.saturating_sub(t0) as f64 * (1.0 + ppm * 1e-6);
+                // A small start value, as after a power-up; never backwards.
+                (1_000_000 + t as u64).max(self.clock_ns + 1)
+            }
+        };
         for dev in self.devices.iter_mut() {
             dev.set_clock(self.clock_ns);
         }
