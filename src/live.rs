@@ -88,6 +88,8 @@ struct Shared {
     forwarded: AtomicU64,
     dropped: AtomicU64,
     stop: AtomicBool,
+    /// The server thread takes nothing from the queue while set ([`LiveServer::hold`]).
+    held: AtomicBool,
 }
 
 /// A running live-view server. Dropping it (or [`LiveServer::finish`]) forwards what is
@@ -146,6 +148,7 @@ impl LiveServer {
             forwarded: AtomicU64::new(0),
             dropped: AtomicU64::new(0),
             stop: AtomicBool::new(false),
+            held: AtomicBool::new(false),
         });
         let host = match opts.addr {
             SocketAddr::V4(a) => a.ip().to_string(),
@@ -198,6 +201,13 @@ impl LiveServer {
         let n = self.shared.channels.len();
         let min_gap_ns = self.max_rate_hz.map(|hz| (1e9 / hz) as u64).unwrap_or(0);
         LiveTap { shared: self.shared.clone(), min_gap_ns, next: vec![0; n] }
+    }
+
+    /// While `on`, the server thread takes no message from the queue, as if it had fallen
+    /// behind: the queue fills and the tap drops (for measuring that path,
+    /// `benches/live_handover.rs`). Stopping the server forwards what is queued regardless.
+    pub fn hold(&self, on: bool) {
+        self.shared.held.store(on, Ordering::Release);
     }
 
     /// The counters so far.
@@ -260,6 +270,12 @@ fn serve(server: WebSocketServer, sh: Arc<Shared>, want: SocketAddr, ready: std:
             // Read `stop` before draining: what was queued before it was set goes out.
             let stopping = sh.stop.load(Ordering::Acquire);
             let mut n = 0;
+            while !stopping && sh.held.load(Ordering::Acquire) {
+                tokio::time::sleep(std::time::Duration::from_millis(1)).await;
+                if sh.stop.load(Ordering::Acquire) {
+                    break;
+                }
+            }
             while let Some(m) = sh.full.pop() {
                 sh.channels[m.channel as usize].log_with_meta(&m.data, PartialMetadata { log_time: Some(m.log_time) });
                 sh.forwarded.fetch_add(1, Ordering::Relaxed);

@@ -24,6 +24,19 @@ pub fn timed(name: &str, iters: u64, mut f: impl FnMut()) -> Duration {
     d
 }
 
+/// Like [`timed`], for iterations that time themselves (`f` returns the part to count).
+pub fn timed_each(name: &str, iters: u64, mut f: impl FnMut() -> Duration) -> Duration {
+    let mut d = Duration::ZERO;
+    for _ in 0..iters {
+        d += f();
+    }
+    let mut s = SAMPLES.lock().unwrap_or_else(|e| e.into_inner());
+    let e = s.entry(name.to_string()).or_default();
+    e.0 += d;
+    e.1 += iters;
+    d
+}
+
 /// Mean nanoseconds per iteration of everything criterion ran for `name`.
 pub fn mean_ns(name: &str) -> f64 {
     let s = SAMPLES.lock().unwrap_or_else(|e| e.into_inner());
