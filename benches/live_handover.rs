@@ -7,8 +7,9 @@
 //! - `lockstep/tap_stalled`: the server side stalled ([`LiveServer::hold`]) so the queue to it
 //!   is full and every message takes the drop path (what a run sees while the live view is
 //!   behind: the "slow clients never slow a control thread" claim);
-//! - `lockstep/tap_forwarding`: the server draining, every message copied into a
-//!   preallocated buffer and queued (its client never reads; the SDK drops its oldest);
+//! - `lockstep/tap_forwarding`: the server draining: a message is copied into a preallocated
+//!   buffer and queued while one is free, dropped otherwise (its client never reads; the SDK
+//!   drops its oldest); the printed counters say how many took which path;
 //! - `free_run/tap_off` and `free_run/tap_stalled`: the same graph split into two rate
 //!   groups, threaded and free-running, where the tap runs on the recorder thread and the
 //!   rate-group threads never touch it.
@@ -128,16 +129,20 @@ fn bench(c: &mut Criterion) {
     let (off, st, fwd) = (per_tick("ls_off"), per_tick("ls_stalled"), per_tick("ls_fwd"));
     let msgs = n as f64; // recorded messages per tick
     println!("live view hand-over, {n} channels recorded at 1 kHz, a client subscribed to all, per tick:");
+    let (fwd_offered, fwd_forwarded) = (all.offered - stalled.offered, all.forwarded - stalled.forwarded);
     println!(
-        "  lockstep: tap off {off:.0} ns; stalled (drop path) {st:.0} ns = {:.3}x ({:+.1} ns per message); forwarding (copy path) {fwd:.0} ns = {:.3}x ({:+.1} ns per message)",
+        "  lockstep: tap off {off:.0} ns; stalled (drop path) {st:.0} ns = {:.3}x ({:+.1} ns per message); server draining {fwd:.0} ns = {:.3}x ({:+.1} ns per message)",
         st / off,
         (st - off) / msgs,
         fwd / off,
         (fwd - off) / msgs
     );
     println!(
-        "  stalled: {} messages offered, {} forwarded, {} dropped; all lockstep runs with the tap: {} offered, {} dropped",
-        stalled.offered, stalled.forwarded, stalled.dropped, all.offered, all.dropped
+        "  stalled: {} messages offered, {} forwarded, {} dropped; server draining: {fwd_offered} offered, {fwd_forwarded} copied and forwarded, the rest dropped (the server thread keeps up with {:.1} % of them)",
+        stalled.offered,
+        stalled.forwarded,
+        stalled.dropped,
+        100.0 * fwd_forwarded as f64 / fwd_offered.max(1) as f64
     );
     let (fr_off, fr_st) = (per_tick("fr_off"), per_tick("fr_stalled"));
     println!(
@@ -159,5 +164,10 @@ fn free_run(q: &mut Program, tap: Option<&LiveServer>, opts: &RunOptions, rt: &R
     d
 }
 
-criterion_group!(benches, bench);
+criterion_group! {
+    name = benches;
+    // No plots: criterion's PDF plots need a system font this machine kind lacks.
+    config = Criterion::default().without_plots();
+    targets = bench
+}
 criterion_main!(benches);
