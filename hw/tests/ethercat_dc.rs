@@ -245,9 +245,11 @@ fn the_release_clock_follows_sync0_over_a_long_run_with_a_drifting_clock() {
     );
     // The ±5 µs jitter around its mean, plus the drift's steady error (25 ns/cycle / gain).
     assert!(max < 8_000, "phase error up to {max} ns after locking");
-    // The release clock moved by the drift (earlier: the drives' clock runs fast), to within
-    // a few cycles' worth of the steady error and jitter.
-    assert!((offset as f64 + drift_ns).abs() < 10_000.0, "offset {offset} ns against a drift of {drift_ns} ns");
+    // The release clock took up the initial phase (which depends on how many frames the
+    // opening took) and the drift (earlier: the drives' clock runs fast), to within the
+    // jitter of the first frame and the steady error.
+    let expected = -(errors[0] as f64 + drift_ns);
+    assert!((offset as f64 - expected).abs() < 15_000.0, "offset {offset} ns, expected {expected} (initial phase and drift)");
     let (free, _) = simulated_run(100.0, cycles, false);
     let spread = free.iter().max().unwrap() - free.iter().min().unwrap();
     println!("not following: the phase error spans {:.1} µs of the 250 µs cycle", spread as f64 / 1e3);
