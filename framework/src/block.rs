@@ -63,6 +63,16 @@ pub trait Block: Send + 'static {
     /// Returns the block to its initial state (the runtime resets the port values itself).
     fn reset(&mut self) {}
 
+    /// Called at the start of every run before the block's first release, on the thread
+    /// that will step it (a real-time run: the rate group's thread, after its priority and
+    /// CPU are set and before the release clock starts, so no release is delayed by it).
+    /// May block, allocate and do I/O: open a bus, a socket, wait for devices. A run that
+    /// continues an earlier one calls it again, so it must do nothing when already prepared.
+    /// An error stops the run before any block steps and is reported with the block's name.
+    fn prepare(&mut self) -> Result<(), Fault> {
+        Ok(())
+    }
+
     /// Called once after the last tick (flush a sink, report). May do I/O.
     fn finish(&mut self) -> Result<(), Fault> {
         Ok(())
@@ -139,6 +149,8 @@ pub struct Cx<'a> {
     pub(crate) base_rate_hz: u32,
     pub(crate) period_ticks: u32,
     pub(crate) rng: &'a mut Rng,
+    /// What [`Cx::follow_clock`] reported in this release.
+    pub(crate) clock_error: &'a mut Option<i64>,
 }
 
 impl<'a> Cx<'a> {
@@ -236,6 +248,18 @@ impl<'a> Cx<'a> {
     #[inline(always)]
     pub fn dt_s(&self) -> f64 {
         f64::from(self.period_ticks) / f64::from(self.base_rate_hz)
+    }
+
+    /// Reports that this release came `error_ns` late (negative: early) against an external
+    /// clock the block follows — a bus whose devices run on their own clock (EtherCAT
+    /// distributed clocks), a camera trigger. In a paced real-time run the runner moves the
+    /// release clock of the whole program to follow it (see [`crate::rt::PhaseLock`]); the
+    /// first group to report owns the clock, reports of other groups are ignored. Lockstep
+    /// and free runs ignore it, and it never changes logical time, so recordings do not
+    /// depend on it.
+    #[inline(always)]
+    pub fn follow_clock(&mut self, error_ns: i64) {
+        *self.clock_error = Some(error_ns);
     }
 
     /// The block's own seeded generator.

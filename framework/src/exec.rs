@@ -23,6 +23,8 @@ pub(crate) trait Sink {
 pub enum RunError {
     #[error("block {block:?} faulted at tick {tick} (t = {time_s:.3} s): {message}")]
     Fault { block: String, tick: u64, time_s: f64, message: String },
+    #[error("block {block:?} could not start: {message}")]
+    Prepare { block: String, message: String },
     #[error("recording failed: {0}")]
     Record(String),
     #[error("{0}")]
@@ -60,6 +62,7 @@ impl GroupExec {
     pub fn tick(&mut self, m: u64, base_rate_hz: u32, sink: &mut dyn Sink, timing: Option<&mut Timing>) -> Result<(), RunError> {
         let period = self.info.period;
         let mut timing = timing;
+        self.clock_error = None;
         for (bi, b) in self.blocks.iter_mut().enumerate() {
             if let Some((slot, last)) = &mut b.trigger {
                 let seq = slot.event_seq().unwrap_or(0);
@@ -68,7 +71,7 @@ impl GroupExec {
                 }
                 *last = seq;
             }
-            let mut cx = Cx { tick: m, base_rate_hz, period_ticks: period, rng: &mut b.rng };
+            let mut cx = Cx { tick: m, base_rate_hz, period_ticks: period, rng: &mut b.rng, clock_error: &mut self.clock_error };
             crate::rt::set_stepping_block(Some(bi));
             let r = match timing.as_deref_mut() {
                 Some(t) => {
@@ -111,6 +114,14 @@ impl GroupExec {
             for (src, latch) in &b.latches {
                 latch.copy_from(&**src);
             }
+        }
+        Ok(())
+    }
+
+    /// Prepares every block of the group ([`crate::Block::prepare`]), in execution order.
+    pub fn prepare(&mut self) -> Result<(), RunError> {
+        for b in &mut self.blocks {
+            b.block.prepare().map_err(|f| RunError::Prepare { block: b.name.clone(), message: f.0.into_owned() })?;
         }
         Ok(())
     }

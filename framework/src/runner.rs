@@ -11,9 +11,10 @@ use crate::exec::{RunError, Sink, Timing, Transfer};
 use crate::port::AnySlot;
 use crate::record::McapRecorder;
 use crate::report::{BlockReport, GroupReport, RunReport};
-use crate::rt::{Frames, Gate, LatencyHist, WakeLatency};
+use crate::rt::{Frames, Gate, LatencyHist, StartGate, WakeLatency};
 use std::io::Write;
 use std::sync::Arc;
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 /// Options common to both runners.
@@ -148,6 +149,7 @@ impl Program {
                 deadline_misses: s.misses,
                 max_late_us: s.late_max_us,
                 wake: s.wake.clone(),
+                clock: s.clock,
             })
             .collect();
         let summaries =
@@ -177,6 +179,9 @@ impl Program {
         let mut releases = vec![0u64; self.execs.len()];
         let mut out: Vec<(usize, Transfer)> = Vec::new();
         let every = opts.progress_every.max(1);
+        for e in &mut self.execs {
+            e.prepare()?;
+        }
         let t0 = Instant::now();
         let epoch = crate::rt::now_ns();
         for m in start..end {
@@ -290,13 +295,21 @@ impl Program {
         let boxed: Vec<Vec<Transfer>> = self.pending.iter_mut().map(std::mem::take).collect();
         let scale = rt.time_scale;
         let spin_ns = u64::from(rt.spin_us) * 1000;
-        let epoch = crate::rt::now_ns() + 2_000_000;
-        let tick_wall = |m: u64| -> Option<u64> { scale.map(|s| epoch + ((m - start) as f64 * 1e9 / f64::from(base) * s) as u64) };
+        // The release clock starts when every group has prepared its blocks (see `StartGate`),
+        // 2 ms after the last one did.
+        let start_gate = StartGate::new(ng);
+        let tick_wall =
+            |epoch: u64, m: u64| -> Option<u64> { scale.map(|s| epoch + ((m - start) as f64 * 1e9 / f64::from(base) * s) as u64) };
         let profile = opts.profile;
 
         let execs = &mut self.execs;
         let rings = &rings;
         let rec_rings = &rec_rings;
+        let start_gate = &start_gate;
+        // The release clock's offset when a block follows an external clock (see
+        // `PhaseLock`), and the group that owns it (the first to report).
+        let clock_offset = &std::sync::atomic::AtomicI64::new(0);
+        let clock_owner = &std::sync::atomic::AtomicUsize::new(usize::MAX);
         let results = std::thread::scope(|scope| -> Result<_, RunError> {
             let mut handles = Vec::new();
             for (g, (exec, boxed)) in execs.iter_mut().zip(boxed).enumerate() {
@@ -316,6 +329,7 @@ impl Program {
                         let mut guard = GoneOnDrop {
                             produces: outs.iter().map(|&i| &rings[i].gate).chain(rec_ring.map(|r| &r.gate)).collect(),
                             consumes: ins.iter().map(|&i| &rings[i].gate).collect(),
+                            start: Some(start_gate),
                             ok: false,
                         };
                         for g in &guard.produces {
@@ -324,7 +338,18 @@ impl Program {
                         for g in &guard.consumes {
                             g.register_consumer();
                         }
-                        setup_thread(&name, g, prio, &cpus)?;
+                        // Scheduling, then the blocks' preparation (opening a bus) on this
+                        // thread, then the common start: no release waits for a preparation.
+                        let prepared = setup_thread(&name, g, prio, &cpus).and_then(|()| exec.prepare());
+                        let epoch = start_gate.arrive(prepared.is_ok(), 2_000_000);
+                        prepared?;
+                        let Some(epoch) = epoch else {
+                            return Err(RunError::Runner(format!("rate group {name:?} did not start: another group failed to")));
+                        };
+                        let tick_wall = |m: u64| tick_wall(epoch, m).map(|t| t.saturating_add_signed(clock_offset.load(Ordering::Relaxed)));
+                        let period_ns = scale.map_or(0, |s| (periods[g] as f64 * 1e9 / f64::from(base) * s) as u64);
+                        let mut phase_lock = crate::rt::PhaseLock::new(period_ns);
+                        let mut woke_late = 0u64;
                         let mut link_to = vec![(usize::MAX, usize::MAX); exec.out_links.len()];
                         for (k, &ri) in outs.iter().enumerate() {
                             for (pos, &li) in rings[ri].links.iter().enumerate() {
@@ -364,7 +389,8 @@ impl Program {
                         while m < end {
                             if let Some(at) = tick_wall(m) {
                                 let woke = crate::rt::sleep_until_ns(at, spin_ns);
-                                wake.record(woke - at);
+                                woke_late = woke - at;
+                                wake.record(woke_late);
                             }
                             // Everything visible at m from other groups: all their releases k <= m - L.
                             for (j, &ri) in ins.iter().enumerate() {
@@ -406,6 +432,14 @@ impl Program {
                             sink.begin(m);
                             exec.tick(m, base, &mut sink, timing.as_mut())?;
                             sink.end();
+                            if let Some(e) = exec.clock_error.take()
+                                && scale.is_some()
+                                && woke_late < period_ns / 2
+                                && (clock_owner.load(Ordering::Relaxed) == g
+                                    || clock_owner.compare_exchange(usize::MAX, g, Ordering::Relaxed, Ordering::Relaxed).is_ok())
+                            {
+                                clock_offset.store(phase_lock.update(e), Ordering::Relaxed);
+                            }
                             if releases == 0 {
                                 sink.warm(exec);
                             }
@@ -422,7 +456,8 @@ impl Program {
                         }
                         crate::rt::mark_control_thread(None);
                         guard.ok = true;
-                        let stats = GroupStats { releases, misses, late_max_us: late_max, wake: wake.summary() };
+                        let clock = (phase_lock.updates() > 0).then(|| (phase_lock.updates(), phase_lock.offset_ns() as f64 / 1e3));
+                        let stats = GroupStats { releases, misses, late_max_us: late_max, wake: wake.summary(), clock };
                         Ok(GroupOutcome { timing, stats, boxed, pending, received })
                     })
                     .map_err(|e| {
@@ -435,6 +470,7 @@ impl Program {
                             r.gate.producer_done();
                             r.gate.consumer_done();
                         }
+                        start_gate.abort();
                         RunError::Runner(format!("{what}: {e}"))
                     })?;
                 handles.push(h);
@@ -444,7 +480,7 @@ impl Program {
                 let periods = periods.clone();
                 scope.spawn(move || -> Result<McapRecorder<W>, RunError> {
                     let gates: Vec<&Gate> = rec_rings.iter().flatten().map(|r| &r.gate).collect();
-                    let _guard = GoneOnDrop { produces: Vec::new(), consumes: gates, ok: false };
+                    let _guard = GoneOnDrop { produces: Vec::new(), consumes: gates, start: None, ok: false };
                     for g in &_guard.consumes {
                         g.register_consumer();
                     }
@@ -574,6 +610,8 @@ struct GroupStats {
     misses: u64,
     late_max_us: f64,
     wake: Option<WakeLatency>,
+    /// Corrections of the release clock from this group's reports, and the offset, µs.
+    clock: Option<(u64, f64)>,
 }
 
 /// What a rate-group thread returns: its timing and statistics, and what it leaves pending.
@@ -765,12 +803,18 @@ impl Sink for ThreadSink<'_> {
 struct GoneOnDrop<'a> {
     produces: Vec<&'a Gate>,
     consumes: Vec<&'a Gate>,
+    /// The start gate of a rate-group thread: a thread that ends (or panics) before
+    /// arriving must not leave the others waiting at it.
+    start: Option<&'a StartGate>,
     ok: bool,
 }
 
 impl Drop for GoneOnDrop<'_> {
     fn drop(&mut self) {
         crate::rt::mark_control_thread(None);
+        if let Some(s) = self.start {
+            s.abort();
+        }
         for g in &self.produces {
             g.producer_done();
         }

@@ -21,7 +21,12 @@
 //! (ethercrab's `tx_rx_task` on its own thread; needs CAP_NET_RAW) and waits for replies
 //! with ethercrab's PDU timeout.
 //!
-//! Distributed clocks ([`BusOptions::dc`]): ethercrab measures the propagation delays and
+//! Distributed clocks ([`BusOptions::dc`]): in PRE-OP, after the CSP configuration, every
+//! drive's sync-manager parameters (ETG.1020) get synchronization type DC SYNC0 (2) and the
+//! bus cycle as cycle time, ns: 0x1C32:01/02 (outputs), 0x1C33:01/02 (inputs); a drive that
+//! refuses either write stops the opening with a [`BusError::Device`] naming the drive, the
+//! object and the SDO abort. The shift times (0x1C32:03) are left to the drive (read-only on
+//! many). Then ethercrab measures the propagation delays and
 //! writes every DC-capable SubDevice's system time offset and delay during discovery, runs
 //! `static_sync_iterations` rounds of static drift compensation (FRMW of the reference
 //! clock's system time), and — after the CoE configuration, with the process-data image
@@ -35,7 +40,7 @@
 //! allocates the storage and the MainDevice once and never frees them (about 20 KiB per
 //! opened bus; a bus is opened once per block build).
 
-use super::cia402::{MODE_CSP, obj};
+use super::cia402::{MODE_CSP, obj, sync_type};
 use super::segment::SharedSegment;
 use ethercrab::std::ethercat_now;
 use ethercrab::subdevice_group::{DcConfiguration, HasDc, Op};
@@ -242,6 +247,13 @@ pub struct BusMaster {
     group: Group,
     driver: Driver,
     dc_time: Option<u64>,
+    /// SYNC0 phase error of the last good DC cycle, ns (see [`BusMaster::sync0_phase_error_ns`]).
+    phase_error: Option<i64>,
+    /// SYNC0 period and shift, ns.
+    dc_period_ns: u64,
+    dc_shift_ns: u64,
+    /// The DC time relates to the host's time (a real link, or a virtual segment on a host clock).
+    dc_follows_host: bool,
     n: usize,
     pub last_error: Option<String>,
     pub names: Vec<String>,
@@ -303,6 +315,10 @@ impl BusMaster {
         let (tx, rx, pdu_loop) =
             storage.try_split().map_err(|()| BusError::Link { link: "storage".into(), reason: "frame storage already split".into() })?;
         let virtual_link = matches!(link, Link::Virtual(_));
+        let dc_follows_host = match &link {
+            Link::Virtual(seg) => seg.lock().follows_host_time(),
+            Link::RawSocket { .. } => true,
+        };
         let timeouts = Timeouts {
             // In process a reply is there before the future is polled again; the timeout only
             // guards against a stalled process (lost frames are detected without it).
@@ -371,6 +387,27 @@ impl BusMaster {
                 Ok::<(), ethercrab::error::Error>(())
             };
             driver.run(fut, true, deadline).ok_or_else(|| tmo(&stage))?.map_err(crab(&stage))?;
+            if let Some(dc) = o.dc {
+                // ETG.1020 sync-manager parameters: outputs (SM2) and inputs (SM3) on SYNC0
+                // with the bus cycle, in PRE-OP before SAFE-OP.
+                let cycle_ns = u32::try_from(dc.sync0_period.as_nanos()).unwrap_or(u32::MAX);
+                let name = sd.name().to_string();
+                for index in [obj::SM_OUTPUT_PARAMS, obj::SM_INPUT_PARAMS] {
+                    let refused = |what: String| {
+                        let name = name.clone();
+                        move |e: ethercrab::error::Error| BusError::Device { index: i, name, what: format!("{what} ({e})") }
+                    };
+                    let st = format!("sync mode of SubDevice {i} ({index:#06X})");
+                    driver
+                        .run(sd.sdo_write(index, 1, sync_type::DC_SYNC0), true, deadline)
+                        .ok_or_else(|| tmo(&st))?
+                        .map_err(refused(format!("refused synchronization type DC SYNC0 (2) in {index:#06X}:01")))?;
+                    driver
+                        .run(sd.sdo_write(index, 2, cycle_ns), true, deadline)
+                        .ok_or_else(|| tmo(&st))?
+                        .map_err(refused(format!("refused the cycle time {cycle_ns} ns in {index:#06X}:02")))?;
+                }
+            }
         }
         let group = match o.dc {
             None => Group::Plain(
@@ -401,7 +438,20 @@ impl BusMaster {
             Group::Plain(g) => check_sizes(g, md, &names)?,
             Group::Dc(g) => check_sizes(g, md, &names)?,
         }
-        Ok(BusMaster { md, group, driver, dc_time: None, n: o.drives, last_error: None, names })
+        let (dc_period_ns, dc_shift_ns) = o.dc.map_or((0, 0), |d| (d.sync0_period.as_nanos() as u64, d.sync0_shift.as_nanos() as u64));
+        Ok(BusMaster {
+            md,
+            group,
+            driver,
+            dc_time: None,
+            phase_error: None,
+            dc_period_ns,
+            dc_shift_ns,
+            dc_follows_host,
+            n: o.drives,
+            last_error: None,
+            names,
+        })
     }
 
     pub fn len(&self) -> usize {
@@ -422,6 +472,15 @@ impl BusMaster {
         self.dc_time
     }
 
+    /// How late the last good cycle's frame passed the DC reference clock against where
+    /// ethercrab's cycle timing wants it — `sync0_shift` after a SYNC0 pulse (its
+    /// `next_cycle_wait` is one period exactly then) — in ns, wrapped to ±half a period;
+    /// positive: late. `None` without distributed clocks, or when the DC time does not relate
+    /// to when the frame was sent (a virtual segment on its deterministic frame clock).
+    pub fn sync0_phase_error_ns(&self) -> Option<i64> {
+        self.phase_error.filter(|_| self.dc_follows_host)
+    }
+
     /// Working counter of a good cycle.
     pub fn expected_wkc(&self) -> u16 {
         3 * self.n as u16
@@ -440,7 +499,7 @@ impl BusMaster {
             Group::Plain(g) => driver.run(g.tx_rx(md), false, deadline).map(|r| r.map(|x| (x.working_counter, x.subdevice_states, None))),
             Group::Dc(g) => driver
                 .run(g.tx_rx_dc(md), false, deadline)
-                .map(|r| r.map(|x| (x.working_counter, x.subdevice_states, Some(x.extra.dc_system_time)))),
+                .map(|r| r.map(|x| (x.working_counter, x.subdevice_states, Some((x.extra.dc_system_time, x.extra.cycle_start_offset))))),
         };
         let (wkc, states, dc_time) = match r {
             None => return CycleOutcome::Lost,
@@ -455,8 +514,11 @@ impl BusMaster {
         if wkc != expected {
             return CycleOutcome::BadWkc { got: wkc, expected };
         }
-        if dc_time.is_some() {
-            self.dc_time = dc_time;
+        if let Some((t, offset)) = dc_time {
+            self.dc_time = Some(t);
+            let p = self.dc_period_ns as i64;
+            let e = (offset.as_nanos() as i64 - self.dc_shift_ns as i64).rem_euclid(p.max(1));
+            self.phase_error = Some(if e >= p / 2 { e - p } else { e });
         }
         for (i, st) in states.iter().enumerate() {
             if let Some(a) = al_op.get_mut(i) {
