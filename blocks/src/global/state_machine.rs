@@ -700,7 +700,7 @@ mod tests {
         // delay the planned touch-down.
         let late = |t: f64| {
             let mut s = sense(t);
-            s.force_z_n[0] = if t < 0.8 || t >= 1.436 { 300.0 } else { 0.0 };
+            s.force_z_n[0] = if !(0.8..1.436).contains(&t) { 300.0 } else { 0.0 };
             s
         };
         let (ev, _) = run_with(p, &plan_from(1), 1600, late);
